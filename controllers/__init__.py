@@ -1,0 +1,1 @@
+"""Robot-agnostic control laws: they receive an rbc.RobotModel, never a file."""

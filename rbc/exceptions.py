@@ -1,0 +1,112 @@
+"""Exceptions of the framework: one root error, one subclass per failure.
+
+Every error carries the offending value and, where there is a finite set of
+valid choices, lists them, so that a command-line entry point can print the
+message on one line and exit without a traceback.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class RbcError(Exception):
+    """Root of every error raised by the framework."""
+
+
+def _choices(values: Iterable[object]) -> str:
+    return "[" + ", ".join(repr(v) for v in values) + "]"
+
+
+class URDFNotFoundError(RbcError):
+    """A URDF path that does not name a readable file."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        super().__init__(f"URDF file not found: {path!r} (give the path of an existing .urdf file)")
+
+
+class URDFParseError(RbcError):
+    """A URDF file that is not well-formed XML or not a valid robot description."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: malformed URDF: {reason}")
+
+
+class UnsupportedJointError(RbcError):
+    """A URDF joint whose type the framework does not model (nq must equal nv)."""
+
+    VALID = ("revolute", "prismatic", "fixed")
+
+    def __init__(self, path: str, joint: str, joint_type: str) -> None:
+        self.path = path
+        self.joint = joint
+        self.joint_type = joint_type
+        super().__init__(
+            f"{path}: joint {joint!r} has unsupported type {joint_type!r}; "
+            f"valid joint types are {_choices(self.VALID)}"
+        )
+
+
+class FrameNotFoundError(RbcError):
+    """A frame name that is not a frame of the robot model."""
+
+    def __init__(self, name: str, frames: Iterable[str]) -> None:
+        self.name = name
+        self.frames = list(frames)
+        super().__init__(f"{name!r} is not a frame of the robot; valid frames are {_choices(self.frames)}")
+
+
+class JointNotFoundError(RbcError):
+    """A joint name that is not a moving joint of the robot model."""
+
+    def __init__(self, name: str, joints: Iterable[str]) -> None:
+        self.name = name
+        self.joints = list(joints)
+        super().__init__(f"{name!r} is not a joint of the robot; valid joints are {_choices(self.joints)}")
+
+
+class StateShapeError(RbcError):
+    """A state, velocity, command or gain vector of the wrong length."""
+
+    def __init__(self, what: str, expected: int | tuple[int, ...], got: tuple[int, ...]) -> None:
+        self.what = what
+        self.expected = expected
+        self.got = got
+        super().__init__(f"{what} has shape {got}, expected {expected}")
+
+
+class NonFiniteError(RbcError):
+    """A NaN or Inf in a signal: where it was found and in which signal."""
+
+    def __init__(self, signal: str, where: str) -> None:
+        self.signal = signal
+        self.where = where
+        super().__init__(f"non-finite value (NaN or Inf) in {signal} at {where}")
+
+
+class TrajectoryError(RbcError):
+    """A reference trajectory that cannot be used (bad CSV, column, row or timing)."""
+
+
+class RiccatiError(RbcError):
+    """A continuous-time algebraic Riccati equation that no method could solve."""
+
+
+class ParameterError(RbcError):
+    """An unknown parameter name or a parameter value outside its valid range."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(message)
+
+
+class ChoiceError(RbcError):
+    """A name that is not one of a finite set of valid choices."""
+
+    def __init__(self, what: str, name: str, choices: Iterable[str]) -> None:
+        self.what = what
+        self.name = name
+        self.choices = list(choices)
+        super().__init__(f"unknown {what} {name!r}; valid choices are {_choices(self.choices)}")

@@ -1,0 +1,1 @@
+"""Concrete robots of the framework and their experiments."""

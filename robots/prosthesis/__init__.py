@@ -1,0 +1,1 @@
+"""The active transfemoral prosthesis test robot of Bavarsad, August and Gíslason."""

@@ -1,0 +1,217 @@
+"""Generate ``urdf/prosthesis.urdf`` from Table 1 with yourdfpy.
+
+Run ``python -m robots.prosthesis.urdf_gen`` to rewrite the shipped file; the
+tests check that the committed file equals :func:`urdf_text`.
+
+Frames (world z up, x forward): the hip carriage slides along (0, 0, −1) so that
+q1 is positive downward; the thigh and knee rotate about +y, so that a link's
+x-axis at angle θ points along (cos θ, 0, −sin θ): q2 = π/2 is a vertical thigh.
+The knee is at x = l2 in the thigh frame, the shoe's bottom (frame ``foot``) at
+x = l3 in the shank frame. The thigh's centre of mass is at l2 + c2 (as P2 and P4
+of equation (2) place it), the shank's at c3.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import yourdfpy
+from lxml import etree
+from scipy.spatial.transform import Rotation
+from yourdfpy import (
+    Box,
+    Color,
+    Cylinder,
+    Dynamics,
+    Geometry,
+    Inertial,
+    Joint,
+    Limit,
+    Link,
+    Material,
+    Robot,
+    Visual,
+)
+
+import urdf
+from robots.prosthesis.parameters import EFFORT_LIMITS, NOMINAL, ProsthesisParameters
+
+#: Joint position limits (q1 [m], q2 [rad], q3 [rad]) and velocity limits.
+POSITION_LIMITS = ((-0.25, 0.30), (0.0, np.pi), (-0.35, 2.2))
+VELOCITY_LIMITS = (3.0, 15.0, 15.0)
+
+#: Colours of the visual geometry, RGBA (the browser test looks for them).
+COLORS = {
+    "carriage": (0.35, 0.35, 0.40, 1.0),
+    "thigh": (0.90, 0.45, 0.10, 1.0),
+    "shank": (0.10, 0.45, 0.90, 1.0),
+    "shoe": (0.15, 0.15, 0.15, 1.0),
+}
+
+
+def _origin(xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Homogeneous transform of a URDF ``<origin xyz rpy>``, shape (4, 4)."""
+    T = _translation(xyz)
+    T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()
+    return T
+
+
+def _translation(xyz) -> np.ndarray:
+    """Homogeneous transform of a pure translation [m], shape (4, 4)."""
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T
+
+
+def _rod_inertia(mass: float, I_axis: float) -> np.ndarray:
+    """Inertia tensor of a slender link along x, rotating about y with inertia I_axis.
+
+    I_yy = I_zz = I_axis (the planar inertia of Table 1); I_xx small but keeping the
+    triangle inequalities, so the tensor is physical.
+    """
+    del mass
+    return np.diag([0.02 * I_axis, I_axis, I_axis])
+
+
+def build_robot(params: ProsthesisParameters = NOMINAL) -> Robot:
+    """The prosthesis test robot of Table 1 as a yourdfpy ``Robot``."""
+    p = params
+    mats = {k: Material(name=k, color=Color(rgba=np.array(v))) for k, v in COLORS.items()}
+    rod = (0.0, np.pi / 2, 0.0)  # a cylinder's axis is z; turn it onto x
+    world = Link(name="world")
+    carriage = Link(
+        name="hip",
+        inertial=Inertial(
+            origin=np.eye(4), mass=p.m1, inertia=np.diag([0.5, 0.5, 0.5]) * p.m1 * 0.02
+        ),
+        visuals=[
+            Visual(
+                name="carriage",
+                origin=_origin((0.0, -0.08, 0.0)),
+                geometry=Geometry(box=Box(size=np.array([0.16, 0.08, 0.12]))),
+                material=mats["carriage"],
+            )
+        ],
+    )
+    thigh = Link(
+        name="thigh",
+        inertial=Inertial(
+            origin=_translation((p.l2 + p.c2, 0.0, 0.0)),
+            mass=p.m2,
+            inertia=_rod_inertia(p.m2, p.I2z),
+        ),
+        visuals=[
+            Visual(
+                name="thigh",
+                origin=_origin((p.l2 / 2, 0.0, 0.0), rod),
+                geometry=Geometry(cylinder=Cylinder(radius=0.035, length=p.l2)),
+                material=mats["thigh"],
+            )
+        ],
+    )
+    shank = Link(
+        name="shank",
+        inertial=Inertial(
+            origin=_translation((p.c3, 0.0, 0.0)), mass=p.m3, inertia=_rod_inertia(p.m3, p.I3z)
+        ),
+        visuals=[
+            Visual(
+                name="shank",
+                origin=_origin((p.l3 / 2, 0.0, 0.0), rod),
+                geometry=Geometry(cylinder=Cylinder(radius=0.025, length=p.l3)),
+                material=mats["shank"],
+            )
+        ],
+    )
+    foot = Link(
+        name="foot",
+        visuals=[
+            Visual(
+                name="shoe",
+                origin=_origin((-0.02, 0.0, 0.05)),
+                geometry=Geometry(box=Box(size=np.array([0.04, 0.09, 0.24]))),
+                material=mats["shoe"],
+            )
+        ],
+    )
+    limits = [
+        Limit(effort=e, velocity=v, lower=lo, upper=hi)
+        for e, v, (lo, hi) in zip(EFFORT_LIMITS, VELOCITY_LIMITS, POSITION_LIMITS, strict=True)
+    ]
+    joints = [
+        Joint(
+            name="hip_vertical",
+            type="prismatic",
+            parent="world",
+            child="hip",
+            origin=np.eye(4),
+            axis=np.array([0.0, 0.0, -1.0]),
+            limit=limits[0],
+            dynamics=Dynamics(damping=0.0, friction=p.f),
+        ),
+        Joint(
+            name="thigh",
+            type="revolute",
+            parent="hip",
+            child="thigh",
+            origin=np.eye(4),
+            axis=np.array([0.0, 1.0, 0.0]),
+            limit=limits[1],
+            dynamics=Dynamics(damping=p.b, friction=0.0),
+        ),
+        Joint(
+            name="knee",
+            type="revolute",
+            parent="thigh",
+            child="shank",
+            origin=_translation((p.l2, 0.0, 0.0)),
+            axis=np.array([0.0, 1.0, 0.0]),
+            limit=limits[2],
+            dynamics=Dynamics(damping=0.0, friction=0.0),
+        ),
+        Joint(
+            name="foot_joint",
+            type="fixed",
+            parent="shank",
+            child="foot",
+            origin=_translation((p.l3, 0.0, 0.0)),
+        ),
+    ]
+    return Robot(
+        name="prosthesis",
+        links=[world, carriage, thigh, shank, foot],
+        joints=joints,
+        materials=list(mats.values()),
+    )
+
+
+def urdf_text(params: ProsthesisParameters = NOMINAL) -> str:
+    """The URDF document for ``params``, as written to ``urdf/prosthesis.urdf``."""
+    robot = build_robot(params)
+    model = yourdfpy.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
+    # yourdfpy's write_xml_string drops its keyword arguments; serialise its tree here
+    text = etree.tostring(
+        model.write_xml(), pretty_print=True, xml_declaration=True, encoding="UTF-8"
+    ).decode()
+    declaration, _, body = text.partition("\n")
+    comment = (
+        "<!-- Generated by robots/prosthesis/urdf_gen.py from Table 1 of Bavarsad, August and "
+        "Gislason; do not edit by hand. -->"
+    )
+    return f"{declaration}\n{comment}\n{body}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the generated URDF to ``urdf/prosthesis.urdf`` (or ``--out``)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(urdf.DIRECTORY / "prosthesis.urdf"))
+    args = parser.parse_args(argv)
+    with open(args.out, "w", encoding="utf-8") as fh:
+        fh.write(urdf_text())
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

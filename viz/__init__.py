@@ -1,0 +1,1 @@
+"""Views of robots and their runs (Meshcat)."""
