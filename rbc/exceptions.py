@@ -56,7 +56,9 @@ class FrameNotFoundError(RbcError):
     def __init__(self, name: str, frames: Iterable[str]) -> None:
         self.name = name
         self.frames = list(frames)
-        super().__init__(f"{name!r} is not a frame of the robot; valid frames are {_choices(self.frames)}")
+        super().__init__(
+            f"{name!r} is not a frame of the robot; valid frames are {_choices(self.frames)}"
+        )
 
 
 class JointNotFoundError(RbcError):
@@ -65,7 +67,9 @@ class JointNotFoundError(RbcError):
     def __init__(self, name: str, joints: Iterable[str]) -> None:
         self.name = name
         self.joints = list(joints)
-        super().__init__(f"{name!r} is not a joint of the robot; valid joints are {_choices(self.joints)}")
+        super().__init__(
+            f"{name!r} is not a joint of the robot; valid joints are {_choices(self.joints)}"
+        )
 
 
 class StateShapeError(RbcError):

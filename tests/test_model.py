@@ -1,0 +1,184 @@
+"""Pinocchio model of the leg against the paper's analytic equation (2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rbc.exceptions import (
+    FrameNotFoundError,
+    StateShapeError,
+    UnsupportedJointError,
+    URDFNotFoundError,
+    URDFParseError,
+)
+from rbc.model import RobotModel
+from robots.prosthesis import analytic
+from robots.prosthesis.parameters import NOMINAL, p_vector
+from tests.utils import LEG_URDF, assert_close, belt, leg, random_leg_states
+
+N_STATES = 1000
+RTOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def robot() -> RobotModel:
+    return leg()
+
+
+@pytest.fixture(scope="module")
+def states() -> tuple[np.ndarray, np.ndarray]:
+    return random_leg_states(np.random.default_rng(20260), N_STATES)
+
+
+def test_mass_coriolis_gravity_match_equation_2(robot, states):
+    """M, C and G from CRBA, computeCoriolisMatrix and RNEA equal eq. (2) (P4 corrected)."""
+    P = p_vector()
+    for q, v in zip(*states, strict=True):
+        assert_close(robot.mass_matrix(q), analytic.mass_matrix(q, P), RTOL, "M")
+        assert_close(robot.coriolis_matrix(q, v), analytic.coriolis_matrix(q, v, P), RTOL, "C")
+        assert_close(robot.gravity(q), analytic.gravity(q, P), RTOL, "G")
+
+
+def test_friction_and_damping_match_R_P(robot, states):
+    """The URDF's <dynamics friction damping> applied as f tanh(q̇) + b q̇ equals R_P."""
+    P = p_vector()
+    for v in states[1]:
+        assert_close(robot.joint_friction(v), analytic.damping(v, P), RTOL, "R_P")
+
+
+def test_belt_contact_matches_T_e_and_L_z(robot, states):
+    """The plane contact at the foot gives L_z and Jᵀf = −T_e; about half the states touch."""
+    contact = belt(robot)
+    touching = 0
+    for q in states[0]:
+        force = contact.force(q)
+        assert_close(-force.position[2], analytic.foot_depth(q), RTOL, "L_z")
+        assert_close(force.generalized, -analytic.external_torque(q), RTOL, "T_e")
+        F_Z, _ = analytic.ground_forces(q)
+        assert_close(force.normal, F_Z, RTOL, "F_Z")
+        touching += force.normal > 0
+    assert 0.2 * N_STATES < touching < 0.8 * N_STATES
+
+
+def test_forward_dynamics_matches_equation_4(robot, states):
+    """ABA with friction and contact equals M⁻¹(u − T_e − C q̇ − G − R) of eq. (4)."""
+    plant = analytic.AnalyticLeg.nominal()
+    contact = belt(robot)
+    rng = np.random.default_rng(7)
+    for q, v in zip(*states, strict=True):
+        u = rng.uniform(-1.0, 1.0, 3) * robot.effort_limit
+        qdd = robot.forward_dynamics(q, v, u, contact.force(q).generalized)
+        assert_close(qdd, plant.forward_dynamics(q, v, u), 1e-8, "q̈")
+
+
+def test_printed_P4_is_a_misprint_of_m3_c3_squared_minus_c2_squared(robot):
+    """The rigid-body P4 exceeds the printed P4 by m3(c3² − c2²), and only M22 changes."""
+    p = NOMINAL
+    printed, corrected = p_vector(printed=True), p_vector()
+    difference = corrected - printed
+    assert difference[3] == pytest.approx(p.m3 * (p.c3**2 - p.c2**2), rel=1e-12)
+    assert difference[3] == pytest.approx(0.2159, abs=5e-5)  # printed is 0.2159 kg m² smaller
+    np.testing.assert_array_equal(np.delete(difference, 3), 0.0)
+    q = np.array([0.02, 1.3, 0.4])
+    dM = analytic.mass_matrix(q, corrected) - analytic.mass_matrix(q, printed)
+    mask = np.zeros((3, 3), dtype=bool)
+    mask[1, 1] = True
+    np.testing.assert_array_equal(dM[~mask], 0.0)
+    assert dM[1, 1] == pytest.approx(difference[3], rel=1e-12)
+    # the URDF (positive inertias) reproduces the corrected value, not the printed one
+    assert robot.mass_matrix(q)[1, 1] == pytest.approx(
+        analytic.mass_matrix(q, corrected)[1, 1], rel=1e-12
+    )
+    assert abs(robot.mass_matrix(q)[1, 1] - analytic.mass_matrix(q, printed)[1, 1]) > 0.2
+
+
+def test_mdot_minus_2c_is_skew_symmetric(robot, states):
+    """Ṁ − 2C is skew-symmetric, with Ṁ from central finite differences along q̇."""
+    eps = 1e-6
+    for q, v in list(zip(*states, strict=True))[:200]:
+        Mdot = (robot.mass_matrix(q + eps * v) - robot.mass_matrix(q - eps * v)) / (2 * eps)
+        N = Mdot - 2 * robot.coriolis_matrix(q, v)
+        assert np.max(np.abs(N + N.T)) <= 1e-6 * max(1.0, np.max(np.abs(Mdot)))
+
+
+def test_coriolis_times_velocity_plus_gravity_is_nonlinear_effects(robot, states):
+    """C(q, q̇) q̇ + G(q) equals Pinocchio's nonLinearEffects."""
+    for q, v in zip(*states, strict=True):
+        expected = robot.nonlinear_effects(q, v)
+        assert_close(robot.coriolis_matrix(q, v) @ v + robot.gravity(q), expected, 1e-12, "nle")
+
+
+def test_rnea_without_gravity_is_desired_dynamics(robot, states):
+    """rnea(q, q̇, q̈, gravity=False) equals M q̈ + C q̇ (eq. (24) evaluated on the state)."""
+    rng = np.random.default_rng(3)
+    for q, v in list(zip(*states, strict=True))[:100]:
+        a = rng.normal(size=3)
+        expected = robot.mass_matrix(q) @ a + robot.coriolis_matrix(q, v) @ v
+        assert_close(robot.rnea(q, v, a, gravity=False), expected, 1e-12, "D_d")
+
+
+def test_sdc_pair_reproduces_the_unforced_dynamics(robot, states):
+    """A(x) x + B(x) u equals the dynamics without gravity and friction (eq. (7))."""
+    q, v = states[0][0], states[1][0]
+    A, B = robot.sdc_pair(q, v)
+    u = np.array([10.0, -3.0, 1.0])
+    xdot = A @ np.concatenate([q, v]) + B @ u
+    qdd = np.linalg.solve(robot.mass_matrix(q), u - robot.coriolis_matrix(q, v) @ v)
+    assert_close(xdot, np.concatenate([v, qdd]), 1e-12, "ẋ")
+
+
+def test_effort_limits_come_from_the_urdf(robot):
+    """<limit effort> gives the saturation limits of section 4 (1200 N, 900 N m, 400 N m)."""
+    np.testing.assert_array_equal(robot.effort_limit, [1200.0, 900.0, 400.0])
+    assert robot.joint_names == ["hip_vertical", "thigh", "knee"]
+
+
+def test_wrong_state_length_is_refused(robot):
+    """A state of the wrong length raises StateShapeError naming the expected length."""
+    with pytest.raises(StateShapeError, match="expected 3"):
+        robot.mass_matrix(np.zeros(4))
+    with pytest.raises(StateShapeError, match="v has shape"):
+        robot.coriolis_matrix(np.zeros(3), np.zeros(2))
+
+
+def test_unknown_frame_lists_the_frames(robot):
+    """An unknown frame name raises FrameNotFoundError listing the valid frames."""
+    with pytest.raises(FrameNotFoundError, match="'foot'"):
+        robot.frame_placement(np.zeros(3), "toe")
+
+
+def test_missing_urdf_file(tmp_path):
+    """A path that is not a file raises URDFNotFoundError naming the path."""
+    with pytest.raises(URDFNotFoundError, match=r"nowhere\.urdf"):
+        RobotModel.from_urdf(tmp_path / "nowhere.urdf")
+
+
+def test_malformed_urdf_file(tmp_path):
+    """Truncated XML or a non-robot root raises URDFParseError naming the file."""
+    bad = tmp_path / "bad.urdf"
+    bad.write_text(LEG_URDF.read_text()[:500])
+    with pytest.raises(URDFParseError, match=r"bad\.urdf"):
+        RobotModel.from_urdf(bad)
+    bad.write_text("<model name='x'/>")
+    with pytest.raises(URDFParseError, match="expected <robot>"):
+        RobotModel.from_urdf(bad)
+
+
+@pytest.mark.parametrize("joint_type", ["floating", "planar", "spherical", "continuous"])
+def test_unsupported_joint_types_are_refused(tmp_path, joint_type):
+    """floating/planar/spherical/continuous joints raise UnsupportedJointError with choices."""
+    text = LEG_URDF.read_text().replace('type="revolute"', f'type="{joint_type}"', 1)
+    path = tmp_path / f"{joint_type}.urdf"
+    path.write_text(text)
+    choices = r"'thigh'.*\['revolute', 'prismatic', 'fixed'\]"
+    with pytest.raises(UnsupportedJointError, match=choices):
+        RobotModel.from_urdf(path)
+
+
+def test_pinocchio_does_not_apply_urdf_friction_itself(robot):
+    """Pinocchio reads friction/damping but ABA ignores them: the model must add them."""
+    q, v, tau = np.array([0.0, 1.2, 0.3]), np.array([0.5, 2.0, 0.0]), np.zeros(3)
+    raw = pin.aba(robot.model, robot.data, q, v, tau)
+    assert not np.allclose(raw, robot.forward_dynamics(q, v, tau))
