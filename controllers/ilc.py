@@ -1,0 +1,108 @@
+"""Iterative learning control, equations (23)–(27).
+
+The learned feedforward H^i(t) lives on a fixed time grid over one trial and is
+interpolated linearly in between. After every whole trial the training rule (27)
+
+    H^i = H^{i−1} − α (H^{i−1} − D_d),   0 < α < 1,
+
+moves it toward the desired dynamics D_d(t) = M(r) r̈ + C(r, ṙ) ṙ of equation
+(24), computed by RNEA on the reference with gravity excluded. Since D_d depends
+on the reference only, H^i − D_d = (1 − α)^i (H^0 − D_d): the rule converges
+geometrically to the reference's inverse dynamics without gravity, whatever the
+tracking errors of the trials were.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rbc.exceptions import ParameterError, StateShapeError
+from rbc.model import RobotModel
+
+
+def desired_dynamics(
+    robot: RobotModel, r: np.ndarray, rd: np.ndarray, rdd: np.ndarray
+) -> np.ndarray:
+    """D_d = M(r) r̈ + C(r, ṙ) ṙ at every sample, by RNEA without gravity.
+
+    Args:
+        robot: The controller's model.
+        r, rd, rdd: Reference positions, velocities, accelerations, shape (N, n).
+
+    Returns:
+        Shape (N, n) [N or N m].
+    """
+    return np.array(
+        [robot.rnea(q, v, a, gravity=False) for q, v, a in zip(r, rd, rdd, strict=True)]
+    )
+
+
+class IterativeLearning:
+    """The learned feedforward H(t) of the final law (26) and its training rule (27).
+
+    Args:
+        times: Grid over one trial [s], shape (N,), strictly increasing.
+        desired: D_d on that grid, shape (N, n) (see :func:`desired_dynamics`).
+        alpha: Learning rate α, 0 < α < 1 (Table 2: 0.7).
+
+    Attributes:
+        H: Current feedforward on the grid, shape (N, n); starts at zero.
+        iteration: Number of training updates applied.
+    """
+
+    def __init__(self, times: np.ndarray, desired: np.ndarray, alpha: float = 0.7) -> None:
+        times = np.asarray(times, dtype=float)
+        desired = np.asarray(desired, dtype=float)
+        if not 0.0 < alpha < 1.0:
+            raise ParameterError(f"ILC learning rate alpha must be in (0, 1), got {alpha}")
+        if times.ndim != 1 or times.size < 2 or np.any(np.diff(times) <= 0):
+            raise ParameterError("ILC time grid must be strictly increasing with >= 2 samples")
+        if desired.ndim != 2 or desired.shape[0] != times.size:
+            raise StateShapeError("ILC desired dynamics", (times.size, -1), desired.shape)
+        self.times = times
+        self.desired = desired
+        self.alpha = float(alpha)
+        self.H = np.zeros_like(desired)
+        self.iteration = 0
+        self._dt = float(times[1] - times[0])
+        self._uniform = bool(np.allclose(np.diff(times), self._dt, rtol=1e-9, atol=0.0))
+
+    @classmethod
+    def from_reference(
+        cls, robot: RobotModel, reference, duration: float, dt: float = 1e-3, alpha: float = 0.7
+    ) -> IterativeLearning:
+        """Grid a reference over [0, duration] and compute D_d on it.
+
+        Args:
+            robot: The controller's model.
+            reference: A trajectory with ``evaluate(t) -> (r, rd, rdd)``, arrays (N, n).
+            duration: Trial length [s].
+            dt: Grid spacing [s].
+            alpha: Learning rate α.
+        """
+        times = np.linspace(0.0, duration, round(duration / dt) + 1)
+        r, rd, rdd = reference.evaluate(times)
+        return cls(times, desired_dynamics(robot, r, rd, rdd), alpha)
+
+    def feedforward(self, t: float) -> np.ndarray:
+        """H(t), linearly interpolated on the grid (held beyond its ends), shape (n,)."""
+        if self._uniform:
+            x = (t - self.times[0]) / self._dt
+            k = int(np.floor(x))
+            if k < 0:
+                return self.H[0].copy()
+            if k >= self.times.size - 1:
+                return self.H[-1].copy()
+            w = x - k
+            return (1.0 - w) * self.H[k] + w * self.H[k + 1]
+        return np.array([np.interp(t, self.times, h) for h in self.H.T])
+
+    def update(self) -> None:
+        """Training rule (27): H ← H − α (H − D_d), after a whole trial."""
+        self.H = self.H - self.alpha * (self.H - self.desired)
+        self.iteration += 1
+
+    def reset(self) -> None:
+        """Forget what was learned: H = 0."""
+        self.H = np.zeros_like(self.desired)
+        self.iteration = 0

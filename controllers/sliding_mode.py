@@ -1,0 +1,39 @@
+"""Robust sliding-mode term of equations (20)–(22) with a saturation boundary layer."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rbc.exceptions import ParameterError
+
+
+def _positive_diagonal(name: str, value, n: int) -> np.ndarray:
+    """A strictly positive diagonal given as a scalar or a length-n vector, shape (n,)."""
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise ParameterError(f"{name} must be strictly positive and finite, got {arr.tolist()}")
+    return arr
+
+
+class SlidingMode:
+    """u_SMC = −K_d sat(Φ⁻¹ s) with the sliding surface s = ė + Γ e.
+
+    Args:
+        n: Number of joints.
+        gamma: Diagonal of Γ [1/s], scalar or shape (n,).
+        k_d: Diagonal of K_d [N or N m], scalar or shape (n,).
+        phi: Boundary-layer widths φ_i of Φ [m/s or rad/s], scalar or shape (n,).
+    """
+
+    def __init__(self, n: int, gamma, k_d, phi) -> None:
+        self.gamma = _positive_diagonal("gamma (Γ)", gamma, n)
+        self.k_d = _positive_diagonal("k_d (K_d)", k_d, n)
+        self.phi = _positive_diagonal("phi (Φ)", phi, n)
+
+    def surface(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
+        """s = ė + Γ e, shape (n,)."""
+        return e_dot + self.gamma * e
+
+    def term(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
+        """u_SMC = −K_d sat(Φ⁻¹ s), shape (n,) [N or N m]; e = q − r, ė = q̇ − ṙ."""
+        return -self.k_d * np.clip(self.surface(e, e_dot) / self.phi, -1.0, 1.0)

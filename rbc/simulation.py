@@ -1,0 +1,266 @@
+"""Closed-loop simulation of a plant under a controller tracking a reference.
+
+Two ways to run the loop, both integrated by ``scipy.integrate.solve_ivp``:
+
+* ``control_period=None`` (default): the controller lives inside the integrator — the
+  command is a continuous function of (t, x), as in a continuous-time SDRE design; the
+  integrator's adaptive step (bounded by ``max_step``) sets the resolution.
+* ``control_period=T``: a sampled controller at 1/T Hz with the command held between ticks
+  (zero-order hold); the plant is integrated over each hold interval.
+
+Either way the time series are recorded on a fixed output grid (``output_dt``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from rbc.contact import ContactForce, PlaneContact
+from rbc.exceptions import NonFiniteError, ParameterError, StateShapeError
+from rbc.model import RobotModel
+
+
+class Plant(Protocol):
+    """What the simulator integrates: q̈ = f(q, q̇, τ), plus the contact it feels."""
+
+    n: int
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations, shape (n,), under actuator efforts ``tau`` (n,)."""
+
+    def contact_force(self, q: np.ndarray) -> ContactForce | None:
+        """The contact at ``q`` (None without contact)."""
+
+
+class RigidBodyPlant:
+    """A URDF robot (with its joint friction) and an optional plane contact.
+
+    Args:
+        robot: The plant's model (may differ from the controller's).
+        contact: Penalty contact of a frame against a plane, or ``None``.
+    """
+
+    def __init__(self, robot: RobotModel, contact: PlaneContact | None = None) -> None:
+        self.robot = robot
+        self.contact = contact
+        self.n = robot.n
+
+    def contact_force(self, q: np.ndarray) -> ContactForce | None:
+        """The plane contact at ``q``, or None."""
+        return None if self.contact is None else self.contact.force(q)
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q̈ = M⁻¹(τ + Jᵀf − C q̇ − G − R), shape (n,)."""
+        contact = self.contact_force(q)
+        ext = None if contact is None else contact.generalized
+        return self.robot.forward_dynamics(q, v, tau, ext)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time series of one closed-loop run, on the output grid.
+
+    Attributes:
+        t: Times [s], shape (N,).
+        q, v: Measured positions and velocities, shape (N, n).
+        r, rd: Reference positions and velocities, shape (N, n).
+        u: Command after saturation, shape (N, n) [N or N m].
+        unsaturated: Command before saturation, shape (N, n).
+        parts: Command parts by name (feedback, robust, learning, compensation), (N, n) each.
+        contact_force: World force on the robot at the contact point, shape (N, 3) [N].
+        contact_point: World position of the contact frame, shape (N, 3) [m].
+        recoveries: Riccati solves that needed a fallback during the run.
+        evaluations: Controller evaluations during the integration.
+        effort_limit: Saturation limits used, shape (n,).
+        joint_names: Names of the joints, length n.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    r: np.ndarray
+    rd: np.ndarray
+    u: np.ndarray
+    unsaturated: np.ndarray
+    parts: dict[str, np.ndarray]
+    contact_force: np.ndarray
+    contact_point: np.ndarray
+    recoveries: int
+    evaluations: int
+    effort_limit: np.ndarray
+    joint_names: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        N = self.t.shape[0]
+        for name in ("q", "v", "r", "rd", "u", "unsaturated"):
+            arr = getattr(self, name)
+            if arr.shape[0] != N:
+                raise StateShapeError(f"SimulationResult.{name}", (N, -1), arr.shape)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error q − r, shape (N, n)."""
+        return self.q - self.r
+
+
+def _check_finite(what: str, t: float, value: np.ndarray) -> None:
+    if not np.all(np.isfinite(value)):
+        raise NonFiniteError(what, f"t = {t:.6f} s")
+
+
+def simulate(
+    plant: Plant,
+    controller,
+    reference,
+    x0: np.ndarray,
+    duration: float,
+    *,
+    output_dt: float = 1e-3,
+    control_period: float | None = None,
+    max_step: float = 1e-3,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+    joint_names: list[str] | None = None,
+) -> SimulationResult:
+    """Run the closed loop from ``x0`` for ``duration`` seconds.
+
+    Args:
+        plant: The simulated robot (see :class:`Plant`).
+        controller: A :class:`controllers.base.Controller`.
+        reference: A trajectory: ``reference(t) -> (r, ṙ, r̈)`` each (n,), and
+            ``evaluate(t_array)`` for arrays (N, n).
+        x0: Initial state (q, q̇), shape (2n,).
+        duration: Length of the run [s].
+        output_dt: Recording grid spacing [s].
+        control_period: Sampled controller period [s] with zero-order hold, or ``None``
+            for the controller inside the integrator.
+        max_step: Largest integrator step [s] (the convergence knob).
+        rtol, atol: Integrator tolerances.
+        joint_names: Recorded with the result.
+
+    Raises:
+        NonFiniteError: A NaN or Inf appears in the state, reference or command; the
+            message names the signal and the time.
+    """
+    from controllers.base import ReferenceSample  # controllers depend on rbc, not back
+
+    n = plant.n
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (2 * n,):
+        raise StateShapeError("initial state x0", 2 * n, x0.shape)
+    if not duration > 0.0:
+        raise ParameterError(f"duration must be > 0 s, got {duration}")
+    if not 0.0 < output_dt <= duration:
+        raise ParameterError(f"output_dt must be in (0, duration], got {output_dt}")
+    _check_finite("initial state", 0.0, x0)
+    evaluations = 0
+
+    def command(t: float, x: np.ndarray):
+        nonlocal evaluations
+        evaluations += 1
+        _check_finite("state", t, x)
+        r, rd, rdd = reference(t)
+        _check_finite("reference", t, r)
+        out = controller.command(t, x[:n], x[n:], ReferenceSample(r, rd, rdd))
+        _check_finite("command", t, out.unsaturated)
+        return out
+
+    def rhs_with(u: np.ndarray):
+        def rhs(t: float, x: np.ndarray) -> np.ndarray:
+            _check_finite("state", t, x)
+            return np.concatenate([x[n:], plant.acceleration(x[:n], x[n:], u(t, x))])
+
+        return rhs
+
+    t_out = np.linspace(0.0, duration, round(duration / output_dt) + 1)
+    if control_period is None:
+        sol = solve_ivp(
+            rhs_with(lambda t, x: command(t, x).u),
+            (0.0, duration),
+            x0,
+            method="RK45",
+            t_eval=t_out,
+            max_step=max_step,
+            rtol=rtol,
+            atol=atol,
+        )
+        if sol.status != 0:
+            raise NonFiniteError("integration", f"t = {sol.t[-1]:.6f} s ({sol.message})")
+        X = sol.y.T
+    else:
+        if not 0.0 < control_period <= output_dt:
+            raise ParameterError("control_period must be in (0, output_dt]")
+        X = _simulate_sampled(rhs_with, command, x0, t_out, control_period, max_step, rtol, atol)
+    recoveries, integration_evaluations = controller.recoveries, evaluations
+    return _record(
+        plant, controller, command, reference, t_out, X, recoveries, integration_evaluations,
+        joint_names,
+    )
+
+
+def _simulate_sampled(rhs_with, command, x0, t_out, period, max_step, rtol, atol) -> np.ndarray:
+    """Zero-order-hold loop: one controller tick, one integration per period."""
+    duration = t_out[-1]
+    ticks = np.arange(0.0, duration + 0.5 * period, period)
+    ticks[-1] = min(ticks[-1], duration)
+    states = [x0]
+    x = x0
+    for t0, t1 in zip(ticks[:-1], ticks[1:], strict=True):
+        u = command(t0, x).u
+        sol = solve_ivp(
+            rhs_with(lambda t, x, u=u: u),
+            (t0, t1),
+            x,
+            method="RK45",
+            max_step=min(max_step, t1 - t0),
+            first_step=t1 - t0,
+            rtol=rtol,
+            atol=atol,
+        )
+        x = sol.y[:, -1]
+        states.append(x)
+    states = np.array(states)
+    # ticks are a multiple of the output grid: pick the recorded ones
+    idx = np.clip(np.round(t_out / period).astype(int), 0, len(states) - 1)
+    return states[idx]
+
+
+def _record(
+    plant, controller, command, reference, t_out, X, recoveries, evaluations, joint_names
+):
+    """Re-evaluate the controller and the contact on the recorded states."""
+    n = plant.n
+    N = t_out.size
+    fields = {k: np.zeros((N, n)) for k in ("u", "unsaturated", "feedback", "robust",
+                                          "learning", "compensation")}
+    r_all, rd_all = np.zeros((N, n)), np.zeros((N, n))
+    force, point = np.zeros((N, 3)), np.zeros((N, 3))
+    for k, (t, x) in enumerate(zip(t_out, X, strict=True)):
+        out = command(t, x)
+        for name in fields:
+            fields[name][k] = getattr(out, name)
+        r_all[k], rd_all[k], _ = reference(t)
+        contact = plant.contact_force(x[:n])
+        if contact is not None:
+            force[k] = contact.force_world
+            point[k] = contact.position
+    return SimulationResult(
+        t=t_out,
+        q=X[:, :n].copy(),
+        v=X[:, n:].copy(),
+        r=r_all,
+        rd=rd_all,
+        u=fields["u"],
+        unsaturated=fields["unsaturated"],
+        parts={k: fields[k] for k in ("feedback", "robust", "learning", "compensation")},
+        contact_force=force,
+        contact_point=point,
+        recoveries=recoveries,
+        evaluations=evaluations,
+        effort_limit=np.asarray(controller.effort_limit, dtype=float).copy(),
+        joint_names=list(joint_names or []),
+    )

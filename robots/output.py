@@ -1,0 +1,79 @@
+"""Writing a run's results: JSON metrics, CSV time series, figures — never half-way.
+
+Every file is first written into a staging folder beside the destination and then
+moved into place with ``os.replace`` (atomic per file on POSIX), so an interrupted
+run leaves the previous files or the complete new ones.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from rbc.simulation import SimulationResult
+
+
+def timeseries_table(result: SimulationResult) -> tuple[list[str], np.ndarray]:
+    """Header and rows (N, k) of a run's time series, one column per signal and joint."""
+    names = result.joint_names or [f"joint{j}" for j in range(result.q.shape[1])]
+    header = ["t"]
+    columns = [result.t[:, None]]
+    signals = {
+        "q": result.q,
+        "v": result.v,
+        "r": result.r,
+        "rd": result.rd,
+        "u": result.u,
+        "u_unsaturated": result.unsaturated,
+        **result.parts,
+    }
+    for prefix, arr in signals.items():
+        header += [f"{prefix}_{name}" for name in names]
+        columns.append(arr)
+    header += ["grf_x", "grf_y", "grf_z", "contact_x", "contact_y", "contact_z"]
+    columns += [result.contact_force, result.contact_point]
+    return header, np.hstack(columns)
+
+
+def write_timeseries(path: str | os.PathLike, result: SimulationResult) -> None:
+    """Write the time series of ``result`` as CSV (SI units, header row)."""
+    header, rows = timeseries_table(result)
+    np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
+
+
+def write_json(path: str | os.PathLike, data: dict) -> None:
+    """Write ``data`` as indented JSON."""
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=2)
+        fh.write("\n")
+
+
+def write_results(out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]) -> list[Path]:
+    """Write every file through a staging folder, then move them into ``out_dir``.
+
+    Args:
+        out_dir: Destination folder (created if missing).
+        writers: File name → function that writes that file at the path it is given.
+
+    Returns:
+        The final paths, in the order of ``writers``.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    try:
+        for name, write in writers.items():
+            write(stage / name)
+        finals = []
+        for name in writers:
+            os.replace(stage / name, out / name)
+            finals.append(out / name)
+        return finals
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)

@@ -1,0 +1,235 @@
+"""Reproduce the paper's nominal experiment: ILC + PD-SDRE + SMC on the simulated leg.
+
+``python -m robots.prosthesis.run`` runs 10 ILC trials of the default reference from
+the paper's x_initial, prints the learning curve and the final metrics beside Table 3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from rbc.exceptions import RbcError
+from rbc.feasibility import feasibility_report
+from rbc.trajectory import load_csv
+from robots.experiment import LearningRun, Trial
+from robots.output import write_json, write_results, write_timeseries
+from robots.prosthesis import figures
+from robots.prosthesis.experiment import PAPER_TABLE3, TABLE2, belt, leg_model, nominal_experiment
+from robots.prosthesis.reference import default_reference
+
+FEEDBACK_NOTE = (
+    "RMSU (total) is the command sent to the actuators, including u_add = G + R + T_e, "
+    "which carries the ~505 N weight of the leg on the hip; RMSU (feedback) is the "
+    "error-driven part -K_SP e - K_SD e' - K_d sat(s/Phi). The paper's RMSU1 = 31.6 N "
+    "cannot contain the weight, so compare it with the feedback column."
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command's options."""
+    p = argparse.ArgumentParser(
+        prog="python -m robots.prosthesis.run",
+        description="ILC + robust PD-SDRE control of the active transfemoral prosthesis "
+        "(section 4.1 of Bavarsad, August and Gislason).",
+    )
+    p.add_argument("--iterations", type=int, default=TABLE2.iterations, metavar="N",
+                   help="ILC trials (default: %(default)s, Table 2)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="trial length in seconds (default: the reference's length)")
+    p.add_argument("--reference", metavar="CSV", default=None,
+                   help="reference CSV: column t [s] and one column per joint "
+                   "(hip_vertical [m], thigh [rad], knee [rad])")
+    p.add_argument("--periodic", action="store_true",
+                   help="the CSV holds one gait cycle to repeat (last row = first row)")
+    p.add_argument("--strides", type=int, default=4,
+                   help="strides of the default reference (default: %(default)s)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write metrics.json, timeseries.csv and PNG figures here")
+    p.add_argument("--json", action="store_true",
+                   help="print the metrics JSON on stdout and nothing else")
+    p.add_argument("--no-learning", action="store_true",
+                   help="PD-SDRE + SMC without ILC")
+    p.add_argument("--max-step", type=float, default=1e-3, metavar="S",
+                   help="largest integrator step [s] (default: %(default)s)")
+    p.add_argument("--control-period", type=float, default=None, metavar="S",
+                   help="sampled controller with zero-order hold at this period [s] "
+                   "(default: controller inside the integrator)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    viz = p.add_argument_group("viewer")
+    viz.add_argument("--viz", action="store_true",
+                     help="serve a Meshcat view on 127.0.0.1 and play the run")
+    viz.add_argument("--html", metavar="FILE", default=None,
+                     help="write a self-contained animated HTML page of the run")
+    viz.add_argument("--viz-iteration", type=int, default=None, metavar="K",
+                     help="which ILC iteration to show, 1-based (default: the last)")
+    viz.add_argument("--loop", action="store_true", help="loop the live playback")
+    viz.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
+    return p
+
+
+def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    if args.iterations < 1:
+        parser.error(f"--iterations must be >= 1, got {args.iterations}")
+    if args.duration is not None and not args.duration > 0:
+        parser.error(f"--duration must be > 0 s, got {args.duration}")
+    if args.strides < 1:
+        parser.error(f"--strides must be >= 1, got {args.strides}")
+    if not args.max_step > 0:
+        parser.error(f"--max-step must be > 0 s, got {args.max_step}")
+    if args.viz_iteration is not None and not 1 <= args.viz_iteration <= args.iterations:
+        parser.error(f"--viz-iteration must be in 1..{args.iterations}, got {args.viz_iteration}")
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def results_table(run: LearningRun) -> str:
+    """Markdown table: ours (ILC final and first trial) beside Table 3's columns."""
+    final = run.final.metrics
+    first = run.trials[0].metrics
+    paper = PAPER_TABLE3["ILC + PD-SDRE + SMC"]
+    paper0 = PAPER_TABLE3["PD-SDRE + SMC"]
+    rows = [
+        ("RMSE1 / 0.02 m", final.rmse1_normalized, first.rmse1_normalized, "rmse1_normalized"),
+        ("RMSE2 [rad]", final.rmse[1], first.rmse[1], "rmse2"),
+        ("RMSE3 [rad]", final.rmse[2], first.rmse[2], "rmse3"),
+    ]
+    for j, unit in enumerate(("N", "N m", "N m")):
+        rows.append(
+            (f"RMSU{j + 1} feedback [{unit}]", final.rmsu_feedback[j], first.rmsu_feedback[j],
+             f"rmsu{j + 1}")
+        )
+    for j, unit in enumerate(("N", "N m", "N m")):
+        rows.append((f"RMSU{j + 1} total [{unit}]", final.rmsu[j], first.rmsu[j], None))
+    n = len(run.trials)
+    lines = [
+        f"| metric | ours, ILC iteration {n} | paper ILC + PD-SDRE + SMC "
+        "| ours, iteration 1 (no ILC yet) | paper PD-SDRE + SMC |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for label, ours, ours0, key in rows:
+        p, p0 = ("—", "—") if key is None else (_fmt(paper[key]), _fmt(paper0[key]))
+        lines.append(f"| {label} | {_fmt(ours)} | {p} | {_fmt(ours0)} | {p0} |")
+    lines.append(
+        f"| peak vertical GRF [N] | {_fmt(final.peak_grf)} | — | {_fmt(first.peak_grf)} | — |"
+    )
+    sat = ", ".join(f"{100 * s:.1f}%" for s in final.saturation_fraction)
+    lines.append(f"| time saturated (hip, thigh, knee) | {sat} | — | — | — |")
+    lines.append(f"| Riccati recoveries (all trials) | {run.metrics_dict()['recoveries']} "
+                 "| — | — | — |")
+    return "\n".join(lines)
+
+
+def _curve_line(trial: Trial) -> str:
+    m = trial.metrics
+    return (
+        f"iteration {trial.index + 1:2d}: RMSE1/0.02m={m.rmse1_normalized:.4g} "
+        f"RMSE2={m.rmse[1]:.4g} rad RMSE3={m.rmse[2]:.4g} rad | RMSU feedback="
+        + "/".join(f"{x:.4g}" for x in m.rmsu_feedback)
+        + " | RMSU total="
+        + "/".join(f"{x:.4g}" for x in m.rmsu)
+        + f" | recoveries={m.recoveries}"
+    )
+
+
+def _write_out(out: str, run: LearningRun, metrics: dict) -> None:
+    final = run.final.result
+    first = run.trials[0].result
+    runs = {f"iteration {len(run.trials)}": final}
+    if len(run.trials) > 1:
+        runs = {"iteration 1": first, **runs}
+    write_results(
+        out,
+        {
+            "metrics.json": lambda p: write_json(p, metrics),
+            "timeseries.csv": lambda p: write_timeseries(p, final),
+            "fig3_grf.png": lambda p: figures.grf_figure(runs, p),
+            "fig4_tracking.png": lambda p: figures.tracking_figure(runs, p),
+            "fig5_control.png": lambda p: figures.control_figure(runs, p),
+            "learning_curve.png": lambda p: figures.learning_curve_figure(
+                metrics["iterations"], p
+            ),
+        },
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiment described by parsed ``args``; returns the exit status."""
+    robot = leg_model()
+    if args.reference is not None:
+        reference = load_csv(args.reference, robot.joint_names, periodic=args.periodic)
+    else:
+        reference = default_reference(strides=args.strides)
+    duration = args.duration if args.duration is not None else reference.duration
+    say = (lambda *a, **k: None) if args.json else print
+    report = feasibility_report(robot, reference, belt(robot))
+    say("Reference feasibility (inverse dynamics + belt contact vs the URDF effort limits):")
+    say(report.summary())
+    if not report.within_limits:
+        say("warning: the reference needs more effort than the limits allow; expect saturation")
+
+    run_ = nominal_experiment(
+        reference,
+        duration,
+        args.iterations,
+        learning=not args.no_learning,
+        progress=not (args.quiet or args.json),
+        on_trial=(lambda tr: say(_curve_line(tr))),
+        max_step=args.max_step,
+        control_period=args.control_period,
+    )
+    metrics = run_.metrics_dict()
+    metrics["rmsu_note"] = FEEDBACK_NOTE
+    metrics["reference"] = args.reference or f"default ({args.strides} strides)"
+    if args.out is not None:
+        _write_out(args.out, run_, metrics)
+    if args.json:
+        print(json.dumps(metrics, indent=2))
+    else:
+        print()
+        print(results_table(run_))
+        print()
+        print(FEEDBACK_NOTE)
+        if args.out is not None:
+            print(f"results written to {args.out}/")
+    if args.viz or args.html:
+        _show(args, run_, robot)
+    return 0
+
+
+def _show(args: argparse.Namespace, run_: LearningRun, robot) -> None:
+    from robots.prosthesis.playback import playback_of
+    from viz import serve, write_html
+
+    k = (args.viz_iteration or len(run_.trials)) - 1
+    playback = playback_of(run_.trials[k].result)
+    if args.html:
+        write_html(robot, playback, args.html)
+        if not args.json:
+            print(f"animated page written to {args.html}")
+    if args.viz:
+        serve(robot, playback, port=args.port, loop=args.loop)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: parse, run, and turn framework errors into one line on stderr."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _check_args(parser, args)
+    try:
+        return run(args)
+    except RbcError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: no new results were written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
