@@ -79,7 +79,7 @@ class Controller(abc.ABC):
         """Riccati solves that needed a fallback since :meth:`reset` (0 without Riccati)."""
         return 0
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 (optional hook)
         """Forget per-run state (warm starts, counters) before a new trial."""
 
     def start_trial(self, trial: int) -> None:

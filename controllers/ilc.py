@@ -27,7 +27,9 @@ def desired_dynamics(
 
     Args:
         robot: The controller's model.
-        r, rd, rdd: Reference positions, velocities, accelerations, shape (N, n).
+        r: Reference positions, shape (N, n) [m or rad].
+        rd: Reference velocities, shape (N, n).
+        rdd: Reference accelerations, shape (N, n).
 
     Returns:
         Shape (N, n) [N or N m].

@@ -13,6 +13,7 @@ Either way the time series are recorded on a fixed output grid (``output_dt``).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -139,7 +140,8 @@ def simulate(
         control_period: Sampled controller period [s] with zero-order hold, or ``None``
             for the controller inside the integrator.
         max_step: Largest integrator step [s] (the convergence knob).
-        rtol, atol: Integrator tolerances.
+        rtol: Relative tolerance of the integrator.
+        atol: Absolute tolerance of the integrator.
         joint_names: Recorded with the result.
 
     Raises:
@@ -209,7 +211,7 @@ def _simulate_sampled(rhs_with, command, x0, t_out, period, max_step, rtol, atol
     ticks[-1] = min(ticks[-1], duration)
     states = [x0]
     x = x0
-    for t0, t1 in zip(ticks[:-1], ticks[1:], strict=True):
+    for t0, t1 in itertools.pairwise(ticks):
         u = command(t0, x).u
         sol = solve_ivp(
             rhs_with(lambda t, x, u=u: u),

@@ -54,7 +54,9 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
         fh.write("\n")
 
 
-def write_results(out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]) -> list[Path]:
+def write_results(
+    out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]
+) -> list[Path]:
     """Write every file through a staging folder, then move them into ``out_dir``.
 
     Args:

@@ -85,7 +85,7 @@ def test_command_is_saturated_at_the_urdf_limits(robot):
     """A 5 cm hip error drives the hip command to exactly the 1200 N limit (eq. (28))."""
     q, v = X_INITIAL[:3], X_INITIAL[3:]
     ctrl = PdSdre(robot, np.asarray(TABLE2.Q), np.asarray(TABLE2.R))
-    out = ctrl.command(0.0, q, v, ReferenceSample(q + [0.05, 0, 0], v, np.zeros(3)))
+    out = ctrl.command(0.0, q, v, ReferenceSample(q + np.array([0.05, 0, 0]), v, np.zeros(3)))
     assert abs(out.unsaturated[0]) > 1200.0
     assert abs(out.u[0]) == 1200.0
     assert np.all(np.abs(out.u) <= robot.effort_limit)

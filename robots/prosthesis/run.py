@@ -8,13 +8,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
-import numpy as np
-
-from rbc.exceptions import RbcError
 from rbc.feasibility import feasibility_report
 from rbc.trajectory import load_csv
+from robots.cli import OneLineParser, guarded
 from robots.experiment import LearningRun, Trial
 from robots.output import write_json, write_results, write_timeseries
 from robots.prosthesis import figures
@@ -31,7 +28,7 @@ FEEDBACK_NOTE = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="python -m robots.prosthesis.run",
         description="ILC + robust PD-SDRE control of the active transfemoral prosthesis "
         "(section 4.1 of Bavarsad, August and Gislason).",
@@ -221,14 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     _check_args(parser, args)
-    try:
-        return run(args)
-    except RbcError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted: no new results were written", file=sys.stderr)
-        return 130
+    return guarded(lambda: run(args))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,34 @@
+"""Shared pieces of the command-line entry points."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+from rbc.exceptions import RbcError
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (exit status 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Print ``prog: error: message`` and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def guarded(run: Callable[[], int]) -> int:
+    """Run ``run``; a framework error becomes one line on stderr and exit status 2.
+
+    A Ctrl-C becomes exit status 130 with a line saying that no partial results
+    were written (results are staged and moved into place only when complete).
+    """
+    try:
+        return run()
+    except RbcError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: no new results were written (previous ones, if any, are intact)",
+              file=sys.stderr)
+        return 130

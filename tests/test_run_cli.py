@@ -1,0 +1,85 @@
+"""The main command: output contract and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from robots.prosthesis import run as run_cli
+
+KEYS = {"rmse", "rmse1_normalized", "rmsu", "rmsu_feedback", "iterations", "recoveries", "peak_grf"}
+
+
+def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "robots.prosthesis.run", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def _assert_clean_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_json_prints_only_the_metrics(tmp_path):
+    """--json puts one JSON document on stdout with the documented keys, per iteration too."""
+    proc = _cli("--iterations", "2", "--duration", "0.3", "--json", "--out", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads(proc.stdout)
+    assert KEYS <= metrics.keys()
+    assert len(metrics["iterations"]) == 2
+    assert KEYS - {"iterations"} <= metrics["iterations"][0].keys()
+    assert len(metrics["rmse"]) == 3 and len(metrics["rmsu_feedback"]) == 3
+    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    assert on_disk["rmse"] == metrics["rmse"]
+    for name in ("timeseries.csv", "fig3_grf.png", "fig4_tracking.png", "fig5_control.png",
+                 "learning_curve.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert not list(tmp_path.glob(".staging-*"))
+
+
+def _csv(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+GOOD = "t,hip_vertical,thigh,knee\n" + "".join(
+    f"{0.1 * k:.1f},0.02,{1.2 + 0.01 * k:.2f},0.3\n" for k in range(6)
+)
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "needles"),
+    [
+        ("missing_column.csv", GOOD.replace(",knee", ",ankle"), ["missing_column.csv", "knee"]),
+        ("nan.csv", GOOD.replace("0.2,0.02", "0.2,nan"), ["nan.csv", "row"]),
+        ("time.csv", GOOD.replace("0.3,0.02", "0.1,0.02"), ["time.csv", "row"]),
+        ("empty.csv", "", ["empty.csv"]),
+    ],
+)
+def test_bad_reference_csv_gives_one_line_error(tmp_path, name, text, needles):
+    """A bad CSV gives one line on stderr naming the file and the row/column, exit ≠ 0."""
+    proc = _cli("--reference", _csv(tmp_path / name, text), "--iterations", "1")
+    _assert_clean_error(proc, *needles)
+
+
+def test_unreadable_reference_file(tmp_path):
+    """A missing CSV path is a one-line error naming it."""
+    _assert_clean_error(_cli("--reference", str(tmp_path / "absent.csv")), "absent.csv")
+
+
+def test_bad_option_values_exit_non_zero():
+    """--iterations 0 is refused by the argument parser."""
+    with pytest.raises(SystemExit) as exc:
+        run_cli.main(["--iterations", "0"])
+    assert exc.value.code != 0
