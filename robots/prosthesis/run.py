@@ -10,12 +10,13 @@ import argparse
 import json
 
 from rbc.feasibility import feasibility_report
-from rbc.trajectory import load_csv
+from rbc.trajectory import BlendedTrajectory, load_csv
 from robots.cli import OneLineParser, guarded
 from robots.experiment import LearningRun, Trial
 from robots.output import write_json, write_results, write_timeseries
 from robots.prosthesis import figures
 from robots.prosthesis.experiment import PAPER_TABLE3, TABLE2, belt, leg_model, nominal_experiment
+from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import default_reference
 
 FEEDBACK_NOTE = (
@@ -44,6 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the CSV holds one gait cycle to repeat (last row = first row)")
     p.add_argument("--strides", type=int, default=4,
                    help="strides of the default reference (default: %(default)s)")
+    p.add_argument("--blend", type=float, default=0.2, metavar="S",
+                   help="start the reference at x_initial and join the gait over this "
+                   "many seconds (quintic blend of position and velocity; 0: no blend, "
+                   "the run starts with the reference's own initial error; "
+                   "default: %(default)s)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write metrics.json, timeseries.csv and PNG figures here")
     p.add_argument("--json", action="store_true",
@@ -75,6 +81,8 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--duration must be > 0 s, got {args.duration}")
     if args.strides < 1:
         parser.error(f"--strides must be >= 1, got {args.strides}")
+    if not args.blend >= 0:
+        parser.error(f"--blend must be >= 0 s, got {args.blend}")
     if not args.max_step > 0:
         parser.error(f"--max-step must be > 0 s, got {args.max_step}")
     if args.viz_iteration is not None and not 1 <= args.viz_iteration <= args.iterations:
@@ -163,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         reference = default_reference(strides=args.strides)
     duration = args.duration if args.duration is not None else reference.duration
+    if args.blend > 0:
+        reference = BlendedTrajectory(reference, X_INITIAL[:3], X_INITIAL[3:], args.blend)
     say = (lambda *a, **k: None) if args.json else print
     report = feasibility_report(robot, reference, belt(robot))
     say("Reference feasibility (inverse dynamics + belt contact vs the URDF effort limits):")
