@@ -31,7 +31,7 @@ class SlidingMode:
         self.phi = _positive_diagonal("phi (Φ)", phi, n)
 
     def surface(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
-        """s = ė + Γ e, shape (n,)."""
+        """The sliding surface s = ė + Γ e, shape (n,)."""
         return e_dot + self.gamma * e
 
     def term(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:

@@ -7,9 +7,9 @@ import os
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from rbc.simulation import SimulationResult  # noqa: E402
+from rbc.simulation import SimulationResult
 
 JOINT_LABELS = ("hip displacement q1 [m]", "thigh angle q2 [rad]", "knee angle q3 [rad]")
 EFFORT_LABELS = ("hip force [N]", "thigh torque [N m]", "knee torque [N m]")
