@@ -13,7 +13,6 @@ Either way the time series are recorded on a fixed output grid (``output_dt``).
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -179,6 +178,7 @@ def simulate(
         return rhs
 
     t_out = np.linspace(0.0, duration, round(duration / output_dt) + 1)
+    outputs = None
     if control_period is None:
         sol = solve_ivp(
             rhs_with(lambda t, x: command(t, x).u),
@@ -194,58 +194,68 @@ def simulate(
             raise NonFiniteError("integration", f"t = {sol.t[-1]:.6f} s ({sol.message})")
         X = sol.y.T
     else:
-        if not 0.0 < control_period <= output_dt:
-            raise ParameterError("control_period must be in (0, output_dt]")
-        X = _simulate_sampled(rhs_with, command, x0, t_out, control_period, max_step, rtol, atol)
+        ratio = output_dt / control_period
+        if not control_period > 0.0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ParameterError(
+                f"output_dt ({output_dt} s) must be a whole multiple of control_period "
+                f"({control_period} s)"
+            )
+        X, outputs = _simulate_sampled(
+            rhs_with, command, x0, duration, control_period, round(ratio), max_step, rtol, atol
+        )
+        X, outputs = X[: t_out.size], outputs[: t_out.size]
     recoveries, integration_evaluations = controller.recoveries, evaluations
     return _record(
-        plant, controller, command, reference, t_out, X, recoveries, integration_evaluations,
-        joint_names,
+        plant, command, reference, t_out, X, outputs, recoveries, integration_evaluations,
+        controller.effort_limit, joint_names,
     )
 
 
-def _simulate_sampled(rhs_with, command, x0, t_out, period, max_step, rtol, atol) -> np.ndarray:
-    """Zero-order-hold loop: one controller tick, one integration per period."""
-    duration = t_out[-1]
-    ticks = np.arange(0.0, duration + 0.5 * period, period)
-    ticks[-1] = min(ticks[-1], duration)
-    states = [x0]
+def _simulate_sampled(rhs_with, command, x0, duration, period, every, max_step, rtol, atol):
+    """Zero-order-hold loop: one controller tick, then one integration over the period.
+
+    Returns the states and the controller outputs at every ``every``-th tick.
+    """
+    steps = round(duration / period)
+    states, outputs = [], []
     x = x0
-    for t0, t1 in itertools.pairwise(ticks):
-        u = command(t0, x).u
+    for k in range(steps + 1):
+        t0 = k * period
+        out = command(t0, x)
+        if k % every == 0:
+            states.append(x)
+            outputs.append(out)
+        if k == steps:
+            break
         sol = solve_ivp(
-            rhs_with(lambda t, x, u=u: u),
-            (t0, t1),
+            rhs_with(lambda t, x, u=out.u: u),
+            (t0, t0 + period),
             x,
             method="RK45",
-            max_step=min(max_step, t1 - t0),
-            first_step=t1 - t0,
+            max_step=min(max_step, period),
+            first_step=min(max_step, period) * (1.0 - 1e-9),
             rtol=rtol,
             atol=atol,
         )
+        if sol.status != 0:
+            raise NonFiniteError("integration", f"t = {sol.t[-1]:.6f} s ({sol.message})")
         x = sol.y[:, -1]
-        states.append(x)
-    states = np.array(states)
-    # ticks are a multiple of the output grid: pick the recorded ones
-    idx = np.clip(np.round(t_out / period).astype(int), 0, len(states) - 1)
-    return states[idx]
+    return np.array(states), outputs
 
 
 def _record(
-    plant, controller, command, reference, t_out, X, recoveries, evaluations, joint_names
+    plant, command, reference, t_out, X, outputs, recoveries, evaluations, limit, joint_names
 ):
-    """Re-evaluate the controller and the contact on the recorded states."""
+    """Collect the recorded series; without ``outputs``, re-evaluate the controller."""
     n = plant.n
     N = t_out.size
-    fields = {k: np.zeros((N, n)) for k in ("u", "unsaturated", "feedback", "robust",
-                                          "learning", "compensation")}
-    r_all, rd_all = np.zeros((N, n)), np.zeros((N, n))
+    names = ("u", "unsaturated", "feedback", "robust", "learning", "compensation")
+    if outputs is None:
+        outputs = [command(t, x) for t, x in zip(t_out, X, strict=True)]
+    fields = {name: np.array([getattr(o, name) for o in outputs]) for name in names}
+    r_all, rd_all, _ = reference.evaluate(t_out)
     force, point = np.zeros((N, 3)), np.zeros((N, 3))
-    for k, (t, x) in enumerate(zip(t_out, X, strict=True)):
-        out = command(t, x)
-        for name in fields:
-            fields[name][k] = getattr(out, name)
-        r_all[k], rd_all[k], _ = reference(t)
+    for k, x in enumerate(X):
         contact = plant.contact_force(x[:n])
         if contact is not None:
             force[k] = contact.force_world
@@ -263,6 +273,6 @@ def _record(
         contact_point=point,
         recoveries=recoveries,
         evaluations=evaluations,
-        effort_limit=np.asarray(controller.effort_limit, dtype=float).copy(),
+        effort_limit=np.asarray(limit, dtype=float).copy(),
         joint_names=list(joint_names or []),
     )

@@ -42,6 +42,10 @@ class Tuning:
 
 TABLE2 = Tuning()
 
+#: Default controller period [s]: 1 kHz with zero-order hold. Halving it changes the
+#: RMSEs by < 1 % (tests/test_closed_loop.py), so the loop is converged at this rate.
+CONTROL_PERIOD = 1e-3
+
 #: Table 3 of the paper, by controller; RMSE_1 is divided by 0.02 m.
 PAPER_TABLE3: dict[str, dict[str, float]] = {
     "ILC + PD-SDRE + SMC": {
@@ -120,6 +124,7 @@ def nominal_experiment(
     progress: bool = True,
     on_trial=None,
     x0: np.ndarray = X_INITIAL,
+    control_period: float | None = CONTROL_PERIOD,
     **simulate_kwargs,
 ) -> LearningRun:
     """Section 4.1: the nominal leg from x_initial under ILC + PD-SDRE + SMC.
@@ -132,6 +137,7 @@ def nominal_experiment(
         progress: Progress bar on stderr.
         on_trial: Callback per finished trial.
         x0: Initial state, shape (6,).
+        control_period: Controller period [s] (None: controller inside the integrator).
         **simulate_kwargs: Passed to the simulator (max_step, control_period, ...).
     """
     robot = leg_model()
@@ -148,5 +154,6 @@ def nominal_experiment(
         progress=progress,
         on_trial=on_trial,
         joint_names=robot.joint_names,
+        control_period=control_period,
         **simulate_kwargs,
     )

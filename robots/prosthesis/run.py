@@ -15,7 +15,14 @@ from robots.cli import OneLineParser, guarded
 from robots.experiment import LearningRun, Trial
 from robots.output import write_json, write_results, write_timeseries
 from robots.prosthesis import figures
-from robots.prosthesis.experiment import PAPER_TABLE3, TABLE2, belt, leg_model, nominal_experiment
+from robots.prosthesis.experiment import (
+    CONTROL_PERIOD,
+    PAPER_TABLE3,
+    TABLE2,
+    belt,
+    leg_model,
+    nominal_experiment,
+)
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import default_reference
 
@@ -58,9 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="PD-SDRE + SMC without ILC")
     p.add_argument("--max-step", type=float, default=1e-3, metavar="S",
                    help="largest integrator step [s] (default: %(default)s)")
-    p.add_argument("--control-period", type=float, default=None, metavar="S",
-                   help="sampled controller with zero-order hold at this period [s] "
-                   "(default: controller inside the integrator)")
+    p.add_argument("--control-period", type=float, default=CONTROL_PERIOD, metavar="S",
+                   help="controller period [s], command held between ticks "
+                   "(default: %(default)s, i.e. 1 kHz)")
+    p.add_argument("--continuous", action="store_true",
+                   help="run the controller inside the integrator instead of sampled")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     viz = p.add_argument_group("viewer")
     viz.add_argument("--viz", action="store_true",
@@ -83,6 +92,8 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--strides must be >= 1, got {args.strides}")
     if not args.blend >= 0:
         parser.error(f"--blend must be >= 0 s, got {args.blend}")
+    if not args.control_period > 0:
+        parser.error(f"--control-period must be > 0 s, got {args.control_period}")
     if not args.max_step > 0:
         parser.error(f"--max-step must be > 0 s, got {args.max_step}")
     if args.viz_iteration is not None and not 1 <= args.viz_iteration <= args.iterations:
@@ -188,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not (args.quiet or args.json),
         on_trial=(lambda tr: say(_curve_line(tr))),
         max_step=args.max_step,
-        control_period=args.control_period,
+        control_period=None if args.continuous else args.control_period,
     )
     metrics = run_.metrics_dict()
     metrics["rmsu_note"] = FEEDBACK_NOTE

@@ -1,0 +1,69 @@
+"""The paper's nominal experiment in closed loop (section 4.1), on short runs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rbc.trajectory import BlendedTrajectory
+from robots.prosthesis.experiment import CONTROL_PERIOD, nominal_experiment
+from robots.prosthesis.parameters import X_INITIAL
+from robots.prosthesis.reference import default_reference
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+
+
+@pytest.fixture(scope="module")
+def learning_run(reference):
+    return nominal_experiment(reference, 2.4, 4, progress=False)
+
+
+def test_nominal_tracking_meets_the_bounds(learning_run):
+    """Thigh and knee RMSE < 0.01 rad and RMSE1 / 0.02 m < 0.05 in every iteration."""
+    for trial in learning_run.trials:
+        m = trial.metrics
+        assert m.rmse[1] < 0.01 and m.rmse[2] < 0.01
+        assert m.rmse1_normalized < 0.05
+        assert max(m.saturation_fraction) == 0.0
+
+
+def test_ilc_learning_curve_falls_geometrically(learning_run):
+    """Each ILC iteration cuts every RMSE and the feedback RMSU to below half of the last.
+
+    With rule (27) as printed, H^i → D_d like (1 − α)^i = 0.3^i, and u_add + D_d is the
+    nominal inverse dynamics of the reference, so the error left for the feedback falls
+    by about 0.3 per iteration.
+    """
+    curve = [tr.metrics for tr in learning_run.trials]
+    for before, after in zip(curve, curve[1:], strict=False):
+        assert np.all(np.array(after.rmse) < 0.5 * np.array(before.rmse))
+        assert np.all(np.array(after.rmsu_feedback) < 0.5 * np.array(before.rmsu_feedback))
+
+
+def test_halving_the_control_period_changes_rmse_by_under_5_percent(reference):
+    """1 kHz vs 2 kHz sampling, and vs the controller inside the integrator: < 5 % apart."""
+    runs = {
+        "1 kHz": nominal_experiment(reference, 1.2, 1, progress=False),
+        "2 kHz": nominal_experiment(
+            reference, 1.2, 1, progress=False, control_period=CONTROL_PERIOD / 2
+        ),
+        "continuous": nominal_experiment(reference, 1.2, 1, progress=False, control_period=None),
+    }
+    base = np.array(runs["1 kHz"].final.metrics.rmse)
+    for name in ("2 kHz", "continuous"):
+        other = np.array(runs[name].final.metrics.rmse)
+        assert np.all(np.abs(other - base) < 0.05 * base), name
+
+
+def test_the_run_records_every_part_of_the_command(learning_run):
+    """U before saturation is the sum of its recorded parts; u_add carries the weight."""
+    res = learning_run.final.result
+    total = sum(res.parts.values())
+    np.testing.assert_allclose(res.unsaturated, total, rtol=1e-12, atol=1e-9)
+    swing = res.contact_force[:, 2] == 0.0
+    assert swing.any() and (~swing).any()
+    # off the belt the hip's u_add is the leg's weight, about −505 N (q1 points down)
+    assert np.median(res.parts["compensation"][swing, 0]) == pytest.approx(-505, abs=40)
