@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -38,7 +40,7 @@ def test_ilc_learning_curve_falls_geometrically(learning_run):
     by about 0.3 per iteration.
     """
     curve = [tr.metrics for tr in learning_run.trials]
-    for before, after in zip(curve, curve[1:], strict=False):
+    for before, after in itertools.pairwise(curve):
         assert np.all(np.array(after.rmse) < 0.5 * np.array(before.rmse))
         assert np.all(np.array(after.rmsu_feedback) < 0.5 * np.array(before.rmsu_feedback))
 
