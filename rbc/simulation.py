@@ -227,13 +227,15 @@ def _simulate_sampled(rhs_with, command, x0, duration, period, every, max_step, 
             outputs.append(out)
         if k == steps:
             break
+        t1 = (k + 1) * period
+        step = min(max_step, t1 - t0)  # one RK45 step per tick unless the error asks for more
         sol = solve_ivp(
             rhs_with(lambda t, x, u=out.u: u),
-            (t0, t0 + period),
+            (t0, t1),
             x,
             method="RK45",
-            max_step=min(max_step, period),
-            first_step=min(max_step, period) * (1.0 - 1e-9),
+            max_step=step,
+            first_step=step,
             rtol=rtol,
             atol=atol,
         )
