@@ -95,6 +95,10 @@ class TrajectoryError(RbcError):
     """A reference trajectory that cannot be used (bad CSV, column, row or timing)."""
 
 
+class DivergenceError(RbcError):
+    """A simulation whose state left the joint limits by more than the allowed margin."""
+
+
 class RiccatiError(RbcError):
     """A continuous-time algebraic Riccati equation that no method could solve."""
 

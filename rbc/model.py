@@ -147,10 +147,18 @@ class RobotModel:
         return x
 
     def frame_id(self, name: str) -> int:
-        """Index of the frame called ``name``; raises FrameNotFoundError listing the frames."""
-        if not self.model.existFrame(name):
-            raise FrameNotFoundError(name, self.frame_names)
-        return self.model.getFrameId(name)
+        """Index of the frame called ``name``; raises FrameNotFoundError listing the frames.
+
+        A link and its parent joint may share a name (the leg's "thigh"); the link's BODY
+        frame is then preferred (it has the same placement as the joint frame).
+        """
+        matches = [i for i, f in enumerate(self.model.frames) if f.name == name]
+        if not matches:
+            raise FrameNotFoundError(name, sorted(set(self.frame_names)))
+        for i in matches:
+            if self.model.frames[i].type == pin.FrameType.BODY:
+                return i
+        return matches[0]
 
     def joint_index(self, name: str) -> int:
         """Index (0 … n−1) in q of the joint called ``name``."""

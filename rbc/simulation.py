@@ -13,6 +13,7 @@ Either way the time series are recorded on a fixed output grid (``output_dt``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -20,8 +21,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from rbc.contact import ContactForce, PlaneContact
-from rbc.exceptions import NonFiniteError, ParameterError, StateShapeError
+from rbc.exceptions import DivergenceError, NonFiniteError, ParameterError, StateShapeError
+from rbc.faults import SensorModel
 from rbc.model import RobotModel
+from rbc.trajectory import ReferenceSample
 
 
 class Plant(Protocol):
@@ -107,9 +110,34 @@ class SimulationResult:
         return self.q - self.r
 
 
-def _check_finite(what: str, t: float, value: np.ndarray) -> None:
+def _check_finite(what: str, t: float, value: np.ndarray, tick: int | None = None) -> None:
     if not np.all(np.isfinite(value)):
-        raise NonFiniteError(what, f"t = {t:.6f} s")
+        where = f"t = {t:.6f} s" if tick is None else f"tick {tick} (t = {t:.6f} s)"
+        raise NonFiniteError(what, where)
+
+
+class _DivergenceGuard:
+    """Stops a run whose positions leave the joint limits by more than a margin."""
+
+    def __init__(self, limits, margin: float, names: list[str]) -> None:
+        lower, upper = (np.asarray(a, dtype=float) for a in limits)
+        span = np.where(np.isfinite(upper - lower), upper - lower, np.inf)
+        self.lower = lower - margin * span
+        self.upper = upper + margin * span
+        self.limits = (lower, upper)
+        self.margin = margin
+        self.names = names
+
+    def check(self, t: float, q: np.ndarray) -> None:
+        bad = np.nonzero((q < self.lower) | (q > self.upper))[0]
+        if bad.size:
+            j = int(bad[0])
+            name = self.names[j] if j < len(self.names) else f"joint {j}"
+            raise DivergenceError(
+                f"simulation diverged at t = {t:.4f} s: {name} = {q[j]:.4g}, beyond its "
+                f"limits [{self.limits[0][j]:.4g}, {self.limits[1][j]:.4g}] by more than "
+                f"{100 * self.margin:.0f} % of the range"
+            )
 
 
 def simulate(
@@ -125,6 +153,10 @@ def simulate(
     rtol: float = 1e-7,
     atol: float = 1e-9,
     joint_names: list[str] | None = None,
+    sensor: SensorModel | None = None,
+    disturbance: Callable[[float, np.ndarray], np.ndarray] | None = None,
+    position_limits: tuple[np.ndarray, np.ndarray] | None = None,
+    divergence_margin: float = 0.5,
 ) -> SimulationResult:
     """Run the closed loop from ``x0`` for ``duration`` seconds.
 
@@ -142,13 +174,19 @@ def simulate(
         rtol: Relative tolerance of the integrator.
         atol: Absolute tolerance of the integrator.
         joint_names: Recorded with the result.
+        sensor: What the controller measures (noise, quantisation, delay); sampled
+            mode only. ``None``: the true state.
+        disturbance: Extra generalized force on the plant, τ_d(t, q) of shape (n,)
+            (e.g. :func:`rbc.faults.push_disturbance`).
+        position_limits: (lower, upper), each (n,): a run whose positions leave them by
+            more than ``divergence_margin`` × range stops with a DivergenceError.
+        divergence_margin: Fraction of each joint's range allowed beyond its limits.
 
     Raises:
         NonFiniteError: A NaN or Inf appears in the state, reference or command; the
-            message names the signal and the time.
+            message names the signal and the tick or time.
+        DivergenceError: The state left the position limits by more than the margin.
     """
-    from controllers.base import ReferenceSample  # controllers depend on rbc, not back
-
     n = plant.n
     x0 = np.asarray(x0, dtype=float)
     if x0.shape != (2 * n,):
@@ -157,23 +195,37 @@ def simulate(
         raise ParameterError(f"duration must be > 0 s, got {duration}")
     if not 0.0 < output_dt <= duration:
         raise ParameterError(f"output_dt must be in (0, duration], got {output_dt}")
+    if sensor is not None and not sensor.ideal and control_period is None:
+        raise ParameterError("sensor faults need a sampled controller (give control_period)")
     _check_finite("initial state", 0.0, x0)
+    guard = (
+        None
+        if position_limits is None
+        else _DivergenceGuard(position_limits, divergence_margin, list(joint_names or []))
+    )
+    measure = None if sensor is None or sensor.ideal else sensor.sensor(n).measure
     evaluations = 0
 
-    def command(t: float, x: np.ndarray):
+    def command(t: float, x: np.ndarray, tick: int | None = None):
         nonlocal evaluations
         evaluations += 1
-        _check_finite("state", t, x)
+        _check_finite("state", t, x, tick)
+        if guard is not None:
+            guard.check(t, x[:n])
         r, rd, rdd = reference(t)
-        _check_finite("reference", t, r)
-        out = controller.command(t, x[:n], x[n:], ReferenceSample(r, rd, rdd))
-        _check_finite("command", t, out.unsaturated)
+        _check_finite("reference", t, np.concatenate([r, rd, rdd]), tick)
+        y = x if measure is None or tick is None else measure(x)
+        out = controller.command(t, y[:n], y[n:], ReferenceSample(r, rd, rdd))
+        _check_finite("command", t, out.unsaturated, tick)
         return out
 
-    def rhs_with(u: np.ndarray):
+    def rhs_with(u):
         def rhs(t: float, x: np.ndarray) -> np.ndarray:
             _check_finite("state", t, x)
-            return np.concatenate([x[n:], plant.acceleration(x[:n], x[n:], u(t, x))])
+            tau = u(t, x)
+            if disturbance is not None:
+                tau = tau + disturbance(t, x[:n])
+            return np.concatenate([x[n:], plant.acceleration(x[:n], x[n:], tau)])
 
         return rhs
 
@@ -221,7 +273,7 @@ def _simulate_sampled(rhs_with, command, x0, duration, period, every, max_step, 
     x = x0
     for k in range(steps + 1):
         t0 = k * period
-        out = command(t0, x)
+        out = command(t0, x, k)
         if k % every == 0:
             states.append(x)
             outputs.append(out)

@@ -26,6 +26,7 @@ import csv
 import math
 import os
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -41,6 +42,20 @@ MIN_SAMPLES = 4
 #: Largest difference allowed between the last and first samples of a periodic
 #: spline [m or rad].
 PERIODIC_TOLERANCE = 1e-6
+
+
+class ReferenceSample(NamedTuple):
+    """The reference at one instant.
+
+    Attributes:
+        r: Desired positions, shape (n,) [m or rad].
+        rd: Desired velocities, shape (n,).
+        rdd: Desired accelerations, shape (n,).
+    """
+
+    r: np.ndarray
+    rd: np.ndarray
+    rdd: np.ndarray
 
 
 class Trajectory(abc.ABC):

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from rbc.feasibility import feasibility_report
 from rbc.trajectory import BlendedTrajectory, load_csv
@@ -229,9 +230,11 @@ def _show(args: argparse.Namespace, run_: LearningRun, robot) -> None:
     if args.html:
         write_html(robot, playback, args.html)
         if not args.json:
-            print(f"animated page written to {args.html}")
+            print(f"animated page of iteration {k + 1} written to {args.html}")
     if args.viz:
-        serve(robot, playback, port=args.port, loop=args.loop)
+        view = serve(robot, playback, port=args.port, loop=args.loop,
+                     announce=lambda text: print(text, file=sys.stderr if args.json else sys.stdout))
+        view.close()
 
 
 def main(argv: list[str] | None = None) -> int:

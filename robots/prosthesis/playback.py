@@ -1,0 +1,34 @@
+"""Turn a leg run into a viewer playback: belt, ground reaction force, ghost, gait phase."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rbc.simulation import SimulationResult
+from robots.prosthesis.parameters import NOMINAL
+from viz import Playback
+
+#: Treadmill belt speed drawn by the viewer [m/s] (typical walking speed).
+BELT_SPEED = 1.1
+
+#: Stride period of the default reference [s].
+STRIDE = 1.2
+
+
+def playback_of(result: SimulationResult, stride: float = STRIDE) -> Playback:
+    """A :class:`viz.Playback` of a leg run, with the reference as the ghost.
+
+    Args:
+        result: A closed-loop run of the leg.
+        stride: Gait cycle length [s], for the phase shown (heel strike at t = 0).
+    """
+    return Playback(
+        t=result.t,
+        q=result.q,
+        q_ref=result.r,
+        contact_force=result.contact_force,
+        contact_point=result.contact_point,
+        plane_height=-NOMINAL.S_z,
+        belt_speed=BELT_SPEED,
+        phase=np.mod(result.t, stride) / stride,
+    )
