@@ -11,6 +11,7 @@ from controllers.ilc import IterativeLearning
 from controllers.pd_sdre import PdSdre
 from controllers.sliding_mode import SlidingMode
 from rbc.contact import PlaneContact
+from rbc.faults import Push, push_disturbance
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from robots.experiment import LearningRun, run_trials
@@ -49,20 +50,36 @@ CONTROL_PERIOD = 1e-3
 #: Table 3 of the paper, by controller; RMSE_1 is divided by 0.02 m.
 PAPER_TABLE3: dict[str, dict[str, float]] = {
     "ILC + PD-SDRE + SMC": {
-        "rmse1_normalized": 0.0120, "rmse2": 0.0032, "rmse3": 0.0030,
-        "rmsu1": 31.6, "rmsu2": 22.1, "rmsu3": 4.514,
+        "rmse1_normalized": 0.0120,
+        "rmse2": 0.0032,
+        "rmse3": 0.0030,
+        "rmsu1": 31.6,
+        "rmsu2": 22.1,
+        "rmsu3": 4.514,
     },
     "PD-SDRE + SMC": {
-        "rmse1_normalized": 0.0123, "rmse2": 0.0035, "rmse3": 0.0031,
-        "rmsu1": 31.8, "rmsu2": 25.23, "rmsu3": 4.358,
+        "rmse1_normalized": 0.0123,
+        "rmse2": 0.0035,
+        "rmse3": 0.0031,
+        "rmsu1": 31.8,
+        "rmsu2": 25.23,
+        "rmsu3": 4.358,
     },
     "Integral State Control + SDRE + SMC": {
-        "rmse1_normalized": 0.26, "rmse2": 0.0048, "rmse3": 0.0011,
-        "rmsu1": 142.0, "rmsu2": 16.28, "rmsu3": 2.568,
+        "rmse1_normalized": 0.26,
+        "rmse2": 0.0048,
+        "rmse3": 0.0011,
+        "rmsu1": 142.0,
+        "rmsu2": 16.28,
+        "rmsu3": 2.568,
     },
     "Robust Adaptive Impedance Control": {
-        "rmse1_normalized": 0.715, "rmse2": 0.0045, "rmse3": 0.0054,
-        "rmsu1": 388.0, "rmsu2": 68.0, "rmsu3": 36.0,
+        "rmse1_normalized": 0.715,
+        "rmse2": 0.0045,
+        "rmse3": 0.0054,
+        "rmsu1": 388.0,
+        "rmsu2": 68.0,
+        "rmsu3": 36.0,
     },
 }
 
@@ -125,6 +142,8 @@ def nominal_experiment(
     on_trial=None,
     x0: np.ndarray = X_INITIAL,
     control_period: float | None = CONTROL_PERIOD,
+    controller_robot: RobotModel | None = None,
+    pushes: tuple[Push, ...] = (),
     **simulate_kwargs,
 ) -> LearningRun:
     """Section 4.1: the nominal leg from x_initial under ILC + PD-SDRE + SMC.
@@ -138,11 +157,15 @@ def nominal_experiment(
         on_trial: Callback per finished trial.
         x0: Initial state, shape (6,).
         control_period: Controller period [s] (None: controller inside the integrator).
-        **simulate_kwargs: Passed to the simulator (max_step, control_period, ...).
+        controller_robot: The controller's model when it differs from the plant's (a wrong
+            model); default the shipped URDF.
+        pushes: Force impulses on the plant's frames.
+        **simulate_kwargs: Passed to the simulator (max_step, sensor, ...).
     """
-    robot = leg_model()
+    plant_robot = leg_model()
+    robot = controller_robot if controller_robot is not None else leg_model()
     controller = build_controller(robot, reference, duration, learning=learning)
-    plant = RigidBodyPlant(leg_model(), belt(robot))
+    plant = RigidBodyPlant(plant_robot, belt(plant_robot))
     return run_trials(
         plant,
         controller,
@@ -155,5 +178,7 @@ def nominal_experiment(
         on_trial=on_trial,
         joint_names=robot.joint_names,
         control_period=control_period,
+        disturbance=push_disturbance(plant_robot, pushes),
+        position_limits=(plant_robot.lower, plant_robot.upper),
         **simulate_kwargs,
     )

@@ -10,7 +10,10 @@ import argparse
 import json
 import sys
 
+from rbc.exceptions import RbcError
+from rbc.faults import Push, SensorModel
 from rbc.feasibility import feasibility_report
+from rbc.model import RobotModel
 from rbc.trajectory import BlendedTrajectory, load_csv
 from robots.cli import OneLineParser, guarded
 from robots.experiment import LearningRun, Trial
@@ -42,46 +45,153 @@ def build_parser() -> argparse.ArgumentParser:
         description="ILC + robust PD-SDRE control of the active transfemoral prosthesis "
         "(section 4.1 of Bavarsad, August and Gislason).",
     )
-    p.add_argument("--iterations", type=int, default=TABLE2.iterations, metavar="N",
-                   help="ILC trials (default: %(default)s, Table 2)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="trial length in seconds (default: the reference's length)")
-    p.add_argument("--reference", metavar="CSV", default=None,
-                   help="reference CSV: column t [s] and one column per joint "
-                   "(hip_vertical [m], thigh [rad], knee [rad])")
-    p.add_argument("--periodic", action="store_true",
-                   help="the CSV holds one gait cycle to repeat (last row = first row)")
-    p.add_argument("--strides", type=int, default=4,
-                   help="strides of the default reference (default: %(default)s)")
-    p.add_argument("--blend", type=float, default=0.2, metavar="S",
-                   help="start the reference at x_initial and join the gait over this "
-                   "many seconds (quintic blend of position and velocity; 0: no blend, "
-                   "the run starts with the reference's own initial error; "
-                   "default: %(default)s)")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help="write metrics.json, timeseries.csv and PNG figures here")
-    p.add_argument("--json", action="store_true",
-                   help="print the metrics JSON on stdout and nothing else")
-    p.add_argument("--no-learning", action="store_true",
-                   help="PD-SDRE + SMC without ILC")
-    p.add_argument("--max-step", type=float, default=1e-3, metavar="S",
-                   help="largest integrator step [s] (default: %(default)s)")
-    p.add_argument("--control-period", type=float, default=CONTROL_PERIOD, metavar="S",
-                   help="controller period [s], command held between ticks "
-                   "(default: %(default)s, i.e. 1 kHz)")
-    p.add_argument("--continuous", action="store_true",
-                   help="run the controller inside the integrator instead of sampled")
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=TABLE2.iterations,
+        metavar="N",
+        help="ILC trials (default: %(default)s, Table 2)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="trial length in seconds (default: the reference's length)",
+    )
+    p.add_argument(
+        "--reference",
+        metavar="CSV",
+        default=None,
+        help="reference CSV: column t [s] and one column per joint "
+        "(hip_vertical [m], thigh [rad], knee [rad])",
+    )
+    p.add_argument(
+        "--periodic",
+        action="store_true",
+        help="the CSV holds one gait cycle to repeat (last row = first row)",
+    )
+    p.add_argument(
+        "--strides",
+        type=int,
+        default=4,
+        help="strides of the default reference (default: %(default)s)",
+    )
+    p.add_argument(
+        "--blend",
+        type=float,
+        default=0.2,
+        metavar="S",
+        help="start the reference at x_initial and join the gait over this "
+        "many seconds (quintic blend of position and velocity; 0: no blend, "
+        "the run starts with the reference's own initial error; "
+        "default: %(default)s)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="write metrics.json, timeseries.csv and PNG figures here",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the metrics JSON on stdout and nothing else"
+    )
+    p.add_argument("--no-learning", action="store_true", help="PD-SDRE + SMC without ILC")
+    p.add_argument(
+        "--max-step",
+        type=float,
+        default=1e-3,
+        metavar="S",
+        help="largest integrator step [s] (default: %(default)s)",
+    )
+    p.add_argument(
+        "--control-period",
+        type=float,
+        default=CONTROL_PERIOD,
+        metavar="S",
+        help="controller period [s], command held between ticks (default: %(default)s, i.e. 1 kHz)",
+    )
+    p.add_argument(
+        "--continuous",
+        action="store_true",
+        help="run the controller inside the integrator instead of sampled",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    faults = p.add_argument_group("faults")
+    faults.add_argument(
+        "--noise-q",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian noise on the measured positions [m or rad]",
+    )
+    faults.add_argument(
+        "--noise-v",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian noise on the measured velocities [m/s or rad/s]",
+    )
+    faults.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    faults.add_argument(
+        "--delay", type=int, default=0, metavar="K", help="measurement delay in controller ticks"
+    )
+    faults.add_argument(
+        "--quantization",
+        type=float,
+        default=0.0,
+        metavar="STEP",
+        help="encoder resolution of the positions [m or rad]",
+    )
+    faults.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        type=parse_push,
+        metavar="FRAME,T,DUR,FX,FY,FZ",
+        help="push FRAME with a world force (FX, FY, FZ) [N] from time T [s] "
+        "for DUR [s]; repeatable",
+    )
+    faults.add_argument(
+        "--controller-urdf",
+        metavar="PATH",
+        default=None,
+        help="the controller's model from another URDF than the plant's (a wrong model)",
+    )
     viz = p.add_argument_group("viewer")
-    viz.add_argument("--viz", action="store_true",
-                     help="serve a Meshcat view on 127.0.0.1 and play the run")
-    viz.add_argument("--html", metavar="FILE", default=None,
-                     help="write a self-contained animated HTML page of the run")
-    viz.add_argument("--viz-iteration", type=int, default=None, metavar="K",
-                     help="which ILC iteration to show, 1-based (default: the last)")
+    viz.add_argument(
+        "--viz", action="store_true", help="serve a Meshcat view on 127.0.0.1 and play the run"
+    )
+    viz.add_argument(
+        "--html",
+        metavar="FILE",
+        default=None,
+        help="write a self-contained animated HTML page of the run",
+    )
+    viz.add_argument(
+        "--viz-iteration",
+        type=int,
+        default=None,
+        metavar="K",
+        help="which ILC iteration to show, 1-based (default: the last)",
+    )
     viz.add_argument("--loop", action="store_true", help="loop the live playback")
     viz.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
     return p
+
+
+def parse_push(text: str) -> Push:
+    """Parse ``FRAME,T,DUR,FX,FY,FZ`` into a :class:`rbc.faults.Push`."""
+    parts = text.split(",")
+    if len(parts) != 6:
+        raise argparse.ArgumentTypeError(
+            f"expected FRAME,T,DUR,FX,FY,FZ (6 fields), got {len(parts)} in {text!r}"
+        )
+    try:
+        time, duration, fx, fy, fz = (float(x) for x in parts[1:])
+        return Push(parts[0], time, duration, (fx, fy, fz))
+    except (ValueError, RbcError) as exc:
+        raise argparse.ArgumentTypeError(f"bad push {text!r}: {exc}") from None
 
 
 def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
@@ -93,6 +203,11 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--strides must be >= 1, got {args.strides}")
     if not args.blend >= 0:
         parser.error(f"--blend must be >= 0 s, got {args.blend}")
+    for name in ("noise_q", "noise_v", "quantization"):
+        if not getattr(args, name) >= 0:
+            parser.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    if args.delay < 0:
+        parser.error(f"--delay must be >= 0 ticks, got {args.delay}")
     if not args.control_period > 0:
         parser.error(f"--control-period must be > 0 s, got {args.control_period}")
     if not args.max_step > 0:
@@ -118,8 +233,12 @@ def results_table(run: LearningRun) -> str:
     ]
     for j, unit in enumerate(("N", "N m", "N m")):
         rows.append(
-            (f"RMSU{j + 1} feedback [{unit}]", final.rmsu_feedback[j], first.rmsu_feedback[j],
-             f"rmsu{j + 1}")
+            (
+                f"RMSU{j + 1} feedback [{unit}]",
+                final.rmsu_feedback[j],
+                first.rmsu_feedback[j],
+                f"rmsu{j + 1}",
+            )
         )
     for j, unit in enumerate(("N", "N m", "N m")):
         rows.append((f"RMSU{j + 1} total [{unit}]", final.rmsu[j], first.rmsu[j], None))
@@ -137,8 +256,9 @@ def results_table(run: LearningRun) -> str:
     )
     sat = ", ".join(f"{100 * s:.1f}%" for s in final.saturation_fraction)
     lines.append(f"| time saturated (hip, thigh, knee) | {sat} | — | — | — |")
-    lines.append(f"| Riccati recoveries (all trials) | {run.metrics_dict()['recoveries']} "
-                 "| — | — | — |")
+    lines.append(
+        f"| Riccati recoveries (all trials) | {run.metrics_dict()['recoveries']} | — | — | — |"
+    )
     return "\n".join(lines)
 
 
@@ -168,9 +288,7 @@ def _write_out(out: str, run: LearningRun, metrics: dict) -> None:
             "fig3_grf.png": lambda p: figures.grf_figure(runs, p),
             "fig4_tracking.png": lambda p: figures.tracking_figure(runs, p),
             "fig5_control.png": lambda p: figures.control_figure(runs, p),
-            "learning_curve.png": lambda p: figures.learning_curve_figure(
-                metrics["iterations"], p
-            ),
+            "learning_curve.png": lambda p: figures.learning_curve_figure(metrics["iterations"], p),
         },
     )
 
@@ -201,6 +319,11 @@ def run(args: argparse.Namespace) -> int:
         on_trial=(lambda tr: say(_curve_line(tr))),
         max_step=args.max_step,
         control_period=None if args.continuous else args.control_period,
+        sensor=SensorModel(args.noise_q, args.noise_v, args.quantization, args.delay, args.seed),
+        pushes=tuple(args.push),
+        controller_robot=(
+            None if args.controller_urdf is None else RobotModel.from_urdf(args.controller_urdf)
+        ),
     )
     metrics = run_.metrics_dict()
     metrics["rmsu_note"] = FEEDBACK_NOTE
@@ -232,8 +355,13 @@ def _show(args: argparse.Namespace, run_: LearningRun, robot) -> None:
         if not args.json:
             print(f"animated page of iteration {k + 1} written to {args.html}")
     if args.viz:
-        view = serve(robot, playback, port=args.port, loop=args.loop,
-                     announce=lambda text: print(text, file=sys.stderr if args.json else sys.stdout))
+        view = serve(
+            robot,
+            playback,
+            port=args.port,
+            loop=args.loop,
+            announce=lambda text: print(text, file=sys.stderr if args.json else sys.stdout),
+        )
         view.close()
 
 

@@ -1,0 +1,202 @@
+"""Fault campaign: the nominal experiment under each fault at a few levels.
+
+``python -m robots.prosthesis.fault_campaign`` prints one markdown table: for every
+fault and level, whether the run completed (or why it stopped), the RMSEs, the feedback
+RMSU, the time saturated, and the ratio of the thigh and knee RMSE to the fault-free
+run's.
+
+Faults: Gaussian sensor noise on q and on q̇, encoder quantisation, a measurement delay
+of one tick at two controller rates, a horizontal push on the foot during swing, and a
+wrong model (the controller's URDF with all link masses scaled).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rbc.exceptions import DivergenceError, NonFiniteError
+from rbc.faults import Push, SensorModel
+from rbc.model import RobotModel
+from rbc.trajectory import BlendedTrajectory
+from robots.cli import OneLineParser, guarded
+from robots.output import write_json, write_results
+from robots.prosthesis.experiment import CONTROL_PERIOD, nominal_experiment
+from robots.prosthesis.parameters import NOMINAL, X_INITIAL
+from robots.prosthesis.reference import default_reference
+from robots.prosthesis.urdf_gen import urdf_text
+
+
+@dataclass(frozen=True)
+class Fault:
+    """One fault at one level: a label and the keyword arguments of the experiment."""
+
+    name: str
+    level: str
+    kwargs: dict
+
+
+@dataclass(frozen=True)
+class FaultOutcome:
+    """The result of one faulty run (metrics of the last ILC iteration when completed)."""
+
+    fault: str
+    level: str
+    completed: bool
+    reason: str
+    rmse: list[float]
+    rmsu_feedback: list[float]
+    saturation_fraction: list[float]
+    recoveries: int
+
+
+def scaled_mass_urdf(scale: float, directory: str) -> str:
+    """Write the leg's URDF with every link mass and inertia scaled; returns its path."""
+    p = NOMINAL
+    params = dataclasses.replace(
+        p,
+        m1=p.m1 * scale,
+        m2=p.m2 * scale,
+        m3=p.m3 * scale,
+        I2z=p.I2z * scale,
+        I3z=p.I3z * scale,
+    )
+    path = os.path.join(directory, f"prosthesis_mass_x{scale:g}.urdf")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(urdf_text(params))
+    return path
+
+
+def faults(directory: str) -> list[Fault]:
+    """The campaign: each fault at a few levels (``directory`` receives wrong-model URDFs)."""
+    out = [Fault("none", "-", {})]
+    for std in (1e-5, 3e-5, 1e-4):
+        out.append(Fault("position noise", f"{std:g} m/rad", {"sensor": SensorModel(noise_q=std)}))
+    for std in (1e-3, 1e-2, 3e-2):
+        out.append(
+            Fault("velocity noise", f"{std:g} (m or rad)/s", {"sensor": SensorModel(noise_v=std)})
+        )
+    for step in (1e-5, 1e-4):
+        out.append(
+            Fault("quantisation", f"{step:g} m/rad", {"sensor": SensorModel(quantization=step)})
+        )
+    for period in (CONTROL_PERIOD / 4, CONTROL_PERIOD / 2, CONTROL_PERIOD):
+        out.append(
+            Fault(
+                "delay 1 tick",
+                f"{1e3 * period:g} ms",
+                {"sensor": SensorModel(delay_ticks=1), "control_period": period},
+            )
+        )
+    for force in (50.0, 100.0, 200.0):
+        push = Push("foot", 0.9, 0.05, (force, 0.0, 0.0))
+        out.append(Fault("push on foot (swing)", f"{force:g} N x 50 ms", {"pushes": (push,)}))
+    for scale in (0.8, 1.2):
+        robot = RobotModel.from_urdf(scaled_mass_urdf(scale, directory))
+        out.append(Fault("wrong model (masses)", f"x{scale:g}", {"controller_robot": robot}))
+    return out
+
+
+def run_fault(fault: Fault, reference, duration: float, iterations: int) -> FaultOutcome:
+    """Run one faulty experiment; a divergence or NaN is an outcome, not an error."""
+    try:
+        run = nominal_experiment(reference, duration, iterations, progress=False, **fault.kwargs)
+    except (DivergenceError, NonFiniteError) as exc:
+        nan = [float("nan")] * 3
+        return FaultOutcome(fault.name, fault.level, False, str(exc), nan, nan, nan, 0)
+    m = run.final.metrics
+    return FaultOutcome(
+        fault.name,
+        fault.level,
+        True,
+        "",
+        m.rmse,
+        m.rmsu_feedback,
+        m.saturation_fraction,
+        run.metrics_dict()["recoveries"],
+    )
+
+
+def campaign(
+    duration: float = 2.4, iterations: int = 3, on_outcome: Callable | None = None
+) -> list[FaultOutcome]:
+    """Every fault of :func:`faults` on the blended default reference."""
+    reference = BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+    outcomes = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for fault in faults(tmp):
+            outcome = run_fault(fault, reference, duration, iterations)
+            outcomes.append(outcome)
+            if on_outcome is not None:
+                on_outcome(outcome)
+    return outcomes
+
+
+def table(outcomes: list[FaultOutcome]) -> str:
+    """Markdown table of the outcomes, ratios against the fault-free run."""
+    base = np.array(outcomes[0].rmse)
+    lines = [
+        "| fault | level | completed | RMSE1 [m] | RMSE2 [rad] | RMSE3 [rad] "
+        "| RMSE2, RMSE3 vs nominal | RMSU feedback (hip N, thigh N m, knee N m) "
+        "| time saturated |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for o in outcomes:
+        if not o.completed:
+            lines.append(f"| {o.fault} | {o.level} | no: {o.reason} | | | | | | |")
+            continue
+        ratio = np.array(o.rmse) / base
+        sat = max(o.saturation_fraction)
+        lines.append(
+            f"| {o.fault} | {o.level} | yes | {o.rmse[0]:.3g} | {o.rmse[1]:.3g} | "
+            f"{o.rmse[2]:.3g} | x{ratio[1]:.3g}, x{ratio[2]:.3g} | "
+            + ", ".join(f"{x:.3g}" for x in o.rmsu_feedback)
+            + f" | {100 * sat:.1f} % |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m robots.prosthesis.fault_campaign``."""
+    parser = OneLineParser(
+        prog="python -m robots.prosthesis.fault_campaign", description=__doc__.splitlines()[0]
+    )
+    parser.add_argument("--duration", type=float, default=2.4, help="trial length [s]")
+    parser.add_argument("--iterations", type=int, default=3, help="ILC trials per run")
+    parser.add_argument("--out", default=None, help="write faults.json and faults.md here")
+    args = parser.parse_args(argv)
+    if not args.duration > 0 or args.iterations < 1:
+        parser.error("--duration must be > 0 and --iterations >= 1")
+
+    def go() -> int:
+        outcomes = campaign(
+            args.duration,
+            args.iterations,
+            on_outcome=lambda o: print(
+                f"{o.fault} {o.level}: {'completed' if o.completed else 'stopped'}"
+            ),
+        )
+        text = table(outcomes)
+        print(text)
+        if args.out:
+            write_results(
+                args.out,
+                {
+                    "faults.json": lambda p: write_json(
+                        p, {"outcomes": [dataclasses.asdict(o) for o in outcomes]}
+                    ),
+                    "faults.md": lambda p: p.write_text(text + "\n"),
+                },
+            )
+        return 0
+
+    return guarded(go)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
