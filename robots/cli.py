@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable
 
 from rbc.exceptions import RbcError
+from robots.output import ResultsWritten
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -28,7 +29,12 @@ def guarded(run: Callable[[], int]) -> int:
     except RbcError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except ResultsWritten as exc:
+        print(f"interrupted: the complete new results are in {exc.out_dir}", file=sys.stderr)
+        return 130
     except KeyboardInterrupt:
-        print("interrupted: no new results were written (previous ones, if any, are intact)",
-              file=sys.stderr)
+        print(
+            "interrupted: no new results were written (previous ones, if any, are intact)",
+            file=sys.stderr,
+        )
         return 130

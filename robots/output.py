@@ -7,10 +7,13 @@ run leaves the previous files or the complete new ones.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
+import signal
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 
@@ -54,6 +57,14 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
         fh.write("\n")
 
 
+class ResultsWritten(KeyboardInterrupt):
+    """A Ctrl-C that arrived while the results were moved in: they are complete."""
+
+    def __init__(self, out_dir: Path) -> None:
+        super().__init__(str(out_dir))
+        self.out_dir = out_dir
+
+
 def write_results(
     out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]
 ) -> list[Path]:
@@ -72,10 +83,35 @@ def write_results(
     try:
         for name, write in writers.items():
             write(stage / name)
-        finals = []
-        for name in writers:
-            os.replace(stage / name, out / name)
-            finals.append(out / name)
+        # the moves are quick: hold Ctrl-C until they are all done, so the folder holds
+        # either the previous files or the complete new set
+        finals: list[Path] = []
+        try:
+            with _signals_deferred():
+                for name in writers:
+                    os.replace(stage / name, out / name)
+                    finals.append(out / name)
+        except KeyboardInterrupt:
+            if len(finals) == len(writers):
+                raise ResultsWritten(out) from None
+            raise
         return finals
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Block SIGINT and SIGTERM in this thread (POSIX main thread only) for the block."""
+    can_block = hasattr(signal, "pthread_sigmask") and (
+        threading.current_thread() is threading.main_thread()
+    )
+    if not can_block:
+        yield
+        return
+    mask = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)

@@ -83,3 +83,12 @@ def test_bad_option_values_exit_non_zero():
     with pytest.raises(SystemExit) as exc:
         run_cli.main(["--iterations", "0"])
     assert exc.value.code != 0
+
+
+def test_reference_in_degrees_is_refused(tmp_path):
+    """A CSV in degrees leaves the URDF's limits: one line saying SI units are expected."""
+    text = "t,hip_vertical,thigh,knee\n" + "".join(
+        f"{0.1 * k:.1f},0.02,{70 + k},{10 + k}\n" for k in range(6)
+    )
+    proc = _cli("--reference", _csv(tmp_path / "deg.csv", text))
+    _assert_clean_error(proc, "deg.csv", "'thigh'", "SI units")

@@ -10,7 +10,7 @@ import argparse
 import json
 import sys
 
-from rbc.exceptions import RbcError
+from rbc.exceptions import RbcError, TrajectoryError
 from rbc.faults import Push, SensorModel
 from rbc.feasibility import feasibility_report
 from rbc.model import RobotModel
@@ -194,6 +194,20 @@ def parse_push(text: str) -> Push:
         raise argparse.ArgumentTypeError(f"bad push {text!r}: {exc}") from None
 
 
+def _check_position_limits(robot, reference, source: str) -> None:
+    """Refuse a reference outside the URDF's joint limits (often degrees instead of rad)."""
+    _, r = reference.sample(1e-3)  # (N, n)
+    for j, name in enumerate(reference.joint_names):
+        k = robot.joint_index(name)
+        lo, hi = r[:, j].min(), r[:, j].max()
+        if lo < robot.lower[k] or hi > robot.upper[k]:
+            raise TrajectoryError(
+                f"{source}: column {name!r} spans {lo:.4g} … {hi:.4g}, outside the URDF "
+                f"limits [{robot.lower[k]:.4g}, {robot.upper[k]:.4g}]; references are in "
+                "SI units (m, rad), not mm or degrees"
+            )
+
+
 def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.iterations < 1:
         parser.error(f"--iterations must be >= 1, got {args.iterations}")
@@ -300,6 +314,7 @@ def run(args: argparse.Namespace) -> int:
         reference = load_csv(args.reference, robot.joint_names, periodic=args.periodic)
     else:
         reference = default_reference(strides=args.strides)
+    _check_position_limits(robot, reference, args.reference or "the default reference")
     duration = args.duration if args.duration is not None else reference.duration
     if args.blend > 0:
         reference = BlendedTrajectory(reference, X_INITIAL[:3], X_INITIAL[3:], args.blend)

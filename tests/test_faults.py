@@ -1,0 +1,93 @@
+"""Faults in the loop: sensors, pushes, wrong models, Riccati failures (short runs)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rbc.faults import Push, SensorModel, push_disturbance
+from rbc.model import RobotModel
+from rbc.trajectory import BlendedTrajectory
+from robots.prosthesis.experiment import CONTROL_PERIOD, nominal_experiment
+from robots.prosthesis.fault_campaign import scaled_mass_urdf
+from robots.prosthesis.parameters import X_INITIAL
+from robots.prosthesis.reference import default_reference
+from tests.utils import leg
+
+DURATION = 1.2
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+
+
+@pytest.fixture(scope="module")
+def nominal(reference):
+    return nominal_experiment(reference, DURATION, 2, progress=False).final.metrics
+
+
+def test_sensor_noise_is_seeded_and_quantisation_rounds():
+    """The same seed gives the same noise; quantised positions are multiples of the step."""
+    x = np.array([0.0123, 1.234567, 0.5, 0.1, 0.2, 0.3])
+    a = SensorModel(noise_q=1e-3, noise_v=1e-2, seed=4).sensor(3)
+    b = SensorModel(noise_q=1e-3, noise_v=1e-2, seed=4).sensor(3)
+    np.testing.assert_array_equal(a.measure(x), b.measure(x))
+    q = SensorModel(quantization=1e-3).sensor(3).measure(x)[:3]
+    np.testing.assert_allclose(q / 1e-3, np.round(q / 1e-3), atol=1e-9)
+    assert np.max(np.abs(q - x[:3])) <= 0.5e-3 + 1e-12
+
+
+def test_delay_returns_the_measurement_of_k_ticks_ago():
+    """With delay_ticks = 2, tick k sees the state of tick k − 2 (the first one early on)."""
+    sensor = SensorModel(delay_ticks=2).sensor(1)
+    seen = [sensor.measure(np.array([float(k), 0.0]))[0] for k in range(6)]
+    assert seen == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0]
+
+
+def test_push_is_j_transpose_f_inside_its_window_only():
+    """τ_d = Jᵀf during [time, time + duration) and zero outside."""
+    robot = leg()
+    push = Push("foot", 0.5, 0.1, (30.0, 0.0, -10.0))
+    tau = push_disturbance(robot, [push])
+    q = X_INITIAL[:3]
+    J = robot.frame_jacobian(q, "foot")[:3]
+    np.testing.assert_allclose(tau(0.55, q), J.T @ np.array(push.force), rtol=1e-12)
+    np.testing.assert_array_equal(tau(0.45, q), 0.0)
+    np.testing.assert_array_equal(tau(0.6, q), 0.0)
+
+
+@pytest.mark.parametrize(
+    ("label", "kwargs", "bound"),
+    [
+        ("position noise 1e-5", {"sensor": SensorModel(noise_q=1e-5, seed=1)}, 3.0),
+        ("velocity noise 1e-3", {"sensor": SensorModel(noise_v=1e-3, seed=1)}, 1.5),
+        ("quantisation 1e-5", {"sensor": SensorModel(quantization=1e-5)}, 1.5),
+        (
+            "delay 0.5 ms",
+            {"sensor": SensorModel(delay_ticks=1), "control_period": CONTROL_PERIOD / 2},
+            250.0,
+        ),
+        ("push 100 N", {"pushes": (Push("foot", 0.9, 0.05, (100.0, 0.0, 0.0)),)}, 10.0),
+    ],
+)
+def test_nominal_run_completes_under_moderate_faults(reference, nominal, label, kwargs, bound):
+    """Each moderate fault completes; thigh and knee RMSE stay within the stated factor.
+
+    Factors measured on this 1.2 s, 2-iteration run (fault campaign for 2.4 s, 3 iterations
+    in the README): noise and quantisation ≲ 1.4x, a push ≲ 6x, a 0.5 ms delay ≈ 170x
+    on the knee (the paper's gains leave almost no phase margin; a 1 ms delay saturates).
+    """
+    m = nominal_experiment(reference, DURATION, 2, progress=False, **kwargs).final.metrics
+    ratio = np.array(m.rmse[1:]) / np.array(nominal.rmse[1:])
+    assert np.all(ratio < bound), (label, ratio)
+    assert m.rmse[1] < 0.01 and m.rmse[2] < 0.01, label
+
+
+def test_wrong_controller_model_is_tolerated(reference, nominal, tmp_path):
+    """Controller masses 20 % high: the run completes, thigh/knee RMSE within 3x nominal."""
+    robot = RobotModel.from_urdf(scaled_mass_urdf(1.2, str(tmp_path)))
+    m = nominal_experiment(
+        reference, DURATION, 2, progress=False, controller_robot=robot
+    ).final.metrics
+    assert np.all(np.array(m.rmse[1:]) < 3.0 * np.array(nominal.rmse[1:]))
