@@ -1,0 +1,1 @@
+"""A planar double pendulum hanging from a fixed pivot: two revolute joints about y."""

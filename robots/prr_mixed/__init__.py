@@ -1,0 +1,1 @@
+"""A lift–turn–pitch–extend arm: prismatic and revolute joints with non-parallel axes."""

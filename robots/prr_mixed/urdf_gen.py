@@ -1,0 +1,155 @@
+"""Generate ``urdf/prr_mixed.urdf`` and its reference with yourdfpy.
+
+Run ``python -m robots.prr_mixed.urdf_gen`` to rewrite both shipped files; the tests check
+that the committed files equal :func:`urdf_text` and :func:`reference_text`.
+
+Joints, base to tip (world z up): ``lift``, prismatic along +z (a carriage on a vertical
+column); ``turn``, revolute about +z (a turret on the carriage); ``pitch``, revolute about
++y at the top of the turret, 0.2 m above the carriage (q = 0: the boom is horizontal along
++x, q > 0 pitches it down); ``extend``, prismatic along the boom's +x (a telescopic stage
+starting 0.3 m from the pitch axis). The frame ``tip`` is 0.15 m beyond the stage's origin.
+Each body is a uniform box.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yourdfpy
+from lxml import etree
+from yourdfpy import Box, Dynamics, Geometry, Inertial, Joint, Limit, Link, Robot, Visual
+
+import urdf
+from rbc.trajectory import FourierTrajectory, write_csv
+
+#: Joint names, types and axes (in the parent link's frame).
+JOINTS = ("lift", "turn", "pitch", "extend")
+TYPES = ("prismatic", "revolute", "revolute", "prismatic")
+AXES = ((0.0, 0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0))
+
+#: Body masses [kg]: carriage, turret, boom, telescopic stage.
+MASSES = (5.0, 3.0, 2.0, 1.0)
+#: Box sizes (x, y, z) [m] and their centres in the body frame [m].
+SIZES = ((0.2, 0.2, 0.1), (0.1, 0.1, 0.2), (0.4, 0.06, 0.06), (0.3, 0.04, 0.04))
+CENTRES = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.1), (0.2, 0.0, 0.0), (0.0, 0.0, 0.0))
+#: Joint origins in the parent frame [m].
+ORIGINS = ((0.0, 0.0, 0.2), (0.0, 0.0, 0.05), (0.0, 0.0, 0.2), (0.3, 0.0, 0.0))
+
+#: Effort limits [N, N m, N m, N], velocity limits, position limits [m or rad].
+EFFORT_LIMITS = (300.0, 50.0, 40.0, 50.0)
+VELOCITY_LIMITS = (1.0, 3.0, 3.0, 1.0)
+POSITION_LIMITS = ((0.0, 0.6), (-np.pi, np.pi), (-1.2, 1.2), (0.0, 0.3))
+#: Viscous damping [N s/m or N m s/rad] and Coulomb-like friction [N or N m].
+DAMPING = (5.0, 0.1, 0.1, 2.0)
+FRICTION = (2.0, 0.0, 0.0, 1.0)
+
+#: The shipped reference: a 3 s period of two harmonics per joint.
+REFERENCE_PERIOD = 3.0
+REFERENCE_DT = 0.01
+#: Rows [a0, a1, a2, b1, b2] [m or rad] of the Fourier series per joint.
+REFERENCE_COEFFICIENTS = np.array([
+    [0.3, 0.0, 0.02, 0.1, 0.0],
+    [0.0, 0.0, 0.0, 0.8, 0.1],
+    [0.2, 0.3, 0.0, 0.0, 0.05],
+    [0.15, -0.05, 0.0, 0.05, 0.02],
+])
+
+#: Where the shipped reference CSV lives.
+REFERENCE_PATH = Path(__file__).resolve().parent / "data" / "reference.csv"
+
+
+def _translation(xyz) -> np.ndarray:
+    """Homogeneous transform of a pure translation [m], shape (4, 4)."""
+    T = np.eye(4)
+    T[:3, 3] = xyz
+    return T
+
+
+def _box_inertia(mass: float, size) -> np.ndarray:
+    """Uniform box about its centre [kg m²], shape (3, 3)."""
+    x, y, z = size
+    return mass / 12.0 * np.diag([y**2 + z**2, x**2 + z**2, x**2 + y**2])
+
+
+def build_robot() -> Robot:
+    """The mixed prismatic/revolute arm as a yourdfpy ``Robot``."""
+    bodies = ("carriage", "turret", "boom", "stage")
+    links = [Link(name="world")]
+    joints = []
+    parent = "world"
+    for i, body in enumerate(bodies):
+        centre = _translation(CENTRES[i])
+        links.append(
+            Link(
+                name=body,
+                inertial=Inertial(origin=centre, mass=MASSES[i],
+                                  inertia=_box_inertia(MASSES[i], SIZES[i])),
+                visuals=[Visual(name=body, origin=centre,
+                                geometry=Geometry(box=Box(size=np.array(SIZES[i]))))],
+            )
+        )
+        lower, upper = POSITION_LIMITS[i]
+        joints.append(
+            Joint(
+                name=JOINTS[i],
+                type=TYPES[i],
+                parent=parent,
+                child=body,
+                origin=_translation(ORIGINS[i]),
+                axis=np.array(AXES[i]),
+                limit=Limit(effort=EFFORT_LIMITS[i], velocity=VELOCITY_LIMITS[i],
+                            lower=lower, upper=upper),
+                dynamics=Dynamics(damping=DAMPING[i], friction=FRICTION[i]),
+            )
+        )
+        parent = body
+    links.append(Link(name="tip"))
+    joints.append(Joint(name="tip_joint", type="fixed", parent="stage", child="tip",
+                        origin=_translation((0.15, 0.0, 0.0))))
+    return Robot(name="prr_mixed", links=links, joints=joints)
+
+
+def urdf_text() -> str:
+    """The URDF document, as written to ``urdf/prr_mixed.urdf``."""
+    model = yourdfpy.URDF(robot=build_robot(), build_scene_graph=False, load_meshes=False)
+    # yourdfpy's write_xml_string drops its keyword arguments; serialise its tree here
+    text = etree.tostring(
+        model.write_xml(), pretty_print=True, xml_declaration=True, encoding="UTF-8"
+    ).decode()
+    declaration, _, body = text.partition("\n")
+    comment = "<!-- Generated by robots/prr_mixed/urdf_gen.py; do not edit by hand. -->"
+    return f"{declaration}\n{comment}\n{body}"
+
+
+def reference() -> FourierTrajectory:
+    """The shipped reference as a Fourier series (one period)."""
+    return FourierTrajectory(REFERENCE_PERIOD, REFERENCE_COEFFICIENTS, list(JOINTS))
+
+
+def reference_text() -> str:
+    """The shipped reference CSV, as written to ``data/reference.csv``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = f"{tmp}/reference.csv"
+        write_csv(path, reference(), REFERENCE_DT)
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write the URDF and the reference CSV."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(urdf.DIRECTORY / "prr_mixed.urdf"))
+    parser.add_argument("--reference-out", default=str(REFERENCE_PATH))
+    args = parser.parse_args(argv)
+    for path, text in ((args.out, urdf_text()), (args.reference_out, reference_text())):
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

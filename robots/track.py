@@ -1,0 +1,462 @@
+"""Any fixed-base URDF robot follows a joint-space reference with the paper's controller.
+
+``python -m robots.track --urdf PATH --reference CSV`` loads the robot (revolute, prismatic
+and fixed joints; meshes are never loaded, so missing mesh files do not matter), reads the
+reference CSV (column ``t`` [s] and one column per joint, SI units), derives the default
+tuning from the robot (:mod:`robots.tuning`, overridable with ``--tuning FILE.toml``) and
+runs ``--iterations`` ILC trials of ILC + PD-SDRE + SMC (``--controller`` picks another
+law) with saturation at the URDF's effort limits and, optionally, a plane contact. The
+controller is sampled at 1 kHz with the command held between ticks, as for the leg.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.base import Controller
+from controllers.ilc import IterativeLearning
+from controllers.pd_sdre import PdSdre
+from controllers.sdre import Sdre
+from controllers.sliding_mode import SlidingMode
+from rbc.contact import PlaneContact
+from rbc.exceptions import ChoiceError, ParameterError
+from rbc.feasibility import feasibility_report
+from rbc.model import RobotModel
+from rbc.simulation import RigidBodyPlant
+from rbc.trajectory import Trajectory, load_csv
+from robots.cli import OneLineParser, guarded
+from robots.experiment import LearningRun, Trial, run_trials
+from robots.output import write_json, write_results, write_timeseries
+from robots.tuning import Tuning, joint_kinds, resolve_tuning
+
+#: Default controller period [s] (1 kHz, zero-order hold), as for the leg.
+CONTROL_PERIOD = 1e-3
+
+#: Default number of ILC trials: (1 − α)³ = 2.7 % of the initial feedforward error remains.
+ITERATIONS = 3
+
+#: Default controller name.
+DEFAULT_CONTROLLER = "ilc-pd-sdre-smc"
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One entry of the controller table: which law, with which extra terms.
+
+    Attributes:
+        law: The control-law class (receives robot, Q, R and keyword arguments).
+        sliding_mode: Add the SMC term of (20)–(22) with the tuning's Γ, K_d, Φ.
+        learning: Add the ILC feedforward of (23)–(27) with the tuning's α.
+        description: One line for ``--help``.
+    """
+
+    law: type[Controller]
+    sliding_mode: bool
+    learning: bool
+    description: str
+
+
+#: Controller name → spec. Add a law here (any class taking robot, Q, R, contact=,
+#: sliding_mode=, learning=) to make it available to every robot.
+CONTROLLERS: dict[str, ControllerSpec] = {
+    "ilc-pd-sdre-smc": ControllerSpec(PdSdre, True, True, "the final law (26) of the paper"),
+    "pd-sdre-smc": ControllerSpec(PdSdre, True, False, "robust PD-SDRE (22), no learning"),
+    "pd-sdre": ControllerSpec(PdSdre, False, False, "PD-SDRE (19)"),
+    "sdre": ControllerSpec(Sdre, False, False, "SDRE (9) with u_add"),
+    "ilc-sdre-smc": ControllerSpec(Sdre, True, True, "SDRE (9) + SMC + ILC"),
+}
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    """A plane contact to simulate and to model in u_add.
+
+    Attributes:
+        frame: Name of the contact frame of the URDF.
+        height: World z of the plane [m].
+        stiffness: Spring constant [N/m].
+        friction: Ratio of tangential to normal force β [-].
+    """
+
+    frame: str
+    height: float = 0.0
+    stiffness: float = 1e4
+    friction: float = 0.0
+
+    def build(self, robot: RobotModel) -> PlaneContact:
+        """The :class:`~rbc.contact.PlaneContact` on ``robot``."""
+        return PlaneContact(robot, self.frame, self.height, self.stiffness, self.friction)
+
+
+def build_controller(
+    name: str,
+    robot: RobotModel,
+    tuning: Tuning,
+    reference: Trajectory,
+    duration: float,
+    *,
+    contact: PlaneContact | None = None,
+    ilc_dt: float = CONTROL_PERIOD,
+) -> Controller:
+    """The controller called ``name`` in :data:`CONTROLLERS`, tuned with ``tuning``.
+
+    Args:
+        name: Key of :data:`CONTROLLERS`.
+        robot: The controller's model.
+        tuning: Gains (see :mod:`robots.tuning`).
+        reference: The trajectory (its D_d is precomputed for the ILC).
+        duration: Trial length [s].
+        contact: The modelled contact for T_e in u_add, or ``None``.
+        ilc_dt: Grid of the learned feedforward [s].
+
+    Raises:
+        ChoiceError: If ``name`` is not a known controller (the message lists them).
+    """
+    if name not in CONTROLLERS:
+        raise ChoiceError("controller", name, list(CONTROLLERS))
+    spec = CONTROLLERS[name]
+    n = robot.n
+    smc = SlidingMode(n, tuning.gamma, tuning.k_d, tuning.phi) if spec.sliding_mode else None
+    ilc = (
+        IterativeLearning.from_reference(robot, reference, duration, ilc_dt, tuning.alpha)
+        if spec.learning
+        else None
+    )
+    return spec.law(
+        robot,
+        np.asarray(tuning.Q),
+        np.asarray(tuning.R),
+        contact=contact,
+        sliding_mode=smc,
+        learning=ilc,
+    )
+
+
+def initial_state(reference: Trajectory, n: int, q0: list[float] | None) -> np.ndarray:
+    """x₀ = (q₀, q̇₀), shape (2n,): the reference's first sample unless ``q0`` is given.
+
+    Args:
+        reference: The trajectory.
+        n: Number of joints.
+        q0: n positions (velocities then from the reference at t = 0) or 2n values
+            (positions then velocities) [m, rad, m/s, rad/s], or ``None``.
+
+    Raises:
+        ParameterError: If ``q0`` has neither n nor 2n values.
+    """
+    r, rd, _ = reference(0.0)
+    if q0 is None:
+        return np.concatenate([r, rd])
+    values = np.asarray(q0, dtype=float)
+    if values.shape == (n,):
+        return np.concatenate([values, rd])
+    if values.shape == (2 * n,):
+        return values
+    raise ParameterError(
+        f"--q0 has {values.size} values; give {n} positions or {2 * n} positions and velocities"
+    )
+
+
+@dataclass(frozen=True)
+class TrackingRun:
+    """A finished tracking experiment.
+
+    Attributes:
+        robot: The controller's model.
+        reference: The trajectory tracked.
+        tuning: The gains used.
+        controller_name: Key of :data:`CONTROLLERS`.
+        controller: The controller object (after the last trial).
+        run: The trials.
+        x0: Initial state, shape (2n,).
+    """
+
+    robot: RobotModel
+    reference: Trajectory
+    tuning: Tuning
+    controller_name: str
+    controller: Controller
+    run: LearningRun
+    x0: np.ndarray
+
+    def metrics_dict(self) -> dict:
+        """The leg's metric keys plus the joint names, controller and tuning."""
+        out = self.run.metrics_dict()
+        out["joint_names"] = list(self.robot.joint_names)
+        out["controller"] = self.controller_name
+        out["urdf"] = self.robot.path
+        out["tuning"] = self.tuning.as_dict()
+        return out
+
+
+def track(
+    urdf_path: str | os.PathLike,
+    reference: str | os.PathLike | Trajectory,
+    *,
+    controller: str = DEFAULT_CONTROLLER,
+    iterations: int = ITERATIONS,
+    q0: list[float] | None = None,
+    contact: ContactSpec | None = None,
+    tuning: str | os.PathLike | Tuning | None = None,
+    duration: float | None = None,
+    periodic: bool = False,
+    control_period: float | None = CONTROL_PERIOD,
+    normalisation: float = 1.0,
+    progress: bool = False,
+    on_trial: Callable[[Trial], None] | None = None,
+    **simulate_kwargs,
+) -> TrackingRun:
+    """Load a robot and a reference and run the tracking experiment.
+
+    Args:
+        urdf_path: Fixed-base URDF (revolute, prismatic and fixed joints).
+        reference: CSV path (columns ``t`` and the URDF's joint names) or a trajectory
+            whose joint names are the robot's, in the robot's order.
+        controller: Key of :data:`CONTROLLERS`.
+        iterations: ILC trials, ≥ 1.
+        q0: Initial state (see :func:`initial_state`).
+        contact: Plane contact of a frame, or ``None``.
+        tuning: A TOML override file, a :class:`~robots.tuning.Tuning`, or ``None`` for
+            the default rule.
+        duration: Trial length [s]; default the reference's.
+        periodic: The CSV holds one period (last row = first row).
+        control_period: Controller period [s]; ``None`` runs it inside the integrator.
+        normalisation: Divisor of RMSE_1 in the metrics [m or rad].
+        progress: Progress bar on stderr.
+        on_trial: Called with each finished trial.
+        **simulate_kwargs: Passed to the simulator (``max_step``, ...).
+
+    Raises:
+        RbcError: Any framework error (bad URDF, CSV, tuning file, controller name, ...).
+    """
+    if controller not in CONTROLLERS:  # before any expensive work
+        raise ChoiceError("controller", controller, list(CONTROLLERS))
+    robot = RobotModel.from_urdf(urdf_path)
+    plant_robot = RobotModel.from_urdf(urdf_path)
+    if isinstance(reference, Trajectory):
+        trajectory = reference
+        if list(trajectory.joint_names) != robot.joint_names:
+            raise ParameterError(
+                f"reference joints {trajectory.joint_names} are not the robot's joints "
+                f"{robot.joint_names} in order"
+            )
+    else:
+        trajectory = load_csv(reference, robot.joint_names, periodic=periodic)
+    run_duration = trajectory.duration if duration is None else float(duration)
+    if not run_duration > 0.0:
+        raise ParameterError(f"duration must be > 0 s, got {run_duration}")
+    x0 = initial_state(trajectory, robot.n, q0)
+    r0 = trajectory(0.0)[0]
+    if isinstance(tuning, Tuning):
+        gains = tuning
+    else:
+        gains = resolve_tuning(robot, r0, control_period=control_period, path=tuning)
+    model_contact = None if contact is None else contact.build(robot)
+    plant_contact = None if contact is None else contact.build(plant_robot)
+    law = build_controller(
+        controller, robot, gains, trajectory, run_duration, contact=model_contact,
+        ilc_dt=control_period or CONTROL_PERIOD,
+    )
+    run = run_trials(
+        RigidBodyPlant(plant_robot, plant_contact),
+        law,
+        trajectory,
+        x0,
+        run_duration,
+        iterations,
+        normalisation=normalisation,
+        progress=progress,
+        on_trial=on_trial,
+        joint_names=robot.joint_names,
+        control_period=control_period,
+        **simulate_kwargs,
+    )
+    return TrackingRun(robot, trajectory, gains, controller, law, run, x0)
+
+
+# ---------------------------------------------------------------- command line
+def build_parser(
+    prog: str = "python -m robots.track",
+    description: str | None = None,
+    urdf_default: str | None = None,
+    reference_default: str | None = None,
+) -> argparse.ArgumentParser:
+    """The command's options; a robot's ``run`` module passes its shipped files as defaults."""
+    p = OneLineParser(prog=prog, description=description or __doc__.splitlines()[0])
+    p.add_argument("--urdf", metavar="PATH", default=urdf_default, required=urdf_default is None,
+                   help="fixed-base URDF with revolute/prismatic joints"
+                   + (" (default: the shipped one)" if urdf_default else ""))
+    p.add_argument("--reference", metavar="CSV", default=reference_default,
+                   required=reference_default is None,
+                   help="reference CSV: column t [s] and one column per URDF joint (m or rad)"
+                   + (" (default: the shipped one)" if reference_default else ""))
+    p.add_argument("--controller", default=DEFAULT_CONTROLLER, metavar="NAME",
+                   help="control law, one of: " + ", ".join(CONTROLLERS)
+                   + " (default: %(default)s)")
+    p.add_argument("--iterations", type=int, default=ITERATIONS, metavar="N",
+                   help="ILC trials (default: %(default)s)")
+    p.add_argument("--q0", type=float, nargs="+", default=None, metavar="X",
+                   help="initial positions (n values) or positions and velocities (2n); "
+                   "default: the reference's first sample and velocity")
+    p.add_argument("--tuning", metavar="TOML", default=None,
+                   help="override the default tuning; keys Q, R, alpha, gamma, k_d, phi, "
+                   "omega, zeta (see robots/tuning.py)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="trial length [s] (default: the reference's length)")
+    p.add_argument("--periodic", action="store_true",
+                   help="the CSV holds one period to repeat (last row = first row)")
+    p.add_argument("--normalisation", type=float, default=1.0, metavar="X",
+                   help="divisor of RMSE_1 for rmse1_normalized (default: %(default)s)")
+    p.add_argument("--control-period", type=float, default=CONTROL_PERIOD, metavar="S",
+                   help="controller period [s], command held between ticks "
+                   "(default: %(default)s)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write metrics.json and timeseries.csv here")
+    p.add_argument("--json", action="store_true",
+                   help="print the metrics JSON on stdout and nothing else")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    c = p.add_argument_group("contact (a spring plane z = height under one frame)")
+    c.add_argument("--contact-frame", metavar="F", default=None, help="URDF frame in contact")
+    c.add_argument("--plane-height", type=float, default=None, metavar="Z",
+                   help="world z of the plane [m] (default: 0)")
+    c.add_argument("--stiffness", type=float, default=None, metavar="K",
+                   help="plane stiffness [N/m] (default: 1e4)")
+    c.add_argument("--friction", type=float, default=None, metavar="B",
+                   help="tangential / normal force ratio [-] (default: 0)")
+    return p
+
+
+def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    if args.iterations < 1:
+        parser.error(f"--iterations must be >= 1, got {args.iterations}")
+    if args.duration is not None and not args.duration > 0:
+        parser.error(f"--duration must be > 0 s, got {args.duration}")
+    if not args.control_period > 0:
+        parser.error(f"--control-period must be > 0 s, got {args.control_period}")
+    if not args.normalisation > 0:
+        parser.error(f"--normalisation must be > 0, got {args.normalisation}")
+    if args.contact_frame is None:
+        given = [o for o, v in (("--plane-height", args.plane_height),
+                                ("--stiffness", args.stiffness),
+                                ("--friction", args.friction)) if v is not None]
+        if given:
+            parser.error(f"{', '.join(given)} need(s) --contact-frame")
+    if args.controller not in CONTROLLERS:
+        parser.error(str(ChoiceError("controller", args.controller, list(CONTROLLERS))))
+
+
+def _contact(args: argparse.Namespace) -> ContactSpec | None:
+    if args.contact_frame is None:
+        return None
+    defaults = ContactSpec(args.contact_frame)
+    return ContactSpec(
+        args.contact_frame,
+        defaults.height if args.plane_height is None else args.plane_height,
+        defaults.stiffness if args.stiffness is None else args.stiffness,
+        defaults.friction if args.friction is None else args.friction,
+    )
+
+
+def _units(robot: RobotModel) -> list[tuple[str, str]]:
+    """(position unit, effort unit) per joint."""
+    return [("m", "N") if k == "prismatic" else ("rad", "N m") for k in joint_kinds(robot)]
+
+
+def _curve_line(trial: Trial) -> str:
+    m = trial.metrics
+    return (
+        f"iteration {trial.index + 1:2d}: RMSE=" + "/".join(f"{x:.3g}" for x in m.rmse)
+        + " | RMSU feedback=" + "/".join(f"{x:.3g}" for x in m.rmsu_feedback)
+        + f" | recoveries={m.recoveries}"
+    )
+
+
+def results_table(result: TrackingRun) -> str:
+    """Markdown table per joint: RMSE, RMSU total and feedback, time saturated."""
+    m = result.run.final.metrics
+    lines = [
+        f"| joint | RMSE | RMSU total | RMSU feedback | time saturated |  "
+        f"({result.controller_name}, iteration {len(result.run.trials)})",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for j, (name, (pu, eu)) in enumerate(zip(result.robot.joint_names, _units(result.robot),
+                                               strict=True)):
+        lines.append(
+            f"| {name} | {m.rmse[j]:.4g} {pu} | {m.rmsu[j]:.4g} {eu} | "
+            f"{m.rmsu_feedback[j]:.4g} {eu} | {100 * m.saturation_fraction[j]:.1f}% |"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiment described by parsed ``args``; returns the exit status."""
+    say = (lambda *a, **k: None) if args.json else print
+    contact = _contact(args)
+    if not args.json:
+        robot = RobotModel.from_urdf(args.urdf)
+        reference = load_csv(args.reference, robot.joint_names, periodic=args.periodic)
+        report = feasibility_report(robot, reference, None if contact is None
+                                    else contact.build(robot))
+        say("Reference feasibility (inverse dynamics vs the URDF effort limits):")
+        say(report.summary())
+        if not report.within_limits:
+            say("warning: the reference needs more effort than the limits allow; "
+                "expect saturation")
+    result = track(
+        args.urdf,
+        args.reference,
+        controller=args.controller,
+        iterations=args.iterations,
+        q0=args.q0,
+        contact=contact,
+        tuning=args.tuning,
+        duration=args.duration,
+        periodic=args.periodic,
+        control_period=args.control_period,
+        normalisation=args.normalisation,
+        progress=not (args.quiet or args.json),
+        on_trial=lambda tr: say(_curve_line(tr)),
+    )
+    metrics = result.metrics_dict()
+    metrics["reference"] = os.fspath(args.reference)
+    if args.out is not None:
+        final = result.run.final.result
+        write_results(args.out, {
+            "metrics.json": lambda p: write_json(p, metrics),
+            "timeseries.csv": lambda p: write_timeseries(p, final),
+        })
+    if args.json:
+        print(json.dumps(metrics, indent=2))
+    else:
+        print()
+        print("tuning: omega = " + ", ".join(f"{w:.3g}" for w in result.tuning.omega)
+              + " rad/s, zeta = " + f"{result.tuning.zeta:g}")
+        print(results_table(result))
+        if args.out is not None:
+            print(f"results written to {args.out}/")
+    return 0
+
+
+def main(
+    argv: list[str] | None = None,
+    *,
+    prog: str = "python -m robots.track",
+    description: str | None = None,
+    urdf_default: str | None = None,
+    reference_default: str | None = None,
+) -> int:
+    """Entry point: parse, run, and turn framework errors into one line on stderr."""
+    parser = build_parser(prog, description, urdf_default, reference_default)
+    args = parser.parse_args(argv)
+    _check_args(parser, args)
+    return guarded(lambda: run(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,208 @@
+"""The generic tracking command: output contract, options and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import urdf
+from controllers.pd_sdre import PdSdre
+from controllers.sdre import Sdre
+from rbc.exceptions import ChoiceError
+from robots import track as track_cli
+from robots.double_pendulum.urdf_gen import REFERENCE_PATH as PENDULUM_CSV
+from robots.track import CONTROLLERS, ContactSpec, initial_state, track
+
+KEYS = {"rmse", "rmse1_normalized", "rmsu", "rmsu_feedback", "iterations", "recoveries", "peak_grf"}
+PENDULUM = str(urdf.path("double_pendulum"))
+BASE = ["--urdf", PENDULUM, "--reference", str(PENDULUM_CSV)]
+
+
+def _main(argv, capsys):
+    """Run the command in-process: (exit status, stdout, stderr)."""
+    try:
+        code = track_cli.main(argv)
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _assert_one_line_error(code, err, *needles):
+    assert code != 0
+    assert "Traceback" not in err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_json_prints_only_the_metrics(tmp_path, capsys):
+    """--json prints one JSON document with the leg's keys; --out writes the same metrics."""
+    code, out, err = _main([*BASE, "--iterations", "2", "--duration", "0.2", "--json",
+                            "--out", str(tmp_path)], capsys)
+    assert code == 0, err
+    metrics = json.loads(out)
+    assert KEYS <= metrics.keys()
+    assert len(metrics["iterations"]) == 2 and len(metrics["rmse"]) == 2
+    assert metrics["joint_names"] == ["shoulder", "elbow"]
+    assert json.loads((tmp_path / "metrics.json").read_text())["rmse"] == metrics["rmse"]
+    assert (tmp_path / "timeseries.csv").stat().st_size > 0
+
+
+def test_run_module_prints_a_table():
+    """Python -m robots.prr_mixed.run (real subprocess) exits 0 and prints per-joint RMSEs."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "robots.prr_mixed.run", "--iterations", "1", "--duration",
+         "0.2", "--quiet"], capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "| lift |" in proc.stdout and "| extend |" in proc.stdout
+
+
+def test_initial_state_defaults_to_the_reference():
+    """x₀ is the reference's first sample and velocity; n values keep that velocity."""
+    result = track(PENDULUM, PENDULUM_CSV, iterations=1, duration=0.05)
+    r, rd, _ = result.reference(0.0)
+    np.testing.assert_array_equal(result.x0, np.concatenate([r, rd]))
+    np.testing.assert_array_equal(initial_state(result.reference, 2, [0.1, 0.2]),
+                                  [0.1, 0.2, *rd])
+    np.testing.assert_array_equal(initial_state(result.reference, 2, [1, 2, 3, 4]), [1, 2, 3, 4])
+
+
+def test_initial_error_is_recovered():
+    """An initial error of 0.05 rad decays: after 0.5 s the error is that of a run from r(0).
+
+    Within 1e-4 rad of the error of the run started on the reference.
+    """
+    plain = track(PENDULUM, PENDULUM_CSV, iterations=1, duration=0.5)
+    result = track(PENDULUM, PENDULUM_CSV, iterations=1, duration=0.5,
+                   q0=list(plain.x0[:2] + 0.05))
+    final = result.run.final.result
+    assert np.abs(final.error[0]).max() == pytest.approx(0.05)
+    np.testing.assert_allclose(final.error[-1], plain.run.final.result.error[-1], atol=1e-4)
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_every_listed_controller_runs(name):
+    """Each controller of the table builds its class and tracks 0.1 s without saturating."""
+    result = track(PENDULUM, PENDULUM_CSV, controller=name, iterations=1, duration=0.1)
+    spec = CONTROLLERS[name]
+    assert type(result.controller) is spec.law and spec.law in (PdSdre, Sdre)
+    assert (result.controller.sliding_mode is not None) == spec.sliding_mode
+    assert (result.controller.learning is not None) == spec.learning
+    assert max(result.run.final.metrics.rmse) < 1e-2
+
+
+def test_unknown_controller_lists_the_choices(capsys):
+    """An unknown --controller is a one-line error listing the valid names."""
+    code, _, err = _main([*BASE, "--controller", "mpc"], capsys)
+    _assert_one_line_error(code, err, "mpc", *CONTROLLERS)
+    with pytest.raises(ChoiceError):
+        track(PENDULUM, PENDULUM_CSV, controller="mpc")
+
+
+def test_contact_is_felt_and_compensated():
+    """A plane 2 cm above the tip's lowest point pushes back (peak GRF > 0) and tracking holds."""
+    result = track(PENDULUM, PENDULUM_CSV, iterations=1, duration=1.0)
+    lowest = result.run.final.result.contact_point  # zeros: no contact configured
+    assert not lowest.any()
+    robot = result.robot
+    r = result.reference.evaluate(np.linspace(0.0, 1.0, 201))[0]
+    z_min = min(robot.frame_placement(q, "tip").translation[2] for q in r)
+    contact = ContactSpec("tip", height=z_min + 0.02, stiffness=200.0)
+    with_contact = track(PENDULUM, PENDULUM_CSV, iterations=1, duration=1.0, contact=contact)
+    metrics = with_contact.run.final.metrics
+    assert metrics.peak_grf > 1.0
+    assert max(metrics.rmse) < 2 * max(result.run.final.metrics.rmse) + 1e-4
+
+
+def test_missing_meshes_do_not_matter(tmp_path, capsys):
+    """A URDF whose visual names an absent mesh file still loads, simulates and tracks."""
+    text = urdf.path("double_pendulum").read_text(encoding="utf-8")
+    mesh = ('<visual><geometry><mesh filename="package://missing/x.stl"/></geometry></visual>'
+            "\n  </link>")
+    broken = text.replace("</link>", mesh, 1)
+    assert "package://missing/x.stl" in broken
+    path = tmp_path / "with_mesh.urdf"
+    path.write_text(broken, encoding="utf-8")
+    code, out, err = _main(["--urdf", str(path), "--reference", str(PENDULUM_CSV),
+                            "--iterations", "1", "--duration", "0.2", "--json"], capsys)
+    assert code == 0, err
+    reference = json.loads(out)["rmse"]
+    plain = track(PENDULUM, PENDULUM_CSV, iterations=1, duration=0.2).run.final.metrics.rmse
+    np.testing.assert_allclose(reference, plain, rtol=1e-9)
+
+
+def _urdf_with_joint(tmp_path, joint_type):
+    text = urdf.path("double_pendulum").read_text(encoding="utf-8")
+    text = text.replace('name="elbow" type="revolute"', f'name="elbow" type="{joint_type}"')
+    assert f'type="{joint_type}"' in text
+    path = tmp_path / f"{joint_type}.urdf"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize("joint_type", ["floating", "continuous", "spherical"])
+def test_unsupported_joint_is_one_line(tmp_path, capsys, joint_type):
+    """A floating/continuous/spherical joint: one line naming the joint and the valid types."""
+    code, _, err = _main(["--urdf", _urdf_with_joint(tmp_path, joint_type), "--reference",
+                          str(PENDULUM_CSV)], capsys)
+    _assert_one_line_error(code, err, "elbow", joint_type, "revolute", "prismatic")
+
+
+GOOD = "t,shoulder,elbow\n" + "".join(f"{0.1 * k:.1f},0.1,{0.2 + 0.01 * k:.2f}\n"
+                                       for k in range(6))
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "needles"),
+    [
+        ("columns.csv", GOOD.replace(",elbow", ",knee"), ["columns.csv", "shoulder", "elbow"]),
+        ("nan.csv", GOOD.replace("0.2,0.1", "0.2,nan"), ["nan.csv", "row 3"]),
+        ("time.csv", GOOD.replace("0.3,0.1", "0.1,0.1"), ["time.csv", "row 4"]),
+    ],
+)
+def test_bad_reference_is_one_line(tmp_path, capsys, name, text, needles):
+    """Columns that are not the URDF's joints (names listed), NaN, non-monotonic time (row)."""
+    path = tmp_path / name
+    path.write_text(text)
+    code, _, err = _main(["--urdf", PENDULUM, "--reference", str(path)], capsys)
+    _assert_one_line_error(code, err, *needles)
+
+
+@pytest.mark.parametrize(
+    ("extra", "needles"),
+    [
+        (["--q0", "0.1", "0.2", "0.3"], ["--q0 has 3 values", "2 positions"]),
+        (["--stiffness", "100"], ["--contact-frame"]),
+        (["--contact-frame", "nose"], ["nose", "tip"]),
+        (["--iterations", "0"], ["--iterations"]),
+    ],
+)
+def test_bad_options_are_one_line(capsys, extra, needles):
+    """Wrong --q0 length, contact options without a frame, an unknown frame, 0 iterations."""
+    code, _, err = _main([*BASE, "--duration", "0.05", *extra], capsys)
+    _assert_one_line_error(code, err, *needles)
+
+
+def test_bad_tuning_file_is_one_line(tmp_path, capsys):
+    """An unknown tuning key is one line listing the valid keys."""
+    path = tmp_path / "t.toml"
+    path.write_text("Kp = 1\n")
+    code, _, err = _main([*BASE, "--tuning", str(path)], capsys)
+    _assert_one_line_error(code, err, "Kp", "omega", "k_d")
+
+
+def test_floating_joint_via_subprocess_has_no_traceback(tmp_path):
+    """The real command (python -m robots.track) on a floating joint: exit 2, one line."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "robots.track", "--urdf", _urdf_with_joint(tmp_path, "floating"),
+         "--reference", str(PENDULUM_CSV), "--json"], capture_output=True, text=True, timeout=60,
+    )
+    assert proc.stdout == ""
+    _assert_one_line_error(proc.returncode, proc.stderr, "floating")
