@@ -18,18 +18,21 @@ The world z is up; the frame ``tool0`` is DH frame 6.
 
 from __future__ import annotations
 
-import argparse
-import tempfile
 from pathlib import Path
 
 import numpy as np
-import yourdfpy
-from lxml import etree
 from scipy.spatial.transform import Rotation
 from yourdfpy import Cylinder, Geometry, Inertial, Joint, Limit, Link, Robot, Visual
 
 import urdf
-from rbc.trajectory import FourierTrajectory, write_csv
+from rbc.trajectory import FourierTrajectory
+from robots.urdf_tools import (
+    cylinder_inertia,
+    generator_main,
+    trajectory_csv,
+    transform,
+    urdf_document,
+)
 
 #: Standard DH parameters of the UR5: d [m], a [m], α [rad].
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
@@ -55,33 +58,31 @@ VELOCITY_LIMITS = (3.15,) * 6
 
 #: Joint names.
 JOINTS = (
-    "shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3",
+    "shoulder_pan",
+    "shoulder_lift",
+    "elbow",
+    "wrist_1",
+    "wrist_2",
+    "wrist_3",
 )
 
 #: The shipped reference: a 4 s period around a bent, singularity-free posture.
 REFERENCE_PERIOD = 4.0
 REFERENCE_DT = 0.01
 #: Rows [a0, a1, a2, b1, b2] [rad] of the Fourier series per joint.
-REFERENCE_COEFFICIENTS = np.array([
-    [0.0, 0.0, 0.0, 0.6, 0.1],
-    [-1.2, 0.2, 0.0, 0.0, 0.1],
-    [1.5, -0.2, 0.05, 0.2, 0.0],
-    [-1.8, 0.0, 0.0, 0.4, 0.0],
-    [-1.5708, 0.3, 0.0, 0.0, 0.1],
-    [0.0, 0.0, 0.1, 0.8, 0.0],
-])
+REFERENCE_COEFFICIENTS = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.6, 0.1],
+        [-1.2, 0.2, 0.0, 0.0, 0.1],
+        [1.5, -0.2, 0.05, 0.2, 0.0],
+        [-1.8, 0.0, 0.0, 0.4, 0.0],
+        [-1.5708, 0.3, 0.0, 0.0, 0.1],
+        [0.0, 0.0, 0.1, 0.8, 0.0],
+    ]
+)
 
 #: Where the shipped reference CSV lives.
 REFERENCE_PATH = Path(__file__).resolve().parent / "data" / "reference.csv"
-
-
-def _transform(xyz=(0.0, 0.0, 0.0), rotation: np.ndarray | None = None) -> np.ndarray:
-    """Homogeneous transform from a translation [m] and a rotation matrix, shape (4, 4)."""
-    T = np.eye(4)
-    T[:3, 3] = xyz
-    if rotation is not None:
-        T[:3, :3] = rotation
-    return T
 
 
 def _rx(angle: float) -> np.ndarray:
@@ -90,13 +91,7 @@ def _rx(angle: float) -> np.ndarray:
 
 def _dh_tail(i: int) -> np.ndarray:
     """Tx(a_i) Rx(α_i): from URDF link i to DH frame i, shape (4, 4)."""
-    return _transform((DH_A[i], 0.0, 0.0), _rx(DH_ALPHA[i]))
-
-
-def _cylinder_inertia(mass: float, radius: float, length: float) -> np.ndarray:
-    """Uniform solid cylinder along z about its centre [kg m²], shape (3, 3)."""
-    transverse = mass * (3.0 * radius**2 + length**2) / 12.0
-    return np.diag([transverse, transverse, mass * radius**2 / 2.0])
+    return transform((DH_A[i], 0.0, 0.0), rotation=_rx(DH_ALPHA[i]))
 
 
 def _link_extent(i: int) -> float:
@@ -115,20 +110,30 @@ def build_robot() -> Robot:
         tail = _dh_tail(i)
         # along the link's longer DH offset: x for a_i ≠ 0 (upper arm, forearm), else DH z
         axis = np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]) if DH_A[i] else np.eye(3)
-        com = tail @ _transform(CENTRES[i])
-        inertial_rotation = tail[:3, :3] @ (Rotation.from_euler("y", np.pi / 2).as_matrix()
-                                            if DH_A[i] else np.eye(3))
-        inertial_origin = _transform(com[:3, 3], inertial_rotation)
-        visual_origin = tail @ _transform((-DH_A[i] / 2, 0.0, 0.0), axis if DH_A[i] else None)
+        com = tail @ transform(CENTRES[i])
+        inertial_rotation = tail[:3, :3] @ (
+            Rotation.from_euler("y", np.pi / 2).as_matrix() if DH_A[i] else np.eye(3)
+        )
+        inertial_origin = transform(com[:3, 3], rotation=inertial_rotation)
+        visual_origin = tail @ transform(
+            (-DH_A[i] / 2, 0.0, 0.0), rotation=axis if DH_A[i] else None
+        )
         link = f"link{i + 1}"
         links.append(
             Link(
                 name=link,
-                inertial=Inertial(origin=inertial_origin, mass=MASSES[i],
-                                  inertia=_cylinder_inertia(MASSES[i], RADII[i], length)),
-                visuals=[Visual(name=link, origin=visual_origin,
-                                geometry=Geometry(cylinder=Cylinder(radius=RADII[i],
-                                                                    length=length)))],
+                inertial=Inertial(
+                    origin=inertial_origin,
+                    mass=MASSES[i],
+                    inertia=cylinder_inertia(MASSES[i], RADII[i], length),
+                ),
+                visuals=[
+                    Visual(
+                        name=link,
+                        origin=visual_origin,
+                        geometry=Geometry(cylinder=Cylinder(radius=RADII[i], length=length)),
+                    )
+                ],
             )
         )
         joints.append(
@@ -137,29 +142,27 @@ def build_robot() -> Robot:
                 type="revolute",
                 parent=parent,
                 child=link,
-                origin=previous_tail @ _transform((0.0, 0.0, DH_D[i])),
+                origin=previous_tail @ transform((0.0, 0.0, DH_D[i])),
                 axis=np.array([0.0, 0.0, 1.0]),
-                limit=Limit(effort=EFFORT_LIMITS[i], velocity=VELOCITY_LIMITS[i],
-                            lower=-2 * np.pi, upper=2 * np.pi),
+                limit=Limit(
+                    effort=EFFORT_LIMITS[i],
+                    velocity=VELOCITY_LIMITS[i],
+                    lower=-2 * np.pi,
+                    upper=2 * np.pi,
+                ),
             )
         )
         parent, previous_tail = link, tail
     links.append(Link(name="tool0"))
-    joints.append(Joint(name="tool0_joint", type="fixed", parent=parent, child="tool0",
-                        origin=previous_tail))
+    joints.append(
+        Joint(name="tool0_joint", type="fixed", parent=parent, child="tool0", origin=previous_tail)
+    )
     return Robot(name="arm6", links=links, joints=joints)
 
 
 def urdf_text() -> str:
     """The URDF document, as written to ``urdf/arm6.urdf``."""
-    model = yourdfpy.URDF(robot=build_robot(), build_scene_graph=False, load_meshes=False)
-    # yourdfpy's write_xml_string drops its keyword arguments; serialise its tree here
-    text = etree.tostring(
-        model.write_xml(), pretty_print=True, xml_declaration=True, encoding="UTF-8"
-    ).decode()
-    declaration, _, body = text.partition("\n")
-    comment = "<!-- Generated by robots/arm6/urdf_gen.py; do not edit by hand. -->"
-    return f"{declaration}\n{comment}\n{body}"
+    return urdf_document(build_robot(), "robots/arm6/urdf_gen.py")
 
 
 def dh_forward(q: np.ndarray) -> np.ndarray:
@@ -168,7 +171,8 @@ def dh_forward(q: np.ndarray) -> np.ndarray:
     for i in range(6):
         c, s = np.cos(q[i]), np.sin(q[i])
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        T = T @ _transform((0.0, 0.0, 0.0), Rz) @ _transform((0.0, 0.0, DH_D[i])) @ _dh_tail(i)
+        joint = transform((0.0, 0.0, 0.0), rotation=Rz) @ transform((0.0, 0.0, DH_D[i]))
+        T = T @ joint @ _dh_tail(i)
     return T
 
 
@@ -179,24 +183,19 @@ def reference() -> FourierTrajectory:
 
 def reference_text() -> str:
     """The shipped reference CSV, as written to ``data/reference.csv``."""
-    with tempfile.TemporaryDirectory() as tmp:
-        path = f"{tmp}/reference.csv"
-        write_csv(path, reference(), REFERENCE_DT)
-        with open(path, encoding="utf-8") as fh:
-            return fh.read()
+    return trajectory_csv(reference(), REFERENCE_DT)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Write the URDF and the reference CSV."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default=str(urdf.DIRECTORY / "arm6.urdf"))
-    parser.add_argument("--reference-out", default=str(REFERENCE_PATH))
-    args = parser.parse_args(argv)
-    for path, text in ((args.out, urdf_text()), (args.reference_out, reference_text())):
-        with open(path, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        print(f"wrote {path}")
-    return 0
+    return generator_main(
+        __doc__.splitlines()[0],
+        {
+            "--out": (str(urdf.DIRECTORY / "arm6.urdf"), urdf_text),
+            "--reference-out": (str(REFERENCE_PATH), reference_text),
+        },
+        argv,
+    )
 
 
 if __name__ == "__main__":
