@@ -1,0 +1,338 @@
+"""Section 4.2: robustness of ILC + PD-SDRE + SMC to ±30 % changes of the plant's P.
+
+``python -m robots.prosthesis.robustness`` runs, with the controller keeping the nominal
+URDF model and the plant integrating equation (2) with a perturbed P vector
+(:class:`robots.prosthesis.plant.PerturbedLegPlant`):
+
+* the nominal plant and P ±30 % all at once, ILC with ``--iterations`` trials (default
+  Table 2's 10);
+* each P_i ±30 % alone, ILC with ``--single-iterations`` trials (default 5, as in the
+  paper): 16 runs.
+
+It prints one table of the 2 + 16 runs (and the nominal reference row), and with ``--out``
+writes robustness.csv, robustness.json and the figures of Figs 3–5 (GRF, tracking,
+control) with the nominal and ±30 % runs overlaid. Runs are Dask tasks on an embedded
+LocalCluster (``--workers``), an existing one (``--scheduler``), or serial (``--serial``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from dataclasses import asdict, dataclass
+
+from rbc.exceptions import ParameterError
+from rbc.simulation import SimulationResult
+from robots.cli import OneLineParser, guarded
+from robots.output import write_json, write_results
+from robots.prosthesis.experiment import TABLE2
+from robots.prosthesis.parameters import P_NAMES
+from robots.prosthesis.sweep import METRICS, flat_metrics, run_tasks
+
+#: Controller of section 4.2.
+CONTROLLER = "ilc-pd-sdre-smc"
+
+
+@dataclass(frozen=True)
+class RobustnessSpec:
+    """One run of section 4.2.
+
+    Attributes:
+        label: Row label ("nominal", "all +30 %", "P3 −30 %", ...).
+        scales: Parameter name → factor of the plant's P.
+        iterations: ILC trials.
+        duration: Trial length [s].
+        strides: Strides of the default reference.
+        keep_series: Return the final trial's time series (for the figures).
+    """
+
+    label: str
+    scales: tuple[tuple[str, float], ...]
+    iterations: int
+    duration: float
+    strides: int = 4
+    keep_series: bool = False
+
+
+@dataclass(frozen=True)
+class RobustnessRow:
+    """Outcome of one run: final- and first-trial metrics by :data:`METRICS` key.
+
+    Attributes:
+        label: Row label.
+        scales: Parameter name → factor.
+        iterations: ILC trials run.
+        final: Metrics of the last trial.
+        first: Metrics of the first trial (before any learning).
+        saturation: Largest fraction of the final trial an actuator was saturated.
+        recoveries: Riccati recoveries over all trials.
+        series: Final trial's time series, or ``None``.
+    """
+
+    label: str
+    scales: tuple[tuple[str, float], ...]
+    iterations: int
+    final: dict[str, float]
+    first: dict[str, float]
+    saturation: float
+    recoveries: int
+    series: SimulationResult | None = None
+
+
+def run_one(spec: RobustnessSpec) -> RobustnessRow:
+    """Run one perturbed plant under ILC + PD-SDRE + SMC (a Dask task)."""
+    from robots.prosthesis.comparison import main_reference, run_controller
+    from robots.prosthesis.plant import PerturbedLegPlant
+
+    plant = PerturbedLegPlant.scaled(dict(spec.scales))
+    run = run_controller(
+        CONTROLLER, main_reference(spec.strides), spec.duration, spec.iterations, plant=plant
+    )
+    m = run.final.metrics
+    return RobustnessRow(
+        spec.label,
+        spec.scales,
+        spec.iterations,
+        flat_metrics(m),
+        flat_metrics(run.trials[0].metrics),
+        float(max(m.saturation_fraction)),
+        int(sum(tr.metrics.recoveries for tr in run.trials)),
+        run.final.result if spec.keep_series else None,
+    )
+
+
+def plan(
+    duration: float,
+    iterations: int = TABLE2.iterations,
+    single_iterations: int = 5,
+    change: float = 0.3,
+    parameters: tuple[str, ...] = P_NAMES,
+) -> list[RobustnessSpec]:
+    """Nominal, all ±change, and each of ``parameters`` ±change alone.
+
+    Raises:
+        ChoiceError: A parameter name that is not one of P1 … P8.
+        ParameterError: A change outside (0, 1).
+    """
+    from robots.prosthesis.plant import scaled_p
+
+    if not 0.0 < change < 1.0:
+        raise ParameterError(f"change must be in (0, 1), got {change}")
+    scaled_p({name: 1.0 for name in parameters})  # ChoiceError on an unknown name
+    pct = round(100 * change)
+    out = [
+        RobustnessSpec("nominal", (), iterations, duration, keep_series=True),
+        RobustnessSpec(
+            f"all +{pct} %",
+            tuple((p, 1 + change) for p in P_NAMES),
+            iterations,
+            duration,
+            keep_series=True,
+        ),
+        RobustnessSpec(
+            f"all −{pct} %",
+            tuple((p, 1 - change) for p in P_NAMES),
+            iterations,
+            duration,
+            keep_series=True,
+        ),
+    ]
+    for name in parameters:
+        for sign, factor in (("+", 1 + change), ("−", 1 - change)):
+            out.append(
+                RobustnessSpec(
+                    f"{name} {sign}{pct} %", ((name, factor),), single_iterations, duration
+                )
+            )
+    return out
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+#: Columns of the table (a subset of :data:`METRICS`).
+COLUMNS = (
+    "rmse1_normalized",
+    "rmse2",
+    "rmse3",
+    "rmsu1_feedback",
+    "rmsu2_feedback",
+    "rmsu3_feedback",
+    "rmsu1",
+    "rmsu2",
+    "rmsu3",
+    "peak_grf",
+)
+
+
+def table(rows: list[RobustnessRow]) -> str:
+    """Markdown table of the runs, with the change of RMSE1 vs the nominal run."""
+    nominal = next((r for r in rows if r.label == "nominal"), None)
+    head = [
+        "plant",
+        "ILC trials",
+        *(METRICS[c] for c in COLUMNS),
+        "max saturated",
+        "recoveries",
+        "RMSE1 vs nominal",
+    ]
+    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
+    for r in rows:
+        rel = "—"
+        if nominal is not None and r is not nominal and r.iterations == nominal.iterations:
+            base = nominal.final["rmse1_normalized"]
+            rel = f"{100 * (r.final['rmse1_normalized'] / base - 1):+.1f} %"
+        cells = [
+            r.label,
+            str(r.iterations),
+            *(_fmt(r.final[c]) for c in COLUMNS),
+            f"{100 * r.saturation:.1f} %",
+            str(r.recoveries),
+            rel,
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _write_csv(path, rows: list[RobustnessRow]) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "plant",
+                *P_NAMES,
+                "iterations",
+                *COLUMNS,
+                *(f"first_{c}" for c in COLUMNS),
+                "max_saturation",
+                "recoveries",
+            ]
+        )
+        for r in rows:
+            scales = dict(r.scales)
+            w.writerow(
+                [
+                    r.label,
+                    *(scales.get(p, 1.0) for p in P_NAMES),
+                    r.iterations,
+                    *(r.final[c] for c in COLUMNS),
+                    *(r.first[c] for c in COLUMNS),
+                    r.saturation,
+                    r.recoveries,
+                ]
+            )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command's options."""
+    p = OneLineParser(
+        prog="python -m robots.prosthesis.robustness",
+        description="Section 4.2: ILC + PD-SDRE + SMC on plants with P ±30 % (all at once "
+        "and one at a time); the controller keeps the nominal model.",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=4.8,
+        metavar="S",
+        help="trial length [s] (default: %(default)s, the 4-stride reference)",
+    )
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=TABLE2.iterations,
+        help="ILC trials of the nominal and all-at-once runs (default: %(default)s)",
+    )
+    p.add_argument(
+        "--single-iterations",
+        type=int,
+        default=5,
+        help="ILC trials of the one-at-a-time runs (default: %(default)s)",
+    )
+    p.add_argument(
+        "--change",
+        type=float,
+        default=0.3,
+        help="relative change (default: %(default)s, i.e. ±30 %%)",
+    )
+    p.add_argument(
+        "--parameters",
+        default=",".join(P_NAMES),
+        help="comma-separated parameters to change one at a time (default: all of P1…P8)",
+    )
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", default=None, help="address of an existing Dask scheduler"
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="worker processes of the embedded cluster (default: %(default)s)",
+    )
+    p.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="write robustness.csv, robustness.json and fig3–5 PNGs here",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiment described by parsed ``args``; returns the exit status."""
+    from robots.prosthesis import figures
+
+    if not args.duration > 0:
+        raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    if args.iterations < 1 or args.single_iterations < 1:
+        raise ParameterError("--iterations and --single-iterations must be >= 1")
+    names = tuple(s.strip() for s in args.parameters.split(",") if s.strip())
+    specs = plan(args.duration, args.iterations, args.single_iterations, args.change, names)
+    rows = run_tasks(
+        run_one,
+        specs,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        serial=args.serial,
+        progress=not args.quiet,
+        desc="plants",
+    )
+    print(
+        f"ILC + PD-SDRE + SMC (Table 2), nominal model in the controller, plant = "
+        f"equation (2) with P changed; {args.duration:g} s trials; metrics of the final "
+        "trial. RMSE1 is divided by 0.02 m; RMSU fb = feedback + SMC part, RMSU total = "
+        "the saturated command (includes u_add and the learned H)."
+    )
+    print()
+    print(table(rows))
+    if args.out is not None:
+        runs = {r.label: r.series for r in rows if r.series is not None}
+        data = {
+            "settings": vars(args),
+            "rows": [{k: v for k, v in asdict(r).items() if k != "series"} for r in rows],
+        }
+        write_results(
+            args.out,
+            {
+                "robustness.csv": lambda p: _write_csv(p, rows),
+                "robustness.json": lambda p: write_json(p, data),
+                "fig3_grf.png": lambda p: figures.grf_figure(runs, p),
+                "fig4_tracking.png": lambda p: figures.tracking_figure(runs, p),
+                "fig5_control.png": lambda p: figures.control_figure(runs, p),
+            },
+        )
+        print(f"results written to {args.out}/")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: parse, run, and turn framework errors into one line on stderr."""
+    args = build_parser().parse_args(argv)
+    return guarded(lambda: run(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,281 @@
+"""Table 3 of the paper, reproduced: every controller on the same reference and x_initial.
+
+``python -m robots.prosthesis.table3`` runs each controller of
+:data:`robots.prosthesis.comparison.REGISTRY` on the nominal leg (URDF plant and model,
+belt of Table 1, 1 kHz sampled control) from x_initial along the blended default
+reference, and prints one markdown table: our value and the paper's beside it for each of
+Table 3's metrics, with the reduction that ILC + PD-SDRE + SMC achieves over that
+controller in brackets, (row − ILC) / row, ours and the paper's. RMSE_1 is divided by
+0.02 m as in the paper. Table 3's RMSU is compared with our *feedback* RMSU (the
+error-driven part: feedback + robust term), because the paper's 31.6 N hip RMSU cannot
+include the ≈ 505 N weight that every total command carries; the total RMSU is listed
+too. ``--out DIR`` writes table3.csv, table3.json and table3.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from dataclasses import asdict, dataclass
+
+from rbc.exceptions import ParameterError
+from robots.cli import OneLineParser, guarded
+from robots.output import write_json, write_results
+from robots.prosthesis.comparison import (
+    GAINS,
+    NAMES,
+    entry,
+    main_reference,
+    parse_names,
+    run_controller,
+)
+from robots.prosthesis.experiment import PAPER_TABLE3, TABLE2
+from robots.prosthesis.sweep import flat_metrics
+
+#: Table 3's metrics: (our key, paper key, label).
+PAPER_METRICS = (
+    ("rmse1_normalized", "rmse1_normalized", "RMSE1 / 0.02 m"),
+    ("rmse2", "rmse2", "RMSE2 [rad]"),
+    ("rmse3", "rmse3", "RMSE3 [rad]"),
+    ("rmsu1_feedback", "rmsu1", "RMSU1 fb [N]"),
+    ("rmsu2_feedback", "rmsu2", "RMSU2 fb [N m]"),
+    ("rmsu3_feedback", "rmsu3", "RMSU3 fb [N m]"),
+)
+#: Total-command RMSU (no paper counterpart).
+TOTAL_METRICS = (
+    ("rmsu1", "RMSU1 total [N]"),
+    ("rmsu2", "RMSU2 total [N m]"),
+    ("rmsu3", "RMSU3 total [N m]"),
+)
+
+#: The proposed controller, against which the reductions are computed.
+PROPOSED = "ilc-pd-sdre-smc"
+
+NOTE = (
+    "Cells: ours [reduction by ILC + PD-SDRE + SMC over this row, (row - ILC)/row]; "
+    "paper [the same from the paper's values]. RMSE1 is divided by 0.02 m (the paper's "
+    "'maximal hip displacement'). 'RMSU fb' is the error-driven part of our command "
+    "(feedback + SMC/robust term), compared with Table 3's RMSU; 'RMSU total' is the "
+    "saturated command sent to the actuators, which includes u_add = G + R + T_e (the "
+    "~505 N leg weight on the hip) and, for ILC, the learned H, or for the adaptive law "
+    "Y theta_hat, or for computed torque the inverse dynamics."
+)
+
+
+@dataclass(frozen=True)
+class Table3Row:
+    """One controller's result.
+
+    Attributes:
+        name: Registry key.
+        label: Display name.
+        trials: Trials run (ILC iterations; 1 for the others).
+        metrics: Final trial's metrics (robots.prosthesis.sweep.METRICS keys).
+        paper: The paper's Table 3 values for this controller, or ``None``.
+        saturation: Largest fraction of the run an actuator was saturated.
+        recoveries: Riccati recoveries, all trials.
+        gains: Where the gains come from.
+    """
+
+    name: str
+    label: str
+    trials: int
+    metrics: dict[str, float]
+    paper: dict[str, float] | None
+    saturation: float
+    recoveries: int
+    gains: str
+
+
+def run_table(
+    names: list[str] | tuple[str, ...] = NAMES,
+    duration: float | None = None,
+    iterations: int = TABLE2.iterations,
+    strides: int = 4,
+    progress: bool = False,
+    log=None,
+) -> list[Table3Row]:
+    """Run every controller in ``names`` and collect the rows (in order)."""
+    reference = main_reference(strides)
+    duration = reference.duration if duration is None else duration
+    rows = []
+    for name in names:
+        e = entry(name)
+        run = run_controller(name, reference, duration, iterations, gains=GAINS, progress=progress)
+        m = run.final.metrics
+        rows.append(
+            Table3Row(
+                name,
+                e.label,
+                len(run.trials),
+                flat_metrics(m),
+                None if e.paper is None else dict(PAPER_TABLE3[e.paper]),
+                float(max(m.saturation_fraction)),
+                int(sum(tr.metrics.recoveries for tr in run.trials)),
+                e.gains,
+            )
+        )
+        if log is not None:
+            log(f"{name}: done ({len(run.trials)} trial(s))")
+    return rows
+
+
+def _fmt(x: float | None) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    return f"{x:.4g}"
+
+
+def _reduction(row_value: float, proposed_value: float) -> str:
+    if row_value == 0:
+        return "—"
+    return f"{100 * (row_value - proposed_value) / row_value:+.1f} %"
+
+
+def markdown(rows: list[Table3Row]) -> str:
+    """The side-by-side markdown table (see :data:`NOTE`)."""
+    ours0 = next((r for r in rows if r.name == PROPOSED), None)
+    paper0 = PAPER_TABLE3["ILC + PD-SDRE + SMC"]
+    head = ["controller", "trials"]
+    for _, _, label in PAPER_METRICS:
+        head += [f"{label} ours", "paper"]
+    head += [label for _, label in TOTAL_METRICS] + ["max saturated", "recoveries"]
+    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
+    for r in rows:
+        cells = [r.label, str(r.trials)]
+        for key, pkey, _ in PAPER_METRICS:
+            ours = _fmt(r.metrics[key])
+            if ours0 is not None and r is not ours0:
+                ours += f" [{_reduction(r.metrics[key], ours0.metrics[key])}]"
+            if r.paper is None:
+                paper = "—"
+            else:
+                paper = _fmt(r.paper[pkey])
+                if r.name != PROPOSED:
+                    paper += f" [{_reduction(r.paper[pkey], paper0[pkey])}]"
+            cells += [ours, paper]
+        cells += [_fmt(r.metrics[k]) for k, _ in TOTAL_METRICS]
+        cells += [f"{100 * r.saturation:.1f} %", str(r.recoveries)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _write_csv(path, rows: list[Table3Row]) -> None:
+    keys = [k for k, _, _ in PAPER_METRICS] + [k for k, _ in TOTAL_METRICS] + ["peak_grf"]
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "controller",
+                "label",
+                "trials",
+                *keys,
+                *(f"paper_{p}" for _, p, _ in PAPER_METRICS),
+                "max_saturation",
+                "recoveries",
+                "gains",
+            ]
+        )
+        for r in rows:
+            paper = [("" if r.paper is None else r.paper[p]) for _, p, _ in PAPER_METRICS]
+            w.writerow(
+                [
+                    r.name,
+                    r.label,
+                    r.trials,
+                    *(r.metrics[k] for k in keys),
+                    *paper,
+                    r.saturation,
+                    r.recoveries,
+                    r.gains,
+                ]
+            )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command's options."""
+    p = OneLineParser(
+        prog="python -m robots.prosthesis.table3",
+        description="Table 3: every controller on the same reference and x_initial, "
+        "beside the paper's values.",
+    )
+    p.add_argument(
+        "--controllers",
+        default=",".join(NAMES),
+        metavar="A,B",
+        help=f"comma-separated controllers (default: all: {', '.join(NAMES)})",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="trial length [s] (default: the reference's, 4.8 s)",
+    )
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=TABLE2.iterations,
+        help="ILC trials of the learning controller (default: %(default)s)",
+    )
+    p.add_argument(
+        "--strides",
+        type=int,
+        default=4,
+        help="strides of the default reference (default: %(default)s)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="write table3.csv, table3.json and table3.md here",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the comparison described by parsed ``args``; returns the exit status."""
+    import sys
+
+    names = parse_names(args.controllers)
+    if not names:
+        raise ParameterError("--controllers is empty")
+    if args.duration is not None and not args.duration > 0:
+        raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    if args.iterations < 1 or args.strides < 1:
+        raise ParameterError("--iterations and --strides must be >= 1")
+    log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    rows = run_table(names, args.duration, args.iterations, args.strides, log=log)
+    text = markdown(rows)
+    print(text)
+    print()
+    print(NOTE)
+    if args.out is not None:
+        data = {
+            "settings": vars(args),
+            "note": NOTE,
+            "gains": asdict(GAINS),
+            "rows": [asdict(r) for r in rows],
+        }
+        write_results(
+            args.out,
+            {
+                "table3.csv": lambda p: _write_csv(p, rows),
+                "table3.json": lambda p: write_json(p, data),
+                "table3.md": lambda p: p.write_text(text + "\n\n" + NOTE + "\n", encoding="utf-8"),
+            },
+        )
+        print(f"results written to {args.out}/")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: parse, run, and turn framework errors into one line on stderr."""
+    args = build_parser().parse_args(argv)
+    return guarded(lambda: run(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,126 @@
+"""Comparison controllers of Table 3 and the perturbed plant of section 4.2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.adaptive_impedance import (
+    AdaptiveImpedance,
+    nominal_parameters,
+    slotine_li_regressor,
+)
+from controllers.base import ReferenceSample
+from controllers.integral_sdre import IntegralSdre
+from rbc.exceptions import ChoiceError, ParameterError
+from rbc.simulation import RigidBodyPlant
+from robots.prosthesis import comparison
+from robots.prosthesis.parameters import P_NAMES
+from robots.prosthesis.plant import PerturbedLegPlant, scaled_p
+from tests.utils import assert_close, belt, leg, random_leg_states
+
+#: Measured on 0.6 s runs (blend + start of stance), 1 kHz, tuned gains: the largest RMSE
+#: over all seven controllers was 6.9e-5 m (LQR), 1.5e-4 rad (LQR, thigh), 1.1e-4 rad
+#: (PD + gravity, knee); the bounds below leave a factor of about 3.
+RMSE_BOUND = (2e-4, 5e-4, 5e-4)
+
+
+@pytest.fixture(scope="module")
+def short_runs():
+    reference = comparison.main_reference(strides=1)
+    return {
+        name: comparison.run_controller(name, reference, 0.6, 2).final.metrics
+        for name in comparison.NAMES
+    }
+
+
+@pytest.mark.parametrize("name", comparison.NAMES)
+def test_every_controller_tracks_the_nominal_leg(short_runs, name):
+    """Each controller keeps every RMSE under RMSE_BOUND and never saturates, 0.6 s run."""
+    m = short_runs[name]
+    assert np.all(np.array(m.rmse) < np.array(RMSE_BOUND)), m.rmse
+    assert max(m.saturation_fraction) == 0.0
+
+
+def test_unknown_controller_lists_the_valid_ones():
+    """An unknown controller name raises ChoiceError naming every registered controller."""
+    with pytest.raises(ChoiceError) as info:
+        comparison.entry("pid")
+    for name in comparison.NAMES:
+        assert repr(name) in str(info.value)
+    with pytest.raises(ChoiceError):
+        comparison.parse_names("lqr, nope")
+
+
+def test_unknown_parameter_lists_the_valid_ones():
+    """A parameter name outside P1…P8 raises ChoiceError listing P1…P8."""
+    with pytest.raises(ChoiceError) as info:
+        scaled_p({"P9": 1.1})
+    for name in P_NAMES:
+        assert repr(name) in str(info.value)
+
+
+def test_indefinite_mass_perturbation_is_refused():
+    """P1 x 0.1 makes M_P indefinite: refused with a message giving the P values."""
+    with pytest.raises(ParameterError) as info:
+        PerturbedLegPlant.scaled({"P1": 0.1})
+    message = str(info.value)
+    assert "not positive definite" in message and "P1=5.146" in message
+    PerturbedLegPlant.scaled({name: 0.7 for name in P_NAMES})  # ±30 % is accepted
+
+
+def test_nominal_perturbed_plant_matches_the_urdf_plant():
+    """With the nominal P, equation (2) and the URDF plant agree on q̈ and the GRF."""
+    robot = leg()
+    urdf_plant = RigidBodyPlant(robot, belt(robot))
+    plant = PerturbedLegPlant(scaled_p({}))
+    rng = np.random.default_rng(3)
+    q_all, v_all = random_leg_states(rng, 20)
+    for q, v in zip(q_all, v_all, strict=True):
+        u = rng.normal(0.0, 100.0, 3)
+        assert_close(plant.acceleration(q, v, u), urdf_plant.acceleration(q, v, u), 1e-9, "qdd")
+        a, b = plant.contact_force(q), urdf_plant.contact_force(q)
+        assert_close(a.force_world, b.force_world, 1e-9, "force")
+        assert_close(a.generalized, b.generalized, 1e-9, "generalized")
+
+
+def test_slotine_li_regressor_reproduces_the_model():
+    """Y(q, q̇, q̇_r, q̈_r) θ₀ = M q̈_r + C(q, q̇) q̇_r + G + R(q̇) at random states."""
+    robot = leg()
+    theta = nominal_parameters(robot)
+    rng = np.random.default_rng(5)
+    q_all, v_all = random_leg_states(rng, 10)
+    for q, v in zip(q_all, v_all, strict=True):
+        v_r, a_r = rng.normal(size=3), rng.normal(size=3)
+        expected = (
+            robot.mass_matrix(q) @ a_r
+            + robot.coriolis_matrix(q, v) @ v_r
+            + robot.gravity(q)
+            + robot.joint_friction(v)
+        )
+        assert_close(slotine_li_regressor(robot, q, v, v_r, a_r) @ theta, expected, 1e-10)
+
+
+def test_adaptation_moves_the_estimate_and_respects_the_box():
+    """Outside the dead zone θ̂ changes; it stays in θ₀ ± (bound |θ₀| + floor)."""
+    robot = leg()
+    ctrl = AdaptiveImpedance(robot, 20.0, 50.0, 10.0, 0.01, gamma=10.0, bound=0.2)
+    ref = ReferenceSample(np.array([0.0, 1.2, 0.3]), np.zeros(3), np.zeros(3))
+    q, v = np.array([0.02, 1.3, 0.2]), np.array([0.3, -1.0, 2.0])
+    for k in range(200):
+        ctrl.command(1e-3 * k, q, v, ref)
+    assert np.any(ctrl.theta != ctrl.theta0)
+    assert np.all(ctrl.theta >= ctrl.lower) and np.all(ctrl.theta <= ctrl.upper)
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.theta, ctrl.theta0)
+
+
+def test_integral_state_is_the_time_integral_of_the_error():
+    """σ after 100 ticks of 1 ms at a constant error e is 0.1 s · e (rectangle rule)."""
+    robot = leg()
+    ctrl = IntegralSdre(robot, 1.0, np.ones(6), 1.0)
+    ref = ReferenceSample(np.array([0.0, 1.2, 0.3]), np.zeros(3), np.zeros(3))
+    e = np.array([0.01, -0.02, 0.03])
+    for k in range(101):
+        ctrl.command(1e-3 * k, ref.r + e, np.zeros(3), ref)
+    assert_close(ctrl.sigma, 0.1 * e, 1e-9, "sigma")

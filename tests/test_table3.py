@@ -1,0 +1,49 @@
+"""The Table 3 command: every controller, finite numbers, one table; bad names refused."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+from robots.prosthesis import table3
+from robots.prosthesis.comparison import NAMES, REGISTRY
+
+
+def test_table_has_every_controller_with_finite_numbers(tmp_path, capsys):
+    """All 7 rows are printed and written; every metric in the CSV is finite."""
+    status = table3.main(
+        [
+            "--duration",
+            "0.6",
+            "--iterations",
+            "2",
+            "--strides",
+            "1",
+            "--out",
+            str(tmp_path),
+            "--quiet",
+        ]
+    )
+    assert status == 0
+    out = capsys.readouterr().out
+    for e in REGISTRY.values():
+        assert f"| {e.label} |" in out
+    assert "nan" not in out.lower() and "inf" not in out.lower()
+    assert "0.02 m" in out and "RMSU fb" in out and "RMSU total" in out
+    with open(tmp_path / "table3.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["controller"] for r in rows] == list(NAMES)
+    for r in rows:
+        for key in ("rmse1_normalized", "rmse2", "rmse3", "rmsu1_feedback", "rmsu1"):
+            assert math.isfinite(float(r[key])), (r["controller"], key)
+    data = json.loads((tmp_path / "table3.json").read_text())
+    assert data["rows"][0]["trials"] == 2 and data["rows"][1]["trials"] == 1
+
+
+def test_unknown_controller_is_one_line_listing_the_valid_ones(capsys):
+    """--controllers with an unknown name exits 2 with the valid names on stderr."""
+    assert table3.main(["--controllers", "lqr,pid", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'pid'" in err
+    assert all(repr(name) in err for name in NAMES)
