@@ -20,7 +20,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from controllers.riccati import care_residual, solve_care  # noqa: E402
+from controllers.riccati import CareSolver, care_residual, solve_care  # noqa: E402
 from rbc.model import RobotModel  # noqa: E402
 
 #: Table 2's SDRE weights.
@@ -110,9 +110,31 @@ def run_benchmark(count: int = 500, repeats: int = 3) -> None:
         warm_meta.append((sol.method, sol.iterations, sol.recovered))
         return sol.X
 
+    solver = CareSolver(Q_LEG, R_LEG)
+    history: list[np.ndarray] = []
+
+    def ours_extrapolated(i: int) -> np.ndarray:
+        """What RiccatiGain does: Newton from the quadratic extrapolation of 3 solutions."""
+        A, B = pairs[i]
+        if len(history) < 3:
+            start = warm_prev[0]
+        else:
+            start = 3.0 * (history[0] - history[1]) + history[2]
+        sol = solver.newton(A, B, start)
+        if sol is None:  # never on this trajectory; the full chain otherwise
+            sol = solver.solve(A, B, warm_prev[0])
+        warm_prev[0] = sol.X
+        history.insert(0, sol.X)
+        del history[3:]
+        extrap_meta.append(sol.iterations)
+        return sol.X
+
+    extrap_meta: list[int] = []
+    extrap_last: list[int] = []
     solvers: dict[str, Callable[[int], np.ndarray | None]] = {
         "scipy": scipy_solve,
         "ours-warm": ours_warm,
+        "ours-extrap": ours_extrapolated,
         "ours-cold": ours_cold,
     }
     try:
@@ -135,10 +157,14 @@ def run_benchmark(count: int = 500, repeats: int = 3) -> None:
         for _ in range(max(repeats, 1)):
             warm_prev[0] = solve_care(*pairs[0], Q_LEG, R_LEG).X  # tick −1: one cold solve
             warm_meta.clear()
+            history.clear()
+            extrap_meta.clear()
             runs.append(_time_calls(solve, count))
         results[name] = (np.min([times for times, _ in runs], axis=0), runs[-1][1])
         if name == "ours-warm":
             warm_last = list(warm_meta)
+        if name == "ours-extrap":
+            extrap_last = list(extrap_meta)
 
     print(f"CARE along a gait-like trajectory: {count} states, {DT * 1e3:.1f} ms apart")
     print("Q = diag(1e13, 1e11, 1e11, 1e6, 1e5, 5e5), R = 0.1 I; reference = scaled scipy + 2 NK")
@@ -167,6 +193,11 @@ def run_benchmark(count: int = 500, repeats: int = 3) -> None:
         f"ours-warm: methods {sorted(methods)}, Newton iterations "
         f"(iterations: ticks) {iters}, "
         f"recovered {sum(r for _, _, r in warm_last)}"
+    )
+    values, counts = np.unique(extrap_last, return_counts=True)
+    print(
+        "ours-extrap (CareSolver, RiccatiGain's quadratic warm start): Newton iterations "
+        f"{ {int(i): int(c) for i, c in zip(values, counts, strict=True)} }"
     )
 
 

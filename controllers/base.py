@@ -53,7 +53,7 @@ PARTS = ("feedback", "robust", "learning", "compensation")
 
 def saturate(u: np.ndarray, limit: np.ndarray) -> np.ndarray:
     """Clip ``u`` to [−limit, limit] elementwise, equation (28). Shapes (n,)."""
-    return np.clip(u, -limit, limit)
+    return np.minimum(np.maximum(u, -limit), limit)
 
 
 class Controller(abc.ABC):
@@ -110,7 +110,9 @@ class Controller(abc.ABC):
         """The saturated command at time ``t`` and state (q, v), with its parts."""
         terms = self.robot.terms(q, v)
         feedback, robust, learning, compensation = self.parts(t, q, v, ref, terms)
-        total = feedback + robust + learning + compensation
+        total = feedback + robust
+        total += learning
+        total += compensation
         return ControlOutput(
             saturate(total, self.effort_limit), total, feedback, robust, learning, compensation
         )

@@ -7,9 +7,32 @@ final law (26): u = −K_SP e − K_SD ė − K_d sat(Φ⁻¹s) + H^i(t) + u_add
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy.linalg import lapack
 
 from controllers.sdre import _RiccatiController
+
+
+def spectral_norm(P: np.ndarray) -> float:
+    """‖P‖₂, the largest singular value, as sqrt(λ_max(P Pᵀ)) from LAPACK's dsyev.
+
+    Exact up to rounding (relative error of order machine epsilon for the largest
+    singular value), and about five times cheaper than an SVD for 3 × 3.
+
+    Args:
+        P: Square matrix, shape (n, n).
+    """
+    return _norm_from_gram(P @ P.T)
+
+
+def _norm_from_gram(gram: np.ndarray) -> float:
+    """sqrt(λ_max) of a symmetric positive semi-definite Gram matrix P Pᵀ (n, n)."""
+    w, _, info = lapack.dsyev(gram, compute_v=0)
+    if info != 0:  # pragma: no cover - dsyev does not fail on finite symmetric input
+        return float(np.linalg.svd(gram, compute_uv=False)[0]) ** 0.5
+    return math.sqrt(max(float(w[-1]), 0.0))
 
 
 def pd_gains(
@@ -24,16 +47,32 @@ def pd_gains(
 
     Returns:
         K_SP = K12 M⁻¹R⁻¹M⁻¹K12ᵀ / ‖K12 M⁻¹‖₂ and
-        K_SD = K22ᵀ M⁻¹R⁻¹M⁻¹K22 / ‖K22 M⁻¹‖₂, each shape (n, n), symmetric
-        positive semi-definite (definite when K12, K22 have full rank).
+        K_SD = K22ᵀ M⁻¹R⁻¹M⁻¹K22 / ‖K22 M⁻¹‖₂, each shape (n, n), exactly symmetric,
+        positive semi-definite (definite when K12, K22 have full rank). The 2-norms are
+        sqrt(λ_max) of the Gram matrices (see :func:`spectral_norm`).
     """
     n = M_inv.shape[0]
     P = K[:n, n:] @ M_inv  # K12 M⁻¹, (n, n)
     D = K[n:, n:].T @ M_inv  # K22ᵀ M⁻¹ = (M⁻¹ K22)ᵀ, (n, n)
     # ‖·‖₂ is the largest singular value; K22 is symmetric, so ‖K22 M⁻¹‖₂ = ‖D‖₂
-    K_SP = P @ R_inv @ P.T / np.linalg.svd(P, compute_uv=False)[0]
-    K_SD = D @ R_inv @ D.T / np.linalg.svd(D, compute_uv=False)[0]
+    K_SP = (P @ R_inv @ P.T) / spectral_norm(P)
+    K_SD = (D @ R_inv @ D.T) / spectral_norm(D)
     return 0.5 * (K_SP + K_SP.T), 0.5 * (K_SD + K_SD.T)
+
+
+def _pd_gains_isotropic(
+    K: np.ndarray, M_inv: np.ndarray, r_inv: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pd_gains` for R⁻¹ = r_inv · I: the Gram matrices give both gain and norm."""
+    n = M_inv.shape[0]
+    stacked = K[:, n:] @ M_inv  # [K12 M⁻¹; K22 M⁻¹] = [P; D] (K22 symmetric), (2n, n)
+    gram = stacked @ stacked.T  # [[P Pᵀ, ·], [·, D Dᵀ]], (2n, 2n)
+    gram += gram.T  # exactly symmetric, doubled
+    gram_p, gram_d = gram[:n, :n], gram[n:, n:]
+    # sqrt(λ_max(2 G)) = √2 ‖·‖₂ and the gains need G / ‖·‖₂ = (2 G) / (2 ‖·‖₂)
+    K_SP = gram_p * (r_inv / (math.sqrt(2.0) * _norm_from_gram(gram_p)))
+    K_SD = gram_d * (r_inv / (math.sqrt(2.0) * _norm_from_gram(gram_d)))
+    return K_SP, K_SD
 
 
 class PdSdre(_RiccatiController):
@@ -47,13 +86,24 @@ class PdSdre(_RiccatiController):
         sliding_mode: Optional robust term (20)–(22).
         learning: Optional ILC feedforward H(t), (23)–(27).
         effort_limit: Saturation limits (n,); default the URDF's.
+        gain_hold: Ticks to hold K, K_SP and K_SD (≥ 1; 1 = solve at every tick). Holding
+            for k ticks divides the Riccati work by k at an accuracy cost (see
+            ``tests/test_fast_paths.py`` for its size on the leg).
     """
+
+    def __init__(self, robot, Q, R, **kwargs) -> None:
+        super().__init__(robot, Q, R, **kwargs)
+        R_inv = self.gain.R_inv
+        diag = float(R_inv[0, 0])
+        self._r_inv_scalar = diag if np.array_equal(R_inv, diag * np.eye(robot.n)) else None
 
     def gains(self, M_inv: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """K_SP, K_SD at a state, each (n, n)."""
+        if self._r_inv_scalar is not None:
+            return _pd_gains_isotropic(K, M_inv, self._r_inv_scalar)
         return pd_gains(K, M_inv, self.gain.R_inv)
 
     def feedback(self, e, e_dot, M_inv, K):
         """−K_SP e − K_SD ė, shape (n,)."""
-        K_SP, K_SD = self.gains(M_inv, K)
-        return -K_SP @ e - K_SD @ e_dot
+        K_SP, K_SD = self._cached(M_inv, K, self.gains)
+        return -(K_SP @ e + K_SD @ e_dot)

@@ -31,7 +31,7 @@ from scipy.linalg import lapack
 
 from rbc.exceptions import NonFiniteError, ParameterError, RiccatiError, StateShapeError
 
-__all__ = ["CareSolution", "care_residual", "solve_care"]
+__all__ = ["CareSolution", "CareSolver", "care_residual", "solve_care"]
 
 #: Largest state dimension whose Lyapunov equations are solved in symmetric Kronecker form;
 #: the gather plan has (n(n+1)/2)² entries. Larger systems use Bartels–Stewart (scipy).
@@ -139,12 +139,13 @@ def _lyapunov(m_ext: np.ndarray, rhs: np.ndarray, n: int) -> np.ndarray | None:
     if n <= KRONECKER_MAX_STATES:
         plan = _kronecker_plan(n)
         p = plan.upper.size
-        op_t = m_ext[plan.gather[0]] + m_ext[plan.gather[1]]  # (p·p,) transposed
-        b = rhs.ravel()[plan.upper]
+        op_t = m_ext.take(plan.gather[0])  # (p·p,) transposed
+        op_t += m_ext.take(plan.gather[1])
+        b = rhs.take(plan.upper)
         _, _, d, info = lapack.dgesv(op_t.reshape(p, p).T, b, overwrite_a=True, overwrite_b=True)
         if info != 0:
             return None
-        return d[plan.unpack].reshape(n, n)
+        return d.take(plan.unpack).reshape(n, n)
     m = m_ext[:-1].reshape(n, n)
     try:
         d = scipy.linalg.solve_continuous_lyapunov(m.T, rhs)
@@ -451,18 +452,48 @@ def solve_care(
             message lists each method tried and why it failed.
     """
     A, B, Q, R, X0 = _validated(A, B, Q, R, X0)
+    _check_options(tol, max_iter)
+    r_chol = _r_cholesky(R)
+    S = _input_weight(B, r_chol)
+    q_norm = math.sqrt(np.vdot(Q, Q))
+    return _solve(A, B, Q, R, S, q_norm, None, X0, tol, max_iter)
+
+
+def _check_options(tol: float, max_iter: int) -> None:
     if not tol > 0.0:
         raise ParameterError(f"tol must be > 0, got {tol!r}")
     if max_iter < 0:
         raise ParameterError(f"max_iter must be >= 0, got {max_iter!r}")
+
+
+def _r_cholesky(R: np.ndarray) -> np.ndarray:
+    """Upper Cholesky factor of R (k, k), else ParameterError (NonFiniteError for NaN/Inf)."""
     r_chol, info = lapack.dpotrf(R)
     if info != 0:
         _check_finite(R=R)
         raise ParameterError(f"R must be symmetric positive definite (Cholesky failed at {info})")
-    r_inv_bt, info = lapack.dpotrs(r_chol, B.T)  # R⁻¹ Bᵀ, shape (k, m)
-    S = B @ r_inv_bt  # B R⁻¹ Bᵀ, shape (m, m)
-    q_norm = math.sqrt(np.vdot(Q, Q))
+    return r_chol
 
+
+def _input_weight(B: np.ndarray, r_chol: np.ndarray) -> np.ndarray:
+    """S = B R⁻¹ Bᵀ, shape (m, m), from B (m, k) and the Cholesky factor of R."""
+    r_inv_bt, _ = lapack.dpotrs(r_chol, B.T)  # R⁻¹ Bᵀ, shape (k, m)
+    return B @ r_inv_bt
+
+
+def _solve(
+    A: np.ndarray,
+    B: np.ndarray,
+    Q: np.ndarray,
+    R: np.ndarray,
+    S: np.ndarray,
+    q_norm: float,
+    t: np.ndarray | None,
+    X0: np.ndarray | None,
+    tol: float,
+    max_iter: int,
+) -> CareSolution:
+    """Warm Newton from X0, then the fallback chain; inputs already validated."""
     tried: list[str] = []
     if X0 is not None:
         nk = _newton(A, S, Q, X0, q_norm, tol, max_iter)
@@ -471,7 +502,8 @@ def solve_care(
         tried.append(f"newton-kleinman from X0: {nk.reason}")
     _check_finite(A=A, B=B, Q=Q, R=R)
 
-    t = _scaling(Q)
+    if t is None:
+        t = _scaling(Q)
     for method, start in _FALLBACKS:
         try:
             X_start = start(A, B, Q, R, S, t)
@@ -490,3 +522,123 @@ def solve_care(
         f"no method solved the CARE (m={A.shape[0]}, k={B.shape[1]}, tol={tol:.1e}): "
         + "; ".join(tried)
     )
+
+
+class CareSolver:
+    """:func:`solve_care` for fixed weights Q, R, with their checks and factors done once.
+
+    The SDRE loop solves a CARE with the same Q and R at every tick; this object validates
+    them, factors R and computes ‖Q‖_F and the fallback scaling once, so a warm solve costs
+    only the Newton–Kleinman steps. Results equal :func:`solve_care`'s bit for bit.
+
+    Args:
+        Q: State weight, shape (m, m), symmetric positive (semi-)definite [cost per state
+            unit²]; only its symmetric part is used.
+        R: Input weight, shape (k, k), symmetric positive definite [cost per input unit²].
+        tol: Relative residual to accept [dimensionless], > 0.
+        max_iter: Newton–Kleinman steps per run, ≥ 0.
+
+    Raises:
+        StateShapeError: If Q or R is not square.
+        ParameterError: If R is not positive definite, ``tol`` ≤ 0 or ``max_iter`` < 0.
+        NonFiniteError: If Q or R holds NaN or Inf.
+    """
+
+    def __init__(self, Q, R, *, tol: float = 1e-10, max_iter: int = 8) -> None:
+        Q = np.ascontiguousarray(Q, dtype=np.float64)
+        if Q.ndim != 2 or Q.shape[0] != Q.shape[1] or Q.shape[0] == 0:
+            raise StateShapeError("Q", ("m", "m"), Q.shape)
+        R = np.ascontiguousarray(R, dtype=np.float64)
+        if R.ndim != 2 or R.shape[0] != R.shape[1] or R.shape[0] == 0:
+            raise StateShapeError("R", ("k", "k"), R.shape)
+        _check_options(tol, max_iter)
+        _check_finite(Q=Q, R=R)
+        self.Q = 0.5 * (Q + Q.T)
+        self.R = R
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self._r_chol = _r_cholesky(R)
+        self._q_norm = math.sqrt(np.vdot(self.Q, self.Q))
+        self._t = _scaling(self.Q)
+        self._shape_a = self.Q.shape
+        self._shape_b = (self.Q.shape[0], R.shape[0])
+
+    def _checked(self, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        A = np.ascontiguousarray(A, dtype=np.float64)
+        if A.shape != self._shape_a:
+            raise StateShapeError("A", self._shape_a, A.shape)
+        B = np.ascontiguousarray(B, dtype=np.float64)
+        if B.shape != self._shape_b:
+            raise StateShapeError("B", self._shape_b, B.shape)
+        return A, B
+
+    def solve(self, A: np.ndarray, B: np.ndarray, X0: np.ndarray | None = None) -> CareSolution:
+        """The stabilising solution at (A, B); see :func:`solve_care` for the method.
+
+        Args:
+            A: State matrix, shape (m, m).
+            B: Input matrix, shape (m, k).
+            X0: Warm start, shape (m, m) (symmetrised here), or None for a cold solve.
+
+        Returns:
+            As :func:`solve_care`.
+
+        Raises:
+            StateShapeError: If A, B or X0 do not match Q and R.
+            NonFiniteError: If Newton from X0 fails and A or B holds NaN or Inf.
+            RiccatiError: If no method produced a stabilising solution within ``tol``.
+        """
+        A, B = self._checked(A, B)
+        if X0 is not None:
+            X0 = _as_matrix("X0", X0, self._shape_a)
+            X0 = X0 + X0.T
+            X0 *= 0.5
+        S = _input_weight(B, self._r_chol)
+        return _solve(
+            A, B, self.Q, self.R, S, self._q_norm, self._t, X0, self.tol, self.max_iter
+        )
+
+    def solve_scaled(self, A: np.ndarray, B: np.ndarray) -> CareSolution:
+        """Cold reference solve: scipy's QZ method on the scaled problem, Newton-polished.
+
+        The slow, warm-start-free path that the fast one is checked against (method
+        ``"schur-scaled"``). When it fails the whole chain of :meth:`solve` runs.
+
+        Args:
+            A: State matrix, shape (m, m).
+            B: Input matrix, shape (m, k).
+
+        Raises:
+            RiccatiError: If no method produced a stabilising solution within ``tol``.
+        """
+        A, B = self._checked(A, B)
+        S = _input_weight(B, self._r_chol)
+        try:
+            X_start = _start_schur_scaled(A, B, self.Q, self.R, S, self._t)
+        except (np.linalg.LinAlgError, ValueError):
+            X_start = None
+        if X_start is not None and np.all(np.isfinite(X_start)):
+            nk = _newton(A, S, self.Q, X_start, self._q_norm, self.tol, self.max_iter)
+            if nk.accepted:
+                return CareSolution(nk.X, "schur-scaled", nk.iterations, nk.residual, False)
+        return self.solve(A, B)
+
+    def newton(
+        self, A: np.ndarray, B: np.ndarray, X0: np.ndarray
+    ) -> CareSolution | None:
+        """Newton–Kleinman from a symmetric X0 only: the solution, or None when it fails.
+
+        No fallback and no symmetrisation of X0 (pass a previous solution or a linear
+        combination of previous solutions, which are exactly symmetric).
+
+        Args:
+            A: State matrix, shape (m, m).
+            B: Input matrix, shape (m, k).
+            X0: Symmetric warm start, shape (m, m).
+        """
+        A, B = self._checked(A, B)
+        S = _input_weight(B, self._r_chol)
+        nk = _newton(A, S, self.Q, X0, self._q_norm, self.tol, self.max_iter)
+        if not nk.accepted:
+            return None
+        return CareSolution(nk.X, "newton-kleinman", nk.iterations, nk.residual, False)

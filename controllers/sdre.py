@@ -5,12 +5,15 @@ The SDC pair is equation (7): A(x) = [[0, I], [0, −M⁻¹C]], B(x) = [[0], [M�
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
+from scipy.linalg import lapack
 
 from controllers.base import Controller, ReferenceSample
 from controllers.compensation import ModelCompensation
 from controllers.ilc import IterativeLearning
-from controllers.riccati import solve_care
+from controllers.riccati import CareSolution, CareSolver
 from controllers.sliding_mode import SlidingMode
 from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError, RiccatiError
@@ -33,26 +36,69 @@ def _spd(name: str, value, size: int) -> np.ndarray:
     return arr
 
 
+def inverse_spd(M: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive definite matrix by Cholesky, exactly symmetric.
+
+    Args:
+        M: Symmetric positive definite matrix, shape (n, n) (a mass matrix [kg, kg m²]).
+
+    Returns:
+        M⁻¹, shape (n, n); falls back to ``numpy.linalg.inv`` when the Cholesky
+        factorisation fails (M not numerically positive definite).
+    """
+    c, info = lapack.dpotrf(M)
+    if info == 0:
+        inv, info = lapack.dpotri(c, overwrite_c=True)  # upper triangle only
+        if info == 0:
+            lower = _lower_indices(inv.shape[0])
+            inv[lower] = inv.T[lower]
+            return inv
+    return np.linalg.inv(M)
+
+
+@lru_cache(maxsize=8)
+def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of the strict lower triangle of an (n, n) matrix."""
+    rows, cols = np.tril_indices(n, -1)
+    rows.setflags(write=False)
+    cols.setflags(write=False)
+    return rows, cols
+
+
 class RiccatiGain:
-    """K(x) of equation (10), solved at every tick, warm-started from the last tick.
+    """K(x) of equation (10), solved at every tick, warm-started from the last ticks.
+
+    The warm start is the polynomial extrapolation of the last solutions (order
+    ``extrapolation``: 0 the previous solution, 1 linear, 2 quadratic). At 1 kHz along the
+    leg's gait the quadratic prediction is within ~1e-8 of the new solution, so one
+    Newton–Kleinman step reaches the tolerance at almost every tick (the previous solution
+    needs two or three). A start that fails is retried from the previous solution, then
+    the fallback chain of :func:`~controllers.riccati.solve_care` runs.
 
     Args:
         n: Number of joints (the state has 2n entries).
         Q: State weight, shape (2n, 2n), or its diagonal (2n,).
         R: Input weight, shape (n, n), or its diagonal (n,), or a scalar.
+        extrapolation: Order of the warm-start extrapolation, 0, 1 or 2.
+        tol: Relative CARE residual to accept [dimensionless].
 
     Attributes:
         recoveries: Solves where the first-choice method failed and a fallback (or the
             last good gain) was used, since :meth:`reset`.
         solves: Number of solves since :meth:`reset`.
         max_residual: Largest relative CARE residual accepted since :meth:`reset`.
+        newton_steps: Newton–Kleinman steps of the accepted warm solves since :meth:`reset`.
     """
 
-    def __init__(self, n: int, Q, R) -> None:
+    def __init__(self, n: int, Q, R, *, extrapolation: int = 2, tol: float = 1e-10) -> None:
+        if extrapolation not in (0, 1, 2):
+            raise ParameterError(f"extrapolation must be 0, 1 or 2, got {extrapolation!r}")
         self.n = n
         self.Q = _spd("Q", Q, 2 * n)
         self.R = _spd("R", R, n)
         self.R_inv = np.linalg.inv(self.R)
+        self.extrapolation = extrapolation
+        self.care = CareSolver(self.Q, self.R, tol=tol)
         self._A = np.zeros((2 * n, 2 * n))
         self._A[:n, n:] = np.eye(n)
         self._B = np.zeros((2 * n, n))
@@ -61,37 +107,99 @@ class RiccatiGain:
     def reset(self) -> None:
         """Forget the warm start and the counters."""
         self.X: np.ndarray | None = None
+        self._history: list[np.ndarray] = []  # last solutions, newest first
         self.recoveries = 0
         self.solves = 0
         self.max_residual = 0.0
+        self.newton_steps = 0
 
     def sdc_pair(self, M_inv: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A, B of equation (7) from M⁻¹ (n, n) and C (n, n); reuses two buffers."""
         n = self.n
-        self._A[n:, n:] = -M_inv @ C
+        np.matmul(-M_inv, C, out=self._A[n:, n:])
         self._B[n:, :] = M_inv
         return self._A, self._B
+
+    def predict(self) -> np.ndarray | None:
+        """Warm start for the next solve, shape (2n, 2n), or None before the first."""
+        h = self._history
+        order = min(self.extrapolation, len(h) - 1)
+        if order < 0:
+            return None
+        if order == 0:
+            return h[0]
+        if order == 1:
+            return 2.0 * h[0] - h[1]
+        return 3.0 * (h[0] - h[1]) + h[2]
+
+    def _accept(self, X: np.ndarray, residual: float) -> np.ndarray:
+        self.max_residual = max(self.max_residual, residual)
+        self.X = X
+        self._history.insert(0, X)
+        del self._history[self.extrapolation + 1 :]
+        return X
+
+    def cold_solution(self, A: np.ndarray, B: np.ndarray) -> CareSolution:
+        """The CARE solved without a warm start (the first tick of a trial)."""
+        return self.care.solve(A, B)
 
     def solve(self, M_inv: np.ndarray, C: np.ndarray) -> np.ndarray:
         """K(x), the stabilising CARE solution at the state, shape (2n, 2n)."""
         A, B = self.sdc_pair(M_inv, C)
         self.solves += 1
+        if self.X is None:
+            sol = self.cold_solution(A, B)  # raises RiccatiError: nothing to hold
+            if sol.recovered:
+                self.recoveries += 1
+            return self._accept(sol.X, sol.residual)
+        start = self.predict()
+        sol = self.care.newton(A, B, start)
+        if sol is None and start is not self.X:
+            sol = self.care.newton(A, B, self.X)
+        if sol is not None:
+            self.newton_steps += sol.iterations
+            return self._accept(sol.X, sol.residual)
+        self.recoveries += 1
         try:
-            sol = solve_care(A, B, self.Q, self.R, X0=self.X)
+            sol = self.care.solve(A, B)
+        except RiccatiError:
+            return self.X  # hold the last good gain
+        return self._accept(sol.X, sol.residual)
+
+
+class ColdRiccatiGain(RiccatiGain):
+    """The slow reference path: a cold CARE solve at every tick, no warm start.
+
+    Each tick solves with scipy's QZ method on the diagonally scaled problem and polishes
+    with Newton–Kleinman (:meth:`~controllers.riccati.CareSolver.solve_scaled`); about
+    ten times the cost of :class:`RiccatiGain`. Swap it into a controller
+    (``controller.gain = ColdRiccatiGain(n, Q, R)``) to check or time the fast path.
+    """
+
+    def solve(self, M_inv: np.ndarray, C: np.ndarray) -> np.ndarray:
+        """K(x) solved from scratch, shape (2n, 2n)."""
+        A, B = self.sdc_pair(M_inv, C)
+        self.solves += 1
+        try:
+            sol = self.care.solve_scaled(A, B)
         except RiccatiError:
             if self.X is None:
                 raise
-            self.recoveries += 1  # hold the last good gain
-            return self.X
-        if sol.recovered:
             self.recoveries += 1
-        self.max_residual = max(self.max_residual, sol.residual)
-        self.X = sol.X
-        return sol.X
+            return self.X
+        if sol.recovered or sol.method != "schur-scaled":
+            self.recoveries += 1
+        return self._accept(sol.X, sol.residual)
 
 
 class _RiccatiController(Controller):
-    """Shared structure of the SDRE-family laws: gain, SMC, ILC, compensation."""
+    """Shared structure of the SDRE-family laws: gain, SMC, ILC, compensation.
+
+    ``gain_hold`` trades accuracy for speed: the Riccati solution K, the M⁻¹ it was
+    computed with and the feedback gains derived from them are held for that many ticks
+    (a zero-order hold on the gains; the errors e, ė and the other parts are still
+    evaluated at every tick). 1, the default, is the exact per-tick SDRE.
+    """
 
     def __init__(
         self,
@@ -103,17 +211,29 @@ class _RiccatiController(Controller):
         sliding_mode: SlidingMode | None = None,
         learning: IterativeLearning | None = None,
         effort_limit: np.ndarray | None = None,
+        gain_hold: int = 1,
     ) -> None:
         super().__init__(robot, effort_limit)
+        if isinstance(gain_hold, bool) or not isinstance(gain_hold, int | np.integer):
+            raise ParameterError(f"gain_hold must be an integer >= 1, got {gain_hold!r}")
+        if gain_hold < 1:
+            raise ParameterError(f"gain_hold must be an integer >= 1, got {gain_hold!r}")
         self.gain = RiccatiGain(robot.n, Q, R)
         self.compensation = ModelCompensation(contact)
         self.sliding_mode = sliding_mode
         self.learning = learning
+        self.gain_hold = int(gain_hold)
+        self._held: tuple[np.ndarray, np.ndarray] | None = None  # (M⁻¹, K)
+        self._age = 0  # ticks since the held K was solved
+        self._gain_cache: tuple[np.ndarray, np.ndarray, tuple] | None = None
 
     def reset(self) -> None:
-        """Forget the warm start and the counters (the learned H is kept)."""
+        """Forget the warm start, the held gains and the counters (the learned H is kept)."""
         super().reset()
         self.gain.reset()
+        self._held = None
+        self._age = 0
+        self._gain_cache = None
 
     @property
     def recoveries(self) -> int:
@@ -131,16 +251,51 @@ class _RiccatiController(Controller):
         """The optimal feedback part from the Riccati solution K, shape (n,)."""
         raise NotImplementedError
 
+    def _cached(self, M_inv: np.ndarray, K: np.ndarray, make) -> tuple:
+        """``make(M_inv, K)``, recomputed only when (M_inv, K) are new arrays (held gains)."""
+        cache = self._gain_cache
+        if cache is not None and cache[0] is M_inv and cache[1] is K:
+            return cache[2]
+        value = make(M_inv, K)
+        self._gain_cache = (M_inv, K, value)
+        return value
+
+    def riccati(self, terms: DynamicsTerms) -> tuple[np.ndarray, np.ndarray]:
+        """(M⁻¹, K) for this tick: solved now, or held from an earlier tick (``gain_hold``)."""
+        if self._held is None or self._age >= self.gain_hold:
+            M_inv = inverse_spd(terms.M)
+            self._held = (M_inv, self.gain.solve(M_inv, terms.C))
+            self._age = 0
+        self._age += 1
+        return self._held
+
     def parts(self, t, q, v, ref: ReferenceSample, terms: DynamicsTerms):
         """Feedback from K(x), sliding mode, learned H(t) and u_add."""
         e = q - ref.r
         e_dot = v - ref.rd
-        M_inv = np.linalg.inv(terms.M)
-        K = self.gain.solve(M_inv, terms.C)
+        M_inv, K = self.riccati(terms)
         feedback = self.feedback(e, e_dot, M_inv, K)
         robust = self._zero if self.sliding_mode is None else self.sliding_mode.term(e, e_dot)
         learning = self._zero if self.learning is None else self.learning.feedforward(t)
         return feedback, robust, learning, self.compensation(q, terms)
+
+
+def sdre_gains(
+    K: np.ndarray, M_inv: np.ndarray, R_inv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity gains of the SDRE law: R⁻¹BᵀK = [K_p, K_d].
+
+    Args:
+        K: CARE solution, shape (2n, 2n), blocks [[K11, K12], [K12ᵀ, K22]].
+        M_inv: Inverse mass matrix, shape (n, n).
+        R_inv: Inverse input weight, shape (n, n).
+
+    Returns:
+        K_p = R⁻¹M⁻¹K12ᵀ and K_d = R⁻¹M⁻¹K22, each shape (n, n).
+    """
+    n = M_inv.shape[0]
+    RM = R_inv @ M_inv
+    return RM @ K[n:, :n], RM @ K[n:, n:]
 
 
 class Sdre(_RiccatiController):
@@ -154,9 +309,11 @@ class Sdre(_RiccatiController):
         sliding_mode: Optional robust term added to the command.
         learning: Optional ILC feedforward H(t).
         effort_limit: Saturation limits (n,); default the URDF's.
+        gain_hold: Ticks to hold K and the gains (≥ 1; 1 = solve at every tick).
     """
 
     def feedback(self, e, e_dot, M_inv, K):
         """−R⁻¹ M⁻¹ (K12ᵀ e + K22 ė), i.e. −R⁻¹BᵀK[e; ė]."""
-        n = self.robot.n
-        return -self.gain.R_inv @ (M_inv @ (K[n:, :n] @ e + K[n:, n:] @ e_dot))
+        R_inv = self.gain.R_inv
+        K_p, K_d = self._cached(M_inv, K, lambda m, k: sdre_gains(k, m, R_inv))
+        return -(K_p @ e + K_d @ e_dot)

@@ -29,6 +29,7 @@ class SlidingMode:
         self.gamma = _positive_diagonal("gamma (Γ)", gamma, n)
         self.k_d = _positive_diagonal("k_d (K_d)", k_d, n)
         self.phi = _positive_diagonal("phi (Φ)", phi, n)
+        self._neg_k_d = -self.k_d
 
     def surface(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
         """The sliding surface s = ė + Γ e, shape (n,)."""
@@ -36,4 +37,8 @@ class SlidingMode:
 
     def term(self, e: np.ndarray, e_dot: np.ndarray) -> np.ndarray:
         """u_SMC = −K_d sat(Φ⁻¹ s), shape (n,) [N or N m]; e = q − r, ė = q̇ − ṙ."""
-        return -self.k_d * np.clip(self.surface(e, e_dot) / self.phi, -1.0, 1.0)
+        ratio = self.surface(e, e_dot) / self.phi  # Φ⁻¹ s, shape (n,)
+        np.minimum(ratio, 1.0, out=ratio)  # sat(·) = clip to [−1, 1], in place
+        np.maximum(ratio, -1.0, out=ratio)
+        ratio *= self._neg_k_d
+        return ratio

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
@@ -78,15 +79,21 @@ class PlaneContact:
 
     def force(self, q: np.ndarray) -> ContactForce:
         """Contact force and its generalized counterpart at configuration ``q``."""
-        placement = self.robot.frame_placement(q, self.frame)
-        position = placement.translation.copy()
-        penetration = max(self.height - position[2], 0.0)
+        robot = self.robot
+        q = robot.check_vector(q)
+        model, data = robot.model, robot.data
+        pin.framesForwardKinematics(model, data, q)
+        position = np.array(data.oMf[self.frame_id].translation)  # (3,) [m]
+        penetration = max(self.height - float(position[2]), 0.0)
         normal = self.stiffness * penetration
         tangential = self.friction_coefficient * normal
-        f = tangential * self.belt_direction + np.array([0.0, 0.0, normal])
+        f = tangential * self.belt_direction
+        f[2] += normal
         if normal > 0.0:
-            J = self.robot.frame_jacobian(q, self.frame)[:3]  # (3, n), world axes
-            generalized = J.T @ f
+            J = pin.computeFrameJacobian(
+                model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            )  # (6, n), world axes; rows 0–2 linear
+            generalized = J[:3].T @ f
         else:
-            generalized = np.zeros(self.robot.n)
+            generalized = np.zeros(robot.n)
         return ContactForce(penetration, normal, tangential, f, generalized, position)

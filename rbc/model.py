@@ -119,6 +119,8 @@ class RobotModel:
         self.upper = np.array(model.upperPositionLimit, dtype=float)
         self.frame_names = [f.name for f in model.frames]
         self._zero = np.zeros(self.n)
+        self._lower = np.tril_indices(self.n, -1)
+        self._frame_ids: dict[str, int] = {}  # frame_id's answers, by name
 
     @classmethod
     def from_urdf(cls, path: str | os.PathLike) -> RobotModel:
@@ -152,13 +154,19 @@ class RobotModel:
         A link and its parent joint may share a name (the leg's "thigh"); the link's BODY
         frame is then preferred (it has the same placement as the joint frame).
         """
+        fid = self._frame_ids.get(name)
+        if fid is not None:
+            return fid
         matches = [i for i, f in enumerate(self.model.frames) if f.name == name]
         if not matches:
             raise FrameNotFoundError(name, sorted(set(self.frame_names)))
+        fid = matches[0]
         for i in matches:
             if self.model.frames[i].type == pin.FrameType.BODY:
-                return i
-        return matches[0]
+                fid = i
+                break
+        self._frame_ids[name] = fid
+        return fid
 
     def joint_index(self, name: str) -> int:
         """Index (0 … n−1) in q of the joint called ``name``."""
@@ -170,8 +178,9 @@ class RobotModel:
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) by CRBA, full symmetric, shape (n, n)."""
         q = self.check_vector(q)
-        M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        M = np.array(pin.crba(self.model, self.data, q))  # upper triangle is CRBA's
+        M[self._lower] = M.T[self._lower]
+        return M
 
     def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """C(q, q̇) from ``computeCoriolisMatrix`` (Ṁ − 2C skew), shape (n, n)."""
@@ -217,11 +226,16 @@ class RobotModel:
         """M, C, G and R at one state, computed once for a controller tick."""
         q = self.check_vector(q)
         v = self.check_vector(v, "v")
-        M = pin.crba(self.model, self.data, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        C = pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
-        g = pin.computeGeneralizedGravity(self.model, self.data, q).copy()
-        return DynamicsTerms(M, C, g, self.friction * np.tanh(v) + self.damping * v)
+        model, data = self.model, self.data
+        M = np.array(pin.crba(model, data, q))  # upper triangle is CRBA's
+        lower = self._lower
+        M[lower] = M.T[lower]
+        C = np.array(pin.computeCoriolisMatrix(model, data, q, v))
+        g = np.array(pin.computeGeneralizedGravity(model, data, q))
+        friction = np.tanh(v)
+        friction *= self.friction
+        friction += self.damping * v
+        return DynamicsTerms(M, C, g, friction)
 
     def forward_dynamics(
         self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
@@ -237,10 +251,11 @@ class RobotModel:
         q = self.check_vector(q)
         v = self.check_vector(v, "v")
         tau = self.check_vector(tau, "tau")
-        total = tau - self.joint_friction(v)
+        total = tau - self.friction * np.tanh(v)
+        total -= self.damping * v
         if tau_ext is not None:
-            total = total + self.check_vector(tau_ext, "tau_ext")
-        return pin.aba(self.model, self.data, q, v, total).copy()
+            total += self.check_vector(tau_ext, "tau_ext")
+        return np.array(pin.aba(self.model, self.data, q, v, total))
 
     # -------------------------------------------------------------- kinematics
     def frame_placement(self, q: np.ndarray, frame: str) -> pin.SE3:

@@ -1,0 +1,177 @@
+"""The fast controller step gives the slow reference path's results."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.pd_sdre import PdSdre, _pd_gains_isotropic, pd_gains, spectral_norm
+from controllers.riccati import solve_care
+from controllers.sdre import ColdRiccatiGain, RiccatiGain, inverse_spd
+from rbc.exceptions import ParameterError
+from rbc.simulation import RigidBodyPlant
+from rbc.trajectory import BlendedTrajectory
+from robots.experiment import run_trials
+from robots.prosthesis.experiment import (
+    CONTROL_PERIOD,
+    TABLE2,
+    belt,
+    build_controller,
+    leg_model,
+    nominal_experiment,
+)
+from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
+from robots.prosthesis.reference import default_reference
+from tests.utils import assert_close, leg, random_leg_states
+
+DURATION = 0.6  # [s]: the blend into the gait and the first stance (belt contact)
+TRIALS = 2
+#: Metrics of the fast path and the slow path agree to this (issue 7).
+METRICS_RTOL = 1e-6
+#: Holding the gains for 5 ticks (5 ms) changes each metric by less than these relative
+#: amounts (measured on this window: RMSE 1.2e-5, RMSU 6e-8, feedback RMSU 3.3e-6).
+HOLD = 5
+HOLD_RTOL = {"rmse": 1e-4, "rmsu": 1e-6, "rmsu_feedback": 1e-4}
+#: ... and it does change RMSE by more than this (the knob is not a no-op).
+HOLD_MIN_CHANGE = 1e-7
+
+
+class SlowPdSdre(PdSdre):
+    """The reference path: cold scaled-scipy CARE, numpy inverse and SVD norms per tick."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.gain = ColdRiccatiGain(self.robot.n, self.gain.Q, self.gain.R)
+
+    def riccati(self, terms):
+        """M⁻¹ by numpy and a cold CARE solve at every tick."""
+        M_inv = np.linalg.inv(terms.M)
+        return M_inv, self.gain.solve(M_inv, terms.C)
+
+    def gains(self, M_inv, K):
+        """(17)–(18) with SVD 2-norms, as first written."""
+        n = self.robot.n
+        R_inv = self.gain.R_inv
+        P, D = K[:n, n:] @ M_inv, K[n:, n:].T @ M_inv
+        K_SP = P @ R_inv @ P.T / np.linalg.svd(P, compute_uv=False)[0]
+        K_SD = D @ R_inv @ D.T / np.linalg.svd(D, compute_uv=False)[0]
+        return 0.5 * (K_SP + K_SP.T), 0.5 * (K_SD + K_SD.T)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+
+
+def _run(reference, controller_class=PdSdre, **controller_kwargs):
+    """The nominal experiment with a chosen controller class and keywords."""
+    robot = leg_model()
+    base = build_controller(robot, reference, DURATION)
+    controller = controller_class(
+        robot,
+        np.asarray(TABLE2.Q),
+        np.asarray(TABLE2.R),
+        contact=base.compensation.contact,
+        sliding_mode=base.sliding_mode,
+        learning=base.learning,
+        **controller_kwargs,
+    )
+    plant = RigidBodyPlant(leg_model(), belt(robot))
+    return run_trials(
+        plant, controller, reference, X_INITIAL, DURATION, TRIALS,
+        normalisation=HIP_NORMALISATION, progress=False, joint_names=robot.joint_names,
+        control_period=CONTROL_PERIOD,
+    )
+
+
+def _metric_vectors(run) -> dict[str, np.ndarray]:
+    out = {}
+    for trial in run.trials:
+        m = trial.metrics
+        for key in ("rmse", "rmsu", "rmsu_feedback"):
+            out[f"{key}[{trial.index}]"] = np.asarray(getattr(m, key))
+    return out
+
+
+@pytest.fixture(scope="module")
+def fast_run(reference):
+    return nominal_experiment(reference, DURATION, TRIALS, progress=False)
+
+
+def test_fast_path_metrics_equal_the_slow_reference_path(reference, fast_run):
+    """RMSE and RMSU of the default fast path equal the cold-scipy path's to 1e-6 relative."""
+    slow_run = _run(reference, SlowPdSdre)
+    assert slow_run.final.metrics.peak_grf > 100.0, "the window should include belt contact"
+    slow = _metric_vectors(slow_run)
+    fast = _metric_vectors(fast_run)
+    for key, value in slow.items():
+        assert_close(fast[key], value, METRICS_RTOL, key)
+
+
+def test_gain_hold_changes_the_metrics_slightly(reference, fast_run):
+    """Holding the gains 5 ticks changes RMSE < 1e-4, RMSU < 1e-6 relative, but not zero."""
+    held = _metric_vectors(_run(reference, gain_hold=HOLD))
+    fast = _metric_vectors(fast_run)
+    rmse_change = 0.0
+    for key, value in fast.items():
+        assert_close(held[key], value, HOLD_RTOL[key.split("[")[0]], key)
+        if key.startswith("rmse"):
+            rmse_change = max(rmse_change, float(np.max(np.abs(held[key] / value - 1.0))))
+    assert rmse_change > HOLD_MIN_CHANGE, "gain_hold=5 should not reproduce the per-tick solve"
+
+
+def test_gain_hold_must_be_a_positive_integer():
+    """gain_hold = 0, −1, 1.5 or True is refused with ParameterError."""
+    robot = leg()
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ParameterError, match="gain_hold"):
+            PdSdre(robot, np.asarray(TABLE2.Q), np.asarray(TABLE2.R), gain_hold=bad)
+
+
+def test_inverse_spd_and_spectral_norm_match_numpy():
+    """Cholesky inverse of M and sqrt(λ_max) norms equal numpy's inv and SVD to 1e-12."""
+    robot = leg()
+    rng = np.random.default_rng(3)
+    qs, vs = random_leg_states(rng, 30)
+    for q, v in zip(qs, vs, strict=True):
+        terms = robot.terms(q, v)
+        M_inv = inverse_spd(terms.M)
+        np.testing.assert_array_equal(M_inv, M_inv.T)
+        assert_close(M_inv, np.linalg.inv(terms.M), 1e-12, "M⁻¹")
+        P = rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-3, 6)
+        assert spectral_norm(P) == pytest.approx(np.linalg.svd(P)[1][0], rel=1e-12)
+
+
+def test_isotropic_pd_gains_equal_the_general_formula():
+    """With R = r I the Gram-matrix shortcut gives pd_gains' K_SP, K_SD to 1e-12, symmetric."""
+    robot = leg()
+    gain = RiccatiGain(3, np.asarray(TABLE2.Q), np.asarray(TABLE2.R))
+    qs, vs = random_leg_states(np.random.default_rng(5), 20)
+    for q, v in zip(qs, vs, strict=True):
+        terms = robot.terms(q, v)
+        M_inv = inverse_spd(terms.M)
+        gain.reset()
+        K = gain.solve(M_inv, terms.C)
+        fast = _pd_gains_isotropic(K, M_inv, float(gain.R_inv[0, 0]))
+        for got, want in zip(fast, pd_gains(K, M_inv, gain.R_inv), strict=True):
+            np.testing.assert_array_equal(got, got.T)
+            assert_close(got, want, 1e-12, "PD gain")
+
+
+def test_extrapolated_warm_start_needs_one_newton_step_and_matches_cold_solves():
+    """Along a smooth 1 kHz path the quadratic prediction needs ~1 step and X matches 1e-9."""
+    robot = leg()
+    gain = RiccatiGain(3, np.asarray(TABLE2.Q), np.asarray(TABLE2.R))
+    t = 1e-3 * np.arange(200)  # [s]
+    q = np.column_stack([0.02 + 0.03 * np.sin(6 * t), 1.4 + 0.3 * np.sin(5 * t), 0.5 + 0.5 * t])
+    v = np.column_stack([0.18 * np.cos(6 * t), 1.5 * np.cos(5 * t), 0.5 + 0 * t])
+    for k in range(t.size):
+        terms = robot.terms(q[k], v[k])
+        M_inv = inverse_spd(terms.M)
+        X = gain.solve(M_inv, terms.C)
+        if k % 40 == 0:
+            A, B = gain.sdc_pair(M_inv, terms.C)
+            cold = solve_care(A, B, gain.Q, gain.R).X
+            assert_close(X, cold, 1e-9, f"X at tick {k}")
+    assert gain.recoveries == 0
+    assert gain.newton_steps / (gain.solves - 1) < 1.2
