@@ -206,14 +206,27 @@ def simulate(
     measure = None if sensor is None or sensor.ideal else sensor.sensor(n).measure
     evaluations = 0
 
+    ticks = None
+    if control_period is not None and control_period > 0.0:
+        # the reference on the whole tick grid at once (vectorised), checked once
+        t_ticks = np.arange(round(duration / control_period) + 1) * control_period
+        ticks = reference.evaluate(t_ticks)
+        bad = ~np.all(np.isfinite(np.hstack(ticks)), axis=1)
+        if bad.any():
+            k = int(np.argmax(bad))
+            _check_finite("reference", float(t_ticks[k]), np.array([np.nan]), k)
+
     def command(t: float, x: np.ndarray, tick: int | None = None):
         nonlocal evaluations
         evaluations += 1
         _check_finite("state", t, x, tick)
         if guard is not None:
             guard.check(t, x[:n])
-        r, rd, rdd = reference(t)
-        _check_finite("reference", t, np.concatenate([r, rd, rdd]), tick)
+        if ticks is not None and tick is not None:
+            r, rd, rdd = ticks[0][tick], ticks[1][tick], ticks[2][tick]
+        else:
+            r, rd, rdd = reference(t)
+            _check_finite("reference", t, np.concatenate([r, rd, rdd]), tick)
         y = x if measure is None or tick is None else measure(x)
         out = controller.command(t, y[:n], y[n:], ReferenceSample(r, rd, rdd))
         _check_finite("command", t, out.unsaturated, tick)
@@ -258,8 +271,16 @@ def simulate(
         X, outputs = X[: t_out.size], outputs[: t_out.size]
     recoveries, integration_evaluations = controller.recoveries, evaluations
     return _record(
-        plant, command, reference, t_out, X, outputs, recoveries, integration_evaluations,
-        controller.effort_limit, joint_names,
+        plant,
+        command,
+        reference,
+        t_out,
+        X,
+        outputs,
+        recoveries,
+        integration_evaluations,
+        controller.effort_limit,
+        joint_names,
     )
 
 
