@@ -8,20 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from rbc.model import DynamicsTerms, RobotModel
-
-
-class ReferenceSample(NamedTuple):
-    """The reference at one instant.
-
-    Attributes:
-        r: Desired positions, shape (n,) [m or rad].
-        rd: Desired velocities, shape (n,).
-        rdd: Desired accelerations, shape (n,).
-    """
-
-    r: np.ndarray
-    rd: np.ndarray
-    rdd: np.ndarray
+from rbc.trajectory import ReferenceSample
 
 
 class ControlOutput(NamedTuple):

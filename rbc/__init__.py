@@ -1,14 +1,43 @@
-"""Rigid-body core: URDF model, contact, simulation."""
+"""Rigid-body core: URDF model, contact, trajectories, simulation, metrics."""
 
 from rbc.contact import ContactForce, PlaneContact
 from rbc.exceptions import RbcError
+from rbc.faults import Push, SensorModel
+from rbc.feasibility import FeasibilityReport, feasibility_report
+from rbc.metrics import TrackingMetrics, compute_metrics
 from rbc.model import DynamicsTerms, RobotModel, sdc_from_terms
+from rbc.simulation import RigidBodyPlant, SimulationResult, simulate
+from rbc.trajectory import (
+    BlendedTrajectory,
+    FourierTrajectory,
+    ReferenceSample,
+    SplineTrajectory,
+    Trajectory,
+    load_csv,
+    write_csv,
+)
 
 __all__ = [
+    "BlendedTrajectory",
     "ContactForce",
     "DynamicsTerms",
+    "FeasibilityReport",
+    "FourierTrajectory",
     "PlaneContact",
+    "Push",
     "RbcError",
+    "ReferenceSample",
+    "RigidBodyPlant",
     "RobotModel",
+    "SensorModel",
+    "SimulationResult",
+    "SplineTrajectory",
+    "TrackingMetrics",
+    "Trajectory",
+    "compute_metrics",
+    "feasibility_report",
+    "load_csv",
     "sdc_from_terms",
+    "simulate",
+    "write_csv",
 ]
