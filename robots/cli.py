@@ -18,6 +18,23 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
+def add_cluster_options(parser: argparse.ArgumentParser) -> None:
+    """The Dask options shared by the sweep commands: --scheduler, --workers, --serial."""
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="address of an existing Dask scheduler (default: embedded LocalCluster)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="worker processes of the embedded cluster (default: %(default)s)",
+    )
+    parser.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+
+
 def guarded(run: Callable[[], int]) -> int:
     """Run ``run``; a framework error becomes one line on stderr and exit status 2.
 

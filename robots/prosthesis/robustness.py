@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 
 from rbc.exceptions import ParameterError
 from rbc.simulation import SimulationResult
-from robots.cli import OneLineParser, guarded
+from robots.cli import OneLineParser, add_cluster_options, guarded
 from robots.output import write_json, write_results
 from robots.prosthesis.experiment import TABLE2
 from robots.prosthesis.parameters import P_NAMES
@@ -261,16 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=",".join(P_NAMES),
         help="comma-separated parameters to change one at a time (default: all of P1…P8)",
     )
-    p.add_argument(
-        "--scheduler", metavar="ADDRESS", default=None, help="address of an existing Dask scheduler"
-    )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=2,
-        help="worker processes of the embedded cluster (default: %(default)s)",
-    )
-    p.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+    add_cluster_options(p)
     p.add_argument(
         "--out",
         metavar="DIR",

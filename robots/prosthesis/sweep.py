@@ -27,7 +27,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from rbc.exceptions import ParameterError
-from robots.cli import OneLineParser, guarded
+from robots.cli import OneLineParser, add_cluster_options, guarded
 from robots.output import write_json, write_results
 from robots.prosthesis.parameters import P_NAMES
 
@@ -370,19 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="trial length [s] (default: %(default)s, two strides)",
     )
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        default=None,
-        help="address of an existing Dask scheduler (default: embedded LocalCluster)",
-    )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=2,
-        help="worker processes of the embedded cluster (default: %(default)s)",
-    )
-    p.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+    add_cluster_options(p)
     p.add_argument(
         "--out",
         metavar="DIR",
