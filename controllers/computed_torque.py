@@ -13,11 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.base import Controller, ReferenceSample
-from controllers.compensation import ModelCompensation
+from controllers.base import ReferenceSample
+from controllers.pd_gravity import PdGravity
 from controllers.sliding_mode import _positive_diagonal
-from rbc.contact import PlaneContact
-from rbc.model import DynamicsTerms, RobotModel
+from rbc.model import DynamicsTerms
 
 
 def critically_damped(bandwidth, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -34,8 +33,11 @@ def critically_damped(bandwidth, n: int) -> tuple[np.ndarray, np.ndarray]:
     return w**2, 2.0 * w
 
 
-class ComputedTorque(Controller):
+class ComputedTorque(PdGravity):
     """Inverse dynamics by RNEA with an outer PD loop on the acceleration.
+
+    Same constructor as :class:`~controllers.pd_gravity.PdGravity`; the gains act on
+    the acceleration.
 
     Args:
         robot: The controller's model.
@@ -45,24 +47,10 @@ class ComputedTorque(Controller):
         effort_limit: Saturation limits (n,); default the URDF's.
     """
 
-    def __init__(
-        self,
-        robot: RobotModel,
-        kp,
-        kd,
-        *,
-        contact: PlaneContact | None = None,
-        effort_limit: np.ndarray | None = None,
-    ) -> None:
-        super().__init__(robot, effort_limit)
-        self.kp = _positive_diagonal("kp (K_p)", kp, robot.n)
-        self.kd = _positive_diagonal("kd (K_d)", kd, robot.n)
-        self.contact = ModelCompensation(contact)
-
     def parts(self, t, q, v, ref: ReferenceSample, terms: DynamicsTerms):
         """Feedback M(−K_p e − K_d ė) and compensation RNEA(q, q̇, r̈) + R + T_e."""
         a_fb = -self.kp * (q - ref.r) - self.kd * (v - ref.rd)  # [m/s² or rad/s²]
         feedback = terms.M @ a_fb
         inverse = self.robot.rnea(q, v, ref.rdd)  # M r̈ + C q̇ + G
-        compensation = inverse + terms.friction + self.contact.external(q)
+        compensation = inverse + terms.friction + self.compensation.external(q)
         return feedback, self._zero, self._zero, compensation
