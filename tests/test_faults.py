@@ -5,10 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rbc.exceptions import RiccatiError
 from rbc.faults import Push, SensorModel, push_disturbance
 from rbc.model import RobotModel
+from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory
-from robots.prosthesis.experiment import CONTROL_PERIOD, nominal_experiment
+from robots.experiment import run_trials
+from robots.prosthesis.experiment import (
+    CONTROL_PERIOD,
+    belt,
+    build_controller,
+    nominal_experiment,
+)
 from robots.prosthesis.fault_campaign import scaled_mass_urdf
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import default_reference
@@ -91,3 +99,48 @@ def test_wrong_controller_model_is_tolerated(reference, nominal, tmp_path):
         reference, DURATION, 2, progress=False, controller_robot=robot
     ).final.metrics
     assert np.all(np.array(m.rmse[1:]) < 3.0 * np.array(nominal.rmse[1:]))
+
+
+class _FlakyCare:
+    """A CARE solver that fails completely (warm and cold) on every tenth tick of a gain."""
+
+    def __init__(self, gain) -> None:
+        self.gain = gain
+        self.care = gain.care
+
+    def _failing(self) -> bool:
+        return self.gain.solves > 1 and self.gain.solves % 10 == 0
+
+    def newton(self, A, B, X0):
+        return None if self._failing() else self.care.newton(A, B, X0)
+
+    def solve(self, A, B):
+        if self._failing():
+            raise RiccatiError("injected failure")
+        return self.care.solve(A, B)
+
+
+def test_riccati_failure_every_tenth_tick_is_survived(reference):
+    """A CARE that fails on every tenth tick is recovered (last gain held) and counted."""
+    robot = leg()
+    rmse = {}
+    for flaky in (False, True):
+        controller = build_controller(robot, reference, DURATION, learning=False)
+        if flaky:
+            controller.gain.care = _FlakyCare(controller.gain)
+        plant = RigidBodyPlant(leg(), belt(leg()))
+        run = run_trials(
+            plant,
+            controller,
+            reference,
+            X_INITIAL,
+            DURATION,
+            1,
+            progress=False,
+            control_period=CONTROL_PERIOD,
+        )
+        rmse[flaky] = np.array(run.final.metrics.rmse)
+        recoveries = run.final.metrics.recoveries
+    ticks = round(DURATION / CONTROL_PERIOD) + 1
+    assert recoveries == pytest.approx(ticks / 10, abs=2)
+    np.testing.assert_allclose(rmse[True], rmse[False], rtol=0.02)

@@ -42,8 +42,13 @@ def test_json_prints_only_the_metrics(tmp_path):
     assert len(metrics["rmse"]) == 3 and len(metrics["rmsu_feedback"]) == 3
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     assert on_disk["rmse"] == metrics["rmse"]
-    for name in ("timeseries.csv", "fig3_grf.png", "fig4_tracking.png", "fig5_control.png",
-                 "learning_curve.png"):
+    for name in (
+        "timeseries.csv",
+        "fig3_grf.png",
+        "fig4_tracking.png",
+        "fig5_control.png",
+        "learning_curve.png",
+    ):
         assert (tmp_path / name).stat().st_size > 0
     assert not list(tmp_path.glob(".staging-*"))
 
@@ -92,3 +97,43 @@ def test_reference_in_degrees_is_refused(tmp_path):
     )
     proc = _cli("--reference", _csv(tmp_path / "deg.csv", text))
     _assert_clean_error(proc, "deg.csv", "'thigh'", "SI units")
+
+
+def test_viz_serves_without_a_display_and_prints_its_url():
+    """--viz with no DISPLAY serves on 127.0.0.1, prints the URL, plays and exits 0."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "robots.prosthesis.run",
+            "--iterations",
+            "1",
+            "--duration",
+            "0.2",
+            "--quiet",
+            "--viz",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "http://127.0.0.1:" in proc.stdout
+
+
+def test_viz_on_a_busy_port_is_a_one_line_error():
+    """--viz --port P with P taken exits non-zero with one line naming the port."""
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        proc = _cli(
+            "--iterations", "1", "--duration", "0.1", "--quiet", "--viz", "--port", str(port)
+        )
+    _assert_clean_error(proc, str(port), "in use")

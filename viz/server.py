@@ -13,6 +13,7 @@ import contextlib
 import io
 import os
 import selectors
+import socket
 import subprocess
 import sys
 import tempfile
@@ -148,3 +149,15 @@ class MeshcatServer:
     def __repr__(self) -> str:
         state = "running" if self.running else "stopped"
         return f"MeshcatServer(url={getattr(self, 'url', None)!r}, {state})"
+
+
+def ensure_port_free(host: str, port: int) -> None:
+    """Raise PortInUseError now if ``port`` on ``host`` cannot be bound.
+
+    Checked before a long run, so the run is not wasted; the server checks again.
+    """
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind((host, int(port)))
+        except OSError:
+            raise PortInUseError(host, int(port)) from None

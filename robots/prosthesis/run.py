@@ -310,6 +310,10 @@ def _write_out(out: str, run: LearningRun, metrics: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the experiment described by parsed ``args``; returns the exit status."""
     robot = leg_model()
+    if args.viz and args.port is not None:
+        from viz.server import ensure_port_free
+
+        ensure_port_free("127.0.0.1", args.port)
     if args.reference is not None:
         reference = load_csv(args.reference, robot.joint_names, periodic=args.periodic)
     else:
