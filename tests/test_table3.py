@@ -6,6 +6,8 @@ import csv
 import json
 import math
 
+import pytest
+
 from robots.prosthesis import table3
 from robots.prosthesis.comparison import NAMES, REGISTRY
 
@@ -47,3 +49,26 @@ def test_unknown_controller_is_one_line_listing_the_valid_ones(capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "'pid'" in err
     assert all(repr(name) in err for name in NAMES)
+
+
+def test_perturbation_parsing_lists_the_valid_names():
+    """--perturb takes NAME=FACTOR items; 'all' scales P1…P8; bad names list the choices."""
+    from rbc.exceptions import ChoiceError, ParameterError
+    from robots.prosthesis.table3 import parse_perturbation
+
+    assert parse_perturbation("P1=1.3, P4=0.7") == {"P1": 1.3, "P4": 0.7}
+    assert parse_perturbation("all=0.7") == {f"P{i}": 0.7 for i in range(1, 9)}
+    with pytest.raises(ChoiceError, match="'P8', 'all'"):
+        parse_perturbation("P9=1.1")
+    with pytest.raises(ParameterError, match="not a number"):
+        parse_perturbation("P1=x")
+
+
+def test_a_perturbed_plant_changes_the_rows():
+    """With P1 +30 % on the plant the ILC row's hip error grows (the model misjudges weight)."""
+    from robots.prosthesis.table3 import run_table
+
+    kwargs = {"duration": 0.6, "iterations": 2}
+    nominal = run_table(["ilc-pd-sdre-smc"], **kwargs)[0]
+    heavy = run_table(["ilc-pd-sdre-smc"], perturbation={"P1": 1.3}, **kwargs)[0]
+    assert heavy.metrics["rmse1_normalized"] > 2.0 * nominal.metrics["rmse1_normalized"]

@@ -19,7 +19,7 @@ import csv
 import math
 from dataclasses import asdict, dataclass
 
-from rbc.exceptions import ParameterError
+from rbc.exceptions import ChoiceError, ParameterError
 from robots.cli import OneLineParser, guarded
 from robots.output import write_json, write_results
 from robots.prosthesis.comparison import (
@@ -31,6 +31,8 @@ from robots.prosthesis.comparison import (
     run_controller,
 )
 from robots.prosthesis.experiment import PAPER_TABLE3, TABLE2
+from robots.prosthesis.parameters import P_NAMES
+from robots.prosthesis.plant import PerturbedLegPlant
 from robots.prosthesis.sweep import flat_metrics
 
 #: Table 3's metrics: (our key, paper key, label).
@@ -88,6 +90,27 @@ class Table3Row:
     gains: str
 
 
+def parse_perturbation(text: str) -> dict[str, float]:
+    """``"P1=1.3,P4=0.7"`` (or ``"all=1.3"``) → {name: factor}; errors list P1…P8."""
+    out: dict[str, float] = {}
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ParameterError(f"--perturb item {item!r} is not NAME=FACTOR")
+        try:
+            factor = float(value)
+        except ValueError:
+            raise ParameterError(
+                f"--perturb factor of {name!r} is not a number: {value!r}"
+            ) from None
+        names = P_NAMES if name == "all" else (name,)
+        for n in names:
+            if n not in P_NAMES:
+                raise ChoiceError("parameter", n, (*P_NAMES, "all"))
+            out[n] = factor
+    return out
+
+
 def run_table(
     names: list[str] | tuple[str, ...] = NAMES,
     duration: float | None = None,
@@ -95,14 +118,30 @@ def run_table(
     strides: int = 4,
     progress: bool = False,
     log=None,
+    perturbation: dict[str, float] | None = None,
 ) -> list[Table3Row]:
-    """Run every controller in ``names`` and collect the rows (in order)."""
+    """Run every controller in ``names`` and collect the rows (in order).
+
+    Args:
+        names: Registry keys of the controllers.
+        duration: Trial length [s] (default: the reference's).
+        iterations: Trials of the learning controllers.
+        strides: Strides of the default reference.
+        progress: Progress bars on stderr.
+        log: Called with a line per finished controller.
+        perturbation: Plant parameter factors, e.g. ``{"P1": 1.3}``: every controller
+            then runs on :class:`~robots.prosthesis.plant.PerturbedLegPlant` (equation (2)
+            with the perturbed P) while keeping the nominal model. None: nominal URDF plant.
+    """
     reference = main_reference(strides)
     duration = reference.duration if duration is None else duration
     rows = []
     for name in names:
         e = entry(name)
-        run = run_controller(name, reference, duration, iterations, gains=GAINS, progress=progress)
+        plant = None if not perturbation else PerturbedLegPlant.scaled(perturbation)
+        run = run_controller(
+            name, reference, duration, iterations, gains=GAINS, progress=progress, plant=plant
+        )
         m = run.final.metrics
         rows.append(
             Table3Row(
@@ -231,6 +270,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="write table3.csv, table3.json and table3.md here",
     )
+    p.add_argument(
+        "--perturb",
+        metavar="P1=1.3,...",
+        default="",
+        help="run every controller on a plant whose P_i are scaled by these factors "
+        "('all=1.3' scales P1…P8); the controllers keep the nominal model",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     return p
 
@@ -247,7 +293,10 @@ def run(args: argparse.Namespace) -> int:
     if args.iterations < 1 or args.strides < 1:
         raise ParameterError("--iterations and --strides must be >= 1")
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    rows = run_table(names, args.duration, args.iterations, args.strides, log=log)
+    perturbation = parse_perturbation(args.perturb)
+    rows = run_table(
+        names, args.duration, args.iterations, args.strides, log=log, perturbation=perturbation
+    )
     text = markdown(rows)
     print(text)
     print()
