@@ -99,6 +99,10 @@ class DivergenceError(RbcError):
     """A simulation whose state left the joint limits by more than the allowed margin."""
 
 
+class OutputError(RbcError):
+    """An output path that cannot be written (not a folder, no permission, ...)."""
+
+
 class RiccatiError(RbcError):
     """A continuous-time algebraic Riccati equation that no method could solve."""
 

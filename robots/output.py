@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rbc.exceptions import OutputError
 from rbc.simulation import SimulationResult
 
 
@@ -65,6 +66,37 @@ class ResultsWritten(KeyboardInterrupt):
         self.out_dir = out_dir
 
 
+def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Check before a run that ``path`` is, or can be made, a writable folder.
+
+    Raises:
+        OutputError: Naming the option and the path, if it is a file, or cannot be
+            created or written.
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{option} {str(out)!r} is a file, not a folder")
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {str(out)!r}: cannot write in {str(probe)!r}")
+    return out
+
+
+def check_output_file(path: str | os.PathLike, option: str) -> Path:
+    """Check before a run that the file ``path`` can be written (its folder exists)."""
+    out = Path(path)
+    if out.is_dir():
+        raise OutputError(f"{option} {str(out)!r} is a folder, not a file")
+    folder = out.parent
+    if not folder.is_dir():
+        raise OutputError(f"{option} {str(out)!r}: folder {str(folder)!r} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {str(out)!r}: cannot write in {str(folder)!r}")
+    return out
+
+
 def write_results(
     out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]
 ) -> list[Path]:
@@ -77,9 +109,12 @@ def write_results(
     Returns:
         The final paths, in the order of ``writers``.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    out = check_output_dir(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    except OSError as exc:
+        raise OutputError(f"cannot write results in {str(out)!r}: {exc.strerror}") from exc
     try:
         for name, write in writers.items():
             write(stage / name)
