@@ -198,6 +198,10 @@ def simulate(
     if sensor is not None and not sensor.ideal and control_period is None:
         raise ParameterError("sensor faults need a sampled controller (give control_period)")
     _check_finite("initial state", 0.0, x0)
+    # the recorded grid: whole output steps only (a duration of 1.2004 s runs 1.200 s), so
+    # that states, reference and commands are compared at the same instants
+    t_out = np.arange(int(np.floor(duration / output_dt + 1e-9)) + 1) * output_dt
+    duration = float(t_out[-1])
     guard = (
         None
         if position_limits is None
@@ -242,7 +246,6 @@ def simulate(
 
         return rhs
 
-    t_out = np.linspace(0.0, duration, round(duration / output_dt) + 1)
     outputs = None
     if control_period is None:
         sol = solve_ivp(

@@ -69,3 +69,11 @@ def test_the_run_records_every_part_of_the_command(learning_run):
     assert swing.any() and (~swing).any()
     # off the belt the hip's u_add is the leg's weight, about −505 N (q1 points down)
     assert np.median(res.parts["compensation"][swing, 0]) == pytest.approx(-505, abs=40)
+
+
+def test_a_duration_off_the_tick_grid_compares_matching_instants(reference):
+    """A 1.2004 s run gives the 1.2 s run's RMSE (states and reference at the same times)."""
+    on = nominal_experiment(reference, 1.2, 1, progress=False).final
+    off = nominal_experiment(reference, 1.2004, 1, progress=False).final
+    np.testing.assert_allclose(off.result.t, on.result.t)
+    np.testing.assert_allclose(off.metrics.rmse, on.metrics.rmse, rtol=0.01)
