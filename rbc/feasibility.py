@@ -222,3 +222,26 @@ def feasibility_report(
             peak_swing_clearance=float(min(peaks)) if peaks else float("nan"),
         )
     return FeasibilityReport(**fields)
+
+
+def check_position_limits(robot: RobotModel, reference: Trajectory, source: str) -> None:
+    """Refuse a reference outside the URDF's joint limits (often degrees instead of rad).
+
+    Args:
+        robot: The robot whose ``lower``/``upper`` limits apply.
+        reference: The trajectory, sampled every millisecond over its duration.
+        source: How to name the reference in the message (its file name).
+
+    Raises:
+        TrajectoryError: Naming the column, its range, the limits and the SI units.
+    """
+    _, r = reference.sample(1e-3)  # (N, n)
+    for j, name in enumerate(reference.joint_names):
+        k = robot.joint_index(name)
+        lo, hi = r[:, j].min(), r[:, j].max()
+        if lo < robot.lower[k] or hi > robot.upper[k]:
+            raise TrajectoryError(
+                f"{source}: column {name!r} spans {lo:.4g} … {hi:.4g}, outside the URDF "
+                f"limits [{robot.lower[k]:.4g}, {robot.upper[k]:.4g}]; references are in "
+                "SI units (m, rad), not mm or degrees"
+            )

@@ -81,7 +81,54 @@ def check_urdf(path: str) -> ET.Element:
             if joint_type is None and joint.find("parent") is None:
                 continue
             raise UnsupportedJointError(path, joint.get("name"), str(joint_type))
+    for link in root.iter("link"):
+        _check_inertial(path, link)
     return root
+
+
+def _number(path: str, where: str, text: str | None) -> float:
+    try:
+        value = float(text if text is not None else "")
+    except ValueError:
+        raise URDFParseError(path, f"{where} is not a number: {text!r}") from None
+    if not np.isfinite(value):
+        raise URDFParseError(path, f"{where} is not finite: {text!r}")
+    return value
+
+
+def _check_inertial(path: str, link: ET.Element) -> None:
+    """Refuse a link whose mass or inertia is missing, non-finite, negative or unphysical.
+
+    urdfdom drops a malformed ``<inertial>`` with a warning and Pinocchio then builds a
+    massless link; this check makes that an error naming the link.
+    """
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    name = link.get("name")
+    mass = inertial.find("mass")
+    if mass is None:
+        raise URDFParseError(path, f"link {name!r}: <inertial> has no <mass>")
+    m = _number(path, f"link {name!r} mass", mass.get("value"))
+    if m < 0.0:
+        raise URDFParseError(path, f"link {name!r}: mass {m} kg is negative")
+    tensor = inertial.find("inertia")
+    if tensor is None:
+        raise URDFParseError(path, f"link {name!r}: <inertial> has no <inertia>")
+    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    i = {k: _number(path, f"link {name!r} inertia {k}", tensor.get(k, "0")) for k in keys}
+    inertia = np.array(
+        [
+            [i["ixx"], i["ixy"], i["ixz"]],
+            [i["ixy"], i["iyy"], i["iyz"]],
+            [i["ixz"], i["iyz"], i["izz"]],
+        ]
+    )
+    eig = np.linalg.eigvalsh(inertia)
+    if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
+        raise URDFParseError(
+            path, f"link {name!r}: inertia is not positive semi-definite (eigenvalues {eig})"
+        )
 
 
 class RobotModel:

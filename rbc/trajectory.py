@@ -544,3 +544,22 @@ def write_csv(path: str | os.PathLike, trajectory: Trajectory, dt: float) -> Non
         writer.writerow([TIME_COLUMN, *trajectory.joint_names])
         for ti, ri in zip(t, r, strict=True):
             writer.writerow([f"{ti:.6f}", *(f"{x:.12g}" for x in ri)])
+
+
+def check_duration(trajectory: Trajectory, duration: float, source: str) -> None:
+    """Refuse a run longer than a non-periodic trajectory (it would hold the last sample).
+
+    Args:
+        trajectory: The reference.
+        duration: Requested run length [s].
+        source: How to name the reference in the message (its file name).
+
+    Raises:
+        TrajectoryError: Naming both durations and the ``--periodic`` remedy.
+    """
+    if not trajectory.periodic and duration > trajectory.duration + 1e-9:
+        raise TrajectoryError(
+            f"{source}: the run ({duration:g} s) is longer than the reference "
+            f"({trajectory.duration:g} s); shorten --duration, or give a periodic reference "
+            "(--periodic) to repeat it"
+        )

@@ -10,8 +10,9 @@ from controllers.pd_sdre import PdSdre, pd_gains
 from controllers.riccati import care_residual
 from controllers.sdre import RiccatiGain, Sdre
 from rbc.exceptions import ParameterError
+from robots.prosthesis import analytic
 from robots.prosthesis.experiment import TABLE2
-from robots.prosthesis.parameters import X_INITIAL
+from robots.prosthesis.parameters import NOMINAL, X_INITIAL
 from tests.utils import belt, leg, random_leg_states
 
 
@@ -69,16 +70,22 @@ def test_care_residual_is_small_along_a_run(robot):
     assert gain.max_residual < 1e-8
 
 
-def test_sdre_and_pd_sdre_vanish_on_the_reference(robot):
-    """With q = r and q̇ = ṙ the feedback parts are zero and the command is u_add."""
-    q, v = X_INITIAL[:3], X_INITIAL[3:]
+@pytest.mark.parametrize("depth", [-0.01, 0.015])  # foot 1 cm above / 1.5 cm into the belt
+def test_sdre_and_pd_sdre_vanish_on_the_reference(robot, depth):
+    """With q = r and q̇ = ṙ the feedback is zero and the command is u_add = G + R + T_e."""
+    q, v = X_INITIAL[:3].copy(), X_INITIAL[3:]
+    q[0] += NOMINAL.S_z + depth - analytic.foot_depth(q)  # hip set so L_z = S_z + depth
     ref = ReferenceSample(q.copy(), v.copy(), np.zeros(3))
     for cls in (Sdre, PdSdre):
         ctrl = cls(robot, np.asarray(TABLE2.Q), np.asarray(TABLE2.R), contact=belt(robot))
         out = ctrl.command(0.0, q, v, ref)
         np.testing.assert_allclose(out.feedback, 0.0, atol=1e-9)
         terms = robot.terms(q, v)
-        np.testing.assert_allclose(out.compensation, terms.g + terms.friction, rtol=1e-12)
+        T_e = analytic.external_torque(q)
+        assert (np.abs(T_e).max() > 100.0) == (depth > 0)  # 555 N of belt force in contact
+        np.testing.assert_allclose(
+            out.compensation, terms.g + terms.friction + T_e, rtol=1e-12, atol=1e-9
+        )
 
 
 def test_command_is_saturated_at_the_urdf_limits(robot):

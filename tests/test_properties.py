@@ -45,7 +45,7 @@ def mutated_urdf(draw) -> str:
 @SETTINGS
 @given(mutated_urdf())
 def test_mutated_urdf_loads_or_raises_a_framework_error(tmp_path, text):
-    """A mutated URDF gives a RobotModel with finite inertia or an RbcError, nothing else."""
+    """A mutated URDF gives a RobotModel with a finite positive definite M, or an RbcError."""
     path = tmp_path / "mutated.urdf"
     path.write_text(text)
     try:
@@ -53,8 +53,11 @@ def test_mutated_urdf_loads_or_raises_a_framework_error(tmp_path, text):
     except RbcError as exc:
         assert str(exc)
         return
-    M = robot.mass_matrix(np.zeros(robot.n))
+    q = np.clip(np.array([0.02, 1.3, 0.3])[: robot.n], robot.lower, robot.upper)
+    M = robot.mass_matrix(q)
     assert M.shape == (robot.n, robot.n)
+    assert np.all(np.isfinite(M))
+    assert np.linalg.eigvalsh(M).min() > 0
 
 
 cell = st.one_of(
@@ -118,7 +121,14 @@ OPTIONS = {
     "--push": ["foot,0,0.01,1,0,0", "toe,0,0.01,1,0,0", "foot,1", "foot,0,-1,0,0,0"],
     "--reference": ["/nonexistent/ref.csv"],
     "--viz-iteration": ["0", "1", "5"],
-    "--controller-urdf": ["/nonexistent/x.urdf", str(LEG_URDF)],
+    "--controller-urdf": [
+        "/nonexistent/x.urdf",
+        str(LEG_URDF),
+        str(LEG_URDF.parent / "double_pendulum.urdf"),
+    ],
+    "--out": ["/etc/passwd", "/proc/rbc-test-out"],
+    "--html": ["/nonexistent-dir/x.html", "/etc"],
+    "--port": ["99999", "-1", "0"],
 }
 FLAGS = ["--json", "--no-learning", "--continuous", "--periodic", "--bogus-flag"]
 

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import pinocchio as pin
 
-from viz.errors import MeshNotFoundError, ViewerError
+from rbc.exceptions import MeshNotFoundError, ViewerError
 
 
 def default_package_dirs(urdf_path: str) -> list[str]:

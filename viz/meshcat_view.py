@@ -18,8 +18,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Protocol
 
+from rbc.exceptions import ViewerError
 from viz.animation import record_animation
-from viz.errors import ViewerError
 from viz.playback import Playback
 from viz.scene import Scene, SceneStyle
 from viz.server import MeshcatServer

@@ -21,8 +21,8 @@ import time
 
 import meshcat
 
+from rbc.exceptions import PortInUseError, ServerStartError
 from viz._meshcat_server import EXIT_PORT_IN_USE
-from viz.errors import PortInUseError, ServerStartError
 
 _SERVER_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_meshcat_server.py")
 

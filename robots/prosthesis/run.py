@@ -10,14 +10,20 @@ import argparse
 import json
 import sys
 
-from rbc.exceptions import RbcError, TrajectoryError
+from rbc.exceptions import ParameterError, RbcError
 from rbc.faults import Push, SensorModel
-from rbc.feasibility import feasibility_report
+from rbc.feasibility import check_position_limits, feasibility_report
 from rbc.model import RobotModel
-from rbc.trajectory import BlendedTrajectory, load_csv
+from rbc.trajectory import BlendedTrajectory, check_duration, load_csv
 from robots.cli import OneLineParser, guarded
 from robots.experiment import LearningRun, Trial
-from robots.output import write_json, write_results, write_timeseries
+from robots.output import (
+    check_output_dir,
+    check_output_file,
+    write_json,
+    write_results,
+    write_timeseries,
+)
 from robots.prosthesis import figures
 from robots.prosthesis.experiment import (
     CONTROL_PERIOD,
@@ -194,20 +200,6 @@ def parse_push(text: str) -> Push:
         raise argparse.ArgumentTypeError(f"bad push {text!r}: {exc}") from None
 
 
-def _check_position_limits(robot, reference, source: str) -> None:
-    """Refuse a reference outside the URDF's joint limits (often degrees instead of rad)."""
-    _, r = reference.sample(1e-3)  # (N, n)
-    for j, name in enumerate(reference.joint_names):
-        k = robot.joint_index(name)
-        lo, hi = r[:, j].min(), r[:, j].max()
-        if lo < robot.lower[k] or hi > robot.upper[k]:
-            raise TrajectoryError(
-                f"{source}: column {name!r} spans {lo:.4g} … {hi:.4g}, outside the URDF "
-                f"limits [{robot.lower[k]:.4g}, {robot.upper[k]:.4g}]; references are in "
-                "SI units (m, rad), not mm or degrees"
-            )
-
-
 def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.iterations < 1:
         parser.error(f"--iterations must be >= 1, got {args.iterations}")
@@ -224,6 +216,21 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--delay must be >= 0 ticks, got {args.delay}")
     if not args.control_period > 0:
         parser.error(f"--control-period must be > 0 s, got {args.control_period}")
+    ratio = 1e-3 / args.control_period
+    if abs(ratio - round(ratio)) > 1e-9:
+        parser.error(
+            f"--control-period must divide the 1 ms recording step (e.g. 0.001, 0.0005, "
+            f"0.00025), got {args.control_period}"
+        )
+    if args.continuous and (args.noise_q or args.noise_v or args.quantization or args.delay):
+        parser.error(
+            "sensor faults (--noise-q/--noise-v/--quantization/--delay) need the "
+            "sampled controller; drop --continuous"
+        )
+    if args.duration is not None and args.duration > 3600:
+        parser.error(f"--duration must be at most 3600 s, got {args.duration}")
+    if args.port is not None and not 0 < args.port < 65536:
+        parser.error(f"--port must be in 1..65535, got {args.port}")
     if not args.max_step > 0:
         parser.error(f"--max-step must be > 0 s, got {args.max_step}")
     if args.viz_iteration is not None and not 1 <= args.viz_iteration <= args.iterations:
@@ -310,6 +317,18 @@ def _write_out(out: str, run: LearningRun, metrics: dict) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the experiment described by parsed ``args``; returns the exit status."""
     robot = leg_model()
+    controller_robot = None
+    if args.controller_urdf is not None:
+        controller_robot = RobotModel.from_urdf(args.controller_urdf)
+        if controller_robot.joint_names != robot.joint_names:
+            raise ParameterError(
+                f"--controller-urdf {args.controller_urdf}: joints {controller_robot.joint_names}"
+                f" do not match the leg's {robot.joint_names}"
+            )
+    if args.out is not None:
+        check_output_dir(args.out)
+    if args.html is not None:
+        check_output_file(args.html, "--html")
     if args.viz and args.port is not None:
         from viz.server import ensure_port_free
 
@@ -318,8 +337,10 @@ def run(args: argparse.Namespace) -> int:
         reference = load_csv(args.reference, robot.joint_names, periodic=args.periodic)
     else:
         reference = default_reference(strides=args.strides)
-    _check_position_limits(robot, reference, args.reference or "the default reference")
+    source = args.reference or "the default reference"
+    check_position_limits(robot, reference, source)
     duration = args.duration if args.duration is not None else reference.duration
+    check_duration(reference, duration, source)
     if args.blend > 0:
         reference = BlendedTrajectory(reference, X_INITIAL[:3], X_INITIAL[3:], args.blend)
     say = (lambda *a, **k: None) if args.json else print
@@ -340,9 +361,7 @@ def run(args: argparse.Namespace) -> int:
         control_period=None if args.continuous else args.control_period,
         sensor=SensorModel(args.noise_q, args.noise_v, args.quantization, args.delay, args.seed),
         pushes=tuple(args.push),
-        controller_robot=(
-            None if args.controller_urdf is None else RobotModel.from_urdf(args.controller_urdf)
-        ),
+        controller_robot=controller_robot,
     )
     metrics = run_.metrics_dict()
     metrics["rmsu_note"] = FEEDBACK_NOTE
