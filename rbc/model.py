@@ -13,7 +13,9 @@ prismatic joints are accepted, so nq = nv = n.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import tempfile
 import xml.etree.ElementTree as ET
 from typing import NamedTuple
 
@@ -68,7 +70,7 @@ def check_urdf(path: str) -> ET.Element:
         raise URDFNotFoundError(path)
     try:
         root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError, ValueError) as exc:  # LookupError: bad encoding name
         raise URDFParseError(path, str(exc)) from exc
     if root.tag != "robot":
         raise URDFParseError(path, f"root element is <{root.tag}>, expected <robot>")
@@ -131,6 +133,31 @@ def _check_inertial(path: str, link: ET.Element) -> None:
         )
 
 
+@contextlib.contextmanager
+def _captured_stderr():
+    """Collect what C++ libraries write to file descriptor 2 during the block.
+
+    Yields a list that is filled with the captured lines when the block ends. The lines
+    are not echoed: the caller turns them into one clear error or drops them.
+    """
+    lines: list[str] = []
+    try:
+        saved = os.dup(2)
+    except OSError:  # no usable stderr: nothing to capture
+        yield lines
+        return
+    with tempfile.TemporaryFile(mode="w+b") as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield lines
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read().decode(errors="replace")
+            lines.extend(ln.strip() for ln in text.splitlines() if ln.strip())
+
+
 class RobotModel:
     """A fixed-base robot: Pinocchio model and data plus the URDF's joint limits.
 
@@ -181,10 +208,17 @@ class RobotModel:
         """
         path = os.fspath(path)
         check_urdf(path)
-        try:
-            model = pin.buildModelFromUrdf(path)
-        except (RuntimeError, ValueError) as exc:
-            raise URDFParseError(path, str(exc).strip().splitlines()[0]) from exc
+        failure = None
+        with _captured_stderr() as messages:
+            try:
+                model = pin.buildModelFromUrdf(path)
+            except (RuntimeError, ValueError) as exc:
+                failure = exc
+        # urdfdom explains a malformed element on stderr (and sometimes carries on)
+        errors = [ln.removeprefix("Error:").strip() for ln in messages if ln.startswith("Error")]
+        if failure is not None or errors:
+            reason = errors[0] if errors else str(failure).strip().splitlines()[0]
+            raise URDFParseError(path, f"urdfdom: {reason}") from failure
         return cls(model, path=path)
 
     # ------------------------------------------------------------------ checks
