@@ -182,3 +182,16 @@ def test_pinocchio_does_not_apply_urdf_friction_itself(robot):
     q, v, tau = np.array([0.0, 1.2, 0.3]), np.array([0.5, 2.0, 0.0]), np.zeros(3)
     raw = pin.aba(robot.model, robot.data, q, v, tau)
     assert not np.allclose(raw, robot.forward_dynamics(q, v, tau))
+
+
+def test_bad_encoding_name_and_urdfdom_complaints_are_parse_errors(tmp_path):
+    """An unknown XML encoding, or a joint urdfdom rejects, is a one-line URDFParseError."""
+    bad = tmp_path / "enc.urdf"
+    bad.write_text(LEG_URDF.read_text().replace("UTF-8", "TF-8", 1))
+    with pytest.raises(URDFParseError, match="enc"):
+        RobotModel.from_urdf(bad)
+    text = LEG_URDF.read_text()
+    start = text.index('<limit effort="400.0"')
+    bad.write_text(text[:start] + text[text.index("/>", start) + 2 :])
+    with pytest.raises(URDFParseError, match=r"urdfdom: Joint \[knee\].*limits"):
+        RobotModel.from_urdf(bad)
