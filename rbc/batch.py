@@ -3,17 +3,23 @@
 For sweeps (Monte Carlo over plant parameters or initial states) the per-tick Python
 overhead of B serial runs is paid once for the batch: the dynamics, the Riccati solves
 (vectorised Newton–Kleinman on a (B, p, p) stack of symmetric Kronecker systems), the
-gains and the plant integration (one ``solve_ivp`` on the stacked state) are NumPy
-operations over a leading batch axis. Robot-specific dynamics come in through
-:class:`BatchDynamics` (e.g. ``robots.prosthesis.batch_leg.BatchLeg``); nothing here
-knows a robot.
+gains and the plant integration (:func:`rk45_interval`, B RK45 integrations advanced
+together) are NumPy operations over a leading batch axis. Robot-specific dynamics come
+in through :class:`BatchDynamics` (e.g. ``robots.prosthesis.batch_leg.BatchLeg``);
+nothing here knows a robot.
 
 The closed loop is the serial one of :func:`rbc.simulation.simulate` with
-``control_period`` set: a sampled controller with zero-order hold and one RK45 step per
-tick unless the error estimate asks for more. The stacked integration controls the RMS
-error over the batch, so a step that a member alone would reject may be accepted; when no
-step is rejected (the leg's nominal runs at 1 kHz) the batch reproduces the serial runs to
-rounding, see ``tests/test_batch.py``.
+``control_period`` set: a sampled controller with zero-order hold and, per tick, RK45
+steps starting with one of min(max_step, period). The integration is not one
+``solve_ivp`` on the stacked (B·2n,) state: that would control one RMS error over the
+whole batch, so a step that one member alone would reject could be accepted (and a
+stiff member would shrink every member's step). :func:`rk45_interval` is instead a
+vectorised copy of scipy's RK45 (its Dormand–Prince tableau ``RK45.A``, ``RK45.B``,
+``RK45.E`` and its step-size controller) that keeps the error norm, the step acceptance
+or rejection and the step size per member, so each member takes exactly the steps
+``solve_ivp(..., method="RK45")`` would take for it alone. ``tests/test_batch.py``
+checks it against one ``solve_ivp`` per member to 1e-13 (also with rejected steps) and
+the batched closed loop against the serial runs.
 """
 
 from __future__ import annotations
@@ -537,11 +543,14 @@ def simulate_batch(
     atol: float = 1e-9,
     joint_names: list[str] | None = None,
 ) -> BatchResult:
-    """B sampled closed loops (zero-order hold) integrated together by ``solve_ivp``.
+    """B sampled closed loops (zero-order hold) stepped together, each member as serially.
 
-    Each tick evaluates the batched controller once, then integrates the stacked state
-    (B·2n,) over the period with RK45 starting with one step of min(max_step, period),
-    as :func:`rbc.simulation.simulate` does for one plant.
+    Each tick evaluates the batched controller once, then integrates the (B, 2n) states
+    over the period with :func:`rk45_interval`: scipy's RK45 with per-member error
+    control, step rejection and step size, starting with one step of
+    min(max_step, period), so each member follows the steps
+    :func:`rbc.simulation.simulate` takes for that plant alone (not one ``solve_ivp``
+    on the stacked state, whose single RMS error norm would couple the members).
 
     Args:
         plant: The plants' batched dynamics (size B).

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,14 +26,14 @@ from controllers.pd_sdre import PdSdre
 from controllers.sdre import Sdre
 from controllers.sliding_mode import SlidingMode
 from rbc.contact import PlaneContact
-from rbc.exceptions import ChoiceError, ParameterError
-from rbc.feasibility import feasibility_report
+from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
+from rbc.feasibility import check_position_limits, feasibility_report
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
-from rbc.trajectory import Trajectory, load_csv
+from rbc.trajectory import Trajectory, check_duration, load_csv
 from robots.cli import OneLineParser, guarded
 from robots.experiment import LearningRun, Trial, run_trials
-from robots.output import write_json, write_results, write_timeseries
+from robots.output import check_output_dir, write_json, write_results, write_timeseries
 from robots.tuning import Tuning, joint_kinds, resolve_tuning
 
 #: Default controller period [s] (1 kHz, zero-order hold), as for the leg.
@@ -138,6 +139,24 @@ def build_controller(
     )
 
 
+def check_effort_limits(robot: RobotModel) -> None:
+    """Refuse a robot with a moving joint whose URDF effort limit is not > 0 (and finite).
+
+    The simulated actuators saturate at the URDF's ``<limit effort=...>``; a limit of 0
+    would silently switch the joint's actuator off.
+
+    Raises:
+        ParameterError: Naming the first such joint and its URDF.
+    """
+    for name, limit in zip(robot.joint_names, robot.effort_limit, strict=True):
+        if not (math.isfinite(limit) and limit > 0.0):
+            raise ParameterError(
+                f"{robot.path}: joint {name!r} has effort limit {limit:g}; give "
+                f"<limit effort=...> > 0 (N or N m) for every moving joint (the actuators "
+                "saturate at the URDF's effort limits)"
+            )
+
+
 def initial_state(reference: Trajectory, n: int, q0: list[float] | None) -> np.ndarray:
     """x₀ = (q₀, q̇₀), shape (2n,): the reference's first sample unless ``q0`` is given.
 
@@ -233,11 +252,15 @@ def track(
         **simulate_kwargs: Passed to the simulator (``max_step``, ...).
 
     Raises:
-        RbcError: Any framework error (bad URDF, CSV, tuning file, controller name, ...).
+        RbcError: Any framework error (bad URDF, CSV, tuning file, controller name, ...),
+            a moving joint without a positive effort limit, a reference outside the URDF's
+            position limits or shorter than ``duration`` (non-periodic), and a run that
+            leaves the position limits by more than half their range (DivergenceError).
     """
     if controller not in CONTROLLERS:  # before any expensive work
         raise ChoiceError("controller", controller, list(CONTROLLERS))
     robot = RobotModel.from_urdf(urdf_path)
+    check_effort_limits(robot)
     plant_robot = RobotModel.from_urdf(urdf_path)
     if isinstance(reference, Trajectory):
         trajectory = reference
@@ -246,11 +269,16 @@ def track(
                 f"reference joints {trajectory.joint_names} are not the robot's joints "
                 f"{robot.joint_names} in order"
             )
+        source = "reference"
     else:
         trajectory = load_csv(reference, robot.joint_names, periodic=periodic)
+        source = os.fspath(reference)
+    # positions in degrees or mm instead of rad or m: refused naming the column
+    check_position_limits(robot, trajectory, source)
     run_duration = trajectory.duration if duration is None else float(duration)
-    if not run_duration > 0.0:
-        raise ParameterError(f"duration must be > 0 s, got {run_duration}")
+    if not (math.isfinite(run_duration) and run_duration > 0.0):
+        raise ParameterError(f"duration must be a finite number > 0 s, got {run_duration}")
+    check_duration(trajectory, run_duration, source)
     x0 = initial_state(trajectory, robot.n, q0)
     r0 = trajectory(0.0)[0]
     if isinstance(tuning, Tuning):
@@ -263,6 +291,9 @@ def track(
         controller, robot, gains, trajectory, run_duration, contact=model_contact,
         ilc_dt=control_period or CONTROL_PERIOD,
     )
+    # a run leaving the URDF's position limits by more than half their range stops with
+    # a DivergenceError instead of reporting the RMSE of a diverged robot
+    simulate_kwargs.setdefault("position_limits", (plant_robot.lower, plant_robot.upper))
     run = run_trials(
         RigidBodyPlant(plant_robot, plant_contact),
         law,
@@ -332,7 +363,18 @@ def build_parser(
     return p
 
 
+#: Float options that must be finite (argparse's ``float`` accepts "nan" and "inf").
+FINITE_OPTIONS = ("duration", "control_period", "normalisation", "plane_height", "stiffness",
+                  "friction")
+
+
 def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    for dest in FINITE_OPTIONS:
+        value = getattr(args, dest)
+        if value is not None and not math.isfinite(value):
+            parser.error(f"--{dest.replace('_', '-')} must be a finite number, got {value}")
+    if args.q0 is not None and not all(math.isfinite(x) for x in args.q0):
+        parser.error(f"--q0 values must be finite numbers, got {args.q0}")
     if args.iterations < 1:
         parser.error(f"--iterations must be >= 1, got {args.iterations}")
     if args.duration is not None and not args.duration > 0:
@@ -341,6 +383,10 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--control-period must be > 0 s, got {args.control_period}")
     if not args.normalisation > 0:
         parser.error(f"--normalisation must be > 0, got {args.normalisation}")
+    if args.stiffness is not None and not args.stiffness >= 0:
+        parser.error(f"--stiffness must be >= 0 N/m, got {args.stiffness}")
+    if args.friction is not None and not args.friction >= 0:
+        parser.error(f"--friction must be >= 0, got {args.friction}")
     if args.contact_frame is None:
         given = [o for o, v in (("--plane-height", args.plane_height),
                                 ("--stiffness", args.stiffness),
@@ -394,13 +440,29 @@ def results_table(result: TrackingRun) -> str:
     return "\n".join(lines)
 
 
+def _check_finite_metrics(value, where: str = "metrics") -> None:
+    """Refuse a NaN or Inf anywhere in the metrics before they are printed or written."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _check_finite_metrics(item, f"{where}.{key}")
+    elif isinstance(value, (list, tuple)):
+        for k, item in enumerate(value):
+            _check_finite_metrics(item, f"{where}[{k}]")
+    elif isinstance(value, float | np.floating) and not math.isfinite(value):
+        raise NonFiniteError(where, "the end of the run")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the experiment described by parsed ``args``; returns the exit status."""
     say = (lambda *a, **k: None) if args.json else print
+    if args.out is not None:  # before any expensive work
+        check_output_dir(args.out)
     contact = _contact(args)
     if not args.json:
         robot = RobotModel.from_urdf(args.urdf)
+        check_effort_limits(robot)
         reference = load_csv(args.reference, robot.joint_names, periodic=args.periodic)
+        check_position_limits(robot, reference, os.fspath(args.reference))
         report = feasibility_report(robot, reference, None if contact is None
                                     else contact.build(robot))
         say("Reference feasibility (inverse dynamics vs the URDF effort limits):")
@@ -425,6 +487,7 @@ def run(args: argparse.Namespace) -> int:
     )
     metrics = result.metrics_dict()
     metrics["reference"] = os.fspath(args.reference)
+    _check_finite_metrics(metrics)
     if args.out is not None:
         final = result.run.final.result
         write_results(args.out, {
@@ -432,7 +495,7 @@ def run(args: argparse.Namespace) -> int:
             "timeseries.csv": lambda p: write_timeseries(p, final),
         })
     if args.json:
-        print(json.dumps(metrics, indent=2))
+        print(json.dumps(metrics, indent=2, allow_nan=False))
     else:
         print()
         print("tuning: omega = " + ", ".join(f"{w:.3g}" for w in result.tuning.omega)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -19,10 +21,26 @@ from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PerturbedLegPlant, scaled_p
 from tests.utils import assert_close, belt, leg, random_leg_states
 
-#: Measured on 0.6 s runs (blend + start of stance), 1 kHz, tuned gains: the largest RMSE
-#: over all seven controllers was 6.9e-5 m (LQR), 1.5e-4 rad (LQR, thigh), 1.1e-4 rad
-#: (PD + gravity, knee); the bounds below leave a factor of about 3.
-RMSE_BOUND = (2e-4, 5e-4, 5e-4)
+#: RMSE bound per controller (RMSE1 [m], RMSE2 [rad], RMSE3 [rad]) on the 0.6 s run of
+#: ``short_runs`` (blend + start of stance, 1 kHz, tuned gains, 2 trials of the ILC), at
+#: about 2.5x the value measured when the bounds were set:
+#:   ilc-pd-sdre-smc     2.13e-6, 2.77e-5, 1.04e-5
+#:   pd-sdre-smc         7.32e-6, 9.28e-5, 3.43e-5
+#:   integral-sdre-smc   8.95e-6, 1.78e-5, 5.37e-6
+#:   adaptive-impedance  8.30e-8, 8.33e-7, 4.93e-6   (gamma = 0: adaptation off)
+#:   pd-gravity          3.41e-6, 2.30e-5, 1.10e-4
+#:   computed-torque     8.42e-8, 1.74e-7, 1.57e-6
+#:   lqr                 6.89e-5, 1.50e-4, 3.39e-5
+#: so a regression of one controller by more than ~2.5x fails its own test.
+RMSE_BOUNDS = {
+    "ilc-pd-sdre-smc": (5.5e-6, 7.0e-5, 2.6e-5),
+    "pd-sdre-smc": (1.8e-5, 2.3e-4, 8.5e-5),
+    "integral-sdre-smc": (2.2e-5, 4.5e-5, 1.4e-5),
+    "adaptive-impedance": (2.1e-7, 2.1e-6, 1.2e-5),
+    "pd-gravity": (8.5e-6, 5.8e-5, 2.7e-4),
+    "computed-torque": (2.1e-7, 4.4e-7, 3.9e-6),
+    "lqr": (1.7e-4, 3.7e-4, 8.5e-5),
+}
 
 
 @pytest.fixture(scope="module")
@@ -34,12 +52,28 @@ def short_runs():
     }
 
 
+def test_every_controller_has_its_own_bound():
+    """RMSE_BOUNDS names exactly the registered controllers (a new one needs a bound)."""
+    assert set(RMSE_BOUNDS) == set(comparison.NAMES)
+
+
 @pytest.mark.parametrize("name", comparison.NAMES)
 def test_every_controller_tracks_the_nominal_leg(short_runs, name):
-    """Each controller keeps every RMSE under RMSE_BOUND and never saturates, 0.6 s run."""
+    """Each controller keeps every RMSE under its own bound and never saturates, 0.6 s run."""
     m = short_runs[name]
-    assert np.all(np.array(m.rmse) < np.array(RMSE_BOUND)), m.rmse
+    assert np.all(np.array(m.rmse) < np.array(RMSE_BOUNDS[name])), (name, m.rmse)
     assert max(m.saturation_fraction) == 0.0
+
+
+def test_adaptive_row_says_adaptation_is_off():
+    """With gamma = 0 the adaptive row's printed label says so; the paper column is kept."""
+    assert comparison.GAINS.ai_gamma == 0.0
+    label = comparison.display_label("adaptive-impedance")
+    assert "adaptation off" in label and "γ = 0" in label
+    assert comparison.entry("adaptive-impedance").paper == "Robust Adaptive Impedance Control"
+    adaptive = dataclasses.replace(comparison.GAINS, ai_gamma=1.0)
+    assert "adaptation off" not in comparison.display_label("adaptive-impedance", adaptive)
+    assert comparison.display_label("lqr") == comparison.entry("lqr").label
 
 
 def test_unknown_controller_lists_the_valid_ones():

@@ -2,9 +2,23 @@
 
 from __future__ import annotations
 
-import numpy as np
+import subprocess
+import sys
 
+import numpy as np
+import pytest
+
+from rbc.exceptions import ParameterError
 from robots.prosthesis import sweep
+
+
+def _one_line(err: str, *needles: str) -> str:
+    assert "Traceback" not in err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
 
 
 def test_samples_do_not_depend_on_the_number_of_samples():
@@ -44,3 +58,53 @@ def test_summary_statistics_and_counts():
     assert (s.runs, s.refused, s.saturated, s.recovered) == (5, 1, 1, 1)
     assert s.median["rmse2"] == 1.5 and s.worst["rmse2"] == 3.0
     assert s.p95["rmse2"] == np.percentile([0, 1, 2, 3], 95)
+
+
+@pytest.mark.parametrize(
+    ("extra", "needles"),
+    [
+        (["--seed", "-1"], ["--seed", ">= 0", "-1"]),
+        (["--out", "FILE"], ["--out", "is a file"]),
+        (["--duration", "inf"], ["--duration", "finite"]),
+        (["--spread", "nan"], ["--spread", "[0, 1)"]),
+    ],
+)
+def test_bad_options_are_one_line_before_any_run(tmp_path, capsys, monkeypatch, extra, needles):
+    """A negative seed, --out naming a file, Inf duration, NaN spread: exit 2, one line."""
+    file = tmp_path / "sweep.txt"
+    file.write_text("keep\n")
+    monkeypatch.setattr(sweep, "run_tasks", _must_not_run)
+    argv = [str(file) if a == "FILE" else a for a in extra]
+    assert sweep.main(["--serial", "--quiet", *argv]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    _one_line(captured.err, *needles)
+    assert file.read_text() == "keep\n"
+
+
+def _must_not_run(*args, **kwargs):
+    raise AssertionError("the sweep started before its options were checked")
+
+
+def test_negative_seed_is_refused_by_the_api():
+    """specs() refuses seed < 0 (numpy's SeedSequence would raise a bare ValueError)."""
+    with pytest.raises(ParameterError, match="seed must be >= 0"):
+        sweep.specs(2, -1, 0.3, "pd-sdre-smc", 1.0, 1)
+
+
+def test_unreachable_scheduler_is_an_rbc_error_naming_the_address(monkeypatch):
+    """Nothing listens on port 1: ParameterError naming --scheduler and the address."""
+    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT", 0.5)
+    with pytest.raises(ParameterError, match=r"--scheduler 'tcp://127\.0\.0\.1:1'"):
+        sweep.run_tasks(abs, [1], scheduler="tcp://127.0.0.1:1", progress=False)
+
+
+def test_bad_scheduler_address_via_subprocess_is_one_line():
+    """The real command with --scheduler 'no port': exit 2, one line, no traceback."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "robots.prosthesis.sweep", "--scheduler", "no port",
+         "--samples", "1", "--duration", "0.1", "--iterations", "1", "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2, proc.stderr
+    _one_line(proc.stderr, "--scheduler 'no port'", "cannot connect")

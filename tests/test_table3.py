@@ -9,7 +9,7 @@ import math
 import pytest
 
 from robots.prosthesis import table3
-from robots.prosthesis.comparison import NAMES, REGISTRY
+from robots.prosthesis.comparison import NAMES, REGISTRY, display_label
 
 
 def test_table_has_every_controller_with_finite_numbers(tmp_path, capsys):
@@ -29,8 +29,9 @@ def test_table_has_every_controller_with_finite_numbers(tmp_path, capsys):
     )
     assert status == 0
     out = capsys.readouterr().out
-    for e in REGISTRY.values():
-        assert f"| {e.label} |" in out
+    for name in REGISTRY:
+        assert f"| {display_label(name)} |" in out
+    assert "| Robust Adaptive Impedance Control (γ = 0: adaptation off) |" in out
     assert "nan" not in out.lower() and "inf" not in out.lower()
     assert "0.02 m" in out and "RMSU fb" in out and "RMSU total" in out
     with open(tmp_path / "table3.csv", newline="", encoding="utf-8") as fh:
@@ -72,3 +73,23 @@ def test_a_perturbed_plant_changes_the_rows():
     nominal = run_table(["ilc-pd-sdre-smc"], **kwargs)[0]
     heavy = run_table(["ilc-pd-sdre-smc"], perturbation={"P1": 1.3}, **kwargs)[0]
     assert heavy.metrics["rmse1_normalized"] > 2.0 * nominal.metrics["rmse1_normalized"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "needles"),
+    [
+        (["--out", "FILE"], ["--out", "is a file"]),
+        (["--duration", "inf"], ["--duration", "finite"]),
+    ],
+)
+def test_bad_output_or_duration_is_one_line_before_any_run(tmp_path, capsys, extra, needles):
+    """--out naming a file, or an infinite --duration: exit 2, one line, before any run."""
+    file = tmp_path / "table.txt"
+    file.write_text("keep\n")
+    argv = [str(file) if a == "FILE" else a for a in extra]
+    assert table3.main(["--controllers", "lqr", "--quiet", *argv]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "Traceback" not in captured.err
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and all(n in lines[0] for n in needles), captured.err
+    assert file.read_text() == "keep\n"

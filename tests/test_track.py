@@ -12,7 +12,7 @@ import pytest
 import urdf
 from controllers.pd_sdre import PdSdre
 from controllers.sdre import Sdre
-from rbc.exceptions import ChoiceError
+from rbc.exceptions import ChoiceError, NonFiniteError
 from robots import track as track_cli
 from robots.double_pendulum.urdf_gen import REFERENCE_PATH as PENDULUM_CSV
 from robots.track import CONTROLLERS, ContactSpec, initial_state, track
@@ -206,3 +206,101 @@ def test_floating_joint_via_subprocess_has_no_traceback(tmp_path):
     )
     assert proc.stdout == ""
     _assert_one_line_error(proc.returncode, proc.stderr, "floating")
+
+
+def _degrees_csv(tmp_path):
+    """The shipped pendulum reference with its angles in degrees instead of radians."""
+    lines = PENDULUM_CSV.read_text().splitlines()
+    rows = [lines[0]]
+    for line in lines[1:]:
+        t, *q = line.split(",")
+        rows.append(",".join([t, *(f"{np.degrees(float(x)):.9g}" for x in q)]))
+    path = tmp_path / "degrees.csv"
+    path.write_text("\n".join(rows) + "\n")
+    return str(path)
+
+
+def _urdf_with_effort(tmp_path, effort):
+    text = urdf.path("double_pendulum").read_text(encoding="utf-8")
+    assert 'effort="10.0"' in text
+    path = tmp_path / f"effort_{effort}.urdf"
+    path.write_text(text.replace('effort="10.0"', f'effort="{effort}"'), encoding="utf-8")
+    return str(path)
+
+
+def test_diverging_run_stops_with_a_divergence_error(capsys):
+    """--q0 100 100 (far outside ±π) stops with DivergenceError: exit 2, no JSON, one line.
+
+    Before position limits were passed to the simulator, this run exited 0 with an RMSE
+    of about 99 rad.
+    """
+    code, out, err = _main([*BASE, "--q0", "100", "100", "--json"], capsys)
+    assert out == ""
+    _assert_one_line_error(code, err, "diverged", "shoulder", "limits")
+    assert code == 2
+
+
+def test_reference_in_degrees_is_refused(tmp_path, capsys):
+    """A reference outside the URDF limits names the column and says SI units (m, rad)."""
+    code, out, err = _main(["--urdf", PENDULUM, "--reference", _degrees_csv(tmp_path),
+                            "--json"], capsys)
+    assert out == ""
+    _assert_one_line_error(code, err, "degrees.csv", "'shoulder'", "SI units (m, rad)")
+
+
+def test_zero_effort_limit_is_refused_naming_the_joint(tmp_path, capsys):
+    """A moving joint with effort limit 0 (actuator off under saturation) is one line."""
+    code, _, err = _main(["--urdf", _urdf_with_effort(tmp_path, 0), "--reference",
+                          str(PENDULUM_CSV), "--json"], capsys)
+    _assert_one_line_error(code, err, "'elbow'", "effort")
+
+
+@pytest.mark.parametrize(
+    ("extra", "needles"),
+    [
+        (["--contact-frame", "tip", "--plane-height", "nan"], ["--plane-height", "finite"]),
+        (["--contact-frame", "tip", "--stiffness", "inf"], ["--stiffness", "finite"]),
+        (["--contact-frame", "tip", "--friction", "-1"], ["--friction", ">= 0"]),
+        (["--duration", "nan"], ["--duration", "finite"]),
+        (["--normalisation", "inf"], ["--normalisation", "finite"]),
+        (["--q0", "nan", "0"], ["--q0", "finite"]),
+        (["--duration", "10"], ["reference.csv", "longer than the reference", "--periodic"]),
+    ],
+)
+def test_non_finite_or_too_long_options_are_one_line(capsys, extra, needles):
+    """NaN/Inf numbers, negative friction, a run longer than the reference: no JSON."""
+    code, out, err = _main([*BASE, "--json", *extra], capsys)
+    assert out == ""
+    _assert_one_line_error(code, err, *needles)
+
+
+def test_out_is_checked_before_the_run(tmp_path, capsys, monkeypatch):
+    """--out naming a file: one line naming --out, and no trial is run."""
+    file = tmp_path / "results.txt"
+    file.write_text("keep\n")
+    monkeypatch.setattr(track_cli, "run_trials", _must_not_run)
+    code, _, err = _main([*BASE, "--out", str(file), "--quiet"], capsys)
+    _assert_one_line_error(code, err, "--out", "is a file")
+    assert file.read_text() == "keep\n"
+
+
+def _must_not_run(*args, **kwargs):
+    raise AssertionError("the run started before --out was checked")
+
+
+def test_json_output_is_strict_json(capsys):
+    """The printed metrics parse with a parser that refuses NaN and Infinity."""
+    code, out, err = _main([*BASE, "--iterations", "1", "--duration", "0.1", "--json"], capsys)
+    assert code == 0, err
+
+    def refuse(token):
+        raise ValueError(f"non-finite {token} in the JSON")
+
+    json.loads(out, parse_constant=refuse)
+
+
+def test_non_finite_metrics_are_refused_not_printed():
+    """A NaN anywhere in the metrics raises NonFiniteError naming the key."""
+    with pytest.raises(NonFiniteError, match=r"metrics\.iterations\[1\]\.peak_grf"):
+        track_cli._check_finite_metrics({"rmse": [0.1], "iterations": [
+            {"peak_grf": 0.0}, {"peak_grf": float("nan")}]})

@@ -278,6 +278,19 @@ def entry(name: str) -> Entry:
     return REGISTRY[name]
 
 
+def display_label(name: str, gains: Gains = GAINS) -> str:
+    """The row label of ``name`` as printed, saying when adaptation is off.
+
+    The registry label, plus "(γ = 0: adaptation off)" when the adaptive law runs with
+    ``gains.ai_gamma == 0`` (robust impedance control with the nominal model's
+    feedforward Y θ₀). The paper mapping (``Entry.paper``) is unchanged.
+    """
+    e = entry(name)
+    if name == "adaptive-impedance" and gains.ai_gamma == 0.0:
+        return f"{e.label} (γ = 0: adaptation off)"
+    return e.label
+
+
 def parse_names(text: str) -> list[str]:
     """A comma-separated list of controller names, each checked (ChoiceError)."""
     names = [s.strip() for s in text.split(",") if s.strip()]

@@ -8,11 +8,16 @@ run's.
 Faults: Gaussian sensor noise on q and on q̇, encoder quantisation, a measurement delay
 of one tick at two controller rates, a horizontal push on the foot during swing, and a
 wrong model (the controller's URDF with all link masses scaled).
+
+The pushes start at :data:`PUSH_TIME` (0.9 s, swing of the first stride) for every
+``--duration``; a run that ends before that time would equal the fault-free run, so its
+push rows are skipped with the reason stated in the table instead of being run.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -25,11 +30,17 @@ from rbc.faults import Push, SensorModel
 from rbc.model import RobotModel
 from rbc.trajectory import BlendedTrajectory
 from robots.cli import OneLineParser, guarded
-from robots.output import write_json, write_results
+from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.experiment import CONTROL_PERIOD, nominal_experiment
 from robots.prosthesis.parameters import NOMINAL, X_INITIAL
 from robots.prosthesis.reference import default_reference
 from robots.prosthesis.urdf_gen import urdf_text
+
+#: Start of the pushes on the foot [s] (swing phase of the first stride).
+PUSH_TIME = 0.9
+
+#: Length of a push [s].
+PUSH_DURATION = 0.05
 
 
 @dataclass(frozen=True)
@@ -53,6 +64,7 @@ class FaultOutcome:
     rmsu_feedback: list[float]
     saturation_fraction: list[float]
     recoveries: int
+    skipped: bool = False
 
 
 def scaled_mass_urdf(scale: float, directory: str) -> str:
@@ -94,8 +106,14 @@ def faults(directory: str) -> list[Fault]:
             )
         )
     for force in (50.0, 100.0, 200.0):
-        push = Push("foot", 0.9, 0.05, (force, 0.0, 0.0))
-        out.append(Fault("push on foot (swing)", f"{force:g} N x 50 ms", {"pushes": (push,)}))
+        push = Push("foot", PUSH_TIME, PUSH_DURATION, (force, 0.0, 0.0))
+        out.append(
+            Fault(
+                "push on foot (swing)",
+                f"{force:g} N x {1e3 * PUSH_DURATION:g} ms",
+                {"pushes": (push,)},
+            )
+        )
     for scale in (0.8, 1.2):
         robot = RobotModel.from_urdf(scaled_mass_urdf(scale, directory))
         out.append(Fault("wrong model (masses)", f"x{scale:g}", {"controller_robot": robot}))
@@ -103,7 +121,19 @@ def faults(directory: str) -> list[Fault]:
 
 
 def run_fault(fault: Fault, reference, duration: float, iterations: int) -> FaultOutcome:
-    """Run one faulty experiment; a divergence or NaN is an outcome, not an error."""
+    """Run one faulty experiment; a divergence or NaN is an outcome, not an error.
+
+    A fault that cannot act within ``duration`` (a push starting at or after the run's
+    end) is not run: its outcome is ``skipped`` with the reason.
+    """
+    late = [p for p in fault.kwargs.get("pushes", ()) if p.time >= duration]
+    if late:
+        nan = [float("nan")] * 3
+        reason = (
+            f"push at {late[0].time:g} s is after the run's end ({duration:g} s); "
+            "give --duration > " + f"{late[0].time:g}"
+        )
+        return FaultOutcome(fault.name, fault.level, False, reason, nan, nan, nan, 0, True)
     try:
         run = nominal_experiment(reference, duration, iterations, progress=False, **fault.kwargs)
     except (DivergenceError, NonFiniteError) as exc:
@@ -147,6 +177,9 @@ def table(outcomes: list[FaultOutcome]) -> str:
         "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for o in outcomes:
+        if o.skipped:
+            lines.append(f"| {o.fault} | {o.level} | skipped: {o.reason} | | | | | | |")
+            continue
         if not o.completed:
             lines.append(f"| {o.fault} | {o.level} | no: {o.reason} | | | | | | |")
             continue
@@ -168,12 +201,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--duration", type=float, default=2.4, help="trial length [s]")
     parser.add_argument("--iterations", type=int, default=3, help="ILC trials per run")
-    parser.add_argument("--out", default=None, help="write faults.json and faults.md here")
+    parser.add_argument(
+        "--out", metavar="DIR", default=None, help="write faults.json and faults.md here"
+    )
     args = parser.parse_args(argv)
-    if not args.duration > 0 or args.iterations < 1:
-        parser.error("--duration must be > 0 and --iterations >= 1")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        parser.error(f"--duration must be a finite number > 0 s, got {args.duration}")
+    if args.iterations < 1:
+        parser.error(f"--iterations must be >= 1, got {args.iterations}")
 
     def go() -> int:
+        if args.out:  # before any run
+            check_output_dir(args.out)
         outcomes = campaign(
             args.duration,
             args.iterations,

@@ -19,12 +19,13 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 from dataclasses import asdict, dataclass
 
 from rbc.exceptions import ParameterError
 from rbc.simulation import SimulationResult
 from robots.cli import OneLineParser, add_cluster_options, guarded
-from robots.output import write_json, write_results
+from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.experiment import TABLE2
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.sweep import METRICS, flat_metrics, run_tasks
@@ -276,10 +277,12 @@ def run(args: argparse.Namespace) -> int:
     """Run the experiment described by parsed ``args``; returns the exit status."""
     from robots.prosthesis import figures
 
-    if not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError(f"--duration must be a finite number > 0 s, got {args.duration}")
     if args.iterations < 1 or args.single_iterations < 1:
         raise ParameterError("--iterations and --single-iterations must be >= 1")
+    if args.out is not None:  # before any run
+        check_output_dir(args.out)
     names = tuple(s.strip() for s in args.parameters.split(",") if s.strip())
     specs = plan(args.duration, args.iterations, args.single_iterations, args.change, names)
     rows = run_tasks(

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
@@ -28,7 +29,7 @@ from tqdm.auto import tqdm
 
 from rbc.exceptions import ParameterError
 from robots.cli import OneLineParser, add_cluster_options, guarded
-from robots.output import write_json, write_results
+from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.parameters import P_NAMES
 
 #: Metrics summarised by the sweep, with their units (RMSU_fb: feedback + SMC part).
@@ -44,6 +45,10 @@ METRICS = {
     "rmsu3": "RMSU3 total [N m]",
     "peak_grf": "peak GRF [N]",
 }
+
+
+#: Seconds to wait for an existing scheduler (``--scheduler``) before giving up.
+CONNECT_TIMEOUT = 10.0
 
 
 # ------------------------------------------------------------------ Dask runner
@@ -90,7 +95,8 @@ def run_tasks(
             dashboard_address=None,
         )
     try:
-        with Client(cluster if cluster is not None else scheduler) as client:
+        client = _connect(Client, cluster if cluster is not None else scheduler, scheduler)
+        with client:
             futures = [client.submit(fn, item, pure=False) for item in items]
             index = {f.key: k for k, f in enumerate(futures)}
             results: list = [None] * len(items)
@@ -102,6 +108,27 @@ def run_tasks(
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def _connect(client_class, target, scheduler: str | None):
+    """``client_class(target)``; a scheduler that cannot be reached is an RbcError.
+
+    Raises:
+        ParameterError: Naming ``--scheduler ADDRESS`` if ``scheduler`` is given and the
+            connection fails (refused, unknown host or scheme, or no answer within
+            :data:`CONNECT_TIMEOUT`).
+    """
+    if scheduler is None:
+        return client_class(target)
+    try:
+        return client_class(target, timeout=CONNECT_TIMEOUT)
+    except (OSError, ValueError, TimeoutError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ParameterError(
+            f"--scheduler {scheduler!r}: cannot connect to the Dask scheduler ({reason}); "
+            "give the address of a running scheduler (e.g. tcp://HOST:8786), or omit "
+            "--scheduler for an embedded cluster"
+        ) from exc
 
 
 # ------------------------------------------------------------------ one sample
@@ -209,6 +236,8 @@ def specs(
     """The sweep's task inputs, one per sample."""
     if samples < 1:
         raise ParameterError(f"samples must be >= 1, got {samples}")
+    if seed < 0:
+        raise ParameterError(f"seed must be >= 0, got {seed}")
     if not 0.0 <= spread < 1.0:
         raise ParameterError(f"spread must be in [0, 1), got {spread}")
     return [
@@ -345,7 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="random plants (default: %(default)s)",
     )
-    p.add_argument("--seed", type=int, default=0, help="base seed (default: %(default)s)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="base seed, >= 0 (default: %(default)s)"
+    )
     p.add_argument(
         "--spread",
         type=float,
@@ -386,10 +417,18 @@ def run(args: argparse.Namespace) -> int:
     from robots.prosthesis.comparison import entry
 
     entry(args.controller)
-    if not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError(f"--duration must be a finite number > 0 s, got {args.duration}")
     if args.iterations < 1:
         raise ParameterError(f"--iterations must be >= 1, got {args.iterations}")
+    if args.samples < 1:
+        raise ParameterError(f"--samples must be >= 1, got {args.samples}")
+    if args.seed < 0:
+        raise ParameterError(f"--seed must be >= 0, got {args.seed}")
+    if not 0.0 <= args.spread < 1.0:
+        raise ParameterError(f"--spread must be in [0, 1), got {args.spread}")
+    if args.out is not None:  # before any run
+        check_output_dir(args.out)
     tasks = specs(
         args.samples, args.seed, args.spread, args.controller, args.duration, args.iterations
     )

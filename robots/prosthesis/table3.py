@@ -21,10 +21,11 @@ from dataclasses import asdict, dataclass
 
 from rbc.exceptions import ChoiceError, ParameterError
 from robots.cli import OneLineParser, guarded
-from robots.output import write_json, write_results
+from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.comparison import (
     GAINS,
     NAMES,
+    display_label,
     entry,
     main_reference,
     parse_names,
@@ -146,7 +147,7 @@ def run_table(
         rows.append(
             Table3Row(
                 name,
-                e.label,
+                display_label(name, GAINS),
                 len(run.trials),
                 flat_metrics(m),
                 None if e.paper is None else dict(PAPER_TABLE3[e.paper]),
@@ -288,10 +289,12 @@ def run(args: argparse.Namespace) -> int:
     names = parse_names(args.controllers)
     if not names:
         raise ParameterError("--controllers is empty")
-    if args.duration is not None and not args.duration > 0:
-        raise ParameterError(f"--duration must be > 0 s, got {args.duration}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ParameterError(f"--duration must be a finite number > 0 s, got {args.duration}")
     if args.iterations < 1 or args.strides < 1:
         raise ParameterError("--iterations and --strides must be >= 1")
+    if args.out is not None:  # before any run
+        check_output_dir(args.out)
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     perturbation = parse_perturbation(args.perturb)
     rows = run_table(
