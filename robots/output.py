@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -51,10 +52,30 @@ def write_timeseries(path: str | os.PathLike, result: SimulationResult) -> None:
     np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
 
 
+def json_safe(data):
+    """``data`` with every NaN or infinite float replaced by None (JSON ``null``)."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: json_safe(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [json_safe(v) for v in data]
+    if isinstance(data, np.generic):
+        return json_safe(data.item())
+    if isinstance(data, np.ndarray):
+        return json_safe(data.tolist())
+    return data
+
+
+def json_text(data: dict) -> str:
+    """Strict JSON text of ``data`` (NaN and infinities written as null)."""
+    return json.dumps(json_safe(data), indent=2, allow_nan=False)
+
+
 def write_json(path: str | os.PathLike, data: dict) -> None:
-    """Write ``data`` as indented JSON."""
+    """Write ``data`` as indented strict JSON (NaN and infinities written as null)."""
     with open(path, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=2)
+        fh.write(json_text(data))
         fh.write("\n")
 
 

@@ -113,3 +113,11 @@ def test_ctrl_c_mid_run_keeps_the_previous_results(tmp_path):
     assert "no new results were written" in err
     assert json.loads((tmp_path / "metrics.json").read_text()) == old
     assert not list(tmp_path.glob(".staging-*"))
+
+
+def test_json_output_is_strict():
+    """NaN and infinities are written as null: every JSON file the commands write parses."""
+    from robots.output import json_text
+
+    text = json_text({"rmse": [float("nan"), 1.0], "peak": np.float64("inf"), "n": np.int64(3)})
+    assert json.loads(text) == {"rmse": [None, 1.0], "peak": None, "n": 3}

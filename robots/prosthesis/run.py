@@ -7,7 +7,6 @@ the paper's x_initial, prints the learning curve and the final metrics beside Ta
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from rbc.exceptions import ParameterError, RbcError
@@ -20,6 +19,7 @@ from robots.experiment import LearningRun, Trial
 from robots.output import (
     check_output_dir,
     check_output_file,
+    json_text,
     write_json,
     write_results,
     write_timeseries,
@@ -369,7 +369,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         _write_out(args.out, run_, metrics)
     if args.json:
-        print(json.dumps(metrics, indent=2))
+        print(json_text(metrics))
     else:
         print()
         print(results_table(run_))
