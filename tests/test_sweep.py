@@ -108,3 +108,25 @@ def test_bad_scheduler_address_via_subprocess_is_one_line():
     )
     assert proc.returncode == 2, proc.stderr
     _one_line(proc.stderr, "--scheduler 'no port'", "cannot connect")
+
+
+def test_batch_sweep_equals_the_serial_sweep():
+    """--batch (all plants stepped together) gives each serial row's metrics to 1e-9."""
+    from robots.prosthesis.sweep import run_batch, run_sample, specs
+
+    tasks = specs(3, 5, 0.3, "ilc-pd-sdre-smc", 0.4, 2)
+    batch = run_batch(tasks)
+    for got, task in zip(batch, tasks, strict=True):
+        want = run_sample(task)
+        assert got.refused == want.refused and got.index == want.index
+        for key, value in want.metrics.items():
+            assert got.metrics[key] == pytest.approx(value, rel=1e-9), key
+
+
+def test_batch_sweep_refuses_other_controllers():
+    """--batch with a controller the batch mode lacks lists the ones it has."""
+    from rbc.exceptions import ChoiceError
+    from robots.prosthesis.sweep import run_batch, specs
+
+    with pytest.raises(ChoiceError, match="ilc-pd-sdre-smc"):
+        run_batch(specs(1, 0, 0.3, "lqr", 0.1, 1))

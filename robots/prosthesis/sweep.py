@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from tqdm.auto import tqdm
 
-from rbc.exceptions import ParameterError
+from rbc.exceptions import ChoiceError, ParameterError
 from robots.cli import OneLineParser, add_cluster_options, guarded
 from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.parameters import P_NAMES
@@ -224,6 +224,81 @@ def run_sample(spec: SweepSpec) -> SweepRow:
     )
 
 
+#: Controllers the batch mode can step together (the PD-SDRE family of rbc.batch).
+BATCH_CONTROLLERS = ("ilc-pd-sdre-smc", "pd-sdre-smc")
+
+
+def run_batch(tasks: Sequence[SweepSpec], progress: bool = False) -> list[SweepRow]:
+    """All samples in one process, the plants stepped together (:mod:`rbc.batch`).
+
+    Same rows as :func:`run_sample` on each spec (the plants' equation (2) with perturbed
+    P, the nominal controller model, x_initial, the blended default reference), computed
+    with vectorised NumPy over the batch: one batched CARE and one batched RK45 per tick.
+    Refused plants (indefinite M_P) are left out of the batch and reported as refused.
+
+    Raises:
+        ChoiceError: The controller is not one of :data:`BATCH_CONTROLLERS`.
+    """
+    from rbc.batch import BatchPdSdre, simulate_batch
+    from rbc.metrics import compute_metrics
+    from robots.prosthesis.batch_leg import BatchLeg
+    from robots.prosthesis.comparison import entry, main_reference
+    from robots.prosthesis.experiment import TABLE2, build_controller, leg_model
+    from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
+    from robots.prosthesis.plant import PerturbedLegPlant, scaled_p
+
+    spec = tasks[0]
+    if spec.controller not in BATCH_CONTROLLERS:
+        raise ChoiceError("controller for --batch", spec.controller, BATCH_CONTROLLERS)
+    learns = entry(spec.controller).learns
+    rows: dict[int, SweepRow] = {}
+    members, Ps = [], []
+    for task in tasks:
+        factors = task.factors()
+        P = scaled_p(dict(zip(P_NAMES, factors, strict=True)))
+        try:
+            PerturbedLegPlant(P)
+        except ParameterError as exc:
+            rows[task.index] = SweepRow(task.index, tuple(factors.tolist()), str(exc), {}, False, 0)
+            continue
+        members.append((task.index, factors))
+        Ps.append(P)
+    if members:
+        reference = main_reference(spec.strides)
+        base = build_controller(leg_model(), reference, spec.duration, learning=learns)
+        B = len(members)
+        controller = BatchPdSdre(
+            BatchLeg.nominal(),
+            TABLE2.Q,
+            TABLE2.R,
+            base.effort_limit,
+            sliding_mode=base.sliding_mode,
+            times=None if base.learning is None else base.learning.times,
+            desired=None if base.learning is None else base.learning.desired,
+            alpha=TABLE2.alpha,
+            batch=B,
+        )
+        x0 = np.tile(X_INITIAL, (B, 1))
+        plants = BatchLeg(np.array(Ps))
+        trials = spec.iterations if learns else 1
+        fallbacks = 0
+        for _ in tqdm(range(trials), desc="batched trials", disable=not progress):
+            result = simulate_batch(plants, controller, reference, x0, spec.duration)
+            fallbacks += result.fallbacks
+            controller.end_trial()
+        for i, (index, factors) in enumerate(members):
+            m = compute_metrics(result.member(i), HIP_NORMALISATION)
+            rows[index] = SweepRow(
+                index,
+                tuple(factors.tolist()),
+                None,
+                flat_metrics(m),
+                bool(max(m.saturation_fraction) > 0.0),
+                fallbacks if B == 1 else 0,
+            )
+    return [rows[t.index] for t in tasks]
+
+
 def specs(
     samples: int,
     seed: int,
@@ -374,9 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="random plants (default: %(default)s)",
     )
-    p.add_argument(
-        "--seed", type=int, default=0, help="base seed, >= 0 (default: %(default)s)"
-    )
+    p.add_argument("--seed", type=int, default=0, help="base seed, >= 0 (default: %(default)s)")
     p.add_argument(
         "--spread",
         type=float,
@@ -400,6 +473,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=2.4,
         metavar="S",
         help="trial length [s] (default: %(default)s, two strides)",
+    )
+    p.add_argument(
+        "--batch",
+        action="store_true",
+        help="step all plants together in this process (vectorised; PD-SDRE controllers)",
     )
     add_cluster_options(p)
     p.add_argument(
@@ -432,15 +510,18 @@ def run(args: argparse.Namespace) -> int:
     tasks = specs(
         args.samples, args.seed, args.spread, args.controller, args.duration, args.iterations
     )
-    rows = run_tasks(
-        run_sample,
-        tasks,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        serial=args.serial,
-        progress=not args.quiet,
-        desc="plants",
-    )
+    if args.batch:
+        rows = run_batch(tasks, progress=not args.quiet)
+    else:
+        rows = run_tasks(
+            run_sample,
+            tasks,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            serial=args.serial,
+            progress=not args.quiet,
+            desc="plants",
+        )
     summary = summarise(rows)
     print(
         f"controller {args.controller}, {args.samples} plants, P_i x U[{1 - args.spread:g}, "
