@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,7 +34,13 @@ from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import Trajectory, check_duration, load_csv
 from robots.cli import OneLineParser, guarded
 from robots.experiment import LearningRun, Trial, run_trials
-from robots.output import check_output_dir, write_json, write_results, write_timeseries
+from robots.output import (
+    check_output_dir,
+    check_output_file,
+    write_json,
+    write_results,
+    write_timeseries,
+)
 from robots.tuning import Tuning, joint_kinds, resolve_tuning
 
 #: Default controller period [s] (1 kHz, zero-order hold), as for the leg.
@@ -352,6 +359,12 @@ def build_parser(
     p.add_argument("--json", action="store_true",
                    help="print the metrics JSON on stdout and nothing else")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    v = p.add_argument_group("viewer")
+    v.add_argument("--html", metavar="FILE", default=None,
+                   help="write a self-contained animated HTML page of the last trial")
+    v.add_argument("--viz", action="store_true",
+                   help="serve a Meshcat view on 127.0.0.1 and play the last trial")
+    v.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
     c = p.add_argument_group("contact (a spring plane z = height under one frame)")
     c.add_argument("--contact-frame", metavar="F", default=None, help="URDF frame in contact")
     c.add_argument("--plane-height", type=float, default=None, metavar="Z",
@@ -457,6 +470,14 @@ def run(args: argparse.Namespace) -> int:
     say = (lambda *a, **k: None) if args.json else print
     if args.out is not None:  # before any expensive work
         check_output_dir(args.out)
+    if args.html is not None:
+        check_output_file(args.html, "--html")
+    if args.viz and args.port is not None:
+        if not 0 < args.port < 65536:
+            raise ParameterError(f"--port must be in 1..65535, got {args.port}")
+        from viz.server import ensure_port_free
+
+        ensure_port_free("127.0.0.1", args.port)
     contact = _contact(args)
     if not args.json:
         robot = RobotModel.from_urdf(args.urdf)
@@ -503,7 +524,25 @@ def run(args: argparse.Namespace) -> int:
         print(results_table(result))
         if args.out is not None:
             print(f"results written to {args.out}/")
+    if args.html is not None or args.viz:
+        _show(args, result, contact)
     return 0
+
+
+def _show(args: argparse.Namespace, result: TrackingRun, contact) -> None:
+    """Write the page and/or serve the live view of the last trial."""
+    from viz import Playback, serve, write_html
+
+    plane = None if contact is None else contact.height
+    playback = Playback.from_result(result.run.final.result, plane_height=plane)
+    if args.html is not None:
+        write_html(result.robot, playback, args.html)
+        if not args.json:
+            print(f"animated page written to {args.html}")
+    if args.viz:
+        out = sys.stderr if args.json else sys.stdout
+        serve(result.robot, playback, port=args.port,
+              announce=lambda text: print(text, file=out)).close()
 
 
 def main(

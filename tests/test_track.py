@@ -304,3 +304,17 @@ def test_non_finite_metrics_are_refused_not_printed():
     with pytest.raises(NonFiniteError, match=r"metrics\.iterations\[1\]\.peak_grf"):
         track_cli._check_finite_metrics({"rmse": [0.1], "iterations": [
             {"peak_grf": 0.0}, {"peak_grf": float("nan")}]})
+
+
+def test_track_writes_the_viewer_page_for_any_robot(tmp_path):
+    """--html works for another robot: a self-contained page with the arm's animation."""
+    from robots.track import main
+
+    page = tmp_path / "arm.html"
+    code = main(["--urdf", "urdf/arm6.urdf", "--reference", "robots/arm6/data/reference.csv",
+                 "--iterations", "1", "--duration", "0.2", "--quiet", "--json",
+                 "--html", str(page)])
+    assert code == 0
+    text = page.read_text()
+    assert "<script" in text and "animation" in text.lower()
+    assert "http://" not in text.replace("http://www.w3.org", "")

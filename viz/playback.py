@@ -66,6 +66,36 @@ class Playback:
     belt_speed: float = 0.0
     phase: np.ndarray | None = None
 
+    @classmethod
+    def from_result(
+        cls,
+        result,
+        *,
+        plane_height: float | None = None,
+        belt_speed: float = 0.0,
+        phase: np.ndarray | None = None,
+    ) -> Playback:
+        """The playback of a :class:`rbc.simulation.SimulationResult`, reference as ghost.
+
+        Args:
+            result: A closed-loop run.
+            plane_height: World z of the contact plane [m], or None (then no belt and no
+                force arrow are drawn).
+            belt_speed: Belt speed towards −x [m/s].
+            phase: Gait phase per sample in [0, 1], shape (N,), or None.
+        """
+        contact = plane_height is not None
+        return cls(
+            t=result.t,
+            q=result.q,
+            q_ref=result.r,
+            contact_force=result.contact_force if contact else None,
+            contact_point=result.contact_point if contact else None,
+            plane_height=plane_height,
+            belt_speed=belt_speed,
+            phase=phase,
+        )
+
     def __post_init__(self) -> None:
         t = _as_array("t", self.t, (None,))
         if t.shape[0] < 1:

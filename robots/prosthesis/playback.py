@@ -22,12 +22,8 @@ def playback_of(result: SimulationResult, stride: float = STRIDE) -> Playback:
         result: A closed-loop run of the leg.
         stride: Gait cycle length [s], for the phase shown (heel strike at t = 0).
     """
-    return Playback(
-        t=result.t,
-        q=result.q,
-        q_ref=result.r,
-        contact_force=result.contact_force,
-        contact_point=result.contact_point,
+    return Playback.from_result(
+        result,
         plane_height=-NOMINAL.S_z,
         belt_speed=BELT_SPEED,
         phase=np.mod(result.t, stride) / stride,
