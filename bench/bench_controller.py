@@ -20,8 +20,8 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from controllers.base import ReferenceSample  # noqa: E402
-from controllers.pd_sdre import PdSdre  # noqa: E402
-from controllers.sdre import ColdRiccatiGain, inverse_spd  # noqa: E402
+from controllers.pd_sdre import PdSdre, SlowPdSdre  # noqa: E402
+from controllers.sdre import inverse_spd  # noqa: E402
 from rbc.trajectory import BlendedTrajectory  # noqa: E402
 from robots.prosthesis.experiment import (  # noqa: E402
     TABLE2,
@@ -31,28 +31,6 @@ from robots.prosthesis.experiment import (  # noqa: E402
 )
 from robots.prosthesis.parameters import X_INITIAL  # noqa: E402
 from robots.prosthesis.reference import default_reference  # noqa: E402
-
-
-class SlowPdSdre(PdSdre):
-    """Reference path: cold CARE (scaled scipy + Newton polish), numpy inverse, SVD norms."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        self.gain = ColdRiccatiGain(self.robot.n, self.gain.Q, self.gain.R)
-
-    def riccati(self, terms):
-        """M⁻¹ by numpy.linalg.inv and a cold solve."""
-        M_inv = np.linalg.inv(terms.M)
-        return M_inv, self.gain.solve(M_inv, terms.C)
-
-    def gains(self, M_inv, K):
-        """(17)–(18) with SVD 2-norms."""
-        n = self.robot.n
-        R_inv = self.gain.R_inv
-        P, D = K[:n, n:] @ M_inv, K[n:, n:].T @ M_inv
-        K_SP = P @ R_inv @ P.T / np.linalg.svd(P, compute_uv=False)[0]
-        K_SD = D @ R_inv @ D.T / np.linalg.svd(D, compute_uv=False)[0]
-        return 0.5 * (K_SP + K_SP.T), 0.5 * (K_SD + K_SD.T)
 
 
 def _controller(robot, reference, duration, cls=PdSdre, **kwargs):

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
-from controllers.sdre import _RiccatiController
+from controllers.sdre import ColdRiccatiGain, _RiccatiController
 
 
 def spectral_norm(P: np.ndarray) -> float:
@@ -107,3 +107,30 @@ class PdSdre(_RiccatiController):
         """−K_SP e − K_SD ė, shape (n,)."""
         K_SP, K_SD = self._cached(M_inv, K, self.gains)
         return -(K_SP @ e + K_SD @ e_dot)
+
+
+class SlowPdSdre(PdSdre):
+    """The slow reference path of :class:`PdSdre`, to check or time the fast one.
+
+    Per tick: a cold CARE solve (scaled scipy + Newton polish, :class:`ColdRiccatiGain`),
+    M⁻¹ by ``numpy.linalg.inv`` and the 2-norms of (17)–(18) by SVD. Same arguments as
+    :class:`PdSdre`; about ten times slower.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.gain = ColdRiccatiGain(self.robot.n, self.gain.Q, self.gain.R)
+
+    def riccati(self, terms):
+        """M⁻¹ by numpy and a cold CARE solve at every tick."""
+        M_inv = np.linalg.inv(terms.M)
+        return M_inv, self.gain.solve(M_inv, terms.C)
+
+    def gains(self, M_inv, K):
+        """(17)–(18) with SVD 2-norms, as first written."""
+        n = self.robot.n
+        R_inv = self.gain.R_inv
+        P, D = K[:n, n:] @ M_inv, K[n:, n:].T @ M_inv
+        K_SP = P @ R_inv @ P.T / np.linalg.svd(P, compute_uv=False)[0]
+        K_SD = D @ R_inv @ D.T / np.linalg.svd(D, compute_uv=False)[0]
+        return 0.5 * (K_SP + K_SP.T), 0.5 * (K_SD + K_SD.T)

@@ -5,9 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.pd_sdre import PdSdre, _pd_gains_isotropic, pd_gains, spectral_norm
+from controllers.pd_sdre import (
+    PdSdre,
+    SlowPdSdre,
+    _pd_gains_isotropic,
+    pd_gains,
+    spectral_norm,
+)
 from controllers.riccati import solve_care
-from controllers.sdre import ColdRiccatiGain, RiccatiGain, inverse_spd
+from controllers.sdre import RiccatiGain, inverse_spd
 from rbc.exceptions import ParameterError
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory
@@ -34,28 +40,6 @@ HOLD = 5
 HOLD_RTOL = {"rmse": 1e-4, "rmsu": 1e-6, "rmsu_feedback": 1e-4}
 #: ... and it does change RMSE by more than this (the knob is not a no-op).
 HOLD_MIN_CHANGE = 1e-7
-
-
-class SlowPdSdre(PdSdre):
-    """The reference path: cold scaled-scipy CARE, numpy inverse and SVD norms per tick."""
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        self.gain = ColdRiccatiGain(self.robot.n, self.gain.Q, self.gain.R)
-
-    def riccati(self, terms):
-        """M⁻¹ by numpy and a cold CARE solve at every tick."""
-        M_inv = np.linalg.inv(terms.M)
-        return M_inv, self.gain.solve(M_inv, terms.C)
-
-    def gains(self, M_inv, K):
-        """(17)–(18) with SVD 2-norms, as first written."""
-        n = self.robot.n
-        R_inv = self.gain.R_inv
-        P, D = K[:n, n:] @ M_inv, K[n:, n:].T @ M_inv
-        K_SP = P @ R_inv @ P.T / np.linalg.svd(P, compute_uv=False)[0]
-        K_SD = D @ R_inv @ D.T / np.linalg.svd(D, compute_uv=False)[0]
-        return 0.5 * (K_SP + K_SP.T), 0.5 * (K_SD + K_SD.T)
 
 
 @pytest.fixture(scope="module")
