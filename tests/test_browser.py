@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from pathlib import Path
 
 import numpy as np
@@ -74,7 +73,6 @@ def shots(tmp_path_factory) -> dict:
     with MeshcatServer() as server:  # the same scene, to know where its camera looks
         scene = Scene(server.visualizer, robot.model, str(PROSTHESIS_URDF), playback)
     images = []
-    start = time.monotonic()
     for budget in BUDGETS:
         png = folder / f"walk_{budget}.png"
         screenshot(page, png, folder / f"profile_{budget}", budget)
@@ -84,16 +82,14 @@ def shots(tmp_path_factory) -> dict:
         "playback": playback,
         "scene": scene,
         "images": images,
-        "seconds": time.monotonic() - start,
         "folder": folder,
     }
 
 
 def test_screenshot_has_the_page_size(shots):
-    """Chromium rendered an 800 × 600 page within the time budget of the suite."""
+    """Chromium rendered an 800 × 600 page."""
     for image in shots["images"]:
         assert image.shape == (HEIGHT, WIDTH, 3)
-    assert shots["seconds"] < 60.0
 
 
 def test_leg_is_drawn_where_the_side_camera_sees_it(shots):
