@@ -102,9 +102,23 @@ def test_unreachable_scheduler_is_an_rbc_error_naming_the_address(monkeypatch):
 def test_bad_scheduler_address_via_subprocess_is_one_line():
     """The real command with --scheduler 'no port': exit 2, one line, no traceback."""
     proc = subprocess.run(
-        [sys.executable, "-m", "robots.prosthesis.sweep", "--scheduler", "no port",
-         "--samples", "1", "--duration", "0.1", "--iterations", "1", "--quiet"],
-        capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "robots.prosthesis.sweep",
+            "--scheduler",
+            "no port",
+            "--samples",
+            "1",
+            "--duration",
+            "0.1",
+            "--iterations",
+            "1",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2, proc.stderr
     _one_line(proc.stderr, "--scheduler 'no port'", "cannot connect")
@@ -130,3 +144,87 @@ def test_batch_sweep_refuses_other_controllers():
 
     with pytest.raises(ChoiceError, match="ilc-pd-sdre-smc"):
         run_batch(specs(1, 0, 0.3, "lqr", 0.1, 1))
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_sweep_on_an_existing_cluster_equals_the_serial_sweep(tmp_path):
+    """--scheduler ADDRESS: a separately started dask scheduler + worker gives serial's rows."""
+    import json
+    import shutil
+    import time
+
+    dask_cli = shutil.which("dask")
+    if dask_cli is None:
+        pytest.skip("the dask command-line tool is not on PATH")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    common = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen(
+        [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        **common,
+    )
+    worker = None
+    try:
+        time.sleep(1.0)
+        worker = subprocess.Popen(
+            [
+                dask_cli,
+                "worker",
+                address,
+                "--nworkers",
+                "1",
+                "--nthreads",
+                "1",
+                "--no-dashboard",
+                "--host",
+                "127.0.0.1",
+            ],
+            **common,
+        )
+        args = [
+            "--samples",
+            "2",
+            "--seed",
+            "3",
+            "--duration",
+            "0.3",
+            "--iterations",
+            "1",
+            "--quiet",
+        ]
+        out = tmp_path / "cluster"
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "robots.prosthesis.sweep",
+                *args,
+                "--scheduler",
+                address,
+                "--out",
+                str(out),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
+        assert proc.returncode == 0, proc.stderr
+    finally:
+        for p in (worker, scheduler):
+            if p is not None:
+                p.terminate()
+                p.wait(timeout=30)
+    from robots.prosthesis.sweep import run_sample, specs
+
+    rows = json.loads((out / "sweep.json").read_text())["rows"]
+    for row, task in zip(rows, specs(2, 3, 0.3, "ilc-pd-sdre-smc", 0.3, 1), strict=True):
+        want = run_sample(task)
+        for key, value in want.metrics.items():
+            assert row["metrics"][key] == pytest.approx(value, rel=1e-12), key
