@@ -65,14 +65,14 @@ def test_every_controller_tracks_the_nominal_leg(short_runs, name):
     assert max(m.saturation_fraction) == 0.0
 
 
-def test_adaptive_row_says_adaptation_is_off():
+def test_adaptive_row_says_when_adaptation_is_off():
     """With gamma = 0 the adaptive row's printed label says so; the paper column is kept."""
-    assert comparison.GAINS.ai_gamma == 0.0
-    label = comparison.display_label("adaptive-impedance")
+    assert comparison.GAINS.ai_gamma > 0.0  # the tuned law adapts
+    assert "adaptation off" not in comparison.display_label("adaptive-impedance")
+    off = dataclasses.replace(comparison.GAINS, ai_gamma=0.0)
+    label = comparison.display_label("adaptive-impedance", off)
     assert "adaptation off" in label and "γ = 0" in label
     assert comparison.entry("adaptive-impedance").paper == "Robust Adaptive Impedance Control"
-    adaptive = dataclasses.replace(comparison.GAINS, ai_gamma=1.0)
-    assert "adaptation off" not in comparison.display_label("adaptive-impedance", adaptive)
     assert comparison.display_label("lqr") == comparison.entry("lqr").label
 
 
@@ -158,3 +158,21 @@ def test_integral_state_is_the_time_integral_of_the_error():
     for k in range(101):
         ctrl.command(1e-3 * k, ref.r + e, np.zeros(3), ref)
     assert_close(ctrl.sigma, 0.1 * e, 1e-9, "sigma")
+
+
+def test_adaptation_cuts_the_error_on_a_heavier_plant():
+    """On the all-P +30 % plant the tuned adaptation (γ > 0) at least halves the hip RMSE."""
+    from robots.prosthesis.plant import PerturbedLegPlant
+
+    reference = comparison.main_reference(strides=1)
+    rmse = {}
+    for gamma in (0.0, comparison.GAINS.ai_gamma):
+        gains = dataclasses.replace(comparison.GAINS, ai_gamma=gamma)
+        plant = PerturbedLegPlant.scaled({name: 1.3 for name in P_NAMES})
+        run = comparison.run_controller(
+            "adaptive-impedance", reference, 1.2, 1, plant=plant, gains=gains
+        )
+        rmse[gamma] = np.array(run.final.metrics.rmse)
+    adaptive, fixed = rmse[comparison.GAINS.ai_gamma], rmse[0.0]
+    assert adaptive[0] < 0.5 * fixed[0], (adaptive, fixed)
+    assert np.all(adaptive < fixed)

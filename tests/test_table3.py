@@ -31,7 +31,6 @@ def test_table_has_every_controller_with_finite_numbers(tmp_path, capsys):
     out = capsys.readouterr().out
     for name in REGISTRY:
         assert f"| {display_label(name)} |" in out
-    assert "| Robust Adaptive Impedance Control (γ = 0: adaptation off) |" in out
     assert "nan" not in out.lower() and "inf" not in out.lower()
     assert "0.02 m" in out and "RMSU fb" in out and "RMSU total" in out
     with open(tmp_path / "table3.csv", newline="", encoding="utf-8") as fh:

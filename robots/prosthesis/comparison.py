@@ -61,11 +61,10 @@ from robots.prosthesis.reference import default_reference
 # the reference, the cost or the grids, and paste its output here. Values at the edge of
 # a grid (640 rad/s, ρ = 1e5) are where J stopped falling or the next value failed
 # (PD/adaptive at 640 rad/s on thigh/knee: J ≈ 6–8, sampled-loop chatter and saturation).
-# The adaptive law: at φ = 2 and 0.5 J was the same for every γ (s never left the dead
-# zone on the tuning runs, so adaptation never acted and the tie kept γ = 0); φ = 0.5
-# saturated the nominal run (J = 1.8); at φ ≤ 0.1 the robust term chatters and a larger
-# γ only raised J. The tuned law is therefore robust impedance control with the nominal
-# model's feedforward Y θ₀; pass ai_gamma > 0 in Gains to run it adaptive.
+# The adaptive law (tune_adaptation, 112 candidates): with the dead zone tied to φ = 2 the
+# sliding variable never leaves it and every γ ties (J = 0.0262: no adaptation); with a
+# separate dead zone δ = 1e-4 and γ = 100 J falls to 0.0039 (γ = 1000 gives 1.28, the
+# estimate overshoots; δ = 1e-3: 0.0047); φ ≤ 0.5 saturates or chatters.
 
 #: PD + gravity: ω per joint [rad/s]; K_p = m_ii ω², K_d = 2 m_ii ω, m_ii = M(x_initial)_ii.
 PD_BANDWIDTH = (640.0, 320.0, 320.0)
@@ -74,10 +73,12 @@ CT_BANDWIDTH = (640.0, 640.0, 640.0)
 #: Adaptive impedance: ω per joint [rad/s]; λ = ω/2, B_t = 2 m_ii ω (K_t = m_ii ω²).
 AI_BANDWIDTH = (640.0, 320.0, 320.0)
 #: Adaptive impedance: adaptation rate γ (Γ = γ diag(max(|θ₀|, floor)²)).
-AI_GAMMA = 0.0
-#: Adaptive impedance: boundary layer φ of the robust term and of the adaptation dead
-#: zone [m/s, rad/s, rad/s]; k of the robust term is Table 2's K_d.
+AI_GAMMA = 100.0
+#: Adaptive impedance: boundary layer φ of the robust term [m/s, rad/s, rad/s]; k of the
+#: robust term is Table 2's K_d.
 AI_PHI = 2.0
+#: Adaptive impedance: dead zone δ of the adaptation [m/s, rad/s] (None: δ = φ).
+AI_DEADZONE: float | None = 1e-4
 #: Integral SDRE: Q_σ = ρ · diag(Q_pos) [1/s²].
 INTEGRAL_RATIO = 1e5
 #: Integral SDRE: Q_I = κ · blockdiag(ρ Q_pos, Q_Table2) (R = Table 2's).
@@ -99,9 +100,12 @@ INTEGRAL_GRID = (1.0, 10.0, 100.0, 1e3, 1e4, 1e5, 1e6)
 #: κ = 1 their knee loop is ≈ (Q_q3 / (R m_33²))^(1/4) ≈ 1.8 krad/s, too fast for 1 kHz.
 Q_SCALE_GRID = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 #: Adaptation rates γ tried.
-GAMMA_GRID = (0.0, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+GAMMA_GRID = (0.0, 1e-2, 1e-1, 1.0, 10.0, 100.0, 1000.0)
 #: Boundary layers φ of the adaptive law tried [m/s, rad/s] (robust term and dead zone).
 PHI_GRID = (2.0, 0.5, 0.1, 0.02)
+#: Adaptation dead zone δ [m/s or rad/s] (None: δ = φ, adaptation stops inside the
+#: robust term's boundary layer, as in Slotine and Li).
+DEADZONE_GRID = (None, 1e-2, 1e-3, 1e-4)
 #: Scales of the tracking terms of the cost [m, rad, rad].
 ERROR_SCALE = (0.02, 0.01, 0.01)
 #: Weight of the effort term of the cost.
@@ -133,7 +137,8 @@ class Gains:
         ct_bandwidth: Computed torque ω per joint [rad/s].
         ai_bandwidth: Adaptive impedance ω per joint [rad/s].
         ai_gamma: Adaptation rate γ.
-        ai_phi: Boundary layer φ of the adaptive law [m/s or rad/s].
+        ai_phi: Boundary layer φ of the adaptive law's robust term [m/s or rad/s].
+        ai_deadzone: Dead zone δ of its adaptation [m/s or rad/s] (None: δ = φ).
         integral_ratio: ρ of Q_σ = ρ Q_pos [1/s²].
         integral_scale: κ of the integral SDRE's weight.
         lqr_scale: κ of the LQR's weight.
@@ -144,6 +149,7 @@ class Gains:
     ai_bandwidth: tuple[float, ...] = AI_BANDWIDTH
     ai_gamma: float = AI_GAMMA
     ai_phi: float = AI_PHI
+    ai_deadzone: float | None = AI_DEADZONE
     integral_ratio: float = INTEGRAL_RATIO
     integral_scale: float = INTEGRAL_SCALE
     lqr_scale: float = LQR_SCALE
@@ -184,6 +190,7 @@ def _adaptive(robot, reference, duration, gains):
         k_robust=TABLE2.k_d,
         phi=gains.ai_phi,
         gamma=gains.ai_gamma,
+        deadzone=gains.ai_deadzone,
         bound=AI_BOUND,
         contact=belt(robot),
     )
@@ -410,6 +417,31 @@ def _search_scalar(name: str, field: str, grid, base: Gains, log, plant=None) ->
     return best_v
 
 
+def tune_adaptation(g: Gains, log: Callable[[str], None] = print) -> Gains:
+    """The adaptive law's (φ, δ, γ) grid on the nominal and the all-P +30 % plants.
+
+    Minimises J(nominal) + J(+30 %) over :data:`PHI_GRID` × :data:`DEADZONE_GRID` ×
+    :data:`GAMMA_GRID` with the bandwidth of ``g``; ties keep the earlier grid value.
+    """
+    from robots.prosthesis.plant import PerturbedLegPlant
+
+    heavy = PerturbedLegPlant.scaled({name: 1.3 for name in P_NAMES})
+    best = (np.inf, g)
+    for phi in PHI_GRID:
+        for deadzone in DEADZONE_GRID:
+            for gamma in GAMMA_GRID:
+                trial = replace(g, ai_phi=phi, ai_deadzone=deadzone, ai_gamma=gamma)
+                j = _cost("adaptive-impedance", trial)  # inf when a run fails
+                j += _cost("adaptive-impedance", trial, heavy)
+                log(
+                    f"adaptive-impedance phi={phi} deadzone={deadzone} gamma={gamma} "
+                    f"J(nominal) + J(+30 %)={j:.5g}"
+                )
+                if j < best[0]:
+                    best = (j, trial)
+    return best[1]
+
+
 def tune(log: Callable[[str], None] = print) -> Gains:
     """Run the documented search (module docstring) and return the chosen gains.
 
@@ -418,22 +450,11 @@ def tune(log: Callable[[str], None] = print) -> Gains:
     φ = 2, Table 2's Φ); adaptive (φ, γ) on nominal + (+30 %) plants; LQR κ; integral κ (ρ = 1);
     integral ρ. The starting values are fixed, not the stored constants.
     """
-    from robots.prosthesis.plant import PerturbedLegPlant
-
     g = replace(GAINS, ai_gamma=0.0, ai_phi=2.0, integral_ratio=1.0)
     g = replace(g, pd_bandwidth=_search_bandwidth("pd-gravity", "pd_bandwidth", g, log))
     g = replace(g, ct_bandwidth=_search_bandwidth("computed-torque", "ct_bandwidth", g, log))
     g = replace(g, ai_bandwidth=_search_bandwidth("adaptive-impedance", "ai_bandwidth", g, log))
-    heavy = PerturbedLegPlant.scaled({name: 1.3 for name in P_NAMES})
-    best = (np.inf, g)
-    for phi in PHI_GRID:
-        for gamma in GAMMA_GRID:
-            trial = replace(g, ai_phi=phi, ai_gamma=gamma)
-            j = _cost("adaptive-impedance", trial) + _cost("adaptive-impedance", trial, heavy)
-            log(f"adaptive-impedance phi={phi} gamma={gamma} J(nominal) + J(+30 %)={j:.5g}")
-            if j < best[0]:
-                best = (j, trial)
-    g = best[1]
+    g = tune_adaptation(g, log)
     g = replace(g, lqr_scale=_search_scalar("lqr", "lqr_scale", Q_SCALE_GRID, g, log))
     g = replace(
         g,
