@@ -18,9 +18,10 @@ x_initial, 1 kHz sampled control, one trial of :data:`TUNING_DURATION` s. For a 
 over :data:`BANDWIDTH_GRID`; (2) one coordinate pass: joint by joint (hip, thigh, knee),
 every grid value for that joint with the others held, keeping the best. The integral
 weight ratio ρ (Q_σ = ρ · Q_pos) is a 1-D search over :data:`INTEGRAL_GRID`. The
-adaptive law's boundary layer φ and rate γ are a 2-D grid (:data:`PHI_GRID` ×
-:data:`GAMMA_GRID`) minimising J(nominal plant) + J(plant with all P +30 %) (on the
-nominal plant alone the initial estimate is exact and adaptation has nothing to learn).
+adaptive law's boundary layer φ, adaptation dead zone δ and rate γ are a 3-D grid
+(:data:`PHI_GRID` × :data:`DEADZONE_GRID` × :data:`GAMMA_GRID`, :func:`tune_adaptation`)
+minimising J(nominal plant) + J(plant with all P +30 %) (on the nominal plant alone the
+initial estimate is exact and adaptation has nothing to learn).
 The standard-form laws (LQR, integral SDRE) scale Table 2's Q by κ over
 :data:`Q_SCALE_GRID`, then the integral's ρ.
 Ties keep the earlier grid value.
