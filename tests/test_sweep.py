@@ -157,17 +157,16 @@ def _free_port() -> int:
 def test_sweep_on_an_existing_cluster_equals_the_serial_sweep(tmp_path):
     """--scheduler ADDRESS: a separately started dask scheduler + worker gives serial's rows."""
     import json
-    import shutil
     import time
 
-    dask_cli = shutil.which("dask")
-    if dask_cli is None:
-        pytest.skip("the dask command-line tool is not on PATH")
+    # the `dask scheduler` / `dask worker` commands, run with this interpreter
+    scheduler_cli = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    worker_cli = [sys.executable, "-m", "distributed.cli.dask_worker"]
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     common = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
     scheduler = subprocess.Popen(
-        [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        [*scheduler_cli, "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
         **common,
     )
     worker = None
@@ -175,8 +174,7 @@ def test_sweep_on_an_existing_cluster_equals_the_serial_sweep(tmp_path):
         time.sleep(1.0)
         worker = subprocess.Popen(
             [
-                dask_cli,
-                "worker",
+                *worker_cli,
                 address,
                 "--nworkers",
                 "1",
