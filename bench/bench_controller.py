@@ -22,15 +22,13 @@ if str(REPO) not in sys.path:
 from controllers.base import ReferenceSample  # noqa: E402
 from controllers.pd_sdre import PdSdre, SlowPdSdre  # noqa: E402
 from controllers.sdre import inverse_spd  # noqa: E402
-from rbc.trajectory import BlendedTrajectory  # noqa: E402
 from robots.prosthesis.experiment import (  # noqa: E402
     TABLE2,
     build_controller,
     leg_model,
     nominal_experiment,
 )
-from robots.prosthesis.parameters import X_INITIAL  # noqa: E402
-from robots.prosthesis.reference import default_reference  # noqa: E402
+from robots.prosthesis.reference import blended_reference  # noqa: E402
 
 
 def _controller(robot, reference, duration, cls=PdSdre, **kwargs):
@@ -58,7 +56,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=1.2, help="trial length [s]")
     parser.add_argument("--repeats", type=int, default=3, help="replays per variant")
     args = parser.parse_args()
-    reference = BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+    reference = blended_reference()
     run = nominal_experiment(reference, args.duration, 1, progress=False).final.result
     r, rd, rdd = reference.evaluate(run.t)
     refs = [ReferenceSample(r[k], rd[k], rdd[k]) for k in range(run.t.size)]

@@ -25,7 +25,6 @@ if str(REPO) not in sys.path:
 
 from rbc.batch import BatchPdSdre, simulate_batch  # noqa: E402
 from rbc.metrics import compute_metrics  # noqa: E402
-from rbc.trajectory import BlendedTrajectory  # noqa: E402
 from robots.prosthesis.batch_leg import BatchLeg  # noqa: E402
 from robots.prosthesis.experiment import (  # noqa: E402
     TABLE2,
@@ -34,7 +33,7 @@ from robots.prosthesis.experiment import (  # noqa: E402
     nominal_experiment,
 )
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL  # noqa: E402
-from robots.prosthesis.reference import default_reference  # noqa: E402
+from robots.prosthesis.reference import blended_reference  # noqa: E402
 
 
 def default_run(runs: int, env_extra: dict[str, str] | None = None) -> tuple[float, dict]:
@@ -54,7 +53,7 @@ def default_run(runs: int, env_extra: dict[str, str] | None = None) -> tuple[flo
 
 def batch_vs_serial(batch: int, duration: float) -> None:
     """Time B serial runs and one batched run of the same B plants; compare metrics."""
-    reference = BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+    reference = blended_reference()
     rng = np.random.default_rng(0)
     x0 = X_INITIAL + rng.normal(0.0, [2e-3, 1e-2, 1e-2, 0.0, 0.05, 0.05], (batch, 6))
     start = time.perf_counter()

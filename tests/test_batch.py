@@ -9,11 +9,11 @@ from scipy.integrate import solve_ivp
 from controllers.riccati import solve_care
 from rbc.batch import BatchPdSdre, forward_dynamics, rk45_interval, simulate_batch, solve_care_batch
 from rbc.metrics import compute_metrics
-from rbc.trajectory import BlendedTrajectory
 from robots.prosthesis import analytic
 from robots.prosthesis.batch_leg import BatchLeg
 from robots.prosthesis.experiment import TABLE2, build_controller, leg_model, nominal_experiment
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL, p_vector
+from robots.prosthesis.reference import blended_reference
 from tests.utils import assert_close, leg, random_leg_states
 
 Q_LEG = np.diag(TABLE2.Q)
@@ -111,13 +111,7 @@ def test_batched_rk45_takes_solve_ivps_steps_per_member():
 
 @pytest.fixture(scope="module")
 def reference():
-    return BlendedTrajectory(_default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
-
-
-def _default_reference():
-    from robots.prosthesis.reference import default_reference
-
-    return default_reference()
+    return blended_reference()
 
 
 def test_batched_closed_loop_equals_the_serial_runs(reference):

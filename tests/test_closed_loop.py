@@ -7,15 +7,13 @@ import itertools
 import numpy as np
 import pytest
 
-from rbc.trajectory import BlendedTrajectory
 from robots.prosthesis.experiment import CONTROL_PERIOD, nominal_experiment
-from robots.prosthesis.parameters import X_INITIAL
-from robots.prosthesis.reference import default_reference
+from robots.prosthesis.reference import blended_reference
 
 
 @pytest.fixture(scope="module")
 def reference():
-    return BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+    return blended_reference()
 
 
 @pytest.fixture(scope="module")

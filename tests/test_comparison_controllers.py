@@ -19,6 +19,7 @@ from rbc.simulation import RigidBodyPlant
 from robots.prosthesis import comparison
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PerturbedLegPlant, scaled_p
+from robots.prosthesis.reference import blended_reference
 from tests.utils import assert_close, belt, leg, random_leg_states
 
 #: RMSE bound per controller (RMSE1 [m], RMSE2 [rad], RMSE3 [rad]) on the 0.6 s run of
@@ -45,7 +46,7 @@ RMSE_BOUNDS = {
 
 @pytest.fixture(scope="module")
 def short_runs():
-    reference = comparison.main_reference(strides=1)
+    reference = blended_reference(strides=1)
     return {
         name: comparison.run_controller(name, reference, 0.6, 2).final.metrics
         for name in comparison.NAMES
@@ -164,7 +165,7 @@ def test_adaptation_cuts_the_error_on_a_heavier_plant():
     """On the all-P +30 % plant the tuned adaptation (γ > 0) at least halves the hip RMSE."""
     from robots.prosthesis.plant import PerturbedLegPlant
 
-    reference = comparison.main_reference(strides=1)
+    reference = blended_reference(strides=1)
     rmse = {}
     for gamma in (0.0, comparison.GAINS.ai_gamma):
         gains = dataclasses.replace(comparison.GAINS, ai_gamma=gamma)

@@ -16,7 +16,6 @@ from controllers.riccati import solve_care
 from controllers.sdre import RiccatiGain, inverse_spd
 from rbc.exceptions import ParameterError
 from rbc.simulation import RigidBodyPlant
-from rbc.trajectory import BlendedTrajectory
 from robots.experiment import run_trials
 from robots.prosthesis.experiment import (
     CONTROL_PERIOD,
@@ -27,7 +26,7 @@ from robots.prosthesis.experiment import (
     nominal_experiment,
 )
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
-from robots.prosthesis.reference import default_reference
+from robots.prosthesis.reference import blended_reference
 from tests.utils import assert_close, leg, random_leg_states
 
 DURATION = 0.6  # [s]: the blend into the gait and the first stance (belt contact)
@@ -44,7 +43,7 @@ HOLD_MIN_CHANGE = 1e-7
 
 @pytest.fixture(scope="module")
 def reference():
-    return BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+    return blended_reference()
 
 
 def _run(reference, controller_class=PdSdre, **controller_kwargs):

@@ -9,7 +9,6 @@ from rbc.exceptions import RiccatiError
 from rbc.faults import Push, SensorModel, push_disturbance
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
-from rbc.trajectory import BlendedTrajectory
 from robots.experiment import run_trials
 from robots.prosthesis.experiment import (
     CONTROL_PERIOD,
@@ -19,7 +18,7 @@ from robots.prosthesis.experiment import (
 )
 from robots.prosthesis.fault_campaign import scaled_mass_urdf
 from robots.prosthesis.parameters import X_INITIAL
-from robots.prosthesis.reference import default_reference
+from robots.prosthesis.reference import blended_reference
 from tests.utils import leg
 
 DURATION = 1.2
@@ -27,7 +26,7 @@ DURATION = 1.2
 
 @pytest.fixture(scope="module")
 def reference():
-    return BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+    return blended_reference()
 
 
 @pytest.fixture(scope="module")

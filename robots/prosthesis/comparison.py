@@ -44,7 +44,6 @@ from controllers.sliding_mode import SlidingMode
 from rbc.exceptions import ChoiceError, NonFiniteError, RbcError
 from rbc.model import RobotModel
 from rbc.simulation import Plant, RigidBodyPlant
-from rbc.trajectory import BlendedTrajectory
 from robots.experiment import LearningRun, run_trials
 from robots.prosthesis.experiment import (
     CONTROL_PERIOD,
@@ -55,7 +54,7 @@ from robots.prosthesis.experiment import (
     leg_model,
 )
 from robots.prosthesis.parameters import HIP_NORMALISATION, P_NAMES, X_INITIAL
-from robots.prosthesis.reference import default_reference
+from robots.prosthesis.reference import blended_reference
 
 # ----------------------------------------------------------------- tuned constants
 # Produced by tune() (see the module docstring); re-run it after changing the model,
@@ -113,11 +112,6 @@ ERROR_SCALE = (0.02, 0.01, 0.01)
 EFFORT_WEIGHT = 0.1
 #: Weight of the saturation term of the cost.
 SATURATION_WEIGHT = 10.0
-
-
-def main_reference(strides: int = 4) -> BlendedTrajectory:
-    """The run command's reference: the default gait blended from x_initial over 0.2 s."""
-    return BlendedTrajectory(default_reference(strides=strides), X_INITIAL[:3], X_INITIAL[3:], 0.2)
 
 
 def _diag_mass(robot: RobotModel) -> np.ndarray:
@@ -380,7 +374,7 @@ def tuning_cost(metrics) -> float:
 
 
 def _cost(name: str, gains: Gains, plant: Plant | None = None) -> float:
-    reference = main_reference(strides=1)
+    reference = blended_reference(strides=1)
     try:
         run = run_controller(name, reference, TUNING_DURATION, 1, plant=plant, gains=gains)
     except (NonFiniteError, RbcError):

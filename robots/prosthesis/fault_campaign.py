@@ -28,12 +28,11 @@ import numpy as np
 from rbc.exceptions import DivergenceError, NonFiniteError
 from rbc.faults import Push, SensorModel
 from rbc.model import RobotModel
-from rbc.trajectory import BlendedTrajectory
 from robots.cli import OneLineParser, guarded
 from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.experiment import CONTROL_PERIOD, nominal_experiment
-from robots.prosthesis.parameters import NOMINAL, X_INITIAL
-from robots.prosthesis.reference import default_reference
+from robots.prosthesis.parameters import NOMINAL
+from robots.prosthesis.reference import blended_reference
 from robots.prosthesis.urdf_gen import urdf_text
 
 #: Start of the pushes on the foot [s] (swing phase of the first stride).
@@ -156,7 +155,7 @@ def campaign(
     duration: float = 2.4, iterations: int = 3, on_outcome: Callable | None = None
 ) -> list[FaultOutcome]:
     """Every fault of :func:`faults` on the blended default reference."""
-    reference = BlendedTrajectory(default_reference(), X_INITIAL[:3], X_INITIAL[3:], 0.2)
+    reference = blended_reference()
     outcomes = []
     with tempfile.TemporaryDirectory() as tmp:
         for fault in faults(tmp):

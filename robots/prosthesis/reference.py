@@ -64,8 +64,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from rbc.exceptions import ParameterError
-from rbc.trajectory import FourierTrajectory, write_csv
-from robots.prosthesis.parameters import NOMINAL, ProsthesisParameters
+from rbc.trajectory import BlendedTrajectory, FourierTrajectory, write_csv
+from robots.prosthesis.parameters import NOMINAL, X_INITIAL, ProsthesisParameters
 
 #: Joint names of the prosthesis URDF, in configuration order.
 JOINT_NAMES = ("hip_vertical", "thigh", "knee")
@@ -193,6 +193,20 @@ def default_reference(strides: int = 4, harmonics: int = HARMONICS) -> FourierTr
 
 #: The shipped CSV: one stride of the default reference at 100 Hz.
 CSV_PATH = Path(__file__).resolve().parent / "data" / "reference.csv"
+
+
+#: Default length of the blend from x_initial into the gait [s] (the run's ``--blend``).
+BLEND_TIME = 0.2
+
+
+def blended_reference(strides: int = 4, blend: float = BLEND_TIME) -> BlendedTrajectory:
+    """The default gait started at the paper's x_initial (position and velocity).
+
+    Args:
+        strides: Strides of :func:`default_reference`.
+        blend: Length of the quintic blend from x_initial into the gait [s], > 0.
+    """
+    return BlendedTrajectory(default_reference(strides), X_INITIAL[:3], X_INITIAL[3:], blend)
 
 
 def main(argv: list[str] | None = None) -> None:

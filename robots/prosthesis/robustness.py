@@ -82,12 +82,13 @@ class RobustnessRow:
 
 def run_one(spec: RobustnessSpec) -> RobustnessRow:
     """Run one perturbed plant under ILC + PD-SDRE + SMC (a Dask task)."""
-    from robots.prosthesis.comparison import main_reference, run_controller
+    from robots.prosthesis.comparison import run_controller
     from robots.prosthesis.plant import PerturbedLegPlant
+    from robots.prosthesis.reference import blended_reference
 
     plant = PerturbedLegPlant.scaled(dict(spec.scales))
     run = run_controller(
-        CONTROLLER, main_reference(spec.strides), spec.duration, spec.iterations, plant=plant
+        CONTROLLER, blended_reference(spec.strides), spec.duration, spec.iterations, plant=plant
     )
     m = run.final.metrics
     return RobustnessRow(

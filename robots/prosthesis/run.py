@@ -34,7 +34,7 @@ from robots.prosthesis.experiment import (
     nominal_experiment,
 )
 from robots.prosthesis.parameters import X_INITIAL
-from robots.prosthesis.reference import default_reference
+from robots.prosthesis.reference import BLEND_TIME, default_reference
 
 FEEDBACK_NOTE = (
     "RMSU (total) is the command sent to the actuators, including u_add = G + R + T_e, "
@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--blend",
         type=float,
-        default=0.2,
+        default=BLEND_TIME,
         metavar="S",
         help="start the reference at x_initial and join the gait over this "
         "many seconds (quintic blend of position and velocity; 0: no blend, "

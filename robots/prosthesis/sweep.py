@@ -197,8 +197,9 @@ def flat_metrics(m) -> dict[str, float]:
 
 def run_sample(spec: SweepSpec) -> SweepRow:
     """Run one random plant (a Dask task; also called serially)."""
-    from robots.prosthesis.comparison import main_reference, run_controller
+    from robots.prosthesis.comparison import run_controller
     from robots.prosthesis.plant import PerturbedLegPlant, scaled_p
+    from robots.prosthesis.reference import blended_reference
 
     factors = spec.factors()
     P = scaled_p(dict(zip(P_NAMES, factors, strict=True)))
@@ -208,7 +209,7 @@ def run_sample(spec: SweepSpec) -> SweepRow:
         return SweepRow(spec.index, tuple(factors.tolist()), str(exc), {}, False, 0)
     run = run_controller(
         spec.controller,
-        main_reference(spec.strides),
+        blended_reference(spec.strides),
         spec.duration,
         spec.iterations,
         plant=plant,
@@ -242,10 +243,11 @@ def run_batch(tasks: Sequence[SweepSpec], progress: bool = False) -> list[SweepR
     from rbc.batch import BatchPdSdre, simulate_batch
     from rbc.metrics import compute_metrics
     from robots.prosthesis.batch_leg import BatchLeg
-    from robots.prosthesis.comparison import entry, main_reference
+    from robots.prosthesis.comparison import entry
     from robots.prosthesis.experiment import TABLE2, build_controller, leg_model
     from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
     from robots.prosthesis.plant import PerturbedLegPlant, scaled_p
+    from robots.prosthesis.reference import blended_reference
 
     spec = tasks[0]
     if spec.controller not in BATCH_CONTROLLERS:
@@ -264,7 +266,7 @@ def run_batch(tasks: Sequence[SweepSpec], progress: bool = False) -> list[SweepR
         members.append((task.index, factors))
         Ps.append(P)
     if members:
-        reference = main_reference(spec.strides)
+        reference = blended_reference(spec.strides)
         base = build_controller(leg_model(), reference, spec.duration, learning=learns)
         B = len(members)
         controller = BatchPdSdre(

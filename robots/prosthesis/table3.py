@@ -27,13 +27,13 @@ from robots.prosthesis.comparison import (
     NAMES,
     display_label,
     entry,
-    main_reference,
     parse_names,
     run_controller,
 )
 from robots.prosthesis.experiment import PAPER_TABLE3, TABLE2
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PerturbedLegPlant
+from robots.prosthesis.reference import blended_reference
 from robots.prosthesis.sweep import flat_metrics
 
 #: Table 3's metrics: (our key, paper key, label).
@@ -134,7 +134,7 @@ def run_table(
             then runs on :class:`~robots.prosthesis.plant.PerturbedLegPlant` (equation (2)
             with the perturbed P) while keeping the nominal model. None: nominal URDF plant.
     """
-    reference = main_reference(strides)
+    reference = blended_reference(strides)
     duration = reference.duration if duration is None else duration
     rows = []
     for name in names:
