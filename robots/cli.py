@@ -113,6 +113,19 @@ def command_main(
     return guarded(lambda: run(args))
 
 
+def entry_point(
+    build_parser: Callable[[], argparse.ArgumentParser],
+    run: Callable[[argparse.Namespace], int],
+) -> Callable[[list[str] | None], int]:
+    """A command's ``main(argv=None)``: :func:`command_main` of ``build_parser()`` and ``run``."""
+
+    def main(argv: list[str] | None = None) -> int:
+        """Entry point: parse, run, and turn framework errors into one line on stderr."""
+        return command_main(build_parser(), run, argv)
+
+    return main
+
+
 def guarded(run: Callable[[], int]) -> int:
     """Run ``run``; a framework error becomes one line on stderr and exit status 2.
 

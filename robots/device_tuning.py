@@ -62,6 +62,19 @@ class LoopMargins(NamedTuple):
     gain_margin: np.ndarray
     phase_crossover: np.ndarray
 
+    def describe(self) -> str:
+        """One line: ω, crossover, phase and gain margin of every joint, with units."""
+        return (
+            "omega = "
+            + ", ".join(f"{w:.3g}" for w in self.omega)
+            + " rad/s; crossover "
+            + ", ".join(f"{w:.3g}" for w in self.crossover)
+            + " rad/s; phase margin "
+            + ", ".join(f"{p:.0f}" for p in self.phase_margin)
+            + " deg; gain margin "
+            + ", ".join(f"{g:.2g}" for g in self.gain_margin)
+        )
+
 
 def effective_delay(device: DeviceModel, added: float = 0.0) -> float:
     """τ = d T + T/2 + τ_e [s]: the device's delay, the zero-order hold's, the estimator's."""

@@ -143,13 +143,16 @@ def check_output_file(path: str | os.PathLike, option: str) -> Path:
 
 
 def write_results(
-    out_dir: str | os.PathLike, writers: dict[str, Callable[[Path], None]]
+    out_dir: str | os.PathLike,
+    writers: dict[str, Callable[[Path], None]],
+    announce: Callable[[str], None] | None = None,
 ) -> list[Path]:
     """Write every file through a staging folder, then move them into ``out_dir``.
 
     Args:
         out_dir: Destination folder (created if missing).
         writers: File name → function that writes that file at the path it is given.
+        announce: If given, called with "results written to DIR/" once all are in place.
 
     Returns:
         The final paths, in the order of ``writers``.
@@ -175,6 +178,8 @@ def write_results(
             if len(finals) == len(writers):
                 raise ResultsWritten(out) from None
             raise
+        if announce is not None:
+            announce(f"results written to {out_dir}/")
         return finals
     finally:
         shutil.rmtree(stage, ignore_errors=True)

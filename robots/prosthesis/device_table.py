@@ -285,14 +285,7 @@ def margins_text() -> str:
         m = loop_margins(device_tuning(robot, q0, OSL, added_delay=extra), OSL, extra)
         lines.append(
             f"device-aware gains on osl with {label} (added delay {1e3 * extra:.2f} ms): "
-            "omega = "
-            + ", ".join(f"{w:.3g}" for w in m.omega)
-            + " rad/s; crossover "
-            + ", ".join(f"{w:.3g}" for w in m.crossover)
-            + " rad/s; phase margin "
-            + ", ".join(f"{p:.0f}" for p in m.phase_margin)
-            + " deg; gain margin "
-            + ", ".join(f"{g:.2g}" for g in m.gain_margin)
+            + m.describe()
         )
     return "\n".join(lines)
 

@@ -282,14 +282,13 @@ def run(args: argparse.Namespace) -> int:
                 "fig4_tracking.png": lambda p: figures.tracking_figure(runs, p),
                 "fig5_control.png": lambda p: figures.control_figure(runs, p),
             },
+            announce=print,
         )
-        print(f"results written to {args.out}/")
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point: parse, run, and turn framework errors into one line on stderr."""
-    return cli.command_main(build_parser(), run, argv)
+#: Entry point: parse, run, and turn framework errors into one line on stderr.
+main = cli.entry_point(build_parser, run)
 
 
 if __name__ == "__main__":

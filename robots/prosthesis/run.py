@@ -28,6 +28,7 @@ from robots.device_cli import (
     build_estimator,
     check_device_args,
     device_from_args,
+    estimation_line,
     estimation_metrics,
 )
 from robots.device_tuning import added_delay, device_tuning, loop_margins
@@ -484,14 +485,7 @@ def run(args: argparse.Namespace) -> int:
         print()
         print(FEEDBACK_NOTE)
         if device is not None or args.estimator != "ideal":
-            print(
-                f"estimator {args.estimator} on device {args.device}: RMS error q = "
-                + ", ".join(f"{x:.3g}" for x in metrics["estimator_rmse_q"])
-                + "; q' = "
-                + ", ".join(f"{x:.3g}" for x in metrics["estimator_rmse_v"])
-                + f"; faults injected {metrics['faults_injected']}, flagged "
-                f"{metrics['faults_flagged']}"
-            )
+            print(estimation_line(args, metrics))
         if args.out is not None:
             print(f"results written to {args.out}/")
     if args.viz or args.html:
@@ -508,16 +502,7 @@ def _measurement(args: argparse.Namespace, model_robot: RobotModel, reference, s
         extra = added_delay(estimator)
         tuning = device_tuning(model_robot, reference(0.0)[0], on, added_delay=extra)
         margins = loop_margins(tuning, on, extra)
-        say(
-            "device-aware gains: omega = "
-            + ", ".join(f"{w:.3g}" for w in tuning.omega)
-            + " rad/s; crossover "
-            + ", ".join(f"{w:.3g}" for w in margins.crossover)
-            + " rad/s; phase margin "
-            + ", ".join(f"{m:.0f}" for m in margins.phase_margin)
-            + " deg; gain margin "
-            + ", ".join(f"{m:.2g}" for m in margins.gain_margin)
-        )
+        say("device-aware gains: " + margins.describe())
     else:
         tuning, margins = TABLE2, None
     sensor = None
@@ -621,8 +606,8 @@ def _walk(args: argparse.Namespace, base, controller_robot) -> int:
                     learning=metrics.get("learning"),
                 ),
             },
+            announce=say,
         )
-        say(f"results written to {args.out}/")
     if args.json:
         print(json_text(metrics))
     if args.viz or args.html:

@@ -285,14 +285,13 @@ def run(args: argparse.Namespace) -> int:
                 "table3.json": lambda p: write_json(p, data),
                 "table3.md": lambda p: p.write_text(text + "\n\n" + NOTE + "\n", encoding="utf-8"),
             },
+            announce=print,
         )
-        print(f"results written to {args.out}/")
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point: parse, run, and turn framework errors into one line on stderr."""
-    return cli.command_main(build_parser(), run, argv)
+#: Entry point: parse, run, and turn framework errors into one line on stderr.
+main = cli.entry_point(build_parser, run)
 
 
 if __name__ == "__main__":

@@ -129,11 +129,10 @@ def run(args: argparse.Namespace) -> int:
                 "sweep.json": lambda p: write_json(p, data),
                 "sweep_histogram.png": lambda p: histogram_figure(rows, p),
             },
+            announce=print,
         )
-        print(f"results written to {args.out}/")
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point: parse, run, and turn framework errors into one line on stderr."""
-    return cli.command_main(build_parser(), run, argv)
+#: Entry point: parse, run, and turn framework errors into one line on stderr.
+main = cli.entry_point(build_parser, run)
