@@ -114,18 +114,17 @@ def joint_margins(omega: float, zeta: float, lag: float | None, tau: float):
     return w_c, pm, 1.0 / abs(_loop(w_p, omega, zeta, lag, tau)), w_p
 
 
-def omega_caps(
-    robot: RobotModel,
-    q0: np.ndarray,
-    device: DeviceModel,
-    zeta: float = ZETA,
-    added_delay: float = 0.0,
-):
-    """The caps of rules 1 and 2 per joint [rad/s], each shape (n,)."""
-    n = robot.n
+def phase_cap(device: DeviceModel, n: int, zeta: float, tau: float) -> np.ndarray:
+    """Cap 1 per joint [rad/s], shape (n,): the largest ω whose loop keeps PHASE_MARGIN.
+
+    Args:
+        device: The device (its actuator bandwidth per joint).
+        n: Number of joints.
+        zeta: Damping ratio ζ of the rule.
+        tau: The loop's effective delay [s] (:func:`effective_delay`).
+    """
     lag = device.bandwidth(n)
-    tau = effective_delay(device, added_delay)
-    phase_cap = np.empty(n)
+    cap = np.empty(n)
     for i in range(n):
         a = None if lag is None else float(lag[i])
 
@@ -135,15 +134,26 @@ def omega_caps(
         hi = 1.0
         while excess(hi) > 0.0 and hi < 1e6:
             hi *= 2.0
-        phase_cap[i] = hi if hi >= 1e6 else brentq(excess, hi / 2.0, hi, xtol=1e-6)
+        cap[i] = hi if hi >= 1e6 else brentq(excess, hi / 2.0, hi, xtol=1e-6)
+    return cap
+
+
+def noise_cap(robot: RobotModel, q0: np.ndarray, device: DeviceModel, zeta: float) -> np.ndarray:
+    """Cap 2 per joint [rad/s], shape (n,): quantisation drives ≤ NOISE_EFFORT of τ_max.
+
+    Args:
+        robot: The controller's model (inertia at ``q0``, effort limits).
+        q0: Configuration of the rule's inertia, (n,).
+        device: The device (its encoder resolution).
+        zeta: Damping ratio ζ of the rule.
+    """
     m = 1.0 / np.diag(np.linalg.inv(robot.mass_matrix(q0)))
     sigma = np.sqrt(device.position_variance(robot))
     ratio = math.sqrt(2.0 * zeta**2 + math.sqrt(4.0 * zeta**4 + 1.0))  # ω_c / ω, no lag
     tau_max = np.asarray(robot.effort_limit, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        noise_cap = np.sqrt(NOISE_EFFORT * tau_max / (m * sigma * (1.0 + 2.0 * zeta * ratio)))
-    noise_cap = np.where(np.isfinite(noise_cap), noise_cap, np.inf)
-    return phase_cap, noise_cap
+        cap = np.sqrt(NOISE_EFFORT * tau_max / (m * sigma * (1.0 + 2.0 * zeta * ratio)))
+    return np.where(np.isfinite(cap), cap, np.inf)
 
 
 def device_tuning(
@@ -164,10 +174,11 @@ def device_tuning(
         added_delay: The state estimator's own delay τ_e [s] (its ``added_delay``).
     """
     rule = default_tuning(robot, q0, control_period=device.period, zeta=zeta)
-    phase_cap, noise_cap = omega_caps(robot, q0, device, zeta, added_delay)
-    omega = np.maximum(
-        np.minimum(np.asarray(rule.omega), np.minimum(phase_cap, noise_cap)), OMEGA_MIN
+    caps = np.minimum(
+        phase_cap(device, robot.n, zeta, effective_delay(device, added_delay)),
+        noise_cap(robot, q0, device, zeta),
     )
+    omega = np.maximum(np.minimum(np.asarray(rule.omega), caps), OMEGA_MIN)
     return default_tuning(robot, q0, control_period=device.period, omega=omega, zeta=zeta)
 
 

@@ -194,8 +194,7 @@ def track(
     armature: float | list[float] | None = None,
     learning: str = "paper",
     walk: int | None = None,
-    ilc_gain: float | None = None,
-    forgetting: float = 1.0,
+    learning_options: walking.LearningOptions = walking.LEARNING_DEFAULTS,
     device: DeviceModel | None = None,
     estimator: str = "ideal",
     gains: str = "rule",
@@ -231,8 +230,7 @@ def track(
         walk: Continuous walking: one run of this many periods of a periodic reference,
             no reset, learning at each heel strike (from the contact model, else the
             reference's phase); None: ``iterations`` trials.
-        ilc_gain: Error-driven learning gain (None: from the convergence condition).
-        forgetting: Error-driven forgetting factor λ ∈ (0, 1].
+        learning_options: The stride clock and the error-driven design's settings.
         device: The device between plant and law (encoders, delay, actuators), or None.
         estimator: Name of the state estimator (:data:`estimators.NAMES`; ``"ideal"``:
             the law gets the true state).
@@ -329,8 +327,7 @@ def track(
             contact=model_contact,
             dt=dt,
             alpha=gains.alpha,
-            gain=ilc_gain,
-            forgetting=forgetting,
+            options=learning_options,
             design_law=design_law,
             device=device,
         )
@@ -491,37 +488,12 @@ def build_parser(
         "--json", action="store_true", help="print the metrics JSON on stdout and nothing else"
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    w = p.add_argument_group("learning and continuous walking")
-    w.add_argument(
-        "--learning",
-        choices=walking.LEARNING_KINDS,
-        default="paper",
-        help="learning law of a learning controller: 'paper' = rule (27) "
-        "(default), 'error' = error-driven ILC across strides",
-    )
-    w.add_argument(
-        "--walk",
-        type=int,
-        default=None,
-        metavar="N",
-        help="continuous walking: one run of N periods of a periodic reference "
-        "(--periodic), no reset, learning at every heel strike (from the contact "
-        "force with --contact-frame, else the reference's phase); per-stride "
-        "metrics (--iterations does not apply)",
-    )
-    w.add_argument(
-        "--ilc-gain",
-        type=float,
-        default=None,
-        metavar="G",
-        help="error-driven learning gain (default: the convergence condition's)",
-    )
-    w.add_argument(
-        "--forgetting",
-        type=float,
-        default=1.0,
-        metavar="L",
-        help="error-driven forgetting factor in (0, 1] (default: %(default)s)",
+    walking.add_learning_options(
+        p,
+        "continuous walking: one run of STRIDES periods of a periodic reference "
+        "(--periodic), no reset, learning at every heel strike; per-stride metrics "
+        "(--iterations does not apply)",
+        "heel strikes from the contact force with --contact-frame (else the reference's phase)",
     )
     device_cli.add_device_options(p, gains=("rule", "device"), gains_default="rule")
     v = p.add_argument_group("viewer")
@@ -633,10 +605,7 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             )
         if args.duration is not None:
             parser.error("--walk sets the run's length (N periods); drop --duration")
-    if args.ilc_gain is not None and not (math.isfinite(args.ilc_gain) and args.ilc_gain > 0):
-        parser.error(f"--ilc-gain must be a finite number > 0, got {args.ilc_gain}")
-    if not 0 < args.forgetting <= 1:
-        parser.error(f"--forgetting must be in (0, 1], got {args.forgetting}")
+    walking.check_learning_args(parser, args)
     device_cli.check_device_args(parser, args)
     if args.gains == "device" and args.tuning is not None:
         parser.error("--gains device and --tuning exclude each other")
@@ -759,8 +728,7 @@ def run(args: argparse.Namespace) -> int:
         armature=armature,
         learning=args.learning,
         walk=args.walk,
-        ilc_gain=args.ilc_gain,
-        forgetting=args.forgetting,
+        learning_options=walking.LearningOptions.from_args(args),
         device=device,
         estimator=args.estimator,
         gains=args.gains,

@@ -17,22 +17,16 @@ device is given.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import math
 import os
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from controllers.error_ilc import (
-    ContactStrikes,
-    ConvergenceMonitor,
-    ErrorRule,
-    PaperRule,
-    PhaseStrikes,
-    StrideLearning,
-    reference_period,
-)
+from controllers import error_ilc
 from controllers.error_ilc import design as ilc_design
 from controllers.ilc import desired_dynamics
 from rbc.contact import PlaneContact
@@ -88,13 +82,102 @@ class LearningDesign(NamedTuple):
     lead: int = 0
 
 
+@dataclass(frozen=True)
+class LearningOptions:
+    """How the error-driven stride learning is set up (the commands' learning options).
+
+    Attributes:
+        gain: Learning gain γ (with ``q_cutoff``, no lead); None: gain, cutoff and lead
+            chosen by the convergence condition.
+        forgetting: Forgetting factor λ ∈ (0, 1].
+        start: The memory before the first stride, one of :data:`STARTS`.
+        strikes: The stride clock, one of :data:`STRIKES` (also for rule (27) per stride).
+        q_cutoff: Q- and error-filter cutoff [Hz] with a given ``gain``.
+        phases: Linearisations along the gait for the convergence condition.
+    """
+
+    gain: float | None = None
+    forgetting: float = 1.0
+    start: str = "zero"
+    strikes: str = "contact"
+    q_cutoff: float = Q_CUTOFF
+    phases: int = DESIGN_PHASES
+
+    def __post_init__(self) -> None:
+        if self.start not in STARTS:
+            raise ChoiceError("learning start", self.start, STARTS)
+        if self.strikes not in STRIKES:
+            raise ChoiceError("heel-strike source", self.strikes, STRIKES)
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace) -> LearningOptions:
+        """The options parsed by :func:`add_learning_options`."""
+        return cls(args.ilc_gain, args.forgetting, args.ilc_start, args.strikes)
+
+
+#: The learning's default settings (the gain from the convergence condition, no forgetting).
+LEARNING_DEFAULTS = LearningOptions()
+
+
+def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strikes_help: str) -> Any:
+    """Add ``--learning``, ``--walk`` and the :class:`LearningOptions` to ``parser``.
+
+    Args:
+        parser: The command's parser.
+        walk_help: What ``--walk STRIDES`` runs, for this command.
+        strikes_help: Where ``--strikes contact`` takes heel strikes from, for this command.
+
+    Returns:
+        The argparse option group (a command may add its own walking options to it).
+    """
+    w = parser.add_argument_group("learning and continuous walking")
+    w.add_argument(
+        "--learning",
+        choices=LEARNING_KINDS,
+        default="paper",
+        help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride with "
+        "--walk), 'error' = error-driven ILC across strides (controllers.error_ilc)",
+    )
+    w.add_argument("--walk", type=int, default=None, metavar="STRIDES", help=walk_help)
+    w.add_argument(
+        "--ilc-gain",
+        type=float,
+        default=None,
+        metavar="G",
+        help="error-driven learning gain (default: chosen by the convergence condition)",
+    )
+    w.add_argument(
+        "--forgetting",
+        type=float,
+        default=1.0,
+        metavar="L",
+        help="error-driven forgetting factor in (0, 1] (default: %(default)s, none)",
+    )
+    w.add_argument(
+        "--ilc-start",
+        choices=STARTS,
+        default="zero",
+        help="error-driven memory before the first stride: 'zero' (the feedback loop alone) "
+        "or 'model' (the model's D_d by phase, what rule (27) converges to) "
+        "(default: %(default)s)",
+    )
+    w.add_argument(
+        "--strikes",
+        choices=STRIKES,
+        default="contact",
+        help=f"the learning's stride clock: {strikes_help}, or the reference's own phase "
+        "(default: %(default)s)",
+    )
+    return w
+
+
 def walking_period(reference) -> float:
     """The stride period of a reference that can be walked [s].
 
     Raises:
         ParameterError: If the reference is not periodic (a CSV needs ``--periodic``).
     """
-    period = reference_period(reference)
+    period = error_ilc.reference_period(reference)
     if period is None:
         raise ParameterError(
             "continuous walking needs a periodic reference (one stride; give --periodic "
@@ -103,23 +186,26 @@ def walking_period(reference) -> float:
     return period
 
 
+def check_learning_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``parser.error`` unless ``--ilc-gain`` is finite and > 0 and ``--forgetting`` in (0, 1]."""
+    if args.ilc_gain is not None and not (math.isfinite(args.ilc_gain) and args.ilc_gain > 0):
+        parser.error(f"--ilc-gain must be a finite number > 0, got {args.ilc_gain}")
+    if not 0 < args.forgetting <= 1:
+        parser.error(f"--forgetting must be in (0, 1], got {args.forgetting}")
+
+
 def build_learning(
     kind: str,
     robot: RobotModel,
     reference,
+    options: LearningOptions = LEARNING_DEFAULTS,
     *,
     design_law=None,
     contact: PlaneContact | None = None,
     dt: float = 1e-3,
     alpha: float = 0.7,
-    gain: float | None = None,
-    q_cutoff: float = Q_CUTOFF,
-    forgetting: float = 1.0,
-    phases: int = DESIGN_PHASES,
     device: DeviceModel | None = None,
-    start: str = "zero",
-    strikes: str = "contact",
-) -> tuple[StrideLearning, LearningDesign | None]:
+) -> tuple[error_ilc.StrideLearning, LearningDesign | None]:
     """The stride-indexed learning slot ``kind`` for a law on ``robot``.
 
     Args:
@@ -130,17 +216,11 @@ def build_learning(
             controller's model (it is advanced by the design; do not reuse it).
         contact: The controller's contact model: heel strikes from its force; None: from
             the reference's phase.
+        options: The stride clock (both kinds) and the error-driven design's settings.
         dt: Controller period [s]; the phase grid has round(period / dt) bins.
         alpha: Rule (27)'s learning rate.
-        gain: ``"error"``: the learning gain γ (with ``q_cutoff``, no lead); None: gain,
-            cutoff and lead chosen by the convergence condition.
-        q_cutoff: ``"error"``: Q- and error-filter cutoff [Hz] with a given ``gain``.
-        forgetting: ``"error"``: forgetting factor λ ∈ (0, 1].
-        phases: ``"error"``: linearisations along the gait for the condition.
         device: ``"error"``: the device between plant and law; its actuator lag and delay
             enter the linearised loop.
-        start: ``"error"``: the memory before the first stride, one of :data:`STARTS`.
-        strikes: The stride clock, one of :data:`STRIKES`.
 
     Returns:
         (the learning law, the design for ``"error"`` or None).
@@ -152,17 +232,13 @@ def build_learning(
     """
     if kind not in LEARNING_KINDS:
         raise ChoiceError("learning", kind, LEARNING_KINDS)
-    if start not in STARTS:
-        raise ChoiceError("learning start", start, STARTS)
-    if strikes not in STRIKES:
-        raise ChoiceError("heel-strike source", strikes, STRIKES)
     period = walking_period(reference)
     bins = round(period / dt)
-    by_contact = contact is not None and strikes == "contact"
-    detector = ContactStrikes(contact) if by_contact else PhaseStrikes(period)
+    by_contact = contact is not None and options.strikes == "contact"
+    detector = error_ilc.ContactStrikes(contact) if by_contact else error_ilc.PhaseStrikes(period)
     common = {"period": period, "bins": bins, "detector": detector, "limit": robot.effort_limit}
     if kind == "paper":
-        return StrideLearning(robot.n, PaperRule(robot, alpha), **common), None
+        return error_ilc.StrideLearning(robot.n, error_ilc.PaperRule(robot, alpha), **common), None
     if design_law is None:
         raise ParameterError("error-driven learning needs a design copy of the law")
     plant = RigidBodyPlant(robot, contact)
@@ -171,24 +247,21 @@ def build_learning(
     delay = 0 if device is None else device.delay_ticks
     loops = [
         ilc_design.linearise_law(
-            plant, design_law, reference, first + k * period / phases, dt,
+            plant, design_law, reference, first + k * period / options.phases, dt,
             actuator_bandwidth=lag, delay=delay,
         )
-        for k in range(phases)
+        for k in range(options.phases)
     ]  # fmt: skip
 
-    def make_rule(g: float, cutoff: float, lead: int) -> ErrorRule:
-        return ErrorRule(
+    def make_rule(g: float, cutoff: float, lead: int) -> error_ilc.ErrorRule:
+        return error_ilc.ErrorRule(
             loops[0].feedback,
             period / bins,
-            gain=g,
-            lead=lead,
-            q_cutoff=cutoff,
-            error_cutoff=cutoff,
-            order=FILTER_ORDER,
-            forgetting=forgetting,
-        )
+            gain=g, lead=lead, q_cutoff=cutoff, error_cutoff=cutoff,
+            order=FILTER_ORDER, forgetting=options.forgetting,
+        )  # fmt: skip
 
+    gain, q_cutoff, phases = options.gain, options.q_cutoff, options.phases
     if gain is None:
         c = ilc_design.choose_design(loops, make_rule)
         result = LearningDesign(c.gain, c.factor, c.tried, c.cutoff, phases, c.lead)
@@ -198,11 +271,13 @@ def build_learning(
         result = LearningDesign(float(gain), factor, tried, q_cutoff, phases)
     rule = make_rule(result.gain, result.q_cutoff, result.lead)
     prior = None
-    if start == "model":
+    if options.start == "model":
         prior = model_feedforward(
             robot, reference, contact if by_contact else None, period, bins, dt
         )
-    law = StrideLearning(robot.n, rule, monitor=ConvergenceMonitor(), prior=prior, **common)
+    law = error_ilc.StrideLearning(
+        robot.n, rule, monitor=error_ilc.ConvergenceMonitor(), prior=prior, **common
+    )
     return law, result
 
 
@@ -223,7 +298,7 @@ def model_feedforward(
     start = period  # one stride in: past any blend into the gait
     offset = 0.0
     if contact is not None:
-        detector = ContactStrikes(contact)
+        detector = error_ilc.ContactStrikes(contact)
         for k in range(round(period / dt) + 1):
             t = start + k * dt
             strike = detector.step(t, reference(t)[0])
@@ -286,7 +361,7 @@ class WalkRun:
     label: str
     result: SimulationResult
     strides: list[TrackingMetrics]
-    learning: StrideLearning | None = None
+    learning: error_ilc.StrideLearning | None = None
     design: LearningDesign | None = None
     normalisation: float = 1.0
 
@@ -334,7 +409,7 @@ class WalkRun:
         return out
 
 
-def learning_report(law: StrideLearning, design: LearningDesign | None) -> dict:
+def learning_report(law: error_ilc.StrideLearning, design: LearningDesign | None) -> dict:
     """The learning law's rule, design, heel strikes and monitor events, JSON-ready."""
     report = {
         "rule": law.rule.name,
@@ -378,7 +453,7 @@ def walk(
     *,
     label: str = "",
     normalisation: float = 1.0,
-    learning: StrideLearning | None = None,
+    learning: error_ilc.StrideLearning | None = None,
     design: LearningDesign | None = None,
     **simulate_kwargs,
 ) -> WalkRun:

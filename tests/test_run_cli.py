@@ -4,22 +4,17 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 
 import pytest
 
 from robots.prosthesis import run as run_cli
+from tests.utils import run_module
 
 KEYS = {"rmse", "rmse1_normalized", "rmsu", "rmsu_feedback", "iterations", "recoveries", "peak_grf"}
 
 
 def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "robots.prosthesis.run", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+    return run_module("robots.prosthesis.run", *args, timeout=timeout)
 
 
 def _assert_clean_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
@@ -104,20 +99,14 @@ def test_viz_serves_without_a_display_and_prints_its_url():
     import os
 
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "robots.prosthesis.run",
-            "--iterations",
-            "1",
-            "--duration",
-            "0.2",
-            "--quiet",
-            "--viz",
-        ],
-        capture_output=True,
-        text=True,
+    proc = run_module(
+        "robots.prosthesis.run",
+        "--iterations",
+        "1",
+        "--duration",
+        "0.2",
+        "--quiet",
+        "--viz",
         timeout=120,
         env=env,
     )

@@ -15,6 +15,7 @@ from robots.prosthesis.sweep import cli
 from robots.prosthesis.sweep.running import SweepRow, run_batch, run_sample
 from robots.prosthesis.sweep.sampling import specs
 from robots.prosthesis.sweep.statistics import summarise
+from tests.utils import run_module
 
 
 def _one_line(err: str, *needles: str) -> str:
@@ -104,23 +105,17 @@ def test_unreachable_scheduler_is_an_rbc_error_naming_the_address(monkeypatch):
 
 def test_bad_scheduler_address_via_subprocess_is_one_line():
     """The real command with --scheduler 'no port': exit 2, one line, no traceback."""
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "robots.prosthesis.sweep",
-            "--scheduler",
-            "no port",
-            "--samples",
-            "1",
-            "--duration",
-            "0.1",
-            "--iterations",
-            "1",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
+    proc = run_module(
+        "robots.prosthesis.sweep",
+        "--scheduler",
+        "no port",
+        "--samples",
+        "1",
+        "--duration",
+        "0.1",
+        "--iterations",
+        "1",
+        "--quiet",
         timeout=120,
     )
     assert proc.returncode == 2, proc.stderr
@@ -198,19 +193,13 @@ def test_sweep_on_an_existing_cluster_equals_the_serial_sweep(tmp_path):
             "--quiet",
         ]
         out = tmp_path / "cluster"
-        proc = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "robots.prosthesis.sweep",
-                *args,
-                "--scheduler",
-                address,
-                "--out",
-                str(out),
-            ],
-            capture_output=True,
-            text=True,
+        proc = run_module(
+            "robots.prosthesis.sweep",
+            *args,
+            "--scheduler",
+            address,
+            "--out",
+            str(out),
             timeout=180,
         )
         assert proc.returncode == 0, proc.stderr

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -18,7 +16,7 @@ from robots import track as track_cli
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM_FILES
 from robots.registry import TRACK_CONTROLLERS
 from robots.track import ContactSpec, check_finite_metrics, initial_state, track
-from tests.utils import PUBLIC_URDF
+from tests.utils import PUBLIC_URDF, run_module
 
 KEYS = {"rmse", "rmse1_normalized", "rmsu", "rmsu_feedback", "iterations", "recoveries", "peak_grf"}
 PENDULUM = str(PENDULUM_FILES.urdf_path)
@@ -61,19 +59,13 @@ def test_json_prints_only_the_metrics(tmp_path, capsys):
 
 def test_run_module_prints_a_table():
     """Python -m robots.prr_mixed.run (real subprocess) exits 0 and prints per-joint RMSEs."""
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "robots.prr_mixed.run",
-            "--iterations",
-            "1",
-            "--duration",
-            "0.2",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
+    proc = run_module(
+        "robots.prr_mixed.run",
+        "--iterations",
+        "1",
+        "--duration",
+        "0.2",
+        "--quiet",
         timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
@@ -229,19 +221,13 @@ def test_bad_tuning_file_is_one_line(tmp_path, capsys):
 
 def test_floating_joint_via_subprocess_has_no_traceback(tmp_path):
     """The real command (python -m robots.track) on a floating joint: exit 2, one line."""
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "robots.track",
-            "--urdf",
-            _urdf_with_joint(tmp_path, "floating"),
-            "--reference",
-            str(PENDULUM_CSV),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
+    proc = run_module(
+        "robots.track",
+        "--urdf",
+        _urdf_with_joint(tmp_path, "floating"),
+        "--reference",
+        str(PENDULUM_CSV),
+        "--json",
         timeout=60,
     )
     assert proc.stdout == ""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,19 @@ LEG_URDF = urdf.path("prosthesis")
 
 #: The public robot descriptions of the test set (tests/fixtures/urdf/SOURCES.md).
 PUBLIC_URDF = Path(__file__).resolve().parent / "fixtures" / "urdf"
+
+
+def run_module(
+    module: str, *args: str, timeout: float = 120, env: dict | None = None
+) -> subprocess.CompletedProcess:
+    """``python -m module args...`` in a real subprocess, its stdout and stderr captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", module, *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+    )
 
 
 def relative_error(actual: np.ndarray, expected: np.ndarray) -> float:

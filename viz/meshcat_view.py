@@ -136,15 +136,7 @@ def serve(
     """
     server = MeshcatServer(host=host, port=port)
     try:
-        scene = Scene(
-            server.visualizer,
-            robot.model,
-            urdf_path(robot),
-            playback,
-            package_dirs=package_dirs,
-            style=style,
-            notice=notice,
-        )
+        scene = _scene(server.visualizer, robot, playback, package_dirs, style, notice)
         view = LiveView(server, scene, fps)
         view.scene.apply(server.visualizer, 0, 0.0, first=True)
         if announce is not None:
@@ -154,6 +146,19 @@ def serve(
         server.close()
         raise
     return view
+
+
+def _scene(vis, robot: RobotLike, playback: Playback, package_dirs, style, notice) -> Scene:
+    """The :class:`Scene` of ``robot`` (its model and URDF) playing ``playback`` in ``vis``."""
+    return Scene(
+        vis,
+        robot.model,
+        urdf_path(robot),
+        playback,
+        package_dirs=package_dirs,
+        style=style,
+        notice=notice,
+    )
 
 
 def render_html(
@@ -166,20 +171,23 @@ def render_html(
     style: SceneStyle | None = None,
     notice: Callable[[str], None] | None = None,
 ) -> str:
-    """The self-contained animated page of ``playback`` (see :func:`write_html`), as text."""
+    """The self-contained animated page of ``playback`` (see :func:`write_html`), as text.
+
+    Args:
+        robot: A robot built from a URDF (``.model`` and ``.path``).
+        playback: The run to show.
+        fps: Keyframe rate of the animation [1/s].
+        loop: Repeat the animation forever; ``False`` plays it once.
+        package_dirs: Folders searched for ``package://`` meshes.
+        style: Sizes and colours of belt, arrow, ghost and labels.
+        notice: Called with one line if missing meshes are drawn as capsules (default:
+            stderr).
+    """
     if not fps > 0.0:
         raise ViewerError(f"fps must be positive, got {fps}")
     with MeshcatServer() as server:
         vis = server.visualizer
-        scene = Scene(
-            vis,
-            robot.model,
-            urdf_path(robot),
-            playback,
-            package_dirs=package_dirs,
-            style=style,
-            notice=notice,
-        )
+        scene = _scene(vis, robot, playback, package_dirs, style, notice)
         # no still pose: animated properties must keep their defaults (see Scene._create_hud)
         animation = record_animation(scene, vis, fps)
         vis.set_animation(animation, play=True, repetitions=float("inf") if loop else 1)
@@ -187,15 +195,7 @@ def render_html(
 
 
 def write_html(
-    robot: RobotLike,
-    playback: Playback,
-    path: str | os.PathLike,
-    fps: float = 30.0,
-    *,
-    loop: bool = True,
-    package_dirs: Sequence[str] | None = None,
-    style: SceneStyle | None = None,
-    notice: Callable[[str], None] | None = None,
+    robot: RobotLike, playback: Playback, path: str | os.PathLike, fps: float = 30.0, **options
 ) -> str:
     """Write one HTML file that shows ``playback`` animated, offline, in any browser.
 
@@ -208,24 +208,12 @@ def write_html(
         playback: The run to show.
         path: Output file (e.g. ``walk.html``).
         fps: Keyframe rate of the animation [1/s].
-        loop: Repeat the animation forever; ``False`` plays it once.
-        package_dirs: Folders searched for ``package://`` meshes.
-        style: Sizes and colours of belt, arrow, ghost and labels.
-        notice: Called with one line if missing meshes are drawn as capsules (default:
-            stderr).
+        **options: ``loop``, ``package_dirs``, ``style``, ``notice`` of :func:`render_html`.
 
     Returns:
         The path written.
     """
-    html = render_html(
-        robot,
-        playback,
-        fps=fps,
-        loop=loop,
-        package_dirs=package_dirs,
-        style=style,
-        notice=notice,
-    )
+    html = render_html(robot, playback, fps=fps, **options)
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     handle, temporary = tempfile.mkstemp(prefix=".tmp-", suffix=".html", dir=folder)

@@ -10,7 +10,6 @@ the paper's x_initial, prints the learning curve and the final metrics beside Ta
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 import numpy as np
@@ -43,21 +42,22 @@ from robots.output import (
 )
 from robots.prosthesis import figures
 from robots.prosthesis.experiment import (
-    LEG_CONTROLLERS,
     PAPER_TABLE3,
     belt,
     leg_model,
-    leg_setup,
     nominal_experiment,
-    pd_sdre_name,
 )
 from robots.prosthesis.gains import TABLE2, TABLE2_ITERATIONS
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import BLEND_TIME, default_reference
 from robots.prosthesis.table3 import parse_perturbation
-from robots.registry import build_controller
-from robots.walking import LEARNING_KINDS, STARTS, STRIKES, build_learning, stride_curve_figure
+from robots.walking import (
+    LearningOptions,
+    add_learning_options,
+    check_learning_args,
+    stride_curve_figure,
+)
 
 #: Gaits selectable by name in ``--reference`` (a CSV path otherwise).
 REFERENCES = {"designed": default_reference, "human": human_reference}
@@ -136,21 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the controller inside the integrator instead of sampled",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    walking = p.add_argument_group("learning and continuous walking")
-    walking.add_argument(
-        "--learning",
-        choices=LEARNING_KINDS,
-        default="paper",
-        help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride with "
-        "--walk), 'error' = error-driven ILC across strides (controllers.error_ilc)",
-    )
-    walking.add_argument(
-        "--walk",
-        type=int,
-        default=None,
-        metavar="STRIDES",
-        help="continuous walking: one run of STRIDES strides from x_initial, no reset, "
+    walking = add_learning_options(
+        p,
+        "continuous walking: one run of STRIDES strides from x_initial, no reset, "
         "learning at every heel strike; per-stride metrics (--iterations does not apply)",
+        "heel strikes from the belt model's contact force",
     )
     walking.add_argument(
         "--perturb",
@@ -158,35 +148,6 @@ def build_parser() -> argparse.ArgumentParser:
         default="",
         help="with --walk: the plant's P_i scaled ('all=1.3' scales P1…P8); the "
         "controller keeps the nominal model",
-    )
-    walking.add_argument(
-        "--ilc-gain",
-        type=float,
-        default=None,
-        metavar="G",
-        help="error-driven learning gain (default: chosen by the convergence condition)",
-    )
-    walking.add_argument(
-        "--forgetting",
-        type=float,
-        default=1.0,
-        metavar="L",
-        help="error-driven forgetting factor in (0, 1] (default: %(default)s, none)",
-    )
-    walking.add_argument(
-        "--ilc-start",
-        choices=STARTS,
-        default="zero",
-        help="error-driven memory before the first stride: 'zero' (the feedback loop alone) "
-        "or 'model' (the model's D_d by phase, what rule (27) converges to) "
-        "(default: %(default)s)",
-    )
-    walking.add_argument(
-        "--strikes",
-        choices=STRIKES,
-        default="contact",
-        help="the learning's stride clock: heel strikes from the belt model's contact force, "
-        "or the reference's own phase (default: %(default)s)",
     )
     faults = p.add_argument_group("faults")
     faults.add_argument(
@@ -315,10 +276,7 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             parser.error("--walk sets the run's length (STRIDES periods); drop --duration")
     elif args.perturb:
         parser.error("--perturb needs --walk (or see python -m robots.prosthesis.table3 --perturb)")
-    if args.ilc_gain is not None and not (math.isfinite(args.ilc_gain) and args.ilc_gain > 0):
-        parser.error(f"--ilc-gain must be a finite number > 0, got {args.ilc_gain}")
-    if not 0 < args.forgetting <= 1:
-        parser.error(f"--forgetting must be in (0, 1], got {args.forgetting}")
+    check_learning_args(parser, args)
     if args.no_learning and args.learning != "paper":
         parser.error("--no-learning and --learning error contradict each other")
 
@@ -515,23 +473,17 @@ def _measurement(args: argparse.Namespace, model_robot: RobotModel, reference, s
 
 def _error_learning(args, model_robot: RobotModel, reference, duration: float, tuning, device):
     """The error-driven stride learning for the PD-SDRE stack on ``model_robot``."""
-    design_robot = RobotModel.from_urdf(model_robot.path)
-    return build_learning(
+    from robots.prosthesis.walking import leg_learning
+
+    return leg_learning(
         "error",
         model_robot,
         reference,
-        design_law=build_controller(
-            pd_sdre_name(False),
-            leg_setup(design_robot, reference, duration, tuning=tuning),
-            LEG_CONTROLLERS,
-        ),
-        contact=belt(model_robot),
+        duration,
+        tuning,
+        LearningOptions.from_args(args),
         dt=args.control_period,
-        gain=args.ilc_gain,
-        forgetting=args.forgetting,
         device=device,
-        start=args.ilc_start,
-        strikes=args.strikes,
     )
 
 
@@ -555,11 +507,8 @@ def _walk(args: argparse.Namespace, base, controller_robot) -> int:
         tuning=tuning,
         blend=args.blend,
         control_period=args.control_period,
-        gain=args.ilc_gain,
-        forgetting=args.forgetting,
+        learning_options=LearningOptions.from_args(args),
         pushes=tuple(args.push),
-        start=args.ilc_start,
-        strikes=args.strikes,
         base=base,
         controller_urdf=args.controller_urdf,
         max_step=args.max_step,

@@ -48,8 +48,10 @@ from robots.prosthesis.table3 import parse_perturbation
 from robots.registry import build_controller
 from robots.tuning import Tuning
 from robots.walking import (
+    LEARNING_DEFAULTS,
     LEARNING_KINDS,
     STARTS,
+    LearningOptions,
     WalkRun,
     build_learning,
     stride_curve_figure,
@@ -78,6 +80,53 @@ def law_label(name: str) -> str:
     return LEARNING_LABELS[name] if name in LEARNING_LABELS else LEG_CONTROLLERS[name].label
 
 
+def leg_learning(
+    kind: str,
+    robot: RobotModel,
+    reference: Trajectory,
+    duration: float,
+    tuning: Tuning,
+    options: LearningOptions,
+    *,
+    dt: float,
+    device: DeviceModel | None,
+):
+    """The stride learning ``kind`` of :func:`robots.walking.build_learning` for the leg.
+
+    The law is the PD-SDRE + SMC stack on ``robot`` with ``tuning``; the error-driven
+    design linearises a copy of it on its own model from the same URDF, the belt under
+    the foot.
+
+    Args:
+        kind: One of :data:`robots.walking.LEARNING_KINDS`.
+        robot: The controller's model of the leg.
+        reference: The (blended) periodic gait.
+        duration: Run length [s].
+        tuning: The PD-SDRE family's tuning.
+        options: The stride clock and the error-driven design's settings.
+        dt: Controller period [s].
+        device: The device between plant and law, or None.
+
+    Returns:
+        (the learning law, the design for ``"error"`` or None).
+    """
+    design_law = build_controller(
+        pd_sdre_name(False),
+        leg_setup(RobotModel.from_urdf(robot.path), reference, duration, tuning=tuning),
+        LEG_CONTROLLERS,
+    )
+    return build_learning(
+        kind,
+        robot,
+        reference,
+        options,
+        design_law=design_law,
+        contact=belt(robot),
+        dt=dt,
+        device=device,
+    )
+
+
 def leg_walk(
     law: str,
     strides: int,
@@ -86,15 +135,12 @@ def leg_walk(
     sensor: SensorModel | None = None,
     blend: float = BLEND_TIME,
     control_period: float = CONTROL_PERIOD,
-    gain: float | None = None,
-    forgetting: float = 1.0,
+    learning_options: LearningOptions = LEARNING_DEFAULTS,
     pushes: tuple[Push, ...] = (),
     base: Trajectory | None = None,
     controller_urdf: str | None = None,
     tuning: Tuning = TABLE2,
     device: DeviceModel | None = None,
-    start: str = "zero",
-    strikes: str = "contact",
     **simulate_kwargs,
 ) -> WalkRun:
     """Walk the leg ``strides`` strides under ``law`` in one run from x_initial.
@@ -107,16 +153,13 @@ def leg_walk(
         sensor: What the controller measures (noise, quantisation, delay).
         blend: Blend from x_initial into the gait [s] (0: none).
         control_period: Controller period [s].
-        gain: Error-driven learning gain γ (None: from the convergence condition).
-        forgetting: Error-driven forgetting factor λ.
+        learning_options: The stride clock and the error-driven design's settings.
         pushes: Force impulses on the plant.
         base: The periodic gait to walk (one stride); default the designed gait.
         controller_urdf: The controller's model from another URDF (a wrong model).
         tuning: The PD-SDRE family's tuning (default Table 2; e.g. device-aware gains).
         device: The device between plant and law (its lag and delay also enter the
             error-driven design), or None for ideal sensing and actuation.
-        start: Error-driven memory before the first stride (:data:`robots.walking.STARTS`).
-        strikes: The learning's stride clock (:data:`robots.walking.STRIKES`).
         **simulate_kwargs: Passed to the simulator (``estimator``, ``sensor``, ...).
 
     Raises:
@@ -133,28 +176,18 @@ def leg_walk(
         reference = BlendedTrajectory(base, X_INITIAL[:3], X_INITIAL[3:], blend) if blend else base
     duration = strides * walking_period(reference)
 
-    def model() -> RobotModel:
-        return leg_model() if controller_urdf is None else RobotModel.from_urdf(controller_urdf)
-
-    robot = model()
+    robot = leg_model() if controller_urdf is None else RobotModel.from_urdf(controller_urdf)
     learning = design = None
     if law in LEARNING_KINDS:
-        learning, design = build_learning(
+        learning, design = leg_learning(
             law,
             robot,
             reference,
-            design_law=build_controller(
-                pd_sdre_name(False),
-                leg_setup(model(), reference, duration, tuning=tuning),
-                LEG_CONTROLLERS,
-            ),
-            contact=belt(robot),
+            duration,
+            tuning,
+            learning_options,
             dt=control_period,
-            gain=gain,
-            forgetting=forgetting,
             device=device,
-            start=start,
-            strikes=strikes,
         )
         setup = replace(leg_setup(robot, reference, duration, tuning=tuning), learning_law=learning)
         controller = build_controller(pd_sdre_name(True), setup, LEG_CONTROLLERS)
@@ -290,7 +323,11 @@ def run(args: argparse.Namespace) -> int:
     runs: dict[str, WalkRun] = {}
     for name in names:
         runs[name] = leg_walk(
-            name, args.strides, perturbation=perturbation, sensor=sensor, start=args.ilc_start
+            name,
+            args.strides,
+            perturbation=perturbation,
+            sensor=sensor,
+            learning_options=LearningOptions(start=args.ilc_start),
         )
         if not args.quiet:
             print(f"{law_label(name)}: {args.strides} strides walked", file=sys.stderr, flush=True)
