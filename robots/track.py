@@ -425,27 +425,13 @@ def build_parser(
         + ", ".join(INTEGRATORS)
         + " (default: %(default)s: Radau for a stiff plant, else RK45)",
     )
-    p.add_argument(
-        "--controller",
-        default=DEFAULT_CONTROLLER,
-        metavar="NAME",
-        help="control law, one of: " + ", ".join(TRACK_CONTROLLERS) + " (default: %(default)s)",
-    )
+    add_law_options(p)
     p.add_argument(
         "--iterations",
         type=int,
         default=ITERATIONS,
         metavar="N",
         help="ILC trials (default: %(default)s)",
-    )
-    p.add_argument(
-        "--q0",
-        type=float,
-        nargs="+",
-        default=None,
-        metavar="X",
-        help="initial positions (n values) or positions and velocities (2n); "
-        "default: the reference's first sample and velocity",
     )
     p.add_argument(
         "--tuning",
@@ -518,6 +504,31 @@ def build_parser(
         "URDF's folder, its parent and ROS_PACKAGE_PATH); missing meshes are drawn "
         "as capsules",
     )
+    add_contact_options(p)
+    return p
+
+
+def add_law_options(p: argparse.ArgumentParser) -> None:
+    """Add ``--controller`` and ``--q0`` (checked by :func:`check_law_args`)."""
+    p.add_argument(
+        "--controller",
+        default=DEFAULT_CONTROLLER,
+        metavar="NAME",
+        help="control law, one of: " + ", ".join(TRACK_CONTROLLERS) + " (default: %(default)s)",
+    )
+    p.add_argument(
+        "--q0",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="X",
+        help="initial positions (n values) or positions and velocities (2n); "
+        "default: the reference's first sample and velocity",
+    )
+
+
+def add_contact_options(p: argparse.ArgumentParser) -> None:
+    """Add the contact options (``--contact-frame`` …; read by :func:`contact_spec`)."""
     c = p.add_argument_group("contact (a spring plane z = height under one frame)")
     c.add_argument("--contact-frame", metavar="F", default=None, help="URDF frame in contact")
     c.add_argument(
@@ -541,40 +552,16 @@ def build_parser(
         metavar="B",
         help="tangential / normal force ratio [-] (default: 0)",
     )
-    return p
 
 
-#: Float options that must be finite (argparse's ``float`` accepts "nan" and "inf").
-FINITE_OPTIONS = (
-    "duration",
-    "control_period",
-    "normalisation",
-    "plane_height",
-    "stiffness",
-    "friction",
-)
-
-
-def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    for dest in FINITE_OPTIONS:
+def check_law_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``parser.error`` for bad law and contact options (``--q0``, ``--stiffness`` …)."""
+    for dest in ("plane_height", "stiffness", "friction"):
         value = getattr(args, dest)
         if value is not None and not math.isfinite(value):
             parser.error(f"--{dest.replace('_', '-')} must be a finite number, got {value}")
-    if args.armature is not None and not all(math.isfinite(x) and x >= 0 for x in args.armature):
-        parser.error(f"--armature values must be finite and >= 0, got {args.armature}")
-    for folder in args.package_dir or []:
-        if not os.path.isdir(folder):
-            parser.error(f"--package-dir {folder!r} is not a folder")
     if args.q0 is not None and not all(math.isfinite(x) for x in args.q0):
         parser.error(f"--q0 values must be finite numbers, got {args.q0}")
-    if args.iterations < 1:
-        parser.error(f"--iterations must be >= 1, got {args.iterations}")
-    if args.duration is not None and not args.duration > 0:
-        parser.error(f"--duration must be > 0 s, got {args.duration}")
-    if not args.control_period > 0:
-        parser.error(f"--control-period must be > 0 s, got {args.control_period}")
-    if not args.normalisation > 0:
-        parser.error(f"--normalisation must be > 0, got {args.normalisation}")
     if args.stiffness is not None and not args.stiffness >= 0:
         parser.error(f"--stiffness must be >= 0 N/m, got {args.stiffness}")
     if args.friction is not None and not args.friction >= 0:
@@ -593,6 +580,44 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
             parser.error(f"{', '.join(given)} need(s) --contact-frame")
     if args.controller not in TRACK_CONTROLLERS:
         parser.error(str(ChoiceError("controller", args.controller, TRACK_CONTROLLERS.names)))
+
+
+def contact_spec(args: argparse.Namespace) -> ContactSpec | None:
+    """The contact of ``--contact-frame`` (None without one), unset values at their defaults."""
+    if args.contact_frame is None:
+        return None
+    defaults = ContactSpec(args.contact_frame)
+    return ContactSpec(
+        args.contact_frame,
+        defaults.height if args.plane_height is None else args.plane_height,
+        defaults.stiffness if args.stiffness is None else args.stiffness,
+        defaults.friction if args.friction is None else args.friction,
+    )
+
+
+#: Float options that must be finite (argparse's ``float`` accepts "nan" and "inf").
+FINITE_OPTIONS = ("duration", "control_period", "normalisation")
+
+
+def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    for dest in FINITE_OPTIONS:
+        value = getattr(args, dest)
+        if value is not None and not math.isfinite(value):
+            parser.error(f"--{dest.replace('_', '-')} must be a finite number, got {value}")
+    if args.armature is not None and not all(math.isfinite(x) and x >= 0 for x in args.armature):
+        parser.error(f"--armature values must be finite and >= 0, got {args.armature}")
+    for folder in args.package_dir or []:
+        if not os.path.isdir(folder):
+            parser.error(f"--package-dir {folder!r} is not a folder")
+    if args.iterations < 1:
+        parser.error(f"--iterations must be >= 1, got {args.iterations}")
+    if args.duration is not None and not args.duration > 0:
+        parser.error(f"--duration must be > 0 s, got {args.duration}")
+    if not args.control_period > 0:
+        parser.error(f"--control-period must be > 0 s, got {args.control_period}")
+    if not args.normalisation > 0:
+        parser.error(f"--normalisation must be > 0, got {args.normalisation}")
+    check_law_args(parser, args)
     if args.integrator not in INTEGRATORS:
         parser.error(str(ChoiceError("integrator", args.integrator, list(INTEGRATORS))))
     if args.walk is not None:
@@ -609,18 +634,6 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
     device_cli.check_device_args(parser, args)
     if args.gains == "device" and args.tuning is not None:
         parser.error("--gains device and --tuning exclude each other")
-
-
-def _contact(args: argparse.Namespace) -> ContactSpec | None:
-    if args.contact_frame is None:
-        return None
-    defaults = ContactSpec(args.contact_frame)
-    return ContactSpec(
-        args.contact_frame,
-        defaults.height if args.plane_height is None else args.plane_height,
-        defaults.stiffness if args.stiffness is None else args.stiffness,
-        defaults.friction if args.friction is None else args.friction,
-    )
 
 
 def _units(robot: RobotModel) -> list[tuple[str, str]]:
@@ -695,7 +708,7 @@ def run(args: argparse.Namespace) -> int:
         from viz.server import ensure_port_free
 
         ensure_port_free("127.0.0.1", args.port)
-    contact = _contact(args)
+    contact = contact_spec(args)
     device = device_cli.device_from_args(args, args.control_period)
 
     def show_report(report: FeasibilityReport) -> None:

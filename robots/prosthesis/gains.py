@@ -60,17 +60,10 @@ INTEGRAL_SCALE = 0.01
 LQR_SCALE = 0.01
 
 #: The leg's comparison gains, as tuned.
-GAINS = ComparisonGains(
-    pd_bandwidth=PD_BANDWIDTH,
-    ct_bandwidth=CT_BANDWIDTH,
-    ai_bandwidth=AI_BANDWIDTH,
-    ai_gamma=AI_GAMMA,
-    ai_phi=AI_PHI,
-    ai_deadzone=AI_DEADZONE,
-    integral_ratio=INTEGRAL_RATIO,
-    integral_scale=INTEGRAL_SCALE,
-    lqr_scale=LQR_SCALE,
-)
+GAINS = ComparisonGains(  # the fields in order: the constants above
+    PD_BANDWIDTH, CT_BANDWIDTH, AI_BANDWIDTH, AI_GAMMA, AI_PHI, AI_DEADZONE,
+    INTEGRAL_RATIO, INTEGRAL_SCALE, LQR_SCALE,
+)  # fmt: skip
 
 #: Where each Table 3 controller's gains come from (printed and written by ``table3``).
 GAINS_SOURCE = {
