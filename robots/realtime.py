@@ -19,12 +19,12 @@ from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import check_duration, load_csv
 from realtime import command
-from robots import cli
+from robots import cli, track
 from robots.cli import OneLineParser
 from robots.device_tuning import device_tuning
 from robots.live_view import start_viewer
 from robots.registry import TRACK_CONTROLLERS, ControllerSetup, build_controller
-from robots.track import DEFAULT_CONTROLLER, ContactSpec, check_effort_limits, initial_state
+from robots.track import check_effort_limits, initial_state
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -42,31 +42,16 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="the CSV holds one period to repeat (last row = first row)",
     )
-    p.add_argument(
-        "--controller",
-        choices=list(TRACK_CONTROLLERS),
-        default=DEFAULT_CONTROLLER,
-        help="control law (default: %(default)s)",
-    )
-    p.add_argument(
-        "--q0",
-        type=float,
-        nargs="+",
-        default=None,
-        metavar="X",
-        help="initial positions (n) or positions and velocities (2n)",
-    )
-    p.add_argument(
-        "--contact-frame",
-        default=None,
-        metavar="F",
-        help="a spring plane z = --plane-height under this frame",
-    )
-    p.add_argument("--plane-height", type=float, default=0.0, metavar="Z")
-    p.add_argument("--stiffness", type=float, default=1e4, metavar="K")
-    p.add_argument("--friction", type=float, default=0.0, metavar="B")
+    track.add_law_options(p)
+    track.add_contact_options(p)
     command.add_options(p)
     return p
+
+
+def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """One-line errors for the robot's options and the real-time loop's."""
+    track.check_law_args(parser, args)
+    command.check_args(parser, args)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -77,9 +62,7 @@ def run(args: argparse.Namespace) -> int:
     plant_robot = RobotModel.from_urdf(args.urdf)
     reference = load_csv(args.reference, robot.joint_names, periodic=args.periodic)
     check_duration(reference, args.duration, os.fspath(args.reference))
-    spec = None
-    if args.contact_frame is not None:
-        spec = ContactSpec(args.contact_frame, args.plane_height, args.stiffness, args.friction)
+    spec = track.contact_spec(args)
     contact = None if spec is None else spec.build(robot)
     x0 = initial_state(reference, robot.n, args.q0)
     tuning = device_tuning(robot, reference(0.0)[0], model)
@@ -114,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: parse, run, and turn framework errors into one line on stderr."""
-    return cli.command_main(build_parser(), run, argv, check=command.check_args)
+    return cli.command_main(build_parser(), run, argv, check=check_args)
 
 
 if __name__ == "__main__":
