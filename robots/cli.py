@@ -7,7 +7,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 
-from rbc.exceptions import ParameterError, RbcError
+from rbc.exceptions import ChoiceError, ParameterError, RbcError
 from robots.output import ResultsWritten
 
 
@@ -54,6 +54,38 @@ def run_cluster_tasks(fn: Callable, items: Sequence, args: argparse.Namespace) -
         progress=not args.quiet,
         desc="plants",
     )
+
+
+def add_names_option(
+    parser: argparse.ArgumentParser,
+    flag: str,
+    choices: Sequence[str],
+    default: Sequence[str],
+    what: str,
+) -> None:
+    """Add ``flag A,B``: a comma-separated list of ``what`` (read by :func:`parse_names`)."""
+    parser.add_argument(
+        flag,
+        default=",".join(default),
+        metavar="A,B",
+        help=f"comma-separated {what}, of: {', '.join(choices)} (default: %(default)s)",
+    )
+
+
+def parse_names(text: str, flag: str, choices: Sequence[str], what: str) -> list[str]:
+    """The names of a comma-separated ``flag`` value, each one of ``choices``.
+
+    Raises:
+        ParameterError: If the list is empty.
+        ChoiceError: If a name is not one of ``choices`` (the message lists them).
+    """
+    names = [s.strip() for s in text.split(",") if s.strip()]
+    if not names:
+        raise ParameterError(f"{flag} is empty")
+    for name in names:
+        if name not in choices:
+            raise ChoiceError(what, name, list(choices))
+    return names
 
 
 def add_duration_option(parser: argparse.ArgumentParser, default: float | None, help: str) -> None:

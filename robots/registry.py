@@ -283,13 +283,6 @@ class Registry(Mapping[str, ControllerEntry]):
             raise ChoiceError("controller", name, self.names)
         return self._entries[name]
 
-    def parse_names(self, text: str) -> list[str]:
-        """A comma-separated list of names, each checked (ChoiceError)."""
-        names = [s.strip() for s in text.split(",") if s.strip()]
-        for name in names:
-            self.entry(name)
-        return names
-
     def subset(self, names: Iterable[str]) -> Registry:
         """The entries called ``names``, in that order (ChoiceError on an unknown one)."""
         return Registry(self.entry(name) for name in names)

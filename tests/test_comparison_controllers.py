@@ -16,6 +16,7 @@ from controllers.base import ReferenceSample
 from controllers.integral_sdre import IntegralSdre
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.simulation import RigidBodyPlant
+from robots import cli
 from robots.prosthesis.experiment import LEG_CONTROLLERS, PAPER_TABLE3, run_controller
 from robots.prosthesis.gains import GAINS, GAINS_SOURCE, TABLE2
 from robots.prosthesis.parameters import P_NAMES
@@ -83,9 +84,15 @@ def test_unknown_controller_lists_the_valid_ones():
     for name in LEG_CONTROLLERS:
         assert repr(name) in str(info.value)
     assert "'sdre'" not in str(info.value)  # a law the leg has no tuned values for
+    names = LEG_CONTROLLERS.names
     with pytest.raises(ChoiceError):
-        LEG_CONTROLLERS.parse_names("lqr, nope")
-    assert LEG_CONTROLLERS.parse_names(" lqr, pd-gravity ,") == ["lqr", "pd-gravity"]
+        cli.parse_names("lqr, nope", "--controllers", names, "controller")
+    assert cli.parse_names(" lqr, pd-gravity ,", "--controllers", names, "c") == [
+        "lqr",
+        "pd-gravity",
+    ]
+    with pytest.raises(ParameterError, match="--controllers is empty"):
+        cli.parse_names(" , ", "--controllers", names, "controller")
 
 
 def test_comparison_laws_need_tuned_gains():

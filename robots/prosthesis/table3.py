@@ -226,12 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
         "robots.prosthesis.table3",
         "Table 3: every controller on the same reference and x_initial, beside the paper's values.",
     )
-    p.add_argument(
-        "--controllers",
-        default=",".join(LEG_CONTROLLERS),
-        metavar="A,B",
-        help=f"comma-separated controllers (default: all: {', '.join(LEG_CONTROLLERS)})",
-    )
+    names = LEG_CONTROLLERS.names
+    cli.add_names_option(p, "--controllers", names, names, "controllers")
     cli.add_duration_option(p, None, "trial length [s] (default: the reference's, 4.8 s)")
     cli.add_iterations_option(
         p, TABLE2_ITERATIONS, "ILC trials of the learning controller (default: %(default)s)"
@@ -254,9 +250,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the comparison described by parsed ``args``; returns the exit status."""
     import sys
 
-    names = LEG_CONTROLLERS.parse_names(args.controllers)
-    if not names:
-        raise ParameterError("--controllers is empty")
+    names = cli.parse_names(args.controllers, "--controllers", LEG_CONTROLLERS.names, "controller")
     cli.check_duration_option(args.duration)
     if args.iterations < 1 or args.strides < 1:
         raise ParameterError("--iterations and --strides must be >= 1")

@@ -273,12 +273,7 @@ def build_parser() -> argparse.ArgumentParser:
         "robots.prosthesis.walking",
         "Continuous walking of the leg: every law over N strides with no reset.",
     )
-    p.add_argument(
-        "--laws",
-        default=",".join(DEFAULT_LAWS),
-        metavar="A,B",
-        help=f"comma-separated laws, of: {', '.join(LAWS)} (default: %(default)s)",
-    )
+    cli.add_names_option(p, "--laws", LAWS, DEFAULT_LAWS, "laws")
     p.add_argument("--strides", type=int, default=20, help="strides (default: %(default)s)")
     p.add_argument(
         "--perturb",
@@ -298,19 +293,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _laws(text: str) -> list[str]:
-    names = [s.strip() for s in text.split(",") if s.strip()]
-    if not names:
-        raise ParameterError("--laws is empty")
-    for name in names:
-        if name not in LAWS:
-            raise ChoiceError("walking law", name, LAWS)
-    return names
-
-
 def run(args: argparse.Namespace) -> int:
     """Walk every law of ``args``; returns the exit status."""
-    names = _laws(args.laws)
+    names = cli.parse_names(args.laws, "--laws", LAWS, "walking law")
     if args.strides < 1:
         raise ParameterError(f"--strides must be >= 1, got {args.strides}")
     for name in ("noise_q", "noise_v"):
