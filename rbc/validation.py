@@ -1,4 +1,4 @@
-"""Input validators shared by every layer: per-joint vectors and weight matrices.
+"""Input validators shared by every layer: per-joint vectors, weight matrices, settings.
 
 Each returns a fresh float array of the checked shape or raises
 :class:`~rbc.exceptions.ParameterError` naming the argument and the bad value.
@@ -10,7 +10,7 @@ import numpy as np
 
 from rbc.exceptions import ParameterError
 
-__all__ = ["nonnegative_per_joint", "positive_per_joint", "spd_matrix"]
+__all__ = ["nonnegative_per_joint", "positive_fields", "positive_per_joint", "spd_matrix"]
 
 
 def positive_per_joint(name: str, value, n: int) -> np.ndarray:
@@ -61,3 +61,20 @@ def spd_matrix(name: str, value, size: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or np.linalg.eigvalsh(arr).min() <= 0.0:
         raise ParameterError(f"{name} must be positive definite")
     return arr
+
+
+def positive_fields(settings, names: tuple[str, ...], what: str) -> None:
+    """Check that the scalar attributes ``names`` of ``settings`` are finite and > 0.
+
+    Args:
+        settings: An object (e.g. a frozen dataclass being initialised).
+        names: Its attributes to check.
+        what: What the settings are, for the message (e.g. ``"safety"``).
+
+    Raises:
+        ParameterError: Naming ``what``, the attribute and its value.
+    """
+    for name in names:
+        value = getattr(settings, name)
+        if not (np.isfinite(value) and value > 0.0):
+            raise ParameterError(f"{what} {name} must be finite and > 0, got {value}")
