@@ -88,6 +88,38 @@ def parse_names(text: str, flag: str, choices: Sequence[str], what: str) -> list
     return names
 
 
+def add_noise_options(parser) -> None:
+    """Add ``--noise-q``, ``--noise-v`` (Gaussian sensor noise) and ``--seed`` to ``parser``.
+
+    Args:
+        parser: An argparse parser or argument group; check the values with
+            :func:`check_noise_options`.
+    """
+    parser.add_argument(
+        "--noise-q",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian noise on the measured positions [m or rad]",
+    )
+    parser.add_argument(
+        "--noise-v",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian noise on the measured velocities [m/s or rad/s]",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+
+
+def check_noise_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``parser.error`` unless ``--noise-q`` and ``--noise-v`` are finite and >= 0."""
+    for name in ("noise_q", "noise_v"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0):
+            parser.error(f"--{name.replace('_', '-')} must be a finite number >= 0, got {value}")
+
+
 def add_duration_option(parser: argparse.ArgumentParser, default: float | None, help: str) -> None:
     """``--duration S``: the trial length [s] (check it with :func:`check_duration_option`)."""
     parser.add_argument("--duration", type=float, default=default, metavar="S", help=help)
@@ -148,12 +180,13 @@ def command_main(
 def entry_point(
     build_parser: Callable[[], argparse.ArgumentParser],
     run: Callable[[argparse.Namespace], int],
+    check: Callable[[argparse.ArgumentParser, argparse.Namespace], None] | None = None,
 ) -> Callable[[list[str] | None], int]:
     """A command's ``main(argv=None)``: :func:`command_main` of ``build_parser()`` and ``run``."""
 
     def main(argv: list[str] | None = None) -> int:
         """Entry point: parse, run, and turn framework errors into one line on stderr."""
-        return command_main(build_parser(), run, argv)
+        return command_main(build_parser(), run, argv, check=check)
 
     return main
 

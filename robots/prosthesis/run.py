@@ -10,6 +10,7 @@ the paper's x_initial, prints the learning curve and the final metrics beside Ta
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 import numpy as np
@@ -150,21 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
         "controller keeps the nominal model",
     )
     faults = p.add_argument_group("faults")
-    faults.add_argument(
-        "--noise-q",
-        type=float,
-        default=0.0,
-        metavar="STD",
-        help="Gaussian noise on the measured positions [m or rad]",
-    )
-    faults.add_argument(
-        "--noise-v",
-        type=float,
-        default=0.0,
-        metavar="STD",
-        help="Gaussian noise on the measured velocities [m/s or rad/s]",
-    )
-    faults.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    cli.add_noise_options(faults)
     faults.add_argument(
         "--delay",
         type=int,
@@ -240,9 +227,9 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--strides must be >= 1, got {args.strides}")
     if not args.blend >= 0:
         parser.error(f"--blend must be >= 0 s, got {args.blend}")
-    for name in ("noise_q", "noise_v", "quantization"):
-        if not getattr(args, name) >= 0:
-            parser.error(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    cli.check_noise_options(parser, args)
+    if not (math.isfinite(args.quantization) and args.quantization >= 0):
+        parser.error(f"--quantization must be a finite number >= 0, got {args.quantization}")
     if args.delay is not None and args.delay < 0:
         parser.error(f"--delay must be >= 0 ticks, got {args.delay}")
     check_device_args(parser, args)

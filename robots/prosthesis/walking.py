@@ -22,8 +22,6 @@ import argparse
 import sys
 from dataclasses import replace
 
-import numpy as np
-
 from rbc.device import DeviceModel
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.faults import Push, SensorModel, push_disturbance
@@ -281,11 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="",
         help="plant with P_i scaled ('all=1.3' scales P1…P8); controllers keep the nominal model",
     )
-    p.add_argument("--noise-q", type=float, default=0.0, metavar="STD",
-                   help="Gaussian noise on the measured positions [m or rad]")  # fmt: skip
-    p.add_argument("--noise-v", type=float, default=0.0, metavar="STD",
-                   help="Gaussian noise on the measured velocities [m/s or rad/s]")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    cli.add_noise_options(p)
     p.add_argument("--ilc-start", choices=STARTS, default="zero",
                    help="error-driven memory before stride 1: zero, or the model's D_d "
                    "(default: %(default)s)")  # fmt: skip
@@ -298,9 +292,6 @@ def run(args: argparse.Namespace) -> int:
     names = cli.parse_names(args.laws, "--laws", LAWS, "walking law")
     if args.strides < 1:
         raise ParameterError(f"--strides must be >= 1, got {args.strides}")
-    for name in ("noise_q", "noise_v"):
-        if not np.isfinite(getattr(args, name)) or getattr(args, name) < 0:
-            raise ParameterError(f"--{name.replace('_', '-')} must be a finite number >= 0")
     if args.out is not None:
         check_output_dir(args.out)
     perturbation = parse_perturbation(args.perturb)
@@ -345,7 +336,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 #: Entry point: parse, run, and turn framework errors into one line on stderr.
-main = cli.entry_point(build_parser, run)
+main = cli.entry_point(build_parser, run, cli.check_noise_options)
 
 
 if __name__ == "__main__":
