@@ -143,11 +143,24 @@ def add_strides_option(parser: argparse.ArgumentParser, default: int = 4) -> Non
 
 
 def add_output_options(
-    parser: argparse.ArgumentParser, files: str, quiet: str = "no progress bar"
+    parser: argparse.ArgumentParser,
+    files: str,
+    quiet: str | None = "no progress bar",
+    json: str | None = None,
 ) -> None:
-    """``--out DIR`` (write ``files`` there) and ``--quiet`` (help text ``quiet``)."""
+    """``--out DIR`` (write ``files`` there), ``--json`` and ``--quiet``.
+
+    Args:
+        parser: The command's parser.
+        files: What ``--out`` writes, for its help.
+        quiet: Help text of ``--quiet`` (None: no such option).
+        json: What ``--json`` prints instead of the text (None: no such option).
+    """
     parser.add_argument("--out", metavar="DIR", default=None, help=f"write {files} here")
-    parser.add_argument("--quiet", action="store_true", help=quiet)
+    if json is not None:
+        parser.add_argument("--json", action="store_true", help=f"print {json} and nothing else")
+    if quiet is not None:
+        parser.add_argument("--quiet", action="store_true", help=quiet)
 
 
 def check_duration_option(value: float | None) -> None:

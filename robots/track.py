@@ -33,7 +33,7 @@ from rbc.feasibility import FeasibilityReport, check_position_limits, feasibilit
 from rbc.model import RobotModel, joint_kinds
 from rbc.simulation import INTEGRATORS, IntegratorChoice, RigidBodyPlant, choose_integrator
 from rbc.trajectory import Trajectory, check_duration, load_csv
-from robots import device_cli, walking
+from robots import cli, device_cli, walking
 from robots.cli import OneLineParser, guarded
 from robots.device_tuning import added_delay, device_tuning
 from robots.experiment import CONTROL_PERIOD, LearningRun, Trial
@@ -467,13 +467,7 @@ def build_parser(
         metavar="S",
         help="controller period [s], command held between ticks (default: %(default)s)",
     )
-    p.add_argument(
-        "--out", metavar="DIR", default=None, help="write metrics.json and timeseries.csv here"
-    )
-    p.add_argument(
-        "--json", action="store_true", help="print the metrics JSON on stdout and nothing else"
-    )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    cli.add_output_options(p, "metrics.json and timeseries.csv", json="the metrics JSON on stdout")
     walking.add_learning_options(
         p,
         "continuous walking: one run of STRIDES periods of a periodic reference "

@@ -29,6 +29,7 @@ from rbc.device import OSL, DeviceModel, Spike, StuckEncoder
 from rbc.exceptions import RbcError
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory
+from robots import cli
 from robots.cli import OneLineParser, guarded
 from robots.device_tuning import added_delay, device_tuning, loop_margins
 from robots.experiment import run_trials
@@ -324,13 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="processes running rows side by side (default: %(default)s; tick "
         "times are measured under that load, see bench/ for clean ones)",
     )
-    p.add_argument(
-        "--out",
-        metavar="DIR",
-        default=None,
-        help="write table.md, rows.json and estimates.png here",
-    )
-    p.add_argument("--json", action="store_true", help="print the rows as JSON only")
+    cli.add_output_options(p, "table.md, rows.json and estimates.png", None, "the rows as JSON")
     return p
 
 

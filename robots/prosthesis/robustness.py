@@ -212,11 +212,7 @@ CSV_COLUMNS = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser(
-        "robots.prosthesis.robustness",
-        "Section 4.2: ILC + PD-SDRE + SMC on plants with P ±30 % (all at once "
-        "and one at a time); the controller keeps the nominal model.",
-    )
+    p = cli.command_parser("robots.prosthesis.robustness", __doc__.splitlines()[0])
     cli.add_duration_option(
         p, 4.8, "trial length [s] (default: %(default)s, the 4-stride reference)"
     )

@@ -73,11 +73,7 @@ FEEDBACK_NOTE = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser(
-        "robots.prosthesis.run",
-        "ILC + robust PD-SDRE control of the active transfemoral prosthesis (section 4.1 of "
-        "Bavarsad, August and Gislason).",
-    )
+    p = cli.command_parser("robots.prosthesis.run", __doc__.splitlines()[0])
     cli.add_iterations_option(
         p, TABLE2_ITERATIONS, "ILC trials (default: %(default)s, Table 2)", metavar="N"
     )
@@ -107,14 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
         "the run starts with the reference's own initial error; "
         "default: %(default)s)",
     )
-    p.add_argument(
-        "--out",
-        metavar="DIR",
-        default=None,
-        help="write metrics.json, timeseries.csv and PNG figures here",
-    )
-    p.add_argument(
-        "--json", action="store_true", help="print the metrics JSON on stdout and nothing else"
+    cli.add_output_options(
+        p, "metrics.json, timeseries.csv and PNG figures", json="the metrics JSON on stdout"
     )
     p.add_argument("--no-learning", action="store_true", help="PD-SDRE + SMC without ILC")
     p.add_argument(
@@ -136,7 +126,6 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run the controller inside the integrator instead of sampled",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     walking = add_learning_options(
         p,
         "continuous walking: one run of STRIDES strides from x_initial, no reset, "

@@ -222,10 +222,7 @@ CSV_COLUMNS = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser(
-        "robots.prosthesis.table3",
-        "Table 3: every controller on the same reference and x_initial, beside the paper's values.",
-    )
+    p = cli.command_parser("robots.prosthesis.table3", __doc__.splitlines()[0])
     names = LEG_CONTROLLERS.names
     cli.add_names_option(p, "--controllers", names, names, "controllers")
     cli.add_duration_option(p, None, "trial length [s] (default: the reference's, 4.8 s)")

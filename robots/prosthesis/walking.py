@@ -267,10 +267,7 @@ def comparison_table(runs: dict[str, WalkRun]) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser(
-        "robots.prosthesis.walking",
-        "Continuous walking of the leg: every law over N strides with no reset.",
-    )
+    p = cli.command_parser("robots.prosthesis.walking", __doc__.splitlines()[0])
     cli.add_names_option(p, "--laws", LAWS, DEFAULT_LAWS, "laws")
     p.add_argument("--strides", type=int, default=20, help="strides (default: %(default)s)")
     p.add_argument(

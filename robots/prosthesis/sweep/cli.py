@@ -1,4 +1,6 @@
-"""``python -m robots.prosthesis.sweep``: the Monte Carlo sweep's command line.
+"""Monte Carlo robustness sweep: random plants within ±spread of the nominal P1…P8, one task each.
+
+This is the command line of ``python -m robots.prosthesis.sweep``.
 
 By default the tasks run on an embedded ``dask.distributed.LocalCluster`` (worker
 processes, 127.0.0.1, dashboard disabled); ``--scheduler ADDRESS`` uses an existing
@@ -45,11 +47,7 @@ CSV_HEADER = ("index", *P_NAMES, *METRICS, "saturated", "recoveries", "refused")
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser(
-        "robots.prosthesis.sweep",
-        "Monte Carlo robustness sweep: random plants within ±spread of the nominal P1…P8, "
-        "one Dask task each.",
-    )
+    p = cli.command_parser("robots.prosthesis.sweep", __doc__.splitlines()[0])
     p.add_argument(
         "--samples",
         "-n",
