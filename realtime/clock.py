@@ -10,6 +10,11 @@
 * :class:`PausedGc` keeps the garbage collector out of the loop: one collection, then
   ``gc.freeze()`` (everything alive moves to the permanent generation) and ``gc.disable()``;
   reference counting still frees the loop's temporary arrays, and collection resumes after.
+  ``PausedGc(disable=False)`` freezes only, for a process that makes reference cycles every
+  tick (the simulated device's integrator): the young generations still collect them in
+  well under a millisecond, and the full collections that CPython runs every ten or so
+  middle ones see only what was allocated since the freeze — not the 60 000 objects of the
+  imported modules, whose full collection takes 20–50 ms on a 2-core VM.
 * :func:`pin_to_cpu`, :func:`set_fifo_priority` and :func:`set_timer_slack` are the optional
   process settings (CPU affinity, ``SCHED_FIFO``, the kernel's timer slack).
 
@@ -51,13 +56,22 @@ def sleep_until(deadline_ns: int, spin_ns: int = SPIN_NS) -> int:
 
 
 class PausedGc:
-    """Context manager: collect once, freeze and disable the collector; restore after."""
+    """Context manager: collect once, freeze (and disable) the collector; restore after.
+
+    Args:
+        disable: Also disable the collector (False: it keeps collecting what is made after
+            the freeze).
+    """
+
+    def __init__(self, disable: bool = True) -> None:
+        self.disable = disable
 
     def __enter__(self) -> PausedGc:
         self.was_enabled = gc.isenabled()
         gc.collect()
         gc.freeze()
-        gc.disable()
+        if self.disable:
+            gc.disable()
         return self
 
     def __exit__(self, *exc_info: object) -> None:

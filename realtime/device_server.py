@@ -34,7 +34,7 @@ from typing import Protocol
 
 import numpy as np
 
-from realtime.clock import SPIN_NS, now_ns, set_timer_slack
+from realtime.clock import SPIN_NS, PausedGc, now_ns, set_timer_slack
 from realtime.protocol import (
     MAX_DATAGRAM,
     Close,
@@ -201,7 +201,21 @@ class DeviceServer:
 
     # -------------------------------------------------------------------- loop
     def serve(self) -> int:
-        """Run until CLOSE, the loop's socket closing or the parent dying; returns 0 or 1."""
+        """Run until CLOSE, the loop's socket closing or the parent dying; returns 0 or 1.
+
+        The heap is frozen first (:class:`realtime.clock.PausedGc` without disabling): a
+        full collection of the imported modules' ≈ 60 000 objects takes 20–50 ms on a
+        2-core VM, beyond the loop's 20 ms watchdog, and CPython 3.11 runs one after ten
+        middle collections once the objects promoted since the last full one exceed a
+        quarter of it — the backend's per-tick reference cycles (scipy's integrator) bring
+        a middle collection every ≈ 0.6 s, so that was ≈ 4.5 s into every run. Frozen,
+        the young generations still collect the cycles, and a full collection sees only
+        what was made after the freeze.
+        """
+        with PausedGc(disable=False):
+            return self._serve()
+
+    def _serve(self) -> int:
         set_timer_slack()
         P = self.period_ns
         tick = -((self.start_ns - now_ns()) // P)

@@ -324,7 +324,7 @@ def run_loop(
             t0 = now_ns()
             record.count = 1
             record.wake_ns[0] = record.sample_ns[0] = record.sent_ns[0] = t0 - start
-            record.running[0], record.fresh[0], record.meas_seq[0] = True, True, -1
+            record.running[0], record.fresh[0], record.meas_seq[0] = True, True, first.seq
             record.truth_q[0] = first.truth[:n]
             if log is not None:
                 times = (t0, t0, t0, t0)
@@ -477,7 +477,10 @@ def _first_command(law, estimator, supervisor, first, R, RD, RDD, n, T):
     sample tick 0 would read — device tick −1 — is the one in hand: the estimator's first
     step, the law's ``command`` and ``update`` for t = 0 run now, off the clock, and the
     first tick of the timed loop is tick 1. (A law's first tick after ``reset`` is a cold
-    solve that would miss the deadline.)
+    solve that would miss the deadline.) Tick 0's row keeps the device seq of the sample
+    read before the start (on the device's free phase, far below −1; stamped −T, as the
+    estimator is told), not −1: device tick −1's own sample is read by tick 1 when tick 0's
+    sample comes late, and a sample is fresh in exactly one tick.
 
     Returns:
         (u₀ (n,), (reading, estimate, output) for the log).
@@ -485,7 +488,7 @@ def _first_command(law, estimator, supervisor, first, R, RD, RDD, n, T):
     Raises:
         ParameterError: The first estimate or command fails the supervisor.
     """
-    reading = first._replace(seq=-1, t=-T, fresh=True)
+    reading = first._replace(t=-T, fresh=True)
     ref = ReferenceSample(R[0], RD[0], RDD[0])
     if estimator is None:
         estimate = Estimate(first.truth[:n].copy(), first.truth[n:].copy(), 0)

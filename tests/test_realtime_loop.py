@@ -19,7 +19,13 @@ import pytest
 
 from estimators import FilteredDifference
 from rbc.model import RobotModel
+from realtime.clock import now_ns
 from realtime.flight_log import read_metadata
+from realtime.interface import DeviceReading
+from realtime.loop import LoopConfig
+from realtime.protocol import Status
+from realtime.safety import SafetyConfig
+from realtime.session import run_session
 from realtime.sim_device import DeviceStall
 from tests import realtime_fixtures as fx
 
@@ -45,7 +51,97 @@ def check_log(path, result, rule):
     assert rule in set(frame["rule"].astype(str))
     meta = read_metadata(path)
     assert meta["trips"].count(rule) >= 1 and "summary" in meta
+    assert frame.loc[frame["fresh"], "meas_seq"].is_unique  # a sample is fresh once
     return frame
+
+
+class TickZeroLostDevice:
+    """An in-process device whose sample of device tick 0 never arrives (the plant held).
+
+    Loop tick k reads device tick k − 1 (the command of tick k − 1 is the newest written);
+    for tick 1 that is device tick 0, lost, so tick 1 gets device tick −1's sample — as a
+    real device does when its tick 0 comes late. Before the start it answers on a free
+    phase far below −1; the read right after ENABLE gets device tick −20.
+    """
+
+    def __init__(self, robot: RobotModel, x0: np.ndarray, period: float) -> None:
+        self.n, self.period, self.x0 = robot.n, period, x0
+        self.enabled = False
+        self.written = None
+        self.after_enable = False
+        self.idle_seq = -(10**6)
+        self.last = None
+
+    def _due(self) -> int:
+        if self.written is None:
+            self.idle_seq += 1
+            return self.idle_seq
+        if self.after_enable:
+            self.after_enable = False
+            return -20
+        return -1 if self.written == 0 else self.written
+
+    def read(self, wait_until_ns=None) -> DeviceReading:
+        """The sample due now (fresh if newer than the last one read)."""
+        seq = self._due()
+        if self.last is not None and seq <= self.last.seq:
+            return self.last._replace(fresh=False)
+        status = (Status.ENABLED if self.enabled else Status(0)) | (
+            Status.FROZEN if seq < 0 else Status(0)
+        )
+        n = self.n
+        self.last = DeviceReading(
+            seq, seq * self.period, self.x0[:n].copy(), np.ones(n, bool), status, True,
+            now_ns(), np.zeros(n), self.x0.copy(), max(seq, -1),
+        )  # fmt: skip
+        return self.last
+
+    def write(self, tick: int, u: np.ndarray) -> None:
+        """Remember the newest tick written."""
+        self.written = tick
+
+    def enable(self, start_ns: int, timeout: float = 1.0) -> None:
+        """Enabled at once."""
+        self.enabled = self.after_enable = True
+
+    def disable(self, tick: int, timeout: float = 0.1) -> bool:
+        """Disabled at once, and confirmed."""
+        self.enabled = False
+        return True
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+def test_a_sample_is_fresh_in_exactly_one_tick(pendulum, tmp_path):
+    """Every device sample is fresh in one tick of the log only, also device tick −1's.
+
+    Tick 0 is computed before the start from a sample read then; when the device's tick 0
+    sample is late, tick 1 gets device tick −1's. Both are logged fresh once, under their
+    own device seq (tick 0's is the free-phase seq, below −1).
+    """
+    _, robot = pendulum
+    r, rd, _ = fx.reference(robot)(0.0)
+    x0 = np.concatenate([r, rd])
+    log = tmp_path / "fresh.parquet"
+    result = run_session(
+        TickZeroLostDevice(robot, x0, fx.PERIOD),
+        fx.pd_law(robot),
+        fx.reference(robot),
+        robot,
+        fx.DEVICE,
+        LoopConfig(period=fx.PERIOD, duration=0.05),
+        safety=SafetyConfig(watchdog=0.1),
+        initial_state=x0,
+        log_path=log,
+    )
+    frame = check_log(log, result, "end")
+    assert frame["tick"].iloc[0] == 0 and frame["fresh"].iloc[0]
+    assert frame["meas_seq"].iloc[0] < -1
+    stale = frame[frame["fresh"] & (frame["meas_seq"] == -1)]
+    assert len(stale) == 1 and stale["tick"].iloc[0] >= 1
+    record = result.loop.record
+    assert np.unique(record.meas_seq[record.fresh]).size == record.fresh.sum()
 
 
 def test_normal_run(pendulum, tmp_path):
@@ -117,10 +213,6 @@ def test_device_process_killed(pendulum, tmp_path):
     device = fx.start_device(path, np.concatenate([r, rd]))
     killer = threading.Timer(1.0, os.kill, (device.process.pid, signal.SIGKILL))
     killer.start()
-    from realtime.loop import LoopConfig
-    from realtime.safety import SafetyConfig
-    from realtime.session import run_session
-
     result = run_session(
         device,
         fx.pd_law(robot),

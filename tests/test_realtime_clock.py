@@ -1,0 +1,45 @@
+"""The real-time processes' garbage-collector settings (realtime.clock.PausedGc)."""
+
+from __future__ import annotations
+
+import gc
+
+from realtime.clock import PausedGc
+
+
+class _Cycle:
+    """An object in a reference cycle (only the collector frees it)."""
+
+    def __init__(self) -> None:
+        self.me = self
+
+
+def _young_cycles_collected() -> int:
+    """Make 100 cycles, drop them, collect the young generation; how many objects it freed."""
+    for _ in range(100):
+        _Cycle()
+    return gc.collect(0)
+
+
+def test_frozen_heap_still_collects_new_cycles():
+    """PausedGc(disable=False) moves the heap to the permanent generation, collector on.
+
+    Everything alive at the start is frozen (a full collection no longer visits it), the
+    collector stays enabled and frees cycles made afterwards, and leaving it unfreezes.
+    """
+    before = len(gc.get_objects())
+    with PausedGc(disable=False):
+        assert gc.isenabled()
+        assert gc.get_freeze_count() >= before // 2
+        assert _young_cycles_collected() >= 100
+    assert gc.get_freeze_count() == 0
+    assert gc.isenabled()
+
+
+def test_paused_gc_disables_and_restores():
+    """PausedGc() freezes and disables the collector; leaving restores both."""
+    with PausedGc():
+        assert not gc.isenabled()
+        assert gc.get_freeze_count() > 0
+    assert gc.isenabled()
+    assert gc.get_freeze_count() == 0
