@@ -15,7 +15,8 @@ after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop 
 1, 2, …; each, in order:
 
 1. **read** the newest sample, waiting on the socket until ``late_after`` × T after the
-   release for a fresh one;
+   release for the sample of device tick k − 1 (an older one waiting unread is not
+   enough: taking it would leave the loop a tick behind the device from then on);
 2. the supervisor checks the reading (watchdog, device status, NaN, position limits);
 3. the **estimator** folds the measurement in with the command the device says it applied
    over the last tick (the sample carries that command's seq: a missed deadline means the
@@ -28,7 +29,7 @@ after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop 
 5. the command (or the supervisor's damping, or DISABLE) is **written** to the device;
    the row goes to the flight log, the state to the viewer's tap.
 
-**The late-tick rule.** A tick whose sample is not
+**The late-tick rule.** A tick whose sample (device tick k − 1's) is not
 in hand by ``late_after`` × T after its release (the loop woke late, or the device's sample
 was late) is *late*: it holds the last
 command (re-sent for tick k), skips the law's ``command`` and ``update`` (so no state or
@@ -371,13 +372,14 @@ def run_loop(
                 if k >= steps and supervisor.running:
                     supervisor.trip(k, t, Rule.END, f"duration {config.duration:g} s reached")
                 try:
-                    reading = device.read(release + late_ns)
+                    reading = device.read(release + late_ns, min_seq=k - 1)
                 except DeviceLostError as exc:
                     supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
                     error = str(exc)
                     reading = reading._replace(fresh=False)
                 sample_ns = now_ns()
-                late = k > 0 and sample_ns > release + late_ns  # tick 0 has nothing to hold
+                # tick 0 has nothing to hold; a tick without device tick k − 1's sample is late
+                late = k > 0 and (sample_ns > release + late_ns or reading.seq < k - 1)
                 if reading.fresh:  # what the device applied over the last tick, by its seq
                     u_prev = sent.get(reading.command_seq, u_prev)
                 supervisor.check_reading(k, t, reading, sample_ns)

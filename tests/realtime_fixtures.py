@@ -49,8 +49,20 @@ def reference(robot: RobotModel):
 
 
 def pd_law(robot: RobotModel) -> PdGravity:
-    """A cheap PD + gravity law (kp 100, kd 10)."""
+    """A cheap PD + gravity law (kp 100, kd 10), for the true state."""
     return PdGravity(robot, 100.0, 10.0)
+
+
+def estimated_pd_law(robot: RobotModel) -> PdGravity:
+    """A PD + gravity law (kp 10, kd 1) that stays stable on a filtered-difference estimate.
+
+    Through the OSL device model at 200 Hz the filtered difference's lag makes
+    :func:`pd_law` (and kp 20, kd 5) oscillate with a growing amplitude — offline too
+    (``simulate`` with the same device and estimator: elbow velocities of 300 rad/s in
+    2 s) —, so a test using them raced the velocity limit; kp 10, kd 1 tracks as offline
+    (elbow |q̇| ≤ 1.2 rad/s, RMSE 0.09 / 0.02 rad).
+    """
+    return PdGravity(robot, 10.0, 1.0)
 
 
 class PushedLaw(PdGravity):

@@ -60,10 +60,16 @@ def test_sigint_is_a_safe_stop(tmp_path):
     process = subprocess.Popen(
         argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=ROOT
     )
-    deadline = time.monotonic() + 60
-    while not log.exists() and time.monotonic() < deadline and process.poll() is None:
-        time.sleep(0.1)
-    time.sleep(3.0)  # the loop is running by now (the writer made the file first)
+    # the loop runs once the writer has added a row group (a second of ticks) to the file
+    # it made at the start; a fixed wait after the file appeared raced a slow start-up
+    deadline, size = time.monotonic() + 120, None
+    while process.poll() is None and time.monotonic() < deadline:
+        if log.exists():
+            now = log.stat().st_size
+            if size is not None and now > size:
+                break
+            size = now if size is None else size
+        time.sleep(0.05)
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=60)
     assert process.returncode == 130, err

@@ -81,7 +81,7 @@ class TickZeroLostDevice:
             return -20
         return -1 if self.written == 0 else self.written
 
-    def read(self, wait_until_ns=None) -> DeviceReading:
+    def read(self, wait_until_ns=None, min_seq=None) -> DeviceReading:
         """The sample due now (fresh if newer than the last one read)."""
         seq = self._due()
         if self.last is not None and seq <= self.last.seq:
@@ -191,7 +191,7 @@ def test_nan_from_the_estimator(pendulum, tmp_path):
     path, robot = pendulum
     log = tmp_path / "nan.parquet"
     estimator = fx.NanAfter(FilteredDifference(robot, fx.DEVICE), 40)
-    result, _ = fx.run(path, fx.pd_law(robot), 3.0, estimator=estimator, log=log)
+    result, _ = fx.run(path, fx.estimated_pd_law(robot), 3.0, estimator=estimator, log=log)
     s = result.summary
     assert s.faults[0]["rule"] == "non_finite" and "estimate v" in s.faults[0]["detail"]
     assert s.faults[0]["tick"] == 40
