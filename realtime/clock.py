@@ -17,6 +17,13 @@
   imported modules, whose full collection takes 20–50 ms on a 2-core VM.
 * :func:`pin_to_cpu`, :func:`set_fifo_priority` and :func:`set_timer_slack` are the optional
   process settings (CPU affinity, ``SCHED_FIFO``, the kernel's timer slack).
+* :class:`CpuLatency` holds the kernel's PM QoS request ``/dev/cpu_dma_latency`` at 0 µs
+  while the loop runs (as ``cyclictest`` does): idle CPUs poll instead of halting. On the
+  2-core VM a halted virtual CPU hands its core back to the host, and the next tick
+  starts on cold caches: the law's ``command`` took 300–390 µs after a 0.6 ms sleep
+  against 110–180 µs back to back, 210–240 µs after the sleep with the request held. The
+  request ends when the file is closed (also when the process dies); without the
+  privilege it is skipped.
 
 Standard library only: the device processes (also the SDK bridge's) use it.
 """
@@ -78,6 +85,43 @@ class PausedGc:
         gc.unfreeze()
         if self.was_enabled:
             gc.enable()
+
+
+class CpuLatency:
+    """Context manager: hold ``/dev/cpu_dma_latency`` at ``limit_us`` (module docstring).
+
+    Args:
+        limit_us: The wake-up latency asked for [µs] (0: idle CPUs poll).
+
+    Attributes:
+        held: Whether the request is in force (False without the privilege or the file).
+    """
+
+    PATH = "/dev/cpu_dma_latency"
+
+    def __init__(self, limit_us: int = 0) -> None:
+        self.limit_us = int(limit_us)
+        self.fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        """Whether the request is in force."""
+        return self.fd is not None
+
+    def __enter__(self) -> CpuLatency:
+        try:
+            self.fd = os.open(self.PATH, os.O_WRONLY)
+            os.write(self.fd, self.limit_us.to_bytes(4, "little", signed=True))
+        except OSError:
+            if self.fd is not None:
+                os.close(self.fd)
+            self.fd = None
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
 
 
 def pin_to_cpu(cpu: int | None) -> set[int] | None:

@@ -60,11 +60,8 @@ class DeviceInterface(Protocol):
     n: int
     period: float
 
-    def read(self, wait_until_ns: int | None = None, min_seq: int | None = None) -> DeviceReading:
+    def read(self, wait_until_ns: int | None = None) -> DeviceReading:
         """The newest sample; waits until ``wait_until_ns`` (shared clock) for a fresh one.
-
-        With ``min_seq`` it waits (until ``wait_until_ns``) for a sample of device tick
-        ``min_seq`` or later; at the deadline it returns the newest it has.
 
         Raises:
             DeviceLostError: The device is gone (process exited, socket closed).

@@ -199,14 +199,8 @@ class DeviceLink:
                 if newest is None or message.seq > newest.seq:
                     newest = message
 
-    def read(self, wait_until_ns: int | None = None, min_seq: int | None = None) -> DeviceReading:
+    def read(self, wait_until_ns: int | None = None) -> DeviceReading:
         """The newest sample; waits until ``wait_until_ns`` [ns] for a fresh one.
-
-        With ``min_seq``, it waits (until ``wait_until_ns``) for a sample of device tick
-        ``min_seq`` or later, not just any new one: a sample of an earlier tick that is
-        waiting unread is not the one the caller's tick is due (taking it would put the
-        loop a tick behind the device for good). At the deadline it returns the newest it
-        has, also an older fresh one.
 
         Returns the previous reading with ``fresh=False`` if none came.
 
@@ -214,17 +208,13 @@ class DeviceLink:
             DeviceLostError: The process exited or the socket was refused.
         """
         sample = self._drain()
-        while wait_until_ns is not None and (
-            sample is None or (min_seq is not None and sample.seq < min_seq)
-        ):
+        while sample is None and wait_until_ns is not None:
             remaining = wait_until_ns - now_ns()
             if remaining <= 0:
                 break
             readable, _, _ = select.select([self.sock], [], [], remaining * 1e-9)
             if readable:
-                newer = self._drain()
-                if newer is not None and (sample is None or newer.seq > sample.seq):
-                    sample = newer
+                sample = self._drain()
         if sample is None:
             if self.process is not None and self.process.poll() is not None:
                 raise self._lost("")

@@ -15,8 +15,7 @@ after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop 
 1, 2, …; each, in order:
 
 1. **read** the newest sample, waiting on the socket until ``late_after`` × T after the
-   release for the sample of device tick k − 1 (an older one waiting unread is not
-   enough: taking it would leave the loop a tick behind the device from then on);
+   release for a fresh one;
 2. the supervisor checks the reading (watchdog, device status, NaN, position limits);
 3. the **estimator** folds the measurement in with the command the device says it applied
    over the last tick (the sample carries that command's seq: a missed deadline means the
@@ -29,7 +28,7 @@ after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop 
 5. the command (or the supervisor's damping, or DISABLE) is **written** to the device;
    the row goes to the flight log, the state to the viewer's tap.
 
-**The late-tick rule.** A tick whose sample (device tick k − 1's) is not
+**The late-tick rule.** A tick whose sample is not
 in hand by ``late_after`` × T after its release (the loop woke late, or the device's sample
 was late) is *late*: it holds the last
 command (re-sent for tick k), skips the law's ``command`` and ``update`` (so no state or
@@ -40,7 +39,8 @@ a whole period behind *skips* the ticks in between: they are counted (``skipped`
 estimator is stepped once for each with the held command, and more than the supervisor's
 watchdog of them trips ``loop_overrun``. Nothing is dropped silently.
 
-Around the loop: the garbage collector is frozen and disabled (:class:`realtime.clock.PausedGc`);
+Around the loop: the garbage collector is frozen and disabled (:class:`realtime.clock.PausedGc`),
+the CPUs' wake-up latency held at 0 µs (:class:`realtime.clock.CpuLatency`);
 optional CPU affinity and ``SCHED_FIFO``; SIGINT and SIGTERM set a flag that the next tick
 turns into a safe stop (rule ``signal``; a second signal disables at once). When the run's
 duration is over the supervisor stops it the same way (rule ``end``); the loop goes on
@@ -61,6 +61,7 @@ from rbc.exceptions import DeviceLostError, NonFiniteError, ParameterError
 from rbc.trajectory import ReferenceSample
 from realtime.clock import (
     SPIN_NS,
+    CpuLatency,
     PausedGc,
     now_ns,
     pin_to_cpu,
@@ -95,6 +96,8 @@ class LoopConfig:
         cpu: CPU to pin the loop's process to, or None.
         priority: ``SCHED_FIFO`` priority (1–99), or None for the normal scheduler.
         freeze_gc: Keep the garbage collector out of the loop.
+        cpu_latency: Hold the kernel's CPU wake-up latency at 0 µs during the run
+            (:class:`realtime.clock.CpuLatency`; skipped without the privilege).
     """
 
     period: float = 1e-3
@@ -106,6 +109,7 @@ class LoopConfig:
     cpu: int | None = None
     priority: int | None = None
     freeze_gc: bool = True
+    cpu_latency: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.period) and self.period > 0.0):
@@ -316,7 +320,11 @@ def run_loop(
     error = None
     disabled = False
     try:
-        with _Signals() as signals, PausedGc() if config.freeze_gc else nullcontext():
+        with (
+            _Signals() as signals,
+            PausedGc() if config.freeze_gc else nullcontext(),
+            CpuLatency() if config.cpu_latency else nullcontext(),
+        ):
             start = now_ns() + round(config.start_delay * 1e9)
             device.enable(start)
             device.write(0, u0)  # tick 0, computed before the start (see _first_command)
@@ -372,14 +380,13 @@ def run_loop(
                 if k >= steps and supervisor.running:
                     supervisor.trip(k, t, Rule.END, f"duration {config.duration:g} s reached")
                 try:
-                    reading = device.read(release + late_ns, min_seq=k - 1)
+                    reading = device.read(release + late_ns)
                 except DeviceLostError as exc:
                     supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
                     error = str(exc)
                     reading = reading._replace(fresh=False)
                 sample_ns = now_ns()
-                # tick 0 has nothing to hold; a tick without device tick k − 1's sample is late
-                late = k > 0 and (sample_ns > release + late_ns or reading.seq < k - 1)
+                late = k > 0 and sample_ns > release + late_ns  # tick 0 has nothing to hold
                 if reading.fresh:  # what the device applied over the last tick, by its seq
                     u_prev = sent.get(reading.command_seq, u_prev)
                 supervisor.check_reading(k, t, reading, sample_ns)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gc
 
-from realtime.clock import PausedGc
+from realtime.clock import CpuLatency, PausedGc
 
 
 class _Cycle:
@@ -43,3 +43,21 @@ def test_paused_gc_disables_and_restores():
         assert gc.get_freeze_count() > 0
     assert gc.isenabled()
     assert gc.get_freeze_count() == 0
+
+
+def test_cpu_latency_request_is_held_while_inside(tmp_path, monkeypatch):
+    """CpuLatency writes the limit as a 32-bit integer and keeps the file open inside only.
+
+    Where the request file cannot be opened (no privilege, no such file) it is skipped
+    without an error.
+    """
+    request = tmp_path / "cpu_dma_latency"
+    request.write_bytes(b"")
+    monkeypatch.setattr(CpuLatency, "PATH", str(request))
+    with CpuLatency(0) as latency:
+        assert latency.held
+        assert request.read_bytes() == (0).to_bytes(4, "little", signed=True)
+    assert not latency.held
+    monkeypatch.setattr(CpuLatency, "PATH", str(tmp_path / "missing" / "file"))
+    with CpuLatency(0) as latency:
+        assert not latency.held

@@ -81,7 +81,7 @@ class TickZeroLostDevice:
             return -20
         return -1 if self.written == 0 else self.written
 
-    def read(self, wait_until_ns=None, min_seq=None) -> DeviceReading:
+    def read(self, wait_until_ns=None) -> DeviceReading:
         """The sample due now (fresh if newer than the last one read)."""
         seq = self._due()
         if self.last is not None and seq <= self.last.seq:
