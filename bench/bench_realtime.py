@@ -44,13 +44,7 @@ from robots.prosthesis.playback import STRIDE  # noqa: E402
 from robots.prosthesis.reference import blended_reference  # noqa: E402
 
 
-def realtime_run(args, log_path):
-    options = ["--device", "sim", "--duration", str(args.duration), "--period", str(args.period)]
-    options += ["--estimator", args.estimator]
-    for flag, value in (("--cpu", args.cpu), ("--device-cpu", args.device_cpu)):
-        options += [] if value is None else [flag, str(value)]
-    options += [] if args.priority is None else ["--priority", str(args.priority)]
-    rt_args = leg_realtime.build_parser().parse_args(options)
+def realtime_run(rt_args, log_path):
     return command.session(rt_args, leg_realtime.parts(rt_args), log_path=log_path)
 
 
@@ -73,28 +67,28 @@ def offline_run(args, reference):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=60.0, help="run length [s]")
-    parser.add_argument("--period", type=float, default=1e-3, help="loop period [s]")
-    parser.add_argument("--estimator", default="ekf")
-    parser.add_argument("--priority", type=int, default=None, help="SCHED_FIFO priority")
-    parser.add_argument("--cpu", type=int, default=None, help="CPU of the loop")
-    parser.add_argument("--device-cpu", type=int, default=None, help="CPU of the device")
-    parser.add_argument(
-        "--spin",
-        type=float,
-        default=None,
-        help="loop busy wait [s] (default: 0 under SCHED_FIFO, else 100 us)",
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0],
+        epilog="Every other option (--estimator, default ekf; --period; --priority, --cpu, "
+        "--device-cpu; --device-model ...) is the real-time command's: see "
+        "python -m robots.prosthesis.realtime --help.",
     )
+    parser.add_argument("--duration", type=float, default=60.0, help="run length [s]")
     parser.add_argument("--no-offline", action="store_true", help="skip the offline run")
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
-    args = parser.parse_args()
+    args, loop_options = parser.parse_known_args()
+    rt_args = leg_realtime.build_parser().parse_args(
+        ["--device", "sim", "--duration", str(args.duration), *loop_options]
+    )
+    args.period = command.device_model(rt_args).period
+    args.estimator, args.priority = rt_args.estimator, rt_args.priority
+    args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as folder:
         log_path = os.path.join(folder, "flight.parquet")
         started, cpu = time.monotonic(), time.process_time()
-        result = realtime_run(args, log_path)
+        result = realtime_run(rt_args, log_path)
         wall, cpu = time.monotonic() - started, time.process_time() - cpu
         size = os.path.getsize(log_path)
         frame = pd.read_parquet(log_path)

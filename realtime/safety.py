@@ -255,6 +255,17 @@ class SafetySupervisor:
             self.damp_until = tick + self.damp_ticks
             self._start_fallback(estimate)
 
+    def _trip_joint(self, tick, t, mask, rule: Rule, detail, estimate=None) -> bool:
+        """Trip ``rule`` for the first joint where ``mask`` (n,) holds; whether it did.
+
+        ``detail(j, name)`` words the trip for joint j (called only then).
+        """
+        if not mask.any():
+            return False
+        j = int(np.argmax(mask))
+        self.trip(tick, t, rule, detail(j, self.limits.names[j]), estimate)
+        return True
+
     def _start_fallback(self, estimate: Estimate | None) -> None:
         """Seed the damping's velocity filter: the estimate, else a backward difference."""
         reading, previous = self.reading, self.previous
@@ -316,15 +327,16 @@ class SafetySupervisor:
         if not np.all(np.isfinite(reading.q)):
             self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {reading.q.tolist()}")
             return
-        bad = np.nonzero(reading.valid & ((reading.q < self.lower) | (reading.q > self.upper)))[0]
-        if bad.size and self.state is State.RUN:
-            j = int(bad[0])
-            self.trip(
+        if self.state is State.RUN:
+            q = reading.q
+            self._trip_joint(
                 tick,
                 t,
+                reading.valid & ((q < self.lower) | (q > self.upper)),
                 Rule.POSITION_LIMIT,
-                f"{self.limits.names[j]} = {reading.q[j]:.6g} outside "
-                f"[{self.lower[j]:.6g}, {self.upper[j]:.6g}]",
+                lambda j, name: (
+                    f"{name} = {q[j]:.6g} outside [{self.lower[j]:.6g}, {self.upper[j]:.6g}]"
+                ),
             )
 
     def check_estimate(
@@ -339,17 +351,15 @@ class SafetySupervisor:
                     tick, t, Rule.NON_FINITE, f"estimate {name} = {np.asarray(value).tolist()}"
                 )
                 return
-        fast = np.nonzero(np.abs(estimate.v) > self.limits.velocity)[0]
-        if fast.size:
-            j = int(fast[0])
-            self.trip(
-                tick,
-                t,
-                Rule.VELOCITY_LIMIT,
-                f"{self.limits.names[j]} velocity {estimate.v[j]:.4g} beyond "
-                f"±{self.limits.velocity[j]:.4g}",
-                estimate,
-            )
+        v, limit = estimate.v, self.limits.velocity
+        if self._trip_joint(
+            tick,
+            t,
+            np.abs(v) > limit,
+            Rule.VELOCITY_LIMIT,
+            lambda j, name: f"{name} velocity {v[j]:.4g} beyond ±{limit[j]:.4g}",
+            estimate,
+        ):
             return
         self.rejecting = self.rejecting + 1 if estimate.flagged > 0 else 0
         if self.rejecting >= self.config.divergence_ticks:
@@ -362,17 +372,18 @@ class SafetySupervisor:
             )
             return
         if reading.fresh:
-            off = np.nonzero(reading.valid & (np.abs(estimate.q - reading.q) > self.residual))[0]
-            if off.size:
-                j = int(off[0])
-                self.trip(
-                    tick,
-                    t,
-                    Rule.ESTIMATOR_DIVERGENCE,
-                    f"{self.limits.names[j]} estimate {estimate.q[j]:.6g} vs measured "
-                    f"{reading.q[j]:.6g} (limit ±{self.residual[j]:.4g})",
-                    estimate,
-                )
+            q_hat, q = estimate.q, reading.q
+            self._trip_joint(
+                tick,
+                t,
+                reading.valid & (np.abs(q_hat - q) > self.residual),
+                Rule.ESTIMATOR_DIVERGENCE,
+                lambda j, name: (
+                    f"{name} estimate {q_hat[j]:.6g} vs measured "
+                    f"{q[j]:.6g} (limit ±{self.residual[j]:.4g})"
+                ),
+                estimate,
+            )
 
     def check_finite(self, tick: int, t: float, what: str, value: np.ndarray) -> bool:
         """Trip ``non_finite`` if ``value`` has a NaN or Inf; True when finite."""
@@ -391,16 +402,16 @@ class SafetySupervisor:
         u = np.minimum(np.maximum(out.u, -limit), limit)
         at_limit = np.abs(u) >= limit * (1.0 - 1e-12)
         self.saturated = np.where(at_limit, self.saturated + 1, 0)
-        long = np.nonzero(self.saturated >= self.saturation_ticks)[0]
-        if long.size:
-            j = int(long[0])
-            self.trip(
-                tick,
-                t,
-                Rule.TORQUE_LIMIT,
-                f"{self.limits.names[j]} at its effort limit ±{limit[j]:.4g} for "
-                f"{self.saturated[j] * self.period:.3g} s",
-            )
+        if self._trip_joint(
+            tick,
+            t,
+            self.saturated >= self.saturation_ticks,
+            Rule.TORQUE_LIMIT,
+            lambda j, name: (
+                f"{name} at its effort limit ±{limit[j]:.4g} for "
+                f"{self.saturated[j] * self.period:.3g} s"
+            ),
+        ):
             return None
         self.u = u
         return u
