@@ -17,8 +17,12 @@ from realtime.flight_log import read_metadata
 from robots.double_pendulum.urdf_gen import SHIPPED
 from robots.prosthesis import realtime as realtime_command
 
-#: Real-time tests depend on the 2-core machine's scheduling: a run that a busy moment
-#: made miss its timing is retried (twice at most); the assertions are unchanged.
+#: Retried (twice at most; assertions unchanged) for one external cause only: the other jobs
+#: on this 2-core VM stall even a bare SCHED_FIFO sleeper for 17-34 ms at times (load 4-5)
+#: and a test's loop or device process for up to 100 ms, which trips the watchdog, the
+#: device's 50 ms command timeout or loop_overrun before the rule a test asks for. The
+#: tests' own timing assumptions (an unstable law racing the velocity limit, a fixed wait
+#: before SIGINT, tick 0 logged under device seq -1) are gone.
 pytestmark = pytest.mark.flaky(reruns=2)
 
 REFERENCE_PATH = SHIPPED.reference_path

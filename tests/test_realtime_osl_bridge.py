@@ -22,7 +22,12 @@ from realtime.safety import SafetyConfig
 from realtime.session import run_session
 from tests import realtime_fixtures as fx
 
-#: Timing-dependent (2-core machine): a failed run is retried up to twice; assertions unchanged.
+#: Retried (twice at most; assertions unchanged) for one external cause only: the other jobs
+#: on this 2-core VM stall even a bare SCHED_FIFO sleeper for 17-34 ms at times (load 4-5)
+#: and a test's loop or device process for up to 100 ms, which trips the watchdog, the
+#: device's 50 ms command timeout or loop_overrun before the rule a test asks for. The
+#: tests' own timing assumptions (an unstable law racing the velocity limit, a fixed wait
+#: before SIGINT, tick 0 logged under device seq -1) are gone.
 pytestmark = pytest.mark.flaky(reruns=2)
 
 PYTHON = osl_python()
