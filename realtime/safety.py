@@ -53,6 +53,12 @@ from rbc.model import RobotModel
 from realtime.interface import DeviceReading
 from realtime.protocol import Status
 
+_FAULT, _COMMAND_TIMEOUT, _ENABLED = (
+    int(Status.FAULT),
+    int(Status.COMMAND_TIMEOUT),
+    int(Status.ENABLED),
+)
+
 
 class Rule(str, enum.Enum):
     """The supervisor's rules (the module docstring says what each checks)."""
@@ -212,6 +218,7 @@ class SafetySupervisor:
         self.watchdog_ns = int(config.watchdog * 1e9)
         self.damp_ticks = max(round(config.damp_time / self.period), 1)
         self.saturation_ticks = max(round(config.saturation_time / self.period), 1)
+        self.at_limit = limits.effort * (1.0 - 1e-12)  # |u| at or above: at the limit
         self.fallback = FilteredDifference(robot, device)
         self.reset()
 
@@ -260,9 +267,10 @@ class SafetySupervisor:
 
         ``detail(j, name)`` words the trip for joint j (called only then).
         """
-        if not mask.any():
+        hits = np.flatnonzero(mask)
+        if hits.size == 0:
             return False
-        j = int(np.argmax(mask))
+        j = int(hits[0])
         self.trip(tick, t, rule, detail(j, self.limits.names[j]), estimate)
         return True
 
@@ -313,26 +321,28 @@ class SafetySupervisor:
                 f"{self.watchdog_ns * 1e-6:.1f} ms); last seq {reading.seq}",
             )
         if self.state is State.RUN:
-            if reading.status & Status.FAULT:
+            status = int(reading.status)  # plain bits: IntFlag arithmetic costs ~1 µs a test
+            if status & _FAULT:
                 self.trip(tick, t, Rule.DEVICE_FAULT, f"device reports FAULT (seq {reading.seq})")
-            elif reading.status & Status.COMMAND_TIMEOUT:
+            elif status & _COMMAND_TIMEOUT:
                 self.trip(
                     tick,
                     t,
                     Rule.DEVICE_FAULT,
                     f"device disabled itself: command timeout (seq {reading.seq})",
                 )
-            elif expect_enabled and not reading.status & Status.ENABLED:
+            elif expect_enabled and not status & _ENABLED:
                 self.trip(tick, t, Rule.DEVICE_FAULT, f"device not enabled (seq {reading.seq})")
-        if not np.all(np.isfinite(reading.q)):
-            self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {reading.q.tolist()}")
+        q = reading.q
+        if not np.isfinite(q).all():
+            self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {q.tolist()}")
             return
-        if self.state is State.RUN:
-            q = reading.q
+        outside = (q < self.lower) | (q > self.upper)
+        if self.state is State.RUN and outside.any():
             self._trip_joint(
                 tick,
                 t,
-                reading.valid & ((q < self.lower) | (q > self.upper)),
+                reading.valid & outside,
                 Rule.POSITION_LIMIT,
                 lambda j, name: (
                     f"{name} = {q[j]:.6g} outside [{self.lower[j]:.6g}, {self.upper[j]:.6g}]"
@@ -345,17 +355,17 @@ class SafetySupervisor:
         """Finiteness, velocity limits and divergence of the estimate."""
         if self.state is not State.RUN:
             return
-        for name, value in (("q", estimate.q), ("v", estimate.v)):
-            if not np.all(np.isfinite(value)):
-                self.trip(
-                    tick, t, Rule.NON_FINITE, f"estimate {name} = {np.asarray(value).tolist()}"
-                )
-                return
-        v, limit = estimate.v, self.limits.velocity
-        if self._trip_joint(
+        q_hat, v = estimate.q, estimate.v
+        if not (np.isfinite(q_hat).all() and np.isfinite(v).all()):
+            for name, value in (("q", q_hat), ("v", v)):
+                if not self.check_finite(tick, t, f"estimate {name}", value):
+                    return
+        limit = self.limits.velocity
+        fast = np.abs(v) > limit
+        if fast.any() and self._trip_joint(
             tick,
             t,
-            np.abs(v) > limit,
+            fast,
             Rule.VELOCITY_LIMIT,
             lambda j, name: f"{name} velocity {v[j]:.4g} beyond ±{limit[j]:.4g}",
             estimate,
@@ -371,12 +381,13 @@ class SafetySupervisor:
                 estimate,
             )
             return
-        if reading.fresh:
-            q_hat, q = estimate.q, reading.q
+        q = reading.q
+        off = np.abs(q_hat - q) > self.residual
+        if reading.fresh and off.any():
             self._trip_joint(
                 tick,
                 t,
-                reading.valid & (np.abs(q_hat - q) > self.residual),
+                reading.valid & off,
                 Rule.ESTIMATOR_DIVERGENCE,
                 lambda j, name: (
                     f"{name} estimate {q_hat[j]:.6g} vs measured "
@@ -387,7 +398,7 @@ class SafetySupervisor:
 
     def check_finite(self, tick: int, t: float, what: str, value: np.ndarray) -> bool:
         """Trip ``non_finite`` if ``value`` has a NaN or Inf; True when finite."""
-        if np.all(np.isfinite(value)):
+        if np.isfinite(value).all():
             return True
         self.trip(tick, t, Rule.NON_FINITE, f"{what} = {np.asarray(value).tolist()}")
         return False
@@ -400,12 +411,14 @@ class SafetySupervisor:
                     return None
         limit = self.limits.effort
         u = np.minimum(np.maximum(out.u, -limit), limit)
-        at_limit = np.abs(u) >= limit * (1.0 - 1e-12)
-        self.saturated = np.where(at_limit, self.saturated + 1, 0)
-        if self._trip_joint(
+        at_limit = np.abs(u) >= self.at_limit
+        if at_limit.any() or self.saturated.any():
+            self.saturated = np.where(at_limit, self.saturated + 1, 0)
+        long = self.saturated >= self.saturation_ticks
+        if long.any() and self._trip_joint(
             tick,
             t,
-            self.saturated >= self.saturation_ticks,
+            long,
             Rule.TORQUE_LIMIT,
             lambda j, name: (
                 f"{name} at its effort limit ±{limit[j]:.4g} for "
