@@ -39,7 +39,8 @@ a whole period behind *skips* the ticks in between: they are counted (``skipped`
 estimator is stepped once for each with the held command, and more than the supervisor's
 watchdog of them trips ``loop_overrun``. Nothing is dropped silently.
 
-Around the loop: the garbage collector is frozen and disabled (:class:`realtime.clock.PausedGc`);
+Around the loop: the garbage collector is frozen and disabled (:class:`realtime.clock.PausedGc`),
+the CPUs' wake-up latency held at 0 µs (:class:`realtime.clock.CpuLatency`);
 optional CPU affinity and ``SCHED_FIFO``; SIGINT and SIGTERM set a flag that the next tick
 turns into a safe stop (rule ``signal``; a second signal disables at once). When the run's
 duration is over the supervisor stops it the same way (rule ``end``); the loop goes on
@@ -60,6 +61,7 @@ from rbc.exceptions import DeviceLostError, NonFiniteError, ParameterError
 from rbc.trajectory import ReferenceSample
 from realtime.clock import (
     SPIN_NS,
+    CpuLatency,
     PausedGc,
     now_ns,
     pin_to_cpu,
@@ -94,6 +96,8 @@ class LoopConfig:
         cpu: CPU to pin the loop's process to, or None.
         priority: ``SCHED_FIFO`` priority (1–99), or None for the normal scheduler.
         freeze_gc: Keep the garbage collector out of the loop.
+        cpu_latency: Hold the kernel's CPU wake-up latency at 0 µs during the run
+            (:class:`realtime.clock.CpuLatency`; skipped without the privilege).
     """
 
     period: float = 1e-3
@@ -105,6 +109,7 @@ class LoopConfig:
     cpu: int | None = None
     priority: int | None = None
     freeze_gc: bool = True
+    cpu_latency: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.period) and self.period > 0.0):
@@ -315,7 +320,11 @@ def run_loop(
     error = None
     disabled = False
     try:
-        with _Signals() as signals, PausedGc() if config.freeze_gc else nullcontext():
+        with (
+            _Signals() as signals,
+            PausedGc() if config.freeze_gc else nullcontext(),
+            CpuLatency() if config.cpu_latency else nullcontext(),
+        ):
             start = now_ns() + round(config.start_delay * 1e9)
             device.enable(start)
             device.write(0, u0)  # tick 0, computed before the start (see _first_command)
@@ -324,7 +333,7 @@ def run_loop(
             t0 = now_ns()
             record.count = 1
             record.wake_ns[0] = record.sample_ns[0] = record.sent_ns[0] = t0 - start
-            record.running[0], record.fresh[0], record.meas_seq[0] = True, True, -1
+            record.running[0], record.fresh[0], record.meas_seq[0] = True, True, first.seq
             record.truth_q[0] = first.truth[:n]
             if log is not None:
                 times = (t0, t0, t0, t0)
@@ -477,7 +486,10 @@ def _first_command(law, estimator, supervisor, first, R, RD, RDD, n, T):
     sample tick 0 would read — device tick −1 — is the one in hand: the estimator's first
     step, the law's ``command`` and ``update`` for t = 0 run now, off the clock, and the
     first tick of the timed loop is tick 1. (A law's first tick after ``reset`` is a cold
-    solve that would miss the deadline.)
+    solve that would miss the deadline.) Tick 0's row keeps the device seq of the sample
+    read before the start (on the device's free phase, far below −1; stamped −T, as the
+    estimator is told), not −1: device tick −1's own sample is read by tick 1 when tick 0's
+    sample comes late, and a sample is fresh in exactly one tick.
 
     Returns:
         (u₀ (n,), (reading, estimate, output) for the log).
@@ -485,7 +497,7 @@ def _first_command(law, estimator, supervisor, first, R, RD, RDD, n, T):
     Raises:
         ParameterError: The first estimate or command fails the supervisor.
     """
-    reading = first._replace(seq=-1, t=-T, fresh=True)
+    reading = first._replace(t=-T, fresh=True)
     ref = ReferenceSample(R[0], RD[0], RDD[0])
     if estimator is None:
         estimate = Estimate(first.truth[:n].copy(), first.truth[n:].copy(), 0)
