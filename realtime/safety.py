@@ -50,6 +50,7 @@ from rbc.control import ControlOutput, Estimate, Measurement
 from rbc.device import DeviceModel
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
+from rbc.validation import positive_fields
 from realtime.interface import DeviceReading
 from realtime.protocol import Status
 
@@ -174,10 +175,7 @@ class SafetyConfig:
     saturation_time: float = 0.25
 
     def __post_init__(self) -> None:
-        for name in ("damp_time", "watchdog", "residual", "saturation_time"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                raise ParameterError(f"safety {name} must be > 0, got {value}")
+        positive_fields(self, ("damp_time", "watchdog", "residual", "saturation_time"), "safety")
         if not (np.isfinite(self.position_margin) and self.position_margin >= 0.0):
             raise ParameterError(f"safety position_margin must be >= 0, got {self.position_margin}")
         if int(self.divergence_ticks) != self.divergence_ticks or self.divergence_ticks < 1:
