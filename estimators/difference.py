@@ -1,8 +1,10 @@
 """Baseline: backward difference of the encoder positions, low-passed (scipy.signal).
 
 q̂ = the latest delivered position (no prediction); q̂̇ = a Butterworth low-pass of
-(q_k − q_{k−1}) / T, designed by ``scipy.signal.butter`` and run sample by sample by
-``scipy.signal.sosfilt`` with its state carried between ticks.
+(q_k − q_{k−1}) / T, designed by ``scipy.signal.butter`` as second-order sections and run
+sample by sample, section after section, by ``scipy.signal.lfilter`` with each section's
+state carried between ticks (the cascade ``scipy.signal.sosfilt`` runs, without its
+per-call checks: ≈ 7 µs a tick instead of ≈ 35 µs; equal to ``sosfilt`` within 1e-14).
 
 Its delay, stated (:attr:`FilteredDifference.delay`): the device's d T, plus T/2 for the
 backward difference, plus the filter's group delay at low frequency (for the default
@@ -87,6 +89,7 @@ class FilteredDifference:
         zi = signal.sosfilt_zi(self.sos)  # (sections, 2) for a unit step
         self.zi = zi[:, None, :] * self.v_raw[None, :, None]  # (sections, n, 2)
         self.v = self.v_raw.copy()
+        self.column = np.empty((self.n, 1))  # (n, 1): one sample per joint
         self.flagged_total = 0
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
@@ -95,19 +98,29 @@ class FilteredDifference:
         flagged = 0
         if self.t_last is None or measurement.t > self.t_last + 0.5 * self.T:
             ticks = 1 if self.t_last is None else round((measurement.t - self.t_last) / self.T)
+            ticks = max(ticks, 1)
             q_new = np.asarray(measurement.q, dtype=float)
-            valid = np.asarray(measurement.valid, dtype=bool)
-            jump = np.abs(q_new - self.q) > self.max_step * max(ticks, 1)
-            accept = valid & ~jump
-            flagged = int((~accept).sum())
-            if self.t_last is not None:
-                v_raw = np.where(accept, (q_new - self.q) / (max(ticks, 1) * self.T), self.v_raw)
+            step = q_new - self.q
+            jump = np.abs(step) > self.max_step * ticks
+            accept = np.asarray(measurement.valid, dtype=bool) & ~jump
+            if accept.all():
+                if self.t_last is not None:
+                    self.v_raw = step / (ticks * self.T)
+                self.q = q_new.copy()
             else:
-                v_raw = self.v_raw
-            self.q = np.where(accept, q_new, self.q)
-            self.v_raw = v_raw
-            out, self.zi = signal.sosfilt(self.sos, v_raw[:, None], axis=-1, zi=self.zi)
-            self.v = out[:, 0]
+                flagged = int((~accept).sum())
+                if self.t_last is not None:
+                    self.v_raw = np.where(accept, step / (ticks * self.T), self.v_raw)
+                self.q = np.where(accept, q_new, self.q)
+            self.v = self.filter(self.v_raw)
             self.t_last = measurement.t
         self.flagged_total += flagged
         return Estimate(self.q.copy(), self.v.copy(), flagged)
+
+    def filter(self, x: np.ndarray) -> np.ndarray:
+        """One sample x (n,) through the low-pass, state advanced; the output (n,)."""
+        y = self.column
+        y[:, 0] = x
+        for s, section in enumerate(self.sos):
+            y, self.zi[s] = signal.lfilter(section[:3], section[3:], y, axis=-1, zi=self.zi[s])
+        return y[:, 0]
