@@ -2,9 +2,10 @@
 
 q̂ = the latest delivered position (no prediction); q̂̇ = a Butterworth low-pass of
 (q_k − q_{k−1}) / T, designed by ``scipy.signal.butter`` as second-order sections and run
-sample by sample, section after section, by ``scipy.signal.lfilter`` with each section's
-state carried between ticks (the cascade ``scipy.signal.sosfilt`` runs, without its
-per-call checks: ≈ 7 µs a tick instead of ≈ 35 µs; equal to ``sosfilt`` within 1e-14).
+sample by sample with its state carried between ticks: the transposed direct form II
+recursion of ``scipy.signal.sosfilt``, in its order of operations (the same numbers,
+bit for bit; ``tests/test_estimators.py`` checks it against ``sosfilt``), on all joints at
+once — one ``sosfilt`` call per 3-sample tick cost ≈ 35 µs of argument checks.
 
 Its delay, stated (:attr:`FilteredDifference.delay`): the device's d T, plus T/2 for the
 backward difference, plus the filter's group delay at low frequency (for the default
@@ -70,6 +71,7 @@ class FilteredDifference:
         self.n = robot.n
         self.T = T
         self.sos = signal.butter(int(order), cutoff_hz, fs=1.0 / T, output="sos")
+        self.sections = [tuple(float(c) for c in row) for row in self.sos]  # (b₀ b₁ b₂ a₀ a₁ a₂)
         b, a = signal.sos2tf(self.sos)
         _, gd = signal.group_delay((b, a), w=[1e-6], fs=1.0 / T)  # samples at ~DC
         self.filter_delay = float(gd[0]) * T
@@ -89,7 +91,6 @@ class FilteredDifference:
         zi = signal.sosfilt_zi(self.sos)  # (sections, 2) for a unit step
         self.zi = zi[:, None, :] * self.v_raw[None, :, None]  # (sections, n, 2)
         self.v = self.v_raw.copy()
-        self.column = np.empty((self.n, 1))  # (n, 1): one sample per joint
         self.flagged_total = 0
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
@@ -118,9 +119,15 @@ class FilteredDifference:
         return Estimate(self.q.copy(), self.v.copy(), flagged)
 
     def filter(self, x: np.ndarray) -> np.ndarray:
-        """One sample x (n,) through the low-pass, state advanced; the output (n,)."""
-        y = self.column
-        y[:, 0] = x
-        for s, section in enumerate(self.sos):
-            y, self.zi[s] = signal.lfilter(section[:3], section[3:], y, axis=-1, zi=self.zi[s])
-        return y[:, 0]
+        """One sample x (n,) per joint through the low-pass, state advanced; the output (n,).
+
+        Section s with state (z₀, z₁) per joint: y = b₀x + z₀, z₀ ← b₁x − a₁y + z₁,
+        z₁ ← b₂x − a₂y, as ``sosfilt`` computes it; y feeds the next section.
+        """
+        for (b0, b1, b2, _, a1, a2), z in zip(self.sections, self.zi, strict=True):
+            y = b0 * x + z[:, 0]
+            z0 = b1 * x - a1 * y + z[:, 1]
+            z[:, 1] = b2 * x - a2 * y
+            z[:, 0] = z0
+            x = y
+        return x

@@ -23,23 +23,25 @@ class RigidBodyEkf(ModelFilter):
     """EKF of the module docstring; arguments as :class:`estimators.kalman.ModelFilter`."""
 
     name = "ekf"
+    linearise = True
 
     def predict(self, u: np.ndarray) -> None:
         """Advance z and P by one tick under command u (n,)."""
-        n = self.n
-        hold = self.actuator.hold(u)
-        q, v, F = self.dynamics.linearised_step(
-            self.z[:n], self.z[n : 2 * n], self.z[2 * n :], hold
+        n, T = self.n, self.T
+        F = self.advance_state(u).F  # (3n, 3n); computed by the last carried() if it could
+        FT = F * T
+        Phi = FT @ FT
+        Phi *= 0.5
+        Phi += FT
+        Phi.flat[:: 3 * n + 1] += 1.0  # + I
+        Q = process_noise(
+            F[n : 2 * n, 2 * n :], T, self.white, self.bias, self.uncertainty.bias_time
         )
-        self.z[:n], self.z[n : 2 * n] = q, v
-        self.actuator.advance(hold, self.T)
-        FT = F * self.T
-        Phi = FT + 0.5 * FT @ FT
-        Phi[np.diag_indices(3 * n)] += 1.0
-        M_inv = F[n : 2 * n, 2 * n :]
-        Q = process_noise(M_inv, self.T, self.white, self.bias, self.uncertainty.bias_time)
-        P = Phi @ self.P @ Phi.T + Q
-        self.P = 0.5 * (P + P.T)
+        P = Phi @ self.P @ Phi.T
+        P += Q
+        P += P.T
+        P *= 0.5
+        self.P = P
 
     def replace_prior(self, P: np.ndarray) -> None:
         """The EKF's covariance becomes P."""
@@ -53,5 +55,8 @@ class RigidBodyEkf(ModelFilter):
         """P ← (I − K H) P with H selecting ``index``, symmetrised."""
         if K is None:
             return
-        P = self.P - K @ self.P[index]
-        self.P = 0.5 * (P + P.T)
+        P = K @ self.P[index]
+        np.subtract(self.P, P, out=P)
+        P += P.T
+        P *= 0.5
+        self.P = P

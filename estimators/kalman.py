@@ -21,18 +21,35 @@ from __future__ import annotations
 import abc
 
 import numpy as np
+from scipy.linalg import lapack
 
 from estimators.model import (
     REACQUIRE,
     VARIANCE_FLOOR,
+    Lookahead,
     PredictionModel,
     Uncertainty,
     force_scale,
 )
 from rbc.contact import PlaneContact
 from rbc.control import Estimate, Measurement
-from rbc.device import ActuatorHold, DeviceModel
+from rbc.device import DeviceModel
 from rbc.model import RobotModel
+
+
+def solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """S⁻¹ B for a small S (m, m) and B (m, k): LAPACK's ``gesv``, as ``np.linalg.solve``.
+
+    The same LU with partial pivoting (the same numbers) without numpy's per-call
+    overhead.
+
+    Raises:
+        numpy.linalg.LinAlgError: S is singular.
+    """
+    _, _, x, info = lapack.dgesv(S, B)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"singular innovation covariance (LAPACK info {info})")
+    return np.ascontiguousarray(x)  # C order as numpy's: later products sum in its order
 
 
 class ModelFilter(abc.ABC):
@@ -52,6 +69,9 @@ class ModelFilter(abc.ABC):
     """
 
     added_delay = 0.0
+
+    #: Whether :meth:`lookahead` also linearises (the EKF's prediction needs F).
+    linearise = False
 
     def __init__(
         self,
@@ -76,6 +96,8 @@ class ModelFilter(abc.ABC):
         self.bias = uncertainty.bias * scale
         self.flagged_total = 0
         self.joints = np.arange(self.n)
+        self.gate2 = uncertainty.gate**2
+        self.R_matrix = np.diag(self.R_q)  # (n, n): R of a position-only sample
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
     # ----------------------------------------------------------------- protocol
@@ -94,6 +116,7 @@ class ModelFilter(abc.ABC):
         self.flagged_total = 0
         self.rejections = np.zeros(n, dtype=int)  # consecutive gated ticks per joint
         self.last_reading = np.full(n, np.nan)
+        self.ahead: tuple[np.ndarray, Lookahead] | None = None  # see lookahead()
         self.reset_gain()
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
@@ -105,7 +128,7 @@ class ModelFilter(abc.ABC):
                 first tick).
         """
         if self.tick > 0:
-            self.pending.append(np.asarray(u_applied, dtype=float))
+            self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
         m_tick = round((measurement.t - self.t0) / self.T)
         flagged = 0
         if m_tick >= self.filter_tick and (m_tick > self.filter_tick or self.tick == 0):
@@ -122,27 +145,55 @@ class ModelFilter(abc.ABC):
     def carried(self) -> tuple[np.ndarray, np.ndarray]:
         """The filter's state carried over the pending ticks to the present, each (n,)."""
         n = self.n
-        q, v, d = self.z[:n], self.z[n : 2 * n], self.z[2 * n :]
-        tau = self.actuator.tau
-        fresh = self.actuator.fresh
-        omega, limit = self.actuator.omega, self.actuator.limit
-        for u in self.pending:
+        if not self.pending:
+            return self.z[:n].copy(), self.z[n : 2 * n].copy()
+        first = self.lookahead(self.pending[0])
+        q, v, tau = first.q, first.v, first.tau
+        d, limit = self.z[2 * n :], self.actuator.limit
+        for u in self.pending[1:]:
             u = np.minimum(np.maximum(u, -limit), limit)
-            if fresh:
-                tau, fresh = u, False
-            hold = ActuatorHold(u, tau, omega)
-            q, v = self.dynamics.advance(q, v, d, hold)
-            tau = hold.torque(self.T)
+            q, v, tau = self.dynamics.lookahead(q, v, d, u, tau, False)[:3]
         return q.copy(), v.copy()
 
-    def advance_state(self, u: np.ndarray) -> ActuatorHold:
-        """Move z one tick on under command u (the actuator's state follows); returns the hold."""
+    def lookahead(self, u: np.ndarray, defer_contact: bool = True) -> Lookahead:
+        """The tick after z under the pending command u (n,), computed once for two uses.
+
+        :meth:`carried` needs it for the estimate and the next :meth:`predict` (the same
+        state z and command, once the next sample arrives) for the filter: it is kept until
+        z or the actuator's state changes (:meth:`advance_state`, :meth:`correct`,
+        :meth:`reset`). ``u`` is one of the filter's own pending copies. The contact's
+        stiffness in F is added when F is used (``defer_contact``; see
+        :meth:`estimators.model.PredictionModel.add_contact_stiffness`).
+        """
+        if self.ahead is not None and self.ahead[0] is u:
+            return self.ahead[1]
+        n, act = self.n, self.actuator
+        u_lim = np.minimum(np.maximum(u, -act.limit), act.limit)
+        tau0 = u_lim if act.fresh else act.tau
+        z = self.z
+        result = self.dynamics.lookahead(
+            z[:n], z[n : 2 * n], z[2 * n :], u_lim, tau0, self.linearise, defer_contact
+        )
+        self.ahead = (u, result)
+        return result
+
+    def advance_state(self, u: np.ndarray) -> Lookahead:
+        """Move z one tick on under command u (the actuator's state follows); returns the tick.
+
+        The actuator ends as after ``hold(u)`` and ``advance(hold, T)``.
+        """
         n = self.n
-        hold = self.actuator.hold(u)
-        q, v = self.dynamics.advance(self.z[:n], self.z[n : 2 * n], self.z[2 * n :], hold)
-        self.z[:n], self.z[n : 2 * n] = q, v
-        self.actuator.advance(hold, self.T)
-        return hold
+        step = self.lookahead(u, defer_contact=False)
+        self.ahead = None
+        if step.contact_at is not None:  # at the time linearised_step would evaluate it
+            self.dynamics.add_contact_stiffness(step.F, step.contact_at)
+        if self.linearise:
+            self.z[:n], self.z[n : 2 * n] = step.q_lin, step.v_lin
+        else:
+            self.z[:n], self.z[n : 2 * n] = step.q, step.v
+        self.actuator.fresh = False
+        self.actuator.tau = step.tau
+        return step
 
     def rows(self, measurement: Measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """The measured components: state indices (m,), values (m,), variances (m,), dropped."""
@@ -168,15 +219,27 @@ class ModelFilter(abc.ABC):
         that drifted, not a bad encoder; its prior variance is raised by ν² and the
         reading accepted. A frozen reading (a stuck encoder) never counts towards it.
         """
+        self.ahead = None  # z changes
         index, y, r, dropped = self.rows(measurement)
         if index.size == 0:
             self.posterior(None, index, complete=False)
             return dropped
         n = self.n
         P = self.prior()  # (3n, 3n)
-        nu = y - self.z[index]
-        S_diag = P[index, index] + r
-        ok = nu**2 <= self.uncertainty.gate**2 * S_diag
+        if index is self.joints:  # every position, nothing else: views, no copies
+            nu = y - self.z[:n]
+            ok = nu**2 <= self.gate2 * (P.diagonal()[:n] + r)
+            if ok.all():
+                self.rejections[:] = 0
+                self.last_reading[:] = y
+                PHt = P[:, :n]  # (3n, n)
+                K = solve(PHt[:n] + self.R_matrix, PHt.T).T  # (3n, n)
+                self.z += K @ nu
+                self.posterior(K, index, complete=dropped == 0)
+                return dropped
+        else:
+            nu = y - self.z[index]
+            ok = nu**2 <= self.gate2 * (P[index, index] + r)
         rejected = int((~ok).sum())
         pos = index < n
         for row in np.nonzero(~ok & pos)[0]:
@@ -196,7 +259,7 @@ class ModelFilter(abc.ABC):
         if index.size:
             PHt = P[:, index]  # (3n, m)
             S = PHt[index] + np.diag(r)
-            K = np.linalg.solve(S, PHt.T).T  # (3n, m)
+            K = solve(S, PHt.T).T  # (3n, m)
             self.z += K @ nu
         self.posterior(K, index, complete=dropped + rejected == 0)
         return dropped + rejected

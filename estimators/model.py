@@ -31,6 +31,7 @@ number is tuned for a run):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -112,6 +113,15 @@ class PredictionModel:
         self.model, self.data = robot.model, robot.data
         self.friction = np.asarray(robot.friction, dtype=float)
         self.damping = np.asarray(robot.damping, dtype=float)
+        n = self.n
+        self.F_template = np.zeros((3 * n, 3 * n))
+        self.F_template[:n, n : 2 * n] = np.eye(n)
+        # the actuator's lag over one tick, as ActuatorHold.mean / .torque compute it
+        self.omega = device.actuator(robot).omega  # (n,) [rad/s] or None
+        if self.omega is not None:
+            self.lag_w = self.omega * self.T
+            self.lag_mean = -np.expm1(-self.lag_w)
+            self.lag_decay = np.exp(-self.omega * self.T)
 
     # ------------------------------------------------------------------ dynamics
     def applied(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
@@ -171,38 +181,133 @@ class PredictionModel:
         Returns:
             (q, v, F) after one tick.
         """
-        n, T = self.n, self.T
-        model, data = self.model, self.data
-        tau = hold.mean(T) + d
-        total, force = self.applied(q, v, tau)
-        dtau_dq = None
-        if force is not None and force.normal > 0.0:
-            c = self.contact
-            J = pin.getFrameJacobian(
-                model, data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )[:3]  # (3, n): the contact call just computed it at q
-            e = c.friction_coefficient * c.belt_direction
-            e[2] += 1.0
-            dtau_dq = -c.stiffness * np.outer(J.T @ e, J[2])
-        pin.computeABADerivatives(model, data, q, v, total)
-        M_inv = np.array(data.Minv)
-        if M_inv[-1, 0] == 0.0 and M_inv[0, -1] != 0.0:  # only the upper triangle filled
-            M_inv = np.triu(M_inv) + np.triu(M_inv, 1).T
-        F = np.zeros((3 * n, 3 * n))
-        F[:n, n : 2 * n] = np.eye(n)
-        ddq_dq = np.array(data.ddq_dq)
-        if dtau_dq is not None:
-            ddq_dq += M_inv @ dtau_dq
-        F[n : 2 * n, :n] = ddq_dq
-        F[n : 2 * n, n : 2 * n] = np.asarray(data.ddq_dv) - M_inv * (
-            self.friction / np.cosh(v) ** 2 + self.damping
-        )
-        F[n : 2 * n, 2 * n :] = M_inv
+        T = self.T
+        total, force = self.applied(q, v, hold.mean(T) + d)
+        F = self.transition(q, v, total, self.contact_stiffness(force))
         if self.integrator == "euler":
-            v1 = v + T * np.array(data.ddq)
+            v1 = v + T * self.data.ddq
             return q + T * v1, v1, F
         q1, v1 = self.advance(q, v, d, hold)
         return q1, v1, F
+
+    def contact_stiffness(self, force) -> np.ndarray | None:
+        """∂(Jᵀf)/∂q = −k Jᵀ e J_z (n, n) right after :meth:`applied`; None out of contact."""
+        if force is None or not force.normal > 0.0:
+            return None
+        c = self.contact
+        J = pin.getFrameJacobian(
+            self.model, self.data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )[:3]  # (3, n): the contact call just computed it at q
+        e = c.friction_coefficient * c.belt_direction
+        e[2] += 1.0
+        return -c.stiffness * np.outer(J.T @ e, J[2])
+
+    def transition(
+        self, q: np.ndarray, v: np.ndarray, total: np.ndarray, dtau_dq: np.ndarray | None
+    ) -> np.ndarray:
+        """F = ∂ż/∂z (3n, 3n) of :meth:`linearised_step` under the applied force ``total``.
+
+        Calls ``pin.computeABADerivatives`` (its ``data.ddq`` is then q̈ at the state);
+        ``dtau_dq`` is :meth:`contact_stiffness`'s.
+        """
+        n, data = self.n, self.data
+        pin.computeABADerivatives(self.model, data, q, v, total)
+        F = self.F_template.copy()  # (3n, 3n), the ∂q̇/∂q̇ identity in place
+        rows = F[n : 2 * n]  # (n, 3n): ∂q̈/∂z, a view
+        M_inv = rows[:, 2 * n :]
+        M_inv[:] = data.Minv
+        if M_inv[-1, 0] == 0.0 and M_inv[0, -1] != 0.0:  # only the upper triangle filled
+            M_inv[:] = np.triu(M_inv) + np.triu(M_inv, 1).T
+        rows[:, :n] = data.ddq_dq
+        if dtau_dq is not None:
+            rows[:, :n] += M_inv @ dtau_dq
+        rows[:, n : 2 * n] = data.ddq_dv - M_inv * (self.friction / np.cosh(v) ** 2 + self.damping)
+        return F
+
+    def lookahead(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        d: np.ndarray,
+        u: np.ndarray,
+        tau0: np.ndarray,
+        linearise: bool,
+        defer_contact: bool = False,
+    ) -> Lookahead:
+        """One tick on under command u (n,, within the limits) from effort tau0 (n,).
+
+        The same numbers as :meth:`advance` (and, with ``linearise``, as
+        :meth:`linearised_step`) on ``ActuatorHold(u, tau0, ω)``, from one contact
+        evaluation, with the lag's constants computed once. With ``defer_contact`` the
+        contact's stiffness is left out of F (``contact_at`` says where it is due) for
+        :meth:`add_contact_stiffness` to add when F is used.
+        """
+        T = self.T
+        if self.omega is None:
+            mean = end = u
+        else:
+            du = tau0 - u
+            mean = u + du * self.lag_mean / self.lag_w
+            end = u + du * self.lag_decay
+        if self.integrator != "euler":
+            hold = ActuatorHold(u, tau0, self.omega)
+            q1, v1 = self.advance(q, v, d, hold)
+            lin = self.linearised_step(q, v, d, hold) if linearise else (None, None, None)
+            return Lookahead(q1, v1, end, *lin, None)
+        total, force = self.applied(q, v, mean + d)
+        dtau_dq = contact_at = None
+        if linearise and defer_contact:
+            contact_at = q.copy() if force is not None and force.normal > 0.0 else None
+        elif linearise:
+            dtau_dq = self.contact_stiffness(force)
+        v1 = v + T * pin.aba(self.model, self.data, q, v, total)
+        if not linearise:
+            return Lookahead(q + T * v1, v1, end, None, None, None, None)
+        F = self.transition(q, v, total, dtau_dq)
+        v_lin = v + T * self.data.ddq
+        return Lookahead(q + T * v1, v1, end, q + T * v_lin, v_lin, F, contact_at)
+
+    def add_contact_stiffness(self, F: np.ndarray, q: np.ndarray) -> None:
+        """Add the contact's M⁻¹ ∂(Jᵀf)/∂q at q (in contact) to F (3n, 3n) in place.
+
+        As :meth:`linearised_step` does: the frame placed at q, then
+        ``pin.getFrameJacobian`` on the joint Jacobians Pinocchio holds at this moment
+        (those of its last ``computeABADerivatives`` or ``computeCoriolisMatrix`` call on
+        this data, not necessarily at q).
+        """
+        n = self.n
+        pin.framesForwardKinematics(self.model, self.data, q)
+        c = self.contact
+        J = pin.getFrameJacobian(
+            self.model, self.data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )[:3]  # (3, n)
+        e = c.friction_coefficient * c.belt_direction
+        e[2] += 1.0
+        dtau_dq = -c.stiffness * np.outer(J.T @ e, J[2])
+        F[n : 2 * n, :n] += F[n : 2 * n, 2 * n :] @ dtau_dq
+
+
+class Lookahead(NamedTuple):
+    """One tick on from a state under one command (:meth:`PredictionModel.lookahead`).
+
+    Attributes:
+        q: Positions one tick on (:meth:`PredictionModel.advance`), (n,).
+        v: Velocities one tick on, (n,).
+        tau: The actuator's effort at the end of the tick, (n,) [N or N m].
+        q_lin: Positions of :meth:`PredictionModel.linearised_step`, (n,), or None.
+        v_lin: Its velocities, (n,), or None.
+        F: Its ∂ż/∂z at the start, (3n, 3n), or None.
+        contact_at: The start positions (n,) when F still lacks the contact's stiffness
+            (see :meth:`PredictionModel.add_contact_stiffness`), else None.
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    q_lin: np.ndarray | None
+    v_lin: np.ndarray | None
+    F: np.ndarray | None
+    contact_at: np.ndarray | None
 
 
 def process_noise(
