@@ -33,7 +33,7 @@ class RigidBodyEkf(ModelFilter):
         Phi = FT @ FT
         Phi *= 0.5
         Phi += FT
-        Phi.flat[:: 3 * n + 1] += 1.0  # + I
+        Phi.ravel()[:: 3 * n + 1] += 1.0  # + I (ravel: a view of the new array)
         Q = process_noise(
             F[n : 2 * n, 2 * n :], T, self.white, self.bias, self.uncertainty.bias_time
         )

@@ -98,6 +98,7 @@ class ModelFilter(abc.ABC):
         self.joints = np.arange(self.n)
         self.gate2 = uncertainty.gate**2
         self.R_matrix = np.diag(self.R_q)  # (n, n): R of a position-only sample
+        self.lower_limit = -self.actuator.limit  # (n,) [N or N m]
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
     # ----------------------------------------------------------------- protocol
@@ -168,7 +169,7 @@ class ModelFilter(abc.ABC):
         if self.ahead is not None and self.ahead[0] is u:
             return self.ahead[1]
         n, act = self.n, self.actuator
-        u_lim = np.minimum(np.maximum(u, -act.limit), act.limit)
+        u_lim = np.minimum(np.maximum(u, self.lower_limit), act.limit)
         tau0 = u_lim if act.fresh else act.tau
         z = self.z
         result = self.dynamics.lookahead(
@@ -199,7 +200,7 @@ class ModelFilter(abc.ABC):
         """The measured components: state indices (m,), values (m,), variances (m,), dropped."""
         n = self.n
         valid = np.asarray(measurement.valid, dtype=bool)
-        if measurement.v is None and valid.all():  # the common case
+        if measurement.v is None and np.count_nonzero(valid) == n:  # the common case
             return self.joints, np.asarray(measurement.q, dtype=float), self.R_q, 0
         index = [np.nonzero(valid)[0]]
         values = [np.asarray(measurement.q, dtype=float)[valid]]
@@ -229,13 +230,13 @@ class ModelFilter(abc.ABC):
         if index is self.joints:  # every position, nothing else: views, no copies
             nu = y - self.z[:n]
             ok = nu**2 <= self.gate2 * (P.diagonal()[:n] + r)
-            if ok.all():
+            if np.count_nonzero(ok) == n:
                 self.rejections[:] = 0
                 self.last_reading[:] = y
                 PHt = P[:, :n]  # (3n, n)
                 K = solve(PHt[:n] + self.R_matrix, PHt.T).T  # (3n, n)
                 self.z += K @ nu
-                self.posterior(K, index, complete=dropped == 0)
+                self.posterior(K, slice(0, n), complete=dropped == 0)
                 return dropped
         else:
             nu = y - self.z[index]
@@ -282,7 +283,7 @@ class ModelFilter(abc.ABC):
 
     @abc.abstractmethod
     def posterior(self, K: np.ndarray | None, index: np.ndarray, complete: bool) -> None:
-        """After the correction with gain K (3n, m) on state components ``index``.
+        """After the correction with gain K (3n, m) on state components ``index`` (or a slice).
 
         K is None when nothing was accepted; ``complete`` is False when some sample was
         missing or rejected.

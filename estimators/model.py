@@ -30,6 +30,7 @@ number is tuned for a run):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -114,6 +115,10 @@ class PredictionModel:
         self.friction = np.asarray(robot.friction, dtype=float)
         self.damping = np.asarray(robot.damping, dtype=float)
         n = self.n
+        if contact is not None:  # e = β t̂ + ẑ, the contact force's direction, and −k
+            self.force_direction = contact.friction_coefficient * contact.belt_direction
+            self.force_direction[2] += 1.0
+            self.neg_stiffness = -contact.stiffness
         self.F_template = np.zeros((3 * n, 3 * n))
         self.F_template[:n, n : 2 * n] = np.eye(n)
         # the actuator's lag over one tick, as ActuatorHold.mean / .torque compute it
@@ -194,13 +199,10 @@ class PredictionModel:
         """∂(Jᵀf)/∂q = −k Jᵀ e J_z (n, n) right after :meth:`applied`; None out of contact."""
         if force is None or not force.normal > 0.0:
             return None
-        c = self.contact
         J = pin.getFrameJacobian(
-            self.model, self.data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            self.model, self.data, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )[:3]  # (3, n): the contact call just computed it at q
-        e = c.friction_coefficient * c.belt_direction
-        e[2] += 1.0
-        return -c.stiffness * np.outer(J.T @ e, J[2])
+        return self.neg_stiffness * ((J.T @ self.force_direction)[:, None] * J[2])
 
     def transition(
         self, q: np.ndarray, v: np.ndarray, total: np.ndarray, dtau_dq: np.ndarray | None
@@ -277,14 +279,12 @@ class PredictionModel:
         """
         n = self.n
         pin.framesForwardKinematics(self.model, self.data, q)
-        c = self.contact
         J = pin.getFrameJacobian(
-            self.model, self.data, c.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            self.model, self.data, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )[:3]  # (3, n)
-        e = c.friction_coefficient * c.belt_direction
-        e[2] += 1.0
-        dtau_dq = -c.stiffness * np.outer(J.T @ e, J[2])
-        F[n : 2 * n, :n] += F[n : 2 * n, 2 * n :] @ dtau_dq
+        dtau_dq = self.neg_stiffness * ((J.T @ self.force_direction)[:, None] * J[2])
+        rows = F[n : 2 * n]
+        rows[:, :n] += rows[:, 2 * n :] @ dtau_dq
 
 
 class Lookahead(NamedTuple):
@@ -310,6 +310,18 @@ class Lookahead(NamedTuple):
     contact_at: np.ndarray | None
 
 
+@functools.lru_cache(maxsize=8)
+def white_noise_weights(period: float) -> np.ndarray:
+    """[[T⁴/4, T³/2], [T³/2, T²]] (2, 2) for a tick T [s]: Q_qq, Q_qv, Q_vv per unit of S.
+
+    Cached; read-only.
+    """
+    T = period
+    weights = np.array([[T**4 / 4.0, T**3 / 2.0], [T**3 / 2.0, T**2]])
+    weights.flags.writeable = False
+    return weights
+
+
 def process_noise(
     M_inv: np.ndarray, period: float, white: np.ndarray, bias: np.ndarray, bias_time: float
 ) -> np.ndarray:
@@ -327,8 +339,8 @@ def process_noise(
     G = M_inv * white  # (n, n): acceleration per unit of normalised force
     S = G @ G.T
     Q = np.zeros((3 * n, 3 * n))
-    Q[:n, :n] = S * (T**4 / 4.0)
-    Q[:n, n : 2 * n] = Q[n : 2 * n, :n] = S * (T**3 / 2.0)
-    Q[n : 2 * n, n : 2 * n] = S * T**2
-    Q[range(2 * n, 3 * n), range(2 * n, 3 * n)] = bias**2 * (T / bias_time)
+    # blocks (a, b) of the (q, q̇) part: c_ab S, c = [[T⁴/4, T³/2], [T³/2, T²]]
+    blocks = white_noise_weights(T)[:, None, :, None] * S[None, :, None, :]  # (2, n, 2, n)
+    Q[: 2 * n, : 2 * n] = blocks.reshape(2 * n, 2 * n)
+    Q.ravel()[2 * n * (3 * n + 1) :: 3 * n + 1] = bias**2 * (T / bias_time)  # Q_dd diagonal
     return Q
