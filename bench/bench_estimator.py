@@ -5,6 +5,9 @@ The states, commands and device samples are those of one nominal trial on the OS
 device (device-aware gains, EKF in the loop). Every variant replays them in order, side by
 side in one process, interleaved over the repeats: one tick = the estimator's ``step``
 (none for the ideal-state tick) plus the law's ``command`` and ``update`` on its output.
+Also printed: the estimator's step alone (median, same ticks) and the law's Newton–Kleinman
+steps per tick (the law costs more on estimated states: its warm start predicts them less
+well).
 """
 
 from __future__ import annotations
@@ -65,13 +68,15 @@ def main() -> None:
     for name in ("difference", "ekf", "sdre"):
         variants[f"{name} + law"] = name
     best: dict[str, np.ndarray] = {}
+    alone: dict[str, np.ndarray] = {}
+    newton: dict[str, float] = {}
     for _ in range(args.repeats):
         for label, name in variants.items():
             law.reset()
             est = None if name is None else make_estimator(name, robot, OSL, belt(robot))
             if est is not None:
                 est.reset(0.0, run.q[0], run.v[0])
-            times = np.empty(count)
+            times, est_times = np.empty(count), np.zeros(count)
             for k in range(count):
                 m: Measurement = samples[k]
                 start = time.perf_counter()
@@ -80,18 +85,28 @@ def main() -> None:
                 else:
                     e = est.step(m, run.u[k - 1] if k else np.zeros(3))
                     q, v = e.q, e.v
+                    est_times[k] = time.perf_counter() - start
                 out = law.command(run.t[k], q, v, refs[k])
                 law.update(run.t[k], q, v, refs[k], out)
                 times[k] = time.perf_counter() - start
             times *= 1e6
+            est_times *= 1e6
+            newton[label] = law.gain.newton_steps / count
             if label not in best or np.median(times) < np.median(best[label]):
                 best[label] = times
+                alone[label] = est_times
     base = float(np.median(best["ideal state (law only)"]))
     print(f"One tick on the OSL-class device, device-aware gains, {count} ticks at 1 kHz")
-    print(f"{'variant':24s} {'median µs':>10s} {'p90 µs':>8s} {'this/ideal':>11s}")
+    print(
+        f"{'variant':24s} {'median µs':>10s} {'p90 µs':>8s} {'this/ideal':>11s}"
+        f" {'estimator µs':>13s} {'Newton/tick':>12s}"
+    )
     for label, times in best.items():
         med = float(np.median(times))
-        print(f"{label:24s} {med:10.1f} {np.percentile(times, 90):8.1f} {med / base:11.2f}")
+        print(
+            f"{label:24s} {med:10.1f} {np.percentile(times, 90):8.1f} {med / base:11.2f}"
+            f" {np.median(alone[label]):13.1f} {newton[label]:12.2f}"
+        )
 
 
 if __name__ == "__main__":
