@@ -6,7 +6,9 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 import pytest
+from scipy import signal
 from scipy.integrate import solve_ivp
 
 from estimators import (
@@ -16,10 +18,10 @@ from estimators import (
     SdreFilter,
     make_estimator,
 )
-from estimators.model import process_noise
+from estimators.model import PredictionModel, process_noise
 from rbc.contact import PlaneContact
 from rbc.control import Measurement
-from rbc.device import OSL, DeviceModel, Spike, StuckEncoder
+from rbc.device import OSL, ActuatorHold, DeviceModel, Spike, StuckEncoder
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
@@ -230,6 +232,58 @@ def test_filtered_difference_rejects_an_implausible_jump(leg):
     jump = Measurement(T, np.array([0.0, 0.5, 0.0]), None, np.ones(3, bool))  # 500 rad/s
     e = est.step(jump, np.zeros(3))
     assert e.flagged == 1 and e.q[1] == 0.0
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+def test_filtered_difference_runs_sosfilt_bit_for_bit(leg, order):
+    """The per-tick low-pass gives exactly what ``scipy.signal.sosfilt`` gives, state too."""
+    est = FilteredDifference(leg, OSL, order=order)
+    rng = np.random.default_rng(order)
+    est.reset(0.0, np.zeros(3), rng.normal(size=3))
+    zi = est.zi.copy()
+    for x in rng.normal(scale=[0.1, 1.0, 10.0], size=(500, 3)):
+        y, zi = signal.sosfilt(est.sos, x[:, None], axis=-1, zi=zi)
+        np.testing.assert_array_equal(est.filter(x), y[:, 0])
+    np.testing.assert_array_equal(est.zi, zi)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "rk4"])
+def test_lookahead_equals_advance_and_linearised_step(leg, belt, nominal_run, integrator):
+    """One-contact lookahead: the numbers of advance and linearised_step, bit for bit.
+
+    Drawn states in and out of the belt; Pinocchio's data is put in the same state before
+    each call (the contact term reads the joint Jacobians it holds).
+    """
+    dyn = PredictionModel(leg, OSL, belt, integrator)
+    omega = OSL.actuator(leg).omega
+    rng = np.random.default_rng(7)
+    contacts = 0
+
+    def prime():  # the same joint Jacobians in Pinocchio's data before each call
+        pin.computeABADerivatives(leg.model, leg.data, X_INITIAL[:3], X_INITIAL[3:], np.zeros(3))
+
+    for k in rng.choice(TICKS - 1, size=25, replace=False):
+        q, v = nominal_run.X[k, :3], nominal_run.X[k, 3:]
+        d = rng.normal(scale=[50.0, 20.0, 5.0])
+        u, tau0 = nominal_run.U[k + 1], nominal_run.U[k]
+        hold = ActuatorHold(u, tau0, omega)
+        prime()
+        q1, v1 = dyn.advance(q, v, d, hold)
+        prime()
+        q_lin, v_lin, F = dyn.linearised_step(q, v, d, hold)
+        prime()
+        ahead = dyn.lookahead(q, v, d, u, tau0, True)
+        contacts += belt.force(q).normal > 0.0
+        for got, want in zip(ahead, (q1, v1, hold.torque(T), q_lin, v_lin, F), strict=False):
+            np.testing.assert_array_equal(got, want)
+        assert ahead.contact_at is None
+        prime()
+        deferred = dyn.lookahead(q, v, d, u, tau0, True, defer_contact=True)
+        if deferred.contact_at is not None:
+            prime()
+            dyn.add_contact_stiffness(deferred.F, deferred.contact_at)
+        np.testing.assert_array_equal(deferred.F, F)
+    assert 0 < contacts < 25  # both cases drawn
 
 
 def test_pass_through(leg):
