@@ -180,8 +180,9 @@ class PredictionModel:
         ∂q̈/∂q and ∂q̈/∂q̇ come from ``pin.computeABADerivatives`` with the contact force
         Jᵀf(q) and friction in the applied force (the tick's mean effort + d); the contact's
         stiffness adds M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z (e = β t̂ + ẑ, the force direction;
-        ∂J/∂q · f is left out) and friction −M⁻¹ ∂R/∂q̇; ∂q̈/∂d = M⁻¹. With the ``"euler"``
-        integrator the acceleration of the derivative call is the step's (one evaluation).
+        ∂J/∂q · f is left out; J as :meth:`add_contact_stiffness` says) and friction
+        −M⁻¹ ∂R/∂q̇; ∂q̈/∂d = M⁻¹. With the ``"euler"`` integrator the acceleration of the
+        derivative call is the step's (one evaluation).
 
         Returns:
             (q, v, F) after one tick.
@@ -201,7 +202,7 @@ class PredictionModel:
             return None
         J = pin.getFrameJacobian(
             self.model, self.data, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]  # (3, n): the contact call just computed it at q
+        )[:3]  # (3, n): see add_contact_stiffness on which configuration's Jacobian this is
         return self.neg_stiffness * ((J.T @ self.force_direction)[:, None] * J[2])
 
     def transition(
@@ -273,9 +274,11 @@ class PredictionModel:
         """Add the contact's M⁻¹ ∂(Jᵀf)/∂q at q (in contact) to F (3n, 3n) in place.
 
         As :meth:`linearised_step` does: the frame placed at q, then
-        ``pin.getFrameJacobian`` on the joint Jacobians Pinocchio holds at this moment
-        (those of its last ``computeABADerivatives`` or ``computeCoriolisMatrix`` call on
-        this data, not necessarily at q).
+        ``pin.getFrameJacobian`` on the joint Jacobians Pinocchio holds at this moment.
+        Note: those are not q's — ``computeFrameJacobian`` (the contact's call) does not
+        store them; they are from the last ``computeABADerivatives`` or
+        ``computeCoriolisMatrix`` on this data (the previous linearisation's, or the
+        law's when it shares the robot). Kept as it is so that the numbers do not move.
         """
         n = self.n
         pin.framesForwardKinematics(self.model, self.data, q)
