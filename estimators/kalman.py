@@ -186,6 +186,9 @@ class ModelFilter(abc.ABC):
         n = self.n
         step = self.lookahead(u, defer_contact=False)
         self.ahead = None
+        if self.linearise and step.F is None:  # kept without F (not the Euler integrator)
+            step = self.lookahead(u, defer_contact=False)
+            self.ahead = None
         if step.contact_at is not None:  # at the time linearised_step would evaluate it
             self.dynamics.add_contact_stiffness(step.F, step.contact_at)
         if self.linearise:

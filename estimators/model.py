@@ -243,7 +243,8 @@ class PredictionModel:
         :meth:`linearised_step`) on ``ActuatorHold(u, tau0, ω)``, from one contact
         evaluation, with the lag's constants computed once. With ``defer_contact`` the
         contact's stiffness is left out of F (``contact_at`` says where it is due) for
-        :meth:`add_contact_stiffness` to add when F is used.
+        :meth:`add_contact_stiffness` to add when F is used; with an integrator other than
+        ``"euler"`` F is then not computed at all (None: :meth:`linearised_step` later).
         """
         T = self.T
         if self.omega is None:
@@ -255,8 +256,9 @@ class PredictionModel:
         if self.integrator != "euler":
             hold = ActuatorHold(u, tau0, self.omega)
             q1, v1 = self.advance(q, v, d, hold)
-            lin = self.linearised_step(q, v, d, hold) if linearise else (None, None, None)
-            return Lookahead(q1, v1, end, *lin, None)
+            if linearise and not defer_contact:
+                return Lookahead(q1, v1, end, *self.linearised_step(q, v, d, hold), None)
+            return Lookahead(q1, v1, end, None, None, None, None)  # F left to the prediction
         total, force = self.applied(q, v, mean + d)
         dtau_dq = contact_at = None
         if linearise and defer_contact:

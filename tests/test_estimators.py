@@ -279,6 +279,10 @@ def test_lookahead_equals_advance_and_linearised_step(leg, belt, nominal_run, in
         assert ahead.contact_at is None
         prime()
         deferred = dyn.lookahead(q, v, d, u, tau0, True, defer_contact=True)
+        np.testing.assert_array_equal(deferred.q, q1)
+        if integrator != "euler":  # F is left to linearised_step
+            assert deferred.F is None
+            continue
         if deferred.contact_at is not None:
             prime()
             dyn.add_contact_stiffness(deferred.F, deferred.contact_at)
