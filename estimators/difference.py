@@ -1,8 +1,11 @@
 """Baseline: backward difference of the encoder positions, low-passed (scipy.signal).
 
 q̂ = the latest delivered position (no prediction); q̂̇ = a Butterworth low-pass of
-(q_k − q_{k−1}) / T, designed by ``scipy.signal.butter`` and run sample by sample by
-``scipy.signal.sosfilt`` with its state carried between ticks.
+(q_k − q_{k−1}) / T, designed by ``scipy.signal.butter`` as second-order sections and run
+sample by sample with its state carried between ticks: the transposed direct form II
+recursion of ``scipy.signal.sosfilt``, in its order of operations (the same numbers,
+bit for bit; ``tests/test_estimators.py`` checks it against ``sosfilt``), on all joints at
+once — one ``sosfilt`` call per 3-sample tick cost ≈ 35 µs of argument checks.
 
 Its delay, stated (:attr:`FilteredDifference.delay`): the device's d T, plus T/2 for the
 backward difference, plus the filter's group delay at low frequency (for the default
@@ -68,6 +71,7 @@ class FilteredDifference:
         self.n = robot.n
         self.T = T
         self.sos = signal.butter(int(order), cutoff_hz, fs=1.0 / T, output="sos")
+        self.sections = [tuple(float(c) for c in row) for row in self.sos]  # (b₀ b₁ b₂ a₀ a₁ a₂)
         b, a = signal.sos2tf(self.sos)
         _, gd = signal.group_delay((b, a), w=[1e-6], fs=1.0 / T)  # samples at ~DC
         self.filter_delay = float(gd[0]) * T
@@ -95,19 +99,35 @@ class FilteredDifference:
         flagged = 0
         if self.t_last is None or measurement.t > self.t_last + 0.5 * self.T:
             ticks = 1 if self.t_last is None else round((measurement.t - self.t_last) / self.T)
+            ticks = max(ticks, 1)
             q_new = np.asarray(measurement.q, dtype=float)
-            valid = np.asarray(measurement.valid, dtype=bool)
-            jump = np.abs(q_new - self.q) > self.max_step * max(ticks, 1)
-            accept = valid & ~jump
-            flagged = int((~accept).sum())
-            if self.t_last is not None:
-                v_raw = np.where(accept, (q_new - self.q) / (max(ticks, 1) * self.T), self.v_raw)
+            step = q_new - self.q
+            jump = np.abs(step) > self.max_step * ticks
+            accept = np.asarray(measurement.valid, dtype=bool) & ~jump
+            if accept.all():
+                if self.t_last is not None:
+                    self.v_raw = step / (ticks * self.T)
+                self.q = q_new.copy()
             else:
-                v_raw = self.v_raw
-            self.q = np.where(accept, q_new, self.q)
-            self.v_raw = v_raw
-            out, self.zi = signal.sosfilt(self.sos, v_raw[:, None], axis=-1, zi=self.zi)
-            self.v = out[:, 0]
+                flagged = int((~accept).sum())
+                if self.t_last is not None:
+                    self.v_raw = np.where(accept, step / (ticks * self.T), self.v_raw)
+                self.q = np.where(accept, q_new, self.q)
+            self.v = self.filter(self.v_raw)
             self.t_last = measurement.t
         self.flagged_total += flagged
         return Estimate(self.q.copy(), self.v.copy(), flagged)
+
+    def filter(self, x: np.ndarray) -> np.ndarray:
+        """One sample x (n,) per joint through the low-pass, state advanced; the output (n,).
+
+        Section s with state (z₀, z₁) per joint: y = b₀x + z₀, z₀ ← b₁x − a₁y + z₁,
+        z₁ ← b₂x − a₂y, as ``sosfilt`` computes it; y feeds the next section.
+        """
+        for (b0, b1, b2, _, a1, a2), z in zip(self.sections, self.zi, strict=True):
+            y = b0 * x + z[:, 0]
+            z0 = b1 * x - a1 * y + z[:, 1]
+            z[:, 1] = b2 * x - a2 * y
+            z[:, 0] = z0
+            x = y
+        return x
