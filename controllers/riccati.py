@@ -61,6 +61,7 @@ __all__ = [
     "BatchCareSolution",
     "CareSolution",
     "CareSolver",
+    "NewtonRun",
     "care_residual",
     "solve_care",
     "solve_care_batch",
@@ -436,17 +437,17 @@ class _NewtonResult(NamedTuple):
     reason: str  # why not accepted ("" when accepted)
     stalled: bool  # stopped because the residual stopped falling (X is the best iterate)
     r: _Residual  # residual at X
+    factors: tuple | None  # LU factors of the last Kronecker operator factorised (or given)
 
 
 def _newton(
     A: np.ndarray,
     S: np.ndarray,
-    Q: np.ndarray,
     X: np.ndarray,
-    q_norm: float,
+    w: _Weights,
     tol: float,
     max_iter: int,
-    q_min: float = 0.0,
+    factors: tuple | None = None,
 ) -> _NewtonResult:
     """Newton–Kleinman in residual-correction form from X, with exact line search.
 
@@ -456,7 +457,9 @@ def _newton(
     of the residual norm. Once the relative residual is below ``_CHORD_RESIDUAL`` the next
     step reuses the LU factors of the last step's operator (a chord step: the operator has
     changed by a relative O(‖S D‖), so the step still gains orders of magnitude, for a
-    triangular solve instead of a factorisation); never two chord steps in a row. The run
+    triangular solve instead of a factorisation); never two chord steps in a row. Given
+    ``factors`` (of an earlier solve of a nearby problem: the previous control tick's), the
+    first step may be such a chord step too. The run
     stops as stalled after ``_STALL_STEPS`` steps that do not halve the smallest residual
     norm, and as diverged when the norm exceeds ``_DIVERGENCE_FACTOR`` times it. It keeps
     the iterate with the smallest residual: that is what a failed run reports, so a polish
@@ -465,26 +468,29 @@ def _newton(
     Args:
         A: State matrix, shape (m, m).
         S: B R⁻¹ Bᵀ, shape (m, m).
-        Q: Symmetric state weight, shape (m, m).
         X: Start, symmetric, shape (m, m).
-        q_norm: ‖Q‖_F.
+        w: The weights: Q (symmetric), ‖Q‖_F and λ_min(Q) (> 0 allows the cheap
+            stabilising certificate).
         tol: Relative residual to accept.
         max_iter: Newton (and chord) steps at most.
-        q_min: λ_min(Q) when known (> 0 allows the cheap certificate), else 0.
+        factors: LU factors of a Kronecker-form operator of this size (from an earlier
+            run's result) for a first chord step, or None.
     """
+    Q, q_norm = w.Q, w.q_norm
     r = _residual(A, S, Q, X, q_norm)
-    best, best_norm, stale, factors = (X, r), math.inf, 0, None
+    best, best_norm, stale, latest = (X, r), math.inf, 0, factors
     for it in range(max_iter + 1):
         norm = r.norm  # the run's own tests (stall, divergence, best) use ‖res‖_F itself
         if not math.isfinite(norm):
             return _failed(best, it, f"non-finite residual after {it} steps", False)
         if _converged(r, tol):
-            if _is_stabilising(A, r, X, q_min):
+            if _is_stabilising(A, r, X, w.q_min):
                 rel = r.norm / _scale(r)
-                return _new(_NewtonResult, (X, it, rel, True, "", False, r))
-            return _failed((X, r), it, "converged to a non-stabilising solution", False)
+                return _new(_NewtonResult, (X, it, rel, True, "", False, r, latest))
+            why = "converged to a non-stabilising solution"
+            return _failed((X, r), it, why, False, latest)
         if norm > _DIVERGENCE_FACTOR * best_norm:
-            return _failed(best, it, f"diverged (residual {_relative(r):.1e})", False)
+            return _failed(best, it, f"diverged (residual {_relative(r):.1e})", False, latest)
         if norm <= 0.5 * best_norm:
             stale = 0
         else:
@@ -493,7 +499,7 @@ def _newton(
             best, best_norm = (X, r), norm
         if stale >= _STALL_STEPS:
             why = f"stalled at residual {_relative(best[1]):.1e} after {it} steps"
-            return _failed(best, it, why, True)
+            return _failed(best, it, why, True, latest)
         if it == max_iter:
             break
         if factors is not None and norm <= _CHORD_RESIDUAL * r.low:
@@ -504,7 +510,9 @@ def _newton(
                 continue
         D, ok, factors = _lyapunov(_closed_loop_ext(r, A), r.res)  # (−A_cl)ᵀD + D(−A_cl) = res
         if not ok:
-            return _failed(best, it, "singular Lyapunov operator", False)
+            return _failed(best, it, "singular Lyapunov operator", False, latest)
+        if factors is not None:
+            latest = factors
         X_full = X + D
         r_full = _residual(A, S, Q, X_full, q_norm)
         if r_full.norm > _LINE_SEARCH_RATIO * norm and math.isfinite(r_full.norm):
@@ -513,14 +521,18 @@ def _newton(
             r_full = _residual(A, S, Q, X_full, q_norm)
         X, r = X_full, r_full
     why = f"residual {_relative(best[1]):.1e} > tol after {max_iter} steps"
-    return _failed(best, max_iter, why, True)
+    return _failed(best, max_iter, why, True, latest)
 
 
 def _failed(
-    best: tuple[np.ndarray, _Residual], it: int, reason: str, stalled: bool
+    best: tuple[np.ndarray, _Residual],
+    it: int,
+    reason: str,
+    stalled: bool,
+    factors: tuple | None = None,
 ) -> _NewtonResult:
     X, r = best
-    return _NewtonResult(X, it, float(_relative(r)), False, reason, stalled, r)
+    return _NewtonResult(X, it, float(_relative(r)), False, reason, stalled, r, factors)
 
 
 # --------------------------------------------------------------------- input handling
@@ -853,10 +865,9 @@ def _solve(
     max_iter: int,
 ) -> CareSolution:
     """Warm Newton from X0, then the direct methods; inputs already validated."""
-    Q, R, q_norm, q_min, t = w.Q, w.R, w.q_norm, w.q_min, w.t
     tried: list[str] = []
     if X0 is not None:
-        nk = _newton(A, S, Q, X0, q_norm, tol, max_iter, q_min)
+        nk = _newton(A, S, X0, w, tol, max_iter)
         if nk.accepted:
             return CareSolution(nk.X, "newton-kleinman", nk.iterations, nk.residual, False)
         tried.append(f"newton-kleinman from X0: {nk.reason}")
@@ -864,20 +875,20 @@ def _solve(
 
     for index, (method, start) in enumerate(_DIRECT_METHODS):
         try:
-            X_start = start(A, B, Q, R, S, t)
+            X_start = start(A, B, w.Q, w.R, S, w.t)
         except (np.linalg.LinAlgError, ValueError) as exc:
             tried.append(f"{method}: {type(exc).__name__}: {exc}")
             continue
         if not np.all(np.isfinite(X_start)):
             tried.append(f"{method}: non-finite solution")
             continue
-        nk = _newton(A, S, Q, X_start, q_norm, tol, max_iter, q_min)
+        nk = _newton(A, S, X_start, w, tol, max_iter)
         if nk.accepted:
             recovered = X0 is not None or index > 0
             return CareSolution(nk.X, method, nk.iterations, nk.residual, recovered)
         tried.append(f"{method} + Newton polish: {nk.reason}")
         if nk.stalled:
-            floor = _rounding_floor(A, S, Q, nk.X, float(_scale(nk.r)))
+            floor = _rounding_floor(A, S, w.Q, nk.X, float(_scale(nk.r)))
             if floor > tol and _is_stabilising(A, nk.r, nk.X):
                 raise RiccatiError(
                     f"CARE (m={A.shape[0]}, k={B.shape[1]}) not solvable to tol={tol:.1e} in "
@@ -981,7 +992,7 @@ class CareSolver:
         except (np.linalg.LinAlgError, ValueError):
             X_start = None
         if X_start is not None and np.all(np.isfinite(X_start)):
-            nk = _newton(A, S, w.Q, X_start, w.q_norm, self.tol, self.max_iter, w.q_min)
+            nk = _newton(A, S, X_start, w, self.tol, self.max_iter)
             if nk.accepted:
                 return CareSolution(nk.X, "schur-scaled", nk.iterations, nk.residual, False)
         return self.solve(A, B)
@@ -997,17 +1008,95 @@ class CareSolver:
             B: Input matrix, shape (m, k).
             X0: Symmetric warm start, shape (m, m).
         """
+        return self.newton_run(A, B, X0).solution
+
+    def newton_run(
+        self, A: np.ndarray, B: np.ndarray, X0: np.ndarray, factors: tuple | None = None
+    ) -> NewtonRun:
+        """:meth:`newton`, optionally reusing an earlier run's LU factors for its first step.
+
+        With ``factors`` from the previous control tick's run (the Kronecker-form operator
+        of a problem 1 ms away), a start already within ``_CHORD_RESIDUAL`` of the solution
+        is corrected by a triangular solve with them instead of a new factorisation (a chord
+        step); a chord step that does not reach ``tol`` is followed by full Newton steps,
+        and every answer passes the same residual and stabilising tests.
+
+        Args:
+            A: State matrix, shape (m, m).
+            B: Input matrix, shape (m, k).
+            X0: Symmetric warm start, shape (m, m).
+            factors: :attr:`NewtonRun.factors` of an earlier run with the same (m, k), or
+                None.
+
+        Returns:
+            The solution (None when Newton fails) and the newest LU factors.
+        """
         A = np.ascontiguousarray(A, dtype=np.float64)  # as _checked, inline: once per tick
         B = np.ascontiguousarray(B, dtype=np.float64)
         if A.shape != self._shape_a or B.shape != self._shape_b:
             self._checked(A, B)  # raises, naming the array
         w = self._w
-        nk = _newton(
-            A, _input_weight(B, w.u_inv), w.Q, X0, w.q_norm, self.tol, self.max_iter, w.q_min
-        )
+        S = _input_weight(B, w.u_inv)
+        nk = _newton(A, S, X0, w, self.tol, self.max_iter, factors)
         if not nk.accepted:
-            return None
-        return CareSolution(nk.X, "newton-kleinman", nk.iterations, nk.residual, False)
+            return _new(NewtonRun, (None, nk.factors))
+        sol = _new(CareSolution, (nk.X, "newton-kleinman", nk.iterations, nk.residual, False))
+        return _new(NewtonRun, (sol, nk.factors))
+
+    def solve_batch(
+        self, A: np.ndarray, B: np.ndarray, X0: np.ndarray | None = None
+    ) -> BatchCareSolution:
+        """:func:`solve_care_batch` with these weights (see there).
+
+        Args:
+            A: State matrices, shape (b, m, m).
+            B: Input matrices, shape (b, m, k).
+            X0: Symmetric warm starts, shape (b, m, m), or None.
+
+        Raises:
+            StateShapeError: On inconsistent shapes.
+            RiccatiError: If a member's fallback finds no stabilising solution.
+        """
+        A = np.asarray(A, dtype=float)
+        B = np.asarray(B, dtype=float)
+        m, k = self._shape_b
+        if A.ndim != 3 or A.shape[1:] != (m, m):
+            raise StateShapeError("A", ("B", m, m), A.shape)
+        nb = A.shape[0]
+        if B.shape != (nb, m, k):
+            raise StateShapeError("B", (nb, m, k), B.shape)
+        if X0 is None:
+            X = np.zeros((nb, m, m))
+            iterations = np.zeros(nb, dtype=int)
+            residual = np.full(nb, np.inf)
+            accepted = np.zeros(nb, dtype=bool)
+        else:
+            X = np.array(X0, dtype=float)
+            if X.shape != (nb, m, m):
+                raise StateShapeError("X0", (nb, m, m), X.shape)
+            S = _input_weight(B, self._w.u_inv)  # B R⁻¹ Bᵀ, (b, m, m)
+            X, iterations, residual, accepted = _newton_batch(
+                A, S, X, self._w, self.tol, self.max_iter
+            )
+        fallback = ~accepted
+        for i in np.flatnonzero(fallback):
+            sol = self.solve(A[i], B[i], None if X0 is None else X0[i])
+            X[i], iterations[i], residual[i] = sol.X, sol.iterations, sol.residual
+        return BatchCareSolution(X, iterations, residual, fallback)
+
+
+class NewtonRun(NamedTuple):
+    """Result of :meth:`CareSolver.newton_run`.
+
+    Attributes:
+        solution: The accepted solution, or None when Newton–Kleinman failed.
+        factors: LU factors of the newest Kronecker-form Lyapunov operator (an opaque
+            object for the next run's first chord step), or None (no Kronecker solve,
+            e.g. m > ``KRONECKER_MAX_STATES``).
+    """
+
+    solution: CareSolution | None
+    factors: tuple | None
 
 
 # ------------------------------------------------------------------------- batched CARE
@@ -1035,14 +1124,7 @@ class BatchCareSolution:
 
 
 def _newton_batch(
-    A: np.ndarray,
-    S: np.ndarray,
-    Q: np.ndarray,
-    X: np.ndarray,
-    q_norm: float,
-    tol: float,
-    max_iter: int,
-    q_min: float = 0.0,
+    A: np.ndarray, S: np.ndarray, X: np.ndarray, w: _Weights, tol: float, max_iter: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_newton` for a stack (b, m, m), with the same kernels, step rule and tests.
 
@@ -1056,6 +1138,7 @@ def _newton_batch(
         X (b, m, m) (accepted members' solutions; others unspecified), iterations (b,),
         relative residuals (b,) and the accepted mask (b,).
     """
+    Q, q_norm = w.Q, w.q_norm
     nb = A.shape[0]
     X = X.copy()
     iterations = np.zeros(nb, dtype=int)
@@ -1071,7 +1154,7 @@ def _newton_batch(
         if np.any(done):
             idx = active[done]
             member = _member(r, done)
-            stable = _is_stabilising(A[idx], member, X[idx], q_min)
+            stable = _is_stabilising(A[idx], member, X[idx], w.q_min)
             accepted[idx[stable]] = True
             residual[idx] = _relative(member)
             iterations[idx] = it
@@ -1106,23 +1189,15 @@ def _newton_batch(
     return X, iterations, residual, accepted
 
 
-def solve_care_batch(
-    A: np.ndarray,
-    B: np.ndarray,
-    Q: np.ndarray,
-    R: np.ndarray,
-    X0: np.ndarray | None = None,
-    *,
-    tol: float = 1e-10,
-    max_iter: int = 8,
-) -> BatchCareSolution:
+def solve_care_batch(A: np.ndarray, B: np.ndarray, Q, R, X0=None, **options) -> BatchCareSolution:
     """Stabilising solutions of Aᵢᵀ X + X Aᵢ − X Bᵢ R⁻¹ Bᵢᵀ X + Q = 0 for a batch.
 
     Newton–Kleinman from ``X0`` for all members at once, with the kernels, step rule and
     acceptance test of :func:`solve_care` (each step one batched ``numpy.linalg.solve`` on
     the (B, p, p) symmetric Kronecker systems, p = m(m+1)/2). Members that are not
     accepted within ``max_iter`` steps, and all members when ``X0`` is None, are solved by
-    :func:`solve_care` one by one (warm from their X0 when given).
+    :func:`solve_care` one by one (warm from their X0 when given). The same as
+    ``CareSolver(Q, R, **options).solve_batch(A, B, X0)``.
 
     Args:
         A: State matrices, shape (B, m, m).
@@ -1130,47 +1205,15 @@ def solve_care_batch(
         Q: State weight, shape (m, m), symmetric.
         R: Input weight, shape (k, k), symmetric positive definite.
         X0: Symmetric warm starts, shape (B, m, m), or None.
-        tol: Relative residual to accept [dimensionless].
-        max_iter: Newton steps of the vectorised run.
+        **options: ``tol`` (relative residual to accept, default 1e-10) and ``max_iter``
+            (Newton steps of the vectorised run, default 8), as for :func:`solve_care`.
 
     Returns:
         The solutions and per-member diagnostics.
 
     Raises:
         StateShapeError: On inconsistent shapes.
+        ParameterError: On bad weights or options.
         RiccatiError: If a member's fallback finds no stabilising solution.
     """
-    A = np.asarray(A, dtype=float)
-    Bm = np.asarray(B, dtype=float)
-    if A.ndim != 3 or A.shape[1] != A.shape[2]:
-        raise StateShapeError("A", ("B", "m", "m"), A.shape)
-    nb, m, _ = A.shape
-    if Bm.ndim != 3 or Bm.shape[:2] != (nb, m):
-        raise StateShapeError("B", (nb, m, "k"), Bm.shape)
-    Q = np.ascontiguousarray(Q, dtype=np.float64)
-    R = np.ascontiguousarray(R, dtype=np.float64)
-    if Q.shape != (m, m):
-        raise StateShapeError("Q", (m, m), Q.shape)
-    k = Bm.shape[2]
-    if R.shape != (k, k):
-        raise StateShapeError("R", (k, k), R.shape)
-    _check_options(tol, max_iter)
-    w = _weights(Q, R)
-    if X0 is None:
-        X = np.zeros((nb, m, m))
-        iterations = np.zeros(nb, dtype=int)
-        residual = np.full(nb, np.inf)
-        accepted = np.zeros(nb, dtype=bool)
-    else:
-        X = np.array(X0, dtype=float)
-        if X.shape != (nb, m, m):
-            raise StateShapeError("X0", (nb, m, m), X.shape)
-        S = _input_weight(Bm, w.u_inv)  # B R⁻¹ Bᵀ, (B, m, m)
-        X, iterations, residual, accepted = _newton_batch(
-            A, S, w.Q, X, w.q_norm, tol, max_iter, w.q_min
-        )
-    fallback = ~accepted
-    for i in np.flatnonzero(fallback):
-        sol = solve_care(A[i], Bm[i], Q, R, None if X0 is None else X0[i], tol=tol)
-        X[i], iterations[i], residual[i] = sol.X, sol.iterations, sol.residual
-    return BatchCareSolution(X, iterations, residual, fallback)
+    return CareSolver(Q, R, **options).solve_batch(A, B, X0)

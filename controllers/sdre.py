@@ -50,6 +50,10 @@ def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
     return rows, cols
 
 
+#: ``tuple.__new__``: builds a NamedTuple without its Python-level ``__new__`` (per tick).
+_new = tuple.__new__
+
+
 class GainSolve(NamedTuple):
     """One tick's Riccati solution, before :meth:`RiccatiGain.accept` takes it.
 
@@ -57,8 +61,12 @@ class GainSolve(NamedTuple):
         X: The solution K(x), shape (2n, 2n) (or (B, 2n, 2n) for a batch).
         residual: Its relative CARE residual (largest of the batch) [dimensionless].
         recovered: Whether a fallback was needed (count of members for a batch).
-        newton_steps: Newton–Kleinman steps of the warm solve (0 for a cold one).
+        newton_steps: Newton–Kleinman (and chord) steps of the warm solve (0 for a cold
+            one).
         fresh: False when no method succeeded and the last good solution is held.
+        factors: LU factors of the newest Lyapunov operator of the warm solve
+            (:attr:`~controllers.riccati.NewtonRun.factors`), for the next tick's first
+            step; None when there are none.
     """
 
     X: np.ndarray
@@ -66,23 +74,28 @@ class GainSolve(NamedTuple):
     recovered: int
     newton_steps: int
     fresh: bool
+    factors: tuple | None = None
 
 
 class RiccatiGain:
     """K(x) of equation (10), solved at every tick, warm-started from the last ticks.
 
     The warm start is the polynomial extrapolation of the last solutions (order
-    ``extrapolation``: 0 the previous solution, 1 linear, 2 quadratic). At 1 kHz along the
-    leg's gait the quadratic prediction is within ~1e-8 of the new solution, so one
-    Newton–Kleinman step reaches the tolerance at almost every tick (the previous solution
-    needs two or three). A start that fails is retried from the previous solution, then
-    the fallback chain of :func:`~controllers.riccati.solve_care` runs.
+    ``extrapolation``: 0 the previous solution, 1 linear, 2 quadratic, … 4 quartic). At
+    1 kHz along the leg's gait the quartic prediction's relative residual is ≈ 2e-10
+    (median; the quadratic one's 1e-7), so one step reaches the tolerance at almost every
+    tick, and that step is a chord step: a triangular solve with the LU factors of the
+    last Lyapunov operator factorised, carried from tick to tick
+    (:meth:`~controllers.riccati.CareSolver.newton_run`), instead of assembling and
+    factorising a new one; a full Newton step (new factors) follows when it falls short.
+    A start that fails is retried from the previous solution, then the fallback chain of
+    :func:`~controllers.riccati.solve_care` runs.
 
     Args:
         n: Number of joints (the state has 2n entries).
         Q: State weight, shape (2n, 2n), or its diagonal (2n,).
         R: Input weight, shape (n, n), or its diagonal (n,), or a scalar.
-        extrapolation: Order of the warm-start extrapolation, 0, 1 or 2.
+        extrapolation: Order of the warm-start extrapolation, 0 to 4.
         tol: Relative CARE residual to accept [dimensionless].
 
     Attributes:
@@ -93,9 +106,9 @@ class RiccatiGain:
         newton_steps: Newton–Kleinman steps of the accepted warm solves since :meth:`reset`.
     """
 
-    def __init__(self, n: int, Q, R, *, extrapolation: int = 2, tol: float = 1e-10) -> None:
-        if extrapolation not in (0, 1, 2):
-            raise ParameterError(f"extrapolation must be 0, 1 or 2, got {extrapolation!r}")
+    def __init__(self, n: int, Q, R, *, extrapolation: int = 4, tol: float = 1e-10) -> None:
+        if extrapolation not in (0, 1, 2, 3, 4):
+            raise ParameterError(f"extrapolation must be 0, 1, 2, 3 or 4, got {extrapolation!r}")
         self.n = n
         self.Q = spd_matrix("Q", Q, 2 * n)
         self.R = spd_matrix("R", R, n)
@@ -105,12 +118,14 @@ class RiccatiGain:
         self._A = np.zeros((2 * n, 2 * n))
         self._A[:n, n:] = np.eye(n)
         self._B = np.zeros((2 * n, n))
+        self._A22, self._B2 = self._A[n:, n:], self._B[n:]  # the blocks sdc_pair writes
         self.reset()
 
     def reset(self) -> None:
         """Forget the warm start and the counters."""
         self.X: np.ndarray | None = None
         self._history: list[np.ndarray] = []  # last solutions, newest first
+        self._factors: tuple | None = None  # LU of the newest Lyapunov operator
         self.recoveries = 0
         self.solves = 0
         self.max_residual = 0.0
@@ -118,9 +133,8 @@ class RiccatiGain:
 
     def sdc_pair(self, M_inv: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A, B of equation (7) from M⁻¹ (n, n) and C (n, n); reuses two buffers."""
-        n = self.n
-        np.matmul(-M_inv, C, out=self._A[n:, n:])
-        self._B[n:, :] = M_inv
+        np.matmul(-M_inv, C, out=self._A22)
+        self._B2[...] = M_inv
         return self._A, self._B
 
     def predict(self) -> np.ndarray | None:
@@ -133,7 +147,22 @@ class RiccatiGain:
             return h[0]
         if order == 1:
             return 2.0 * h[0] - h[1]
-        return 3.0 * (h[0] - h[1]) + h[2]
+        if order == 2:
+            return 3.0 * (h[0] - h[1]) + h[2]
+        if order == 3:  # 4 h0 − 6 h1 + 4 h2 − h3, in place on one new array
+            start = np.add(h[0], h[2])
+            start *= 4.0
+            rest = h[1] * 6.0
+            rest += h[3]
+            start -= rest
+            return start
+        start = np.subtract(h[0], h[3])  # 5 h0 − 10 h1 + 10 h2 − 5 h3 + h4
+        start *= 5.0
+        rest = np.subtract(h[1], h[2])
+        rest *= 10.0
+        start -= rest
+        start += h[4]
+        return start
 
     def cold_solution(self, A: np.ndarray, B: np.ndarray) -> CareSolution:
         """The CARE solved without a warm start (the first tick of a trial)."""
@@ -155,11 +184,13 @@ class RiccatiGain:
             sol = self.cold_solution(A, B)  # raises RiccatiError: nothing to hold
             return GainSolve(sol.X, sol.residual, sol.recovered, 0, True)
         start = self.predict()
-        sol = self.care.newton(A, B, start)
+        run = self.care.newton_run(A, B, start, self._factors)
+        sol = run.solution
         if sol is None and start is not self.X:
-            sol = self.care.newton(A, B, self.X)
+            run = self.care.newton_run(A, B, self.X, run.factors)
+            sol = run.solution
         if sol is not None:
-            return GainSolve(sol.X, sol.residual, False, sol.iterations, True)
+            return _new(GainSolve, (sol.X, sol.residual, False, sol.iterations, True, run.factors))
         try:
             sol = self.care.solve(A, B)
         except RiccatiError:
@@ -173,6 +204,7 @@ class RiccatiGain:
         self.newton_steps += result.newton_steps
         if result.fresh:
             self.max_residual = max(self.max_residual, result.residual)
+            self._factors = result.factors
             self.X = result.X
             self._history.insert(0, result.X)
             del self._history[self.extrapolation + 1 :]
