@@ -296,7 +296,7 @@ def _lyapunov(
             op_t = m_ext[plan.first]  # (p, p), the operator transposed (C order)
             op_t += m_ext[plan.second]
             # op_t.T: Fortran order, no copy; positional overwrite_a = overwrite_b = 1
-            lu, piv, d, info = lapack.dgesv(op_t.T, rhs.take(plan.upper), 1, 1)
+            lu, piv, d, info = lapack.dgesv(op_t.T, rhs.ravel()[plan.upper], 1, 1)
             if info != 0:
                 return None, False, None
             return d[plan.unpack], True, (lu, piv)
@@ -339,7 +339,7 @@ def _lyapunov_resolve(factors: tuple, rhs: np.ndarray) -> np.ndarray | None:
     """D from the LU factors of an earlier Kronecker-form operator (a chord step), (n, n)."""
     n = rhs.shape[-1]
     plan = _kronecker_plan(n)
-    d, info = lapack.dgetrs(factors[0], factors[1], rhs.take(plan.upper), 0, 1)
+    d, info = lapack.dgetrs(factors[0], factors[1], rhs.ravel()[plan.upper], 0, 1)
     if info != 0:
         return None
     return d[plan.unpack]
@@ -557,6 +557,7 @@ class _Weights(NamedTuple):
     Q: np.ndarray  # symmetric part of Q, (m, m)
     R: np.ndarray  # (k, k)
     u_inv: np.ndarray  # U⁻¹ for R = UᵀU, (k, k)
+    u_diag: np.ndarray | None  # its diagonal (k,) when R is diagonal (then so is U⁻¹), else None
     q_norm: float  # ‖Q‖_F
     q_min: float  # λ_min(Q), for the stabilising certificate
     t: np.ndarray  # the direct methods' diagonal scaling, (m,)
@@ -582,16 +583,20 @@ def _weights(Q: np.ndarray, R: np.ndarray) -> _Weights:
     if w is None:
         _check_finite(Q=Q, R=R)
         Qs = _symmetric(Q)
+        u_inv = _r_factor(R)
+        diagonal = not np.any(R - np.diag(np.diag(R)))
         w = _Weights(
             Qs,
             R.copy(),
-            _r_factor(R),
+            u_inv,
+            np.diag(u_inv).copy() if diagonal else None,
             math.sqrt(np.vdot(Qs, Qs)),
             float(np.linalg.eigvalsh(Qs)[0]),
             _scaling(Qs),
         )
-        for arr in (w.Q, w.R, w.u_inv, w.t):  # shared by every solve with these weights
-            arr.setflags(write=False)
+        for arr in (w.Q, w.R, w.u_inv, w.u_diag, w.t):  # shared by every solve with them
+            if arr is not None:
+                arr.setflags(write=False)
         if len(_WEIGHTS_CACHE) >= _WEIGHTS_CACHE_SIZE:
             del _WEIGHTS_CACHE[next(iter(_WEIGHTS_CACHE))]  # the oldest entry
         _WEIGHTS_CACHE[key] = w
@@ -649,12 +654,15 @@ def _r_factor(R: np.ndarray) -> np.ndarray:
     return u_inv
 
 
-def _input_weight(B: np.ndarray, u_inv: np.ndarray) -> np.ndarray:
-    """S = B R⁻¹ Bᵀ = F Fᵀ with F = B U⁻¹, exactly symmetric, for B (m, k) or (b, m, k)."""
+def _input_weight(B: np.ndarray, w: _Weights) -> np.ndarray:
+    """S = B R⁻¹ Bᵀ = F Fᵀ with F = B U⁻¹, exactly symmetric, for B (m, k) or (b, m, k).
+
+    For a diagonal R, F is B scaled column by column (the same numbers as the product).
+    """
     if B.ndim == 2:
-        F = np.dot(B, u_inv)  # (m, k)
+        F = B * w.u_diag if w.u_diag is not None else np.dot(B, w.u_inv)  # (m, k)
         return np.dot(F, F.T)
-    F = B @ u_inv  # (b, m, k)
+    F = B @ w.u_inv  # (b, m, k)
     return F @ F.transpose(0, 2, 1)
 
 
@@ -852,7 +860,7 @@ def solve_care(
     A, B, Q, R, X0 = _validated(A, B, Q, R, X0)
     _check_options(tol, max_iter)
     w = _weights(Q, R)
-    return _solve(A, B, w, _input_weight(B, w.u_inv), X0, tol, max_iter)
+    return _solve(A, B, w, _input_weight(B, w), X0, tol, max_iter)
 
 
 def _solve(
@@ -967,7 +975,7 @@ class CareSolver:
         A, B = self._checked(A, B)
         if X0 is not None:
             X0 = _symmetric(_as_matrix("X0", X0, self._shape_a))
-        S = _input_weight(B, self._w.u_inv)
+        S = _input_weight(B, self._w)
         return _solve(A, B, self._w, S, X0, self.tol, self.max_iter)
 
     def solve_scaled(self, A: np.ndarray, B: np.ndarray) -> CareSolution:
@@ -986,7 +994,7 @@ class CareSolver:
         """
         A, B = self._checked(A, B)
         w = self._w
-        S = _input_weight(B, w.u_inv)
+        S = _input_weight(B, w)
         try:
             X_start = _start_schur_scaled(A, B, w.Q, w.R, S, w.t)
         except (np.linalg.LinAlgError, ValueError):
@@ -1036,7 +1044,7 @@ class CareSolver:
         if A.shape != self._shape_a or B.shape != self._shape_b:
             self._checked(A, B)  # raises, naming the array
         w = self._w
-        S = _input_weight(B, w.u_inv)
+        S = _input_weight(B, w)
         nk = _newton(A, S, X0, w, self.tol, self.max_iter, factors)
         if not nk.accepted:
             return _new(NewtonRun, (None, nk.factors))
@@ -1074,7 +1082,7 @@ class CareSolver:
             X = np.array(X0, dtype=float)
             if X.shape != (nb, m, m):
                 raise StateShapeError("X0", (nb, m, m), X.shape)
-            S = _input_weight(B, self._w.u_inv)  # B R⁻¹ Bᵀ, (b, m, m)
+            S = _input_weight(B, self._w)  # B R⁻¹ Bᵀ, (b, m, m)
             X, iterations, residual, accepted = _newton_batch(
                 A, S, X, self._w, self.tol, self.max_iter
             )
