@@ -154,17 +154,7 @@ def loop_gain(loop: SampledLoop, operator: np.ndarray, omega: np.ndarray) -> np.
     return np.einsum("ij,fjk->fik", operator, loop.response(omega))
 
 
-def linearise_law(
-    plant,
-    law,
-    reference,
-    t: float,
-    dt: float,
-    step: float = STEP,
-    *,
-    actuator_bandwidth=None,
-    delay: int = 0,
-) -> SampledLoop:
+def linearise_law(plant, law, reference, t: float, dt: float, **options) -> SampledLoop:
     """The sampled closed loop of ``law`` on ``plant`` about the reference at time ``t``.
 
     Args:
@@ -176,9 +166,8 @@ def linearise_law(
         reference: ``reference(t) -> (r, ṙ, r̈)``.
         t: Instant [s].
         dt: Controller period [s].
-        step: Finite-difference step.
-        actuator_bandwidth: The actuators' lag [rad/s] (see :func:`linearise_loop`).
-        delay: The device's delay [ticks] (see :func:`linearise_loop`).
+        **options: ``step``, ``actuator_bandwidth`` and ``delay``, passed to
+            :func:`linearise_loop` (which documents and checks them).
     """
     r, rd, rdd = reference(t)
     n = r.size
@@ -192,9 +181,7 @@ def linearise_law(
         return law.command(t, y[:n], y[n:], sample).unsaturated
 
     law.update(t, r, rd, sample, law.command(t, r, rd, sample))
-    return linearise_loop(
-        dynamics, control, x, dt, step, actuator_bandwidth=actuator_bandwidth, delay=delay
-    )
+    return linearise_loop(dynamics, control, x, dt, **options)
 
 
 def contraction(
