@@ -199,9 +199,11 @@ def run_gait(duration: float | None, repeats: int) -> None:
     gain.reset()
     for i in range(count):
         gain.solve(M_inv[i], terms[i].C)
+    warm = max(gain.solves - 1, 1)
     print(
-        f"RiccatiGain: {gain.newton_steps / max(gain.solves - 1, 1):.2f} Newton steps per warm "
-        f"solve, {gain.recoveries} recoveries"
+        f"RiccatiGain: {gain.newton_steps / warm:.2f} Newton or chord steps per warm solve, "
+        f"a new LU factorisation at {gain.factorisations / warm:.1%} of them, "
+        f"{gain.recoveries} recoveries"
     )
 
 

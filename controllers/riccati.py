@@ -9,10 +9,14 @@ tick at states 1 ms apart, so the first choice with a previous solution ``X0`` i
 Newton–Kleinman warm-started from it: two Lyapunov solves, each a 21 × 21 linear system for
 the 6-state leg (the symmetric Kronecker form of the Lyapunov operator, built by one gather
 from precomputed indices), and when the residual is then just above ``tol`` a chord step
-that reuses the last LU factors. When a full Newton step does not lower the residual
-enough, the step length is chosen by exact line search (Benner & Byers 1998): the residual
-along the Newton direction is a quartic in the step length whose coefficients follow from the
-two residuals already computed, so the safeguard costs one more residual evaluation. A run
+that reuses the last LU factors. :meth:`CareSolver.newton_run` also takes the factors of an
+earlier run (the previous control tick's), so that a start within ``_CHORD_RESIDUAL`` of
+the solution (the SDRE gain's quartic extrapolation) is corrected by a triangular solve
+alone; full steps follow when it falls short. When a full Newton step does not lower the
+residual enough, the step length is chosen by exact line search (Benner & Byers 1998): the
+residual along the Newton direction is a quartic in the step length whose coefficients follow
+from the two residuals already computed, so the safeguard costs one more residual
+evaluation. A run
 that stalls (two steps that do not halve the residual), diverges or converges to a
 non-stabilising solution (a warm start that is not stabilising) stops early.
 

@@ -103,7 +103,10 @@ class RiccatiGain:
             last good gain) was used, since :meth:`reset`.
         solves: Number of solves since :meth:`reset`.
         max_residual: Largest relative CARE residual accepted since :meth:`reset`.
-        newton_steps: Newton–Kleinman steps of the accepted warm solves since :meth:`reset`.
+        newton_steps: Newton–Kleinman (and chord) steps of the accepted warm solves since
+            :meth:`reset`.
+        factorisations: Accepted warm solves that factorised a new Lyapunov operator (the
+            others reused the carried LU factors only) since :meth:`reset`.
     """
 
     def __init__(self, n: int, Q, R, *, extrapolation: int = 4, tol: float = 1e-10) -> None:
@@ -130,6 +133,7 @@ class RiccatiGain:
         self.solves = 0
         self.max_residual = 0.0
         self.newton_steps = 0
+        self.factorisations = 0
 
     def sdc_pair(self, M_inv: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A, B of equation (7) from M⁻¹ (n, n) and C (n, n); reuses two buffers."""
@@ -204,6 +208,8 @@ class RiccatiGain:
         self.newton_steps += result.newton_steps
         if result.fresh:
             self.max_residual = max(self.max_residual, result.residual)
+            if result.factors is not None and result.factors is not self._factors:
+                self.factorisations += 1
             self._factors = result.factors
             self.X = result.X
             self._history.insert(0, result.X)

@@ -11,6 +11,7 @@ import scipy.linalg
 from controllers.riccati import (
     KRONECKER_MAX_STATES,
     CareSolution,
+    CareSolver,
     care_residual,
     solve_care,
     solve_care_batch,
@@ -330,3 +331,70 @@ def test_batch_agrees_with_serial_solves_member_by_member(robot: RobotModel) -> 
         assert relative_frobenius(batch.X[i], serial.X) <= RTOL, i
         assert batch.residual[i] <= 1e-10
     np.testing.assert_array_equal(batch.X, batch.X.transpose(0, 2, 1))
+
+
+def smooth_path(robot: RobotModel, count: int, dt: float = 1e-3) -> list[tuple]:
+    """SDC pairs (A, B) along a smooth joint path sampled ``dt`` [s] apart (the loop's rate)."""
+    t = dt * np.arange(count)
+    q = np.column_stack([0.02 + 0.03 * np.sin(6 * t), 1.4 + 0.3 * np.sin(5 * t), 0.5 + 0.4 * t])
+    v = np.column_stack([0.18 * np.cos(6 * t), 1.5 * np.cos(5 * t), 0.4 + 0 * t])
+    return [robot.sdc_pair(qi, vi) for qi, vi in zip(q, v, strict=True)]
+
+
+def test_carried_factors_make_the_first_step_a_chord_step_with_the_same_acceptance(
+    robot: RobotModel,
+) -> None:
+    """newton_run with the previous tick's LU factors: same answers, mostly no factorisation."""
+    solver = CareSolver(Q_LEG, R_LEG)
+    pairs = smooth_path(robot, 60)
+    history = [solve_care(*pair, Q_LEG, R_LEG).X for pair in pairs[:5]]
+    factors, reused = None, 0
+    for k, (A, B) in enumerate(pairs[5:]):
+        h = history[::-1]  # newest first; quartic extrapolation
+        start = 5.0 * (h[0] - h[3]) - 10.0 * (h[1] - h[2]) + h[4]
+        run = solver.newton_run(A, B, start, factors)
+        sol = run.solution
+        assert sol is not None and sol.method == "newton-kleinman", k
+        assert_stabilising(A, B, Q_LEG, R_LEG, sol)
+        assert relative_frobenius(sol.X, solve_care(A, B, Q_LEG, R_LEG).X) <= RTOL, k
+        if factors is not None and run.factors is factors:  # no new factorisation
+            reused += 1
+            assert sol.iterations <= 1, k  # the start or one chord step reached tol
+        factors = run.factors
+        history = [*history[1:], sol.X]
+    assert factors is not None
+    assert reused >= 0.8 * (len(pairs) - 6), reused
+
+
+def test_foreign_factors_never_give_a_wrong_answer(robot: RobotModel) -> None:
+    """Factors of a far state only cost steps: the answer is still the stabilising solution."""
+    solver = CareSolver(Q_LEG, R_LEG)
+    rng = np.random.default_rng(5)
+    far, near = typical_states(rng, 2)
+    A_far, B_far = robot.sdc_pair(far[:3], far[3:])
+    X_far = solve_care(A_far, B_far, Q_LEG, R_LEG).X
+    foreign = solver.newton_run(A_far, B_far, perturbed(X_far, rng)).factors
+    assert foreign is not None
+    A, B = robot.sdc_pair(near[:3], near[3:])
+    X = solve_care(A, B, Q_LEG, R_LEG).X
+    start = X * (1.0 + 1e-9)  # within the chord threshold: the foreign chord step is taken
+    run = solver.newton_run(A, B, start, foreign)
+    assert run.solution is not None
+    assert_stabilising(A, B, Q_LEG, R_LEG, run.solution)
+    assert relative_frobenius(run.solution.X, X) <= RTOL
+
+
+def test_care_solver_batch_is_solve_care_batch(robot: RobotModel) -> None:
+    """CareSolver.solve_batch and solve_care_batch give the same numbers, bit for bit."""
+    rng = np.random.default_rng(13)
+    x = typical_states(rng, 4)
+    pairs = [robot.sdc_pair(xi[:3], xi[3:]) for xi in x]
+    A = np.array([a for a, _ in pairs])
+    B = np.array([b for _, b in pairs])
+    X0 = np.array([perturbed(solve_care(a, b, Q_LEG, R_LEG).X, rng) for a, b in pairs])
+    one = CareSolver(Q_LEG, R_LEG, tol=1e-11).solve_batch(A, B, X0)
+    two = solve_care_batch(A, B, Q_LEG, R_LEG, X0, tol=1e-11)
+    for field in ("X", "iterations", "residual", "fallback"):
+        np.testing.assert_array_equal(getattr(one, field), getattr(two, field))
+    with pytest.raises(StateShapeError):
+        CareSolver(Q_LEG, R_LEG).solve_batch(A[:, :5, :5], B, X0)
