@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from controllers.riccati import NewtonRun
 from rbc.exceptions import RiccatiError
 from rbc.faults import Push, SensorModel, push_disturbance
 from rbc.model import RobotModel
@@ -107,6 +108,11 @@ class _FlakyCare:
 
     def newton(self, A, B, X0):
         return None if self._failing() else self.care.newton(A, B, X0)
+
+    def newton_run(self, A, B, X0, factors=None):
+        if self._failing():
+            return NewtonRun(None, factors)
+        return self.care.newton_run(A, B, X0, factors)
 
     def solve(self, A, B):
         if self._failing():
