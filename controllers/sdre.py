@@ -121,7 +121,6 @@ class RiccatiGain:
         self._A = np.zeros((2 * n, 2 * n))
         self._A[:n, n:] = np.eye(n)
         self._B = np.zeros((2 * n, n))
-        self._A22, self._B2 = self._A[n:, n:], self._B[n:]  # the blocks sdc_pair writes
         self.reset()
 
     def reset(self) -> None:
@@ -137,8 +136,9 @@ class RiccatiGain:
 
     def sdc_pair(self, M_inv: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A, B of equation (7) from M⁻¹ (n, n) and C (n, n); reuses two buffers."""
-        np.matmul(-M_inv, C, out=self._A22)
-        self._B2[...] = M_inv
+        n = self.n  # (no views kept as attributes: a deepcopy would detach them)
+        np.matmul(-M_inv, C, out=self._A[n:, n:])
+        self._B[n:] = M_inv
         return self._A, self._B
 
     def predict(self) -> np.ndarray | None:

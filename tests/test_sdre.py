@@ -65,3 +65,25 @@ def test_gain_at_the_loop_rate_mostly_reuses_factors_and_matches_cold_solves() -
     assert gain.max_residual <= 1e-10
     assert 1 <= gain.factorisations <= 0.3 * (gain.solves - 1), gain.factorisations
     assert gain.newton_steps <= 1.2 * (gain.solves - 1)
+
+
+def test_a_deep_copy_solves_like_the_original() -> None:
+    """copy.deepcopy of a gain (the real-time loop warms up on one) gives the same K."""
+    import copy
+
+    robot = leg()
+    gain = RiccatiGain(3, Q_DIAG, R_DIAG)
+    x = [(np.array([0.02, 1.4, 0.5]) + 1e-3 * k, np.array([0.1, 1.0, 0.4])) for k in range(8)]
+    inputs = []
+    for q, v in x:
+        terms = robot.terms(q, v)
+        inputs.append((inverse_spd(terms.M), terms.C))
+    for M_inv, C in inputs[:6]:
+        gain.solve(M_inv, C)
+    twin = copy.deepcopy(gain)
+    for M_inv, C in inputs[6:]:
+        np.testing.assert_array_equal(twin.solve(M_inv, C), gain.solve(M_inv, C))
+    twin.reset()
+    np.testing.assert_array_equal(
+        twin.solve(*inputs[0]), RiccatiGain(3, Q_DIAG, R_DIAG).solve(*inputs[0])
+    )
