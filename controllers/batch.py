@@ -27,8 +27,8 @@ __all__ = ["BatchContact", "BatchPdSdre", "BatchRiccatiGain"]
 class BatchRiccatiGain(RiccatiGain):
     """:class:`~controllers.sdre.RiccatiGain` for a batch: K(x) of B states per tick.
 
-    The same warm start (quadratic extrapolation of the last three accepted solutions,
-    now stacks (B, 2n, 2n)) and the same accept/hold bookkeeping; the solve is
+    The same warm start (polynomial extrapolation of the last accepted solutions, quartic
+    by default, now stacks (B, 2n, 2n)) and the same accept/hold bookkeeping; the solve is
     :func:`~controllers.riccati.solve_care_batch` (vectorised Newton–Kleinman, members
     that do not converge solved one by one). ``recoveries`` counts such member fallbacks
     after the first tick.
