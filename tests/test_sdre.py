@@ -47,10 +47,11 @@ def test_gain_at_the_loop_rate_mostly_reuses_factors_and_matches_cold_solves() -
     """At 1 kHz most ticks need no new LU; compute is pure; X equals cold solves to 1e-9."""
     robot = leg()
     gain = RiccatiGain(3, Q_DIAG, R_DIAG)
-    t = 1e-3 * np.arange(150)  # [s]
-    q = np.column_stack([0.02 + 0.03 * np.sin(6 * t), 1.4 + 0.3 * np.sin(5 * t), 0.5 + 0.4 * t])
-    v = np.column_stack([0.18 * np.cos(6 * t), 1.5 * np.cos(5 * t), 0.4 + 0 * t])
-    for k in range(t.size):
+    centre, amplitude, rate = np.array([0.02, 1.5, 0.6]), np.array([0.03, 0.4, 0.5]), 7.0
+    phase = rate * 1e-3 * np.arange(150)[:, None] + np.array([0.0, 1.0, 2.0])  # 1 kHz ticks
+    q = centre + amplitude * np.sin(phase)  # [m, rad]
+    v = amplitude * rate * np.cos(phase)  # [m/s, rad/s]
+    for k in range(len(q)):
         terms = robot.terms(q[k], v[k])
         M_inv = inverse_spd(terms.M)
         first = gain.compute(M_inv, terms.C)
