@@ -64,15 +64,13 @@ def test_sigint_is_a_safe_stop(tmp_path):
     process = subprocess.Popen(
         argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=ROOT
     )
-    # the loop runs once the writer has added a row group (a second of ticks) to the file
-    # it made at the start; a fixed wait after the file appeared raced a slow start-up
-    deadline, size = time.monotonic() + 120, None
+    # the loop runs once the writer has added a row group (1000 ticks) to the file it made
+    # at the start: the file is first empty, then holds Parquet's 4-byte magic before the
+    # loop starts (a wait for any growth raced that 0 -> 4 step; a fixed wait, a slow start)
+    deadline = time.monotonic() + 120
     while process.poll() is None and time.monotonic() < deadline:
-        if log.exists():
-            now = log.stat().st_size
-            if size is not None and now > size:
-                break
-            size = now if size is None else size
+        if log.exists() and log.stat().st_size > len(b"PAR1"):
+            break
         time.sleep(0.05)
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=60)

@@ -34,11 +34,12 @@ from robots.cli import OneLineParser, guarded
 from robots.device_tuning import added_delay, device_tuning, loop_margins
 from robots.experiment import run_trials
 from robots.output import check_output_dir, json_text, write_json, write_results
-from robots.prosthesis.experiment import TABLE2, belt, build_controller, leg_model
+from robots.prosthesis.experiment import TABLE2, belt, leg_model, leg_setup, pd_sdre_name
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
 from robots.prosthesis.reference import BLEND_TIME, default_reference
+from robots.registry import build_controller
 
 ESTIMATOR_LABELS = {
     "ideal": "perfect state",
@@ -127,7 +128,9 @@ def run_case(case: Case, keep_series: bool = False) -> dict:
         if case.gains == "table2"
         else device_tuning(robot, reference(0.0)[0], OSL, added_delay=added_delay(estimator))
     )
-    law = _TimedLaw(build_controller(robot, reference, duration, tuning))
+    law = _TimedLaw(
+        build_controller(pd_sdre_name(True), leg_setup(robot, reference, duration, tuning=tuning))
+    )
     timed = None if estimator is None else _TimedEstimator(estimator)
     plant_robot = leg_model()
     if case.plant == "nominal":
