@@ -41,6 +41,7 @@ from rbc.contact import PlaneContact
 from rbc.device import ActuatorHold, DeviceModel
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
+from rbc.validation import positive_fields
 
 #: Integrators of the prediction, cheapest first.
 INTEGRATORS = ("euler", "heun", "rk4")
@@ -72,10 +73,8 @@ class Uncertainty:
     gate: float = 5.0
 
     def __post_init__(self) -> None:
-        for name in ("white", "bias", "bias_time", "initial_speed", "gate"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0.0):
-                raise ParameterError(f"uncertainty {name} must be finite and > 0, got {value}")
+        names = ("white", "bias", "bias_time", "initial_speed", "gate")
+        positive_fields(self, names, "uncertainty")
 
 
 def force_scale(robot: RobotModel) -> np.ndarray:
