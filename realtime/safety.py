@@ -61,7 +61,8 @@ _FAULT, _COMMAND_TIMEOUT, _ENABLED = (
 )
 
 
-class Rule(str, enum.Enum):
+# (str, Enum), not StrEnum: str() of a member stays "Rule.NAME" for code that prints it
+class Rule(str, enum.Enum):  # noqa: UP042
     """The supervisor's rules (the module docstring says what each checks)."""
 
     WATCHDOG = "watchdog"

@@ -47,11 +47,11 @@ from __future__ import annotations
 
 import math
 import os
+import tomllib
 from dataclasses import asdict, dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
-import tomllib
 
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel, joint_kinds
