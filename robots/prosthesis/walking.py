@@ -108,11 +108,13 @@ def leg_learning(
     Returns:
         (the learning law, the design for ``"error"`` or None).
     """
-    design_law = build_controller(
-        pd_sdre_name(False),
-        leg_setup(RobotModel.from_urdf(robot.path), reference, duration, tuning=tuning),
-        LEG_CONTROLLERS,
-    )
+    design_law = None
+    if kind == "error":  # only the error-driven design linearises a copy of the law
+        design_law = build_controller(
+            pd_sdre_name(False),
+            leg_setup(RobotModel.from_urdf(robot.path), reference, duration, tuning=tuning),
+            LEG_CONTROLLERS,
+        )
     return build_learning(
         kind,
         robot,
