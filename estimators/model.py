@@ -199,9 +199,16 @@ class PredictionModel:
         """∂(Jᵀf)/∂q = −k Jᵀ e J_z (n, n) right after :meth:`applied`; None out of contact."""
         if force is None or not force.normal > 0.0:
             return None
+        return self._frame_stiffness()
+
+    def _frame_stiffness(self) -> np.ndarray:
+        """−k Jᵀ e J_z (n, n) from the frame Jacobian Pinocchio's data holds now.
+
+        See :meth:`add_contact_stiffness` on which configuration's Jacobian that is.
+        """
         J = pin.getFrameJacobian(
             self.model, self.data, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]  # (3, n): see add_contact_stiffness on which configuration's Jacobian this is
+        )[:3]  # (3, n)
         return self.neg_stiffness * ((J.T @ self.force_direction)[:, None] * J[2])
 
     def transition(
@@ -283,10 +290,7 @@ class PredictionModel:
         """
         n = self.n
         pin.framesForwardKinematics(self.model, self.data, q)
-        J = pin.getFrameJacobian(
-            self.model, self.data, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]  # (3, n)
-        dtau_dq = self.neg_stiffness * ((J.T @ self.force_direction)[:, None] * J[2])
+        dtau_dq = self._frame_stiffness()
         rows = F[n : 2 * n]
         rows[:, :n] += rows[:, 2 * n :] @ dtau_dq
 
