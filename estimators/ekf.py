@@ -8,15 +8,15 @@ contact stiffness; by default one semi-implicit Euler step whose acceleration is
 derivative call's), Φ = I + F T + (F T)² / 2, P ← Φ P Φᵀ + Q (Q by the rules of
 :mod:`estimators.model`). Correction: the standard Kalman update on the accepted
 components, P ← (I − K H) P, symmetrised. See :mod:`estimators.kalman` for the timeline,
-the delay and the gating.
+the delay and the gating. The covariance algebra is compiled (:mod:`estimators.kernels`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from estimators import kernels
 from estimators.kalman import ModelFilter
-from estimators.model import process_noise
 
 
 class RigidBodyEkf(ModelFilter):
@@ -27,21 +27,8 @@ class RigidBodyEkf(ModelFilter):
 
     def predict(self, u: np.ndarray) -> None:
         """Advance z and P by one tick under command u (n,)."""
-        n, T = self.n, self.T
         F = self.advance_state(u).F  # (3n, 3n); computed by the last carried() if it could
-        FT = F * T
-        Phi = FT @ FT
-        Phi *= 0.5
-        Phi += FT
-        Phi.ravel()[:: 3 * n + 1] += 1.0  # + I (ravel: a view of the new array)
-        Q = process_noise(
-            F[n : 2 * n, 2 * n :], T, self.white, self.bias, self.uncertainty.bias_time
-        )
-        P = Phi @ self.P @ Phi.T
-        P += Q
-        P += P.T
-        P *= 0.5
-        self.P = P
+        kernels.propagate_into(self.P, F, self.T, self.white, self.bias_var, self.work)
 
     def replace_prior(self, P: np.ndarray) -> None:
         """The EKF's covariance becomes P."""
@@ -54,6 +41,9 @@ class RigidBodyEkf(ModelFilter):
     def posterior(self, K: np.ndarray | None, index: np.ndarray, complete: bool) -> None:
         """P ← (I − K H) P with H selecting ``index``, symmetrised."""
         if K is None:
+            return
+        if isinstance(index, slice):  # the positions 0..n−1: the compiled form
+            kernels.subtract_gain_into(self.P, K)
             return
         P = K @ self.P[index]
         np.subtract(self.P, P, out=P)

@@ -23,12 +23,14 @@ import abc
 import numpy as np
 from scipy.linalg import lapack
 
+from estimators import kernels
 from estimators.model import (
     REACQUIRE,
     VARIANCE_FLOOR,
     Lookahead,
     PredictionModel,
     Uncertainty,
+    bias_variance,
     force_scale,
 )
 from rbc.contact import PlaneContact
@@ -97,7 +99,9 @@ class ModelFilter(abc.ABC):
         self.flagged_total = 0
         self.joints = np.arange(self.n)
         self.gate2 = uncertainty.gate**2
-        self.R_matrix = np.diag(self.R_q)  # (n, n): R of a position-only sample
+        self.bias_var = bias_variance(self.bias, self.T, uncertainty.bias_time)  # (n,)
+        self.K = np.empty((3 * self.n, self.n))  # the compiled update's gain
+        self.work = np.empty((3, 3 * self.n, 3 * self.n))  # the kernels' scratch
         self.lower_limit = -self.actuator.limit  # (n,) [N or N m]
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
@@ -230,20 +234,15 @@ class ModelFilter(abc.ABC):
             return dropped
         n = self.n
         P = self.prior()  # (3n, 3n)
-        if index is self.joints:  # every position, nothing else: views, no copies
-            nu = y - self.z[:n]
-            ok = nu**2 <= self.gate2 * (P.diagonal()[:n] + r)
-            if np.count_nonzero(ok) == n:
-                self.rejections[:] = 0
-                self.last_reading[:] = y
-                PHt = P[:, :n]  # (3n, n)
-                K = solve(PHt[:n] + self.R_matrix, PHt.T).T  # (3n, n)
-                self.z += K @ nu
-                self.posterior(K, slice(0, n), complete=dropped == 0)
-                return dropped
-        else:
-            nu = y - self.z[index]
-            ok = nu**2 <= self.gate2 * (P[index, index] + r)
+        if index is self.joints and kernels.position_update(
+            P, self.z, y, r, self.gate2, self.K, self.work[0, :n, :n]
+        ):  # every position, nothing else, all within the gate: the compiled update
+            self.rejections[:] = 0
+            self.last_reading[:] = y
+            self.posterior(self.K, slice(0, n), complete=dropped == 0)
+            return dropped
+        nu = y - self.z[index]
+        ok = nu**2 <= self.gate2 * (P[index, index] + r)
         rejected = int((~ok).sum())
         pos = index < n
         for row in np.nonzero(~ok & pos)[0]:

@@ -30,13 +30,13 @@ number is tuned for a run):
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from estimators import kernels
 from rbc.contact import PlaneContact
 from rbc.device import ActuatorHold, DeviceModel
 from rbc.exceptions import ParameterError
@@ -113,13 +113,10 @@ class PredictionModel:
         self.model, self.data = robot.model, robot.data
         self.friction = np.asarray(robot.friction, dtype=float)
         self.damping = np.asarray(robot.damping, dtype=float)
-        n = self.n
         if contact is not None:  # e = β t̂ + ẑ, the contact force's direction, and −k
             self.force_direction = contact.friction_coefficient * contact.belt_direction
             self.force_direction[2] += 1.0
             self.neg_stiffness = -contact.stiffness
-        self.F_template = np.zeros((3 * n, 3 * n))
-        self.F_template[:n, n : 2 * n] = np.eye(n)
         # the actuator's lag over one tick, as ActuatorHold.mean / .torque compute it
         self.omega = device.actuator(robot).omega  # (n,) [rad/s] or None
         if self.omega is not None:
@@ -179,7 +176,7 @@ class PredictionModel:
         ∂q̈/∂q and ∂q̈/∂q̇ come from ``pin.computeABADerivatives`` with the contact force
         Jᵀf(q) and friction in the applied force (the tick's mean effort + d); the contact's
         stiffness adds M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z (e = β t̂ + ẑ, the force direction;
-        ∂J/∂q · f is left out; J as :meth:`add_contact_stiffness` says) and friction
+        ∂J/∂q · f is left out; J at q) and friction
         −M⁻¹ ∂R/∂q̇; ∂q̈/∂d = M⁻¹. With the ``"euler"`` integrator the acceleration of the
         derivative call is the step's (one evaluation).
 
@@ -188,49 +185,46 @@ class PredictionModel:
         """
         T = self.T
         total, force = self.applied(q, v, hold.mean(T) + d)
-        F = self.transition(q, v, total, self.contact_stiffness(force))
+        F = self.transition(q, v, total, self.contact_jacobian(q, force))
         if self.integrator == "euler":
             v1 = v + T * self.data.ddq
             return q + T * v1, v1, F
         q1, v1 = self.advance(q, v, d, hold)
         return q1, v1, F
 
-    def contact_stiffness(self, force) -> np.ndarray | None:
-        """∂(Jᵀf)/∂q = −k Jᵀ e J_z (n, n) right after :meth:`applied`; None out of contact."""
+    def contact_jacobian(self, q: np.ndarray, force) -> np.ndarray | None:
+        """The contact frame's linear Jacobian (3, n) at q, world axes; None out of contact.
+
+        ``force`` is :meth:`applied`'s contact state.
+        """
         if force is None or not force.normal > 0.0:
             return None
-        return self._frame_stiffness()
+        return self.frame_jacobian(q)
 
-    def _frame_stiffness(self) -> np.ndarray:
-        """−k Jᵀ e J_z (n, n) from the frame Jacobian Pinocchio's data holds now.
-
-        See :meth:`add_contact_stiffness` on which configuration's Jacobian that is.
-        """
-        J = pin.getFrameJacobian(
-            self.model, self.data, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]  # (3, n)
-        return self.neg_stiffness * ((J.T @ self.force_direction)[:, None] * J[2])
+    def frame_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """The contact frame's linear Jacobian at q, world axes, (3, n)."""
+        J = pin.computeFrameJacobian(
+            self.model, self.data, q, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return np.ascontiguousarray(J[:3])
 
     def transition(
-        self, q: np.ndarray, v: np.ndarray, total: np.ndarray, dtau_dq: np.ndarray | None
+        self, q: np.ndarray, v: np.ndarray, total: np.ndarray, J: np.ndarray | None
     ) -> np.ndarray:
         """F = ∂ż/∂z (3n, 3n) of :meth:`linearised_step` under the applied force ``total``.
 
-        Calls ``pin.computeABADerivatives`` (its ``data.ddq`` is then q̈ at the state);
-        ``dtau_dq`` is :meth:`contact_stiffness`'s.
+        Calls ``pin.computeABADerivatives`` (its ``data.ddq`` is then q̈ at the state) and
+        :func:`estimators.kernels.transition_into`; with the contact Jacobian ``J`` (3, n)
+        of :meth:`contact_jacobian` the contact's stiffness −k M⁻¹ Jᵀ e J_z is added.
         """
-        n, data = self.n, self.data
+        data = self.data
         pin.computeABADerivatives(self.model, data, q, v, total)
-        F = self.F_template.copy()  # (3n, 3n), the ∂q̇/∂q̇ identity in place
-        rows = F[n : 2 * n]  # (n, 3n): ∂q̈/∂z, a view
-        M_inv = rows[:, 2 * n :]
-        M_inv[:] = data.Minv
-        if M_inv[-1, 0] == 0.0 and M_inv[0, -1] != 0.0:  # only the upper triangle filled
-            M_inv[:] = np.triu(M_inv) + np.triu(M_inv, 1).T
-        rows[:, :n] = data.ddq_dq
-        if dtau_dq is not None:
-            rows[:, :n] += M_inv @ dtau_dq
-        rows[:, n : 2 * n] = data.ddq_dv - M_inv * (self.friction / np.cosh(v) ** 2 + self.damping)
+        F = np.empty((3 * self.n, 3 * self.n))
+        kernels.transition_into(
+            F, data.Minv, data.ddq_dq, data.ddq_dv, v, self.friction, self.damping
+        )
+        if J is not None:
+            kernels.add_contact_stiffness_into(F, J, self.force_direction, self.neg_stiffness)
         return F
 
     def lookahead(
@@ -266,33 +260,27 @@ class PredictionModel:
                 return Lookahead(q1, v1, end, *self.linearised_step(q, v, d, hold), None)
             return Lookahead(q1, v1, end, None, None, None, None)  # F left to the prediction
         total, force = self.applied(q, v, mean + d)
-        dtau_dq = contact_at = None
-        if linearise and defer_contact:
-            contact_at = q.copy() if force is not None and force.normal > 0.0 else None
-        elif linearise:
-            dtau_dq = self.contact_stiffness(force)
-        v1 = v + T * pin.aba(self.model, self.data, q, v, total)
         if not linearise:
+            v1 = v + T * pin.aba(self.model, self.data, q, v, total)
             return Lookahead(q + T * v1, v1, end, None, None, None, None)
-        F = self.transition(q, v, total, dtau_dq)
-        v_lin = v + T * self.data.ddq
-        return Lookahead(q + T * v1, v1, end, q + T * v_lin, v_lin, F, contact_at)
+        J = contact_at = None
+        if defer_contact:
+            contact_at = q.copy() if force is not None and force.normal > 0.0 else None
+        else:
+            J = self.contact_jacobian(q, force)
+        F = self.transition(q, v, total, J)
+        v1 = v + T * self.data.ddq  # the derivative call's q̈: the step's and F's
+        q1 = q + T * v1
+        return Lookahead(q1, v1, end, q1, v1, F, contact_at)
 
     def add_contact_stiffness(self, F: np.ndarray, q: np.ndarray) -> None:
-        """Add the contact's M⁻¹ ∂(Jᵀf)/∂q at q (in contact) to F (3n, 3n) in place.
+        """Add the contact's M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z at q (in contact) to F in place.
 
-        As :meth:`linearised_step` does: the frame placed at q, then
-        ``pin.getFrameJacobian`` on the joint Jacobians Pinocchio holds at this moment.
-        Note: those are not q's — ``computeFrameJacobian`` (the contact's call) does not
-        store them; they are from the last ``computeABADerivatives`` or
-        ``computeCoriolisMatrix`` on this data (the previous linearisation's, or the
-        law's when it shares the robot). Kept as it is so that the numbers do not move.
+        F (3n, 3n) as :meth:`lookahead` left it with ``defer_contact``; J is the contact
+        frame's Jacobian at q (:meth:`contact_jacobian`).
         """
-        n = self.n
-        pin.framesForwardKinematics(self.model, self.data, q)
-        dtau_dq = self._frame_stiffness()
-        rows = F[n : 2 * n]
-        rows[:, :n] += rows[:, 2 * n :] @ dtau_dq
+        J = self.frame_jacobian(q)
+        kernels.add_contact_stiffness_into(F, J, self.force_direction, self.neg_stiffness)
 
 
 class Lookahead(NamedTuple):
@@ -318,22 +306,12 @@ class Lookahead(NamedTuple):
     contact_at: np.ndarray | None
 
 
-@functools.lru_cache(maxsize=8)
-def white_noise_weights(period: float) -> np.ndarray:
-    """[[T⁴/4, T³/2], [T³/2, T²]] (2, 2) for a tick T [s]: Q_qq, Q_qv, Q_vv per unit of S.
-
-    Cached; read-only.
-    """
-    T = period
-    weights = np.array([[T**4 / 4.0, T**3 / 2.0], [T**3 / 2.0, T**2]])
-    weights.flags.writeable = False
-    return weights
-
-
 def process_noise(
     M_inv: np.ndarray, period: float, white: np.ndarray, bias: np.ndarray, bias_time: float
 ) -> np.ndarray:
     """Q of one tick for z = (q, q̇, d), shape (3n, 3n), by the rules of the module docstring.
+
+    Computed by :func:`estimators.kernels.process_noise_into` (the filters call it there).
 
     Args:
         M_inv: M⁻¹ at the state, (n, n).
@@ -342,13 +320,15 @@ def process_noise(
         bias: σ_d per joint [N or N m], (n,).
         bias_time: Time for d to change by σ_d [s].
     """
+    M_inv = np.ascontiguousarray(M_inv, dtype=float)
     n = M_inv.shape[0]
-    T = period
-    G = M_inv * white  # (n, n): acceleration per unit of normalised force
-    S = G @ G.T
-    Q = np.zeros((3 * n, 3 * n))
-    # blocks (a, b) of the (q, q̇) part: c_ab S, c = [[T⁴/4, T³/2], [T³/2, T²]]
-    blocks = white_noise_weights(T)[:, None, :, None] * S[None, :, None, :]  # (2, n, 2, n)
-    Q[: 2 * n, : 2 * n] = blocks.reshape(2 * n, 2 * n)
-    Q.ravel()[2 * n * (3 * n + 1) :: 3 * n + 1] = bias**2 * (T / bias_time)  # Q_dd diagonal
+    Q = np.empty((3 * n, 3 * n))
+    white = np.ascontiguousarray(np.broadcast_to(white, (n,)), dtype=float)
+    bias_var = bias_variance(bias, period, bias_time)
+    kernels.process_noise_into(Q, M_inv, float(period), white, bias_var)
     return Q
+
+
+def bias_variance(bias: np.ndarray, period: float, bias_time: float) -> np.ndarray:
+    """Variance of d's random walk over one tick, σ_d² T / bias_time per joint, (n,)."""
+    return np.ascontiguousarray(np.asarray(bias, dtype=float) ** 2 * (period / bias_time))

@@ -6,7 +6,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 import pytest
 from scipy import signal
 from scipy.integrate import solve_ivp
@@ -251,40 +250,40 @@ def test_filtered_difference_runs_sosfilt_bit_for_bit(leg, order):
 def test_lookahead_equals_advance_and_linearised_step(leg, belt, nominal_run, integrator):
     """One-contact lookahead: the numbers of advance and linearised_step, bit for bit.
 
-    Drawn states in and out of the belt; Pinocchio's data is put in the same state before
-    each call (the contact term reads the joint Jacobians it holds).
+    Drawn states in and out of the belt. Without F the step is :meth:`advance`'s; with F
+    it is :meth:`linearised_step`'s (Euler: the derivative call's q̈, which agrees with
+    ``pin.aba`` to rounding), and the contact's stiffness added later at the same q gives
+    the same F.
     """
     dyn = PredictionModel(leg, OSL, belt, integrator)
     omega = OSL.actuator(leg).omega
     rng = np.random.default_rng(7)
     contacts = 0
-
-    def prime():  # the same joint Jacobians in Pinocchio's data before each call
-        pin.computeABADerivatives(leg.model, leg.data, X_INITIAL[:3], X_INITIAL[3:], np.zeros(3))
-
     for k in rng.choice(TICKS - 1, size=25, replace=False):
         q, v = nominal_run.X[k, :3], nominal_run.X[k, 3:]
         d = rng.normal(scale=[50.0, 20.0, 5.0])
         u, tau0 = nominal_run.U[k + 1], nominal_run.U[k]
         hold = ActuatorHold(u, tau0, omega)
-        prime()
         q1, v1 = dyn.advance(q, v, d, hold)
-        prime()
         q_lin, v_lin, F = dyn.linearised_step(q, v, d, hold)
-        prime()
+        np.testing.assert_allclose(q_lin, q1, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(v_lin, v1, rtol=1e-12, atol=1e-12)
+        plain = dyn.lookahead(q, v, d, u, tau0, False)
+        for got, want in zip(plain[:3], (q1, v1, hold.torque(T)), strict=True):
+            np.testing.assert_array_equal(got, want)
         ahead = dyn.lookahead(q, v, d, u, tau0, True)
         contacts += belt.force(q).normal > 0.0
-        for got, want in zip(ahead, (q1, v1, hold.torque(T), q_lin, v_lin, F), strict=False):
+        stepped = (q1, v1) if integrator != "euler" else (q_lin, v_lin)
+        want_all = (*stepped, hold.torque(T), q_lin, v_lin, F)
+        for got, want in zip(ahead, want_all, strict=False):
             np.testing.assert_array_equal(got, want)
         assert ahead.contact_at is None
-        prime()
         deferred = dyn.lookahead(q, v, d, u, tau0, True, defer_contact=True)
-        np.testing.assert_array_equal(deferred.q, q1)
+        np.testing.assert_array_equal(deferred.q, stepped[0])
         if integrator != "euler":  # F is left to linearised_step
             assert deferred.F is None
             continue
         if deferred.contact_at is not None:
-            prime()
             dyn.add_contact_stiffness(deferred.F, deferred.contact_at)
         np.testing.assert_array_equal(deferred.F, F)
     assert 0 < contacts < 25  # both cases drawn

@@ -1,0 +1,220 @@
+"""Compiled kernels of the model-based filters: the small dense algebra of one tick.
+
+A tick of :class:`estimators.ekf.RigidBodyEkf` on the leg (z of 9 states) is about fifty
+small array operations; each costs a microsecond of numpy's call overhead, far more than
+its arithmetic. These kernels do the same algebra in one call each, compiled by Numba
+(``cache=True``: compiled once per machine, then loaded from ``__pycache__``). They are
+the only implementation: :func:`estimators.model.process_noise` and the filters call them.
+
+Shapes: n joints, z = (q, q̇, d) of 3n states. Arrays are float64 and C-contiguous; the
+functions that end in ``_into`` write their result into the first argument.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+jit = numba.njit(cache=True, nogil=True)
+
+
+@jit
+def process_noise_into(
+    Q: np.ndarray, M_inv: np.ndarray, T: float, white: np.ndarray, bias_var: np.ndarray
+) -> None:
+    """Q (3n, 3n) of one tick (rules of :mod:`estimators.model`), written into ``Q``.
+
+    With G = M⁻¹ diag(σ_w) and S = G Gᵀ: Q_qq = S T⁴/4, Q_qv = Q_vq = S T³/2, Q_vv = S T²,
+    Q_dd = diag(``bias_var``) (σ_d² T / bias_time), zero elsewhere.
+
+    Args:
+        Q: Output, (3n, 3n).
+        M_inv: M⁻¹ at the state, (n, n).
+        T: Tick [s].
+        white: σ_w per joint [N or N m], (n,).
+        bias_var: Variance of d's random walk per tick, (n,).
+    """
+    n = M_inv.shape[0]
+    c_qq, c_qv, c_vv = T**4 / 4.0, T**3 / 2.0, T**2
+    Q[:, :] = 0.0
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += (M_inv[i, k] * white[k]) * (M_inv[j, k] * white[k])
+            Q[i, j] = c_qq * s
+            Q[i, n + j] = c_qv * s
+            Q[n + i, j] = c_qv * s
+            Q[n + i, n + j] = c_vv * s
+        Q[2 * n + i, 2 * n + i] = bias_var[i]
+
+
+@jit
+def propagate_into(
+    P: np.ndarray,
+    F: np.ndarray,
+    T: float,
+    white: np.ndarray,
+    bias_var: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """P ← Φ P Φᵀ + Q, symmetrised, with Φ = I + F T + (F T)²/2, in place.
+
+    Q is :func:`process_noise_into`'s with M⁻¹ = F[n:2n, 2n:] (the ∂q̈/∂d block).
+
+    Args:
+        P: Covariance (3n, 3n), overwritten.
+        F: ∂ż/∂z (3n, 3n).
+        T: Tick [s].
+        white: σ_w per joint, (n,).
+        bias_var: Variance of d's random walk per tick, (n,).
+        work: Scratch, (3, 3n, 3n).
+    """
+    m = P.shape[0]
+    n = m // 3
+    phi, tmp, q = work[0], work[1], work[2]
+    for i in range(m):  # Φ = I + FT + (FT)²/2
+        for j in range(m):
+            s = 0.0
+            for k in range(m):
+                s += F[i, k] * F[k, j]
+            phi[i, j] = F[i, j] * T + 0.5 * (s * T * T)
+        phi[i, i] += 1.0
+    for i in range(m):  # tmp = Φ P
+        for j in range(m):
+            s = 0.0
+            for k in range(m):
+                s += phi[i, k] * P[k, j]
+            tmp[i, j] = s
+    process_noise_into(q, F[n : 2 * n, 2 * n :], T, white, bias_var)
+    for i in range(m):  # P = tmp Φᵀ + Q, upper triangle, mirrored
+        for j in range(i, m):
+            s = 0.0
+            t = 0.0
+            for k in range(m):
+                s += tmp[i, k] * phi[j, k]
+                t += tmp[j, k] * phi[i, k]
+            value = 0.5 * (s + t) + q[i, j]
+            P[i, j] = value
+            P[j, i] = value
+
+
+@jit
+def position_update(
+    P: np.ndarray,
+    z: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    gate2: float,
+    K: np.ndarray,
+    work: np.ndarray,
+) -> bool:
+    """The Kalman update on a sample of every position, if every innovation passes the gate.
+
+    With H = [I 0 0]: ν = y − z[:n]; accepted when ν_j² ≤ gate2 (P_jj + r_j) for every j.
+    Then S = P[:n, :n] + diag(r), K = P[:, :n] S⁻¹ (``K``, (3n, n)) and z ← z + K ν. Nothing
+    is written when some innovation fails the gate (the caller's general path decides).
+
+    Args:
+        P: Prior covariance (3n, 3n) (read only).
+        z: State (3n,), updated.
+        y: Measured positions (n,).
+        r: Their variances (n,).
+        gate2: The gate in standard deviations, squared.
+        K: Output gain, (3n, n).
+        work: Scratch, (n, n).
+
+    Returns:
+        Whether the sample was accepted.
+    """
+    n = y.shape[0]
+    m = z.shape[0]
+    for j in range(n):
+        nu = y[j] - z[j]
+        if not nu * nu <= gate2 * (P[j, j] + r[j]):
+            return False
+    S = work
+    for i in range(n):
+        for j in range(n):
+            S[i, j] = P[i, j]
+        S[i, i] += r[i]
+    # K Sᵀ = P[:, :n] with S symmetric: solve S Kᵀ = P[:n, :]
+    Kt = np.linalg.solve(S, np.ascontiguousarray(P[:n, :]))  # (n, 3n)
+    nu = y - z[:n]
+    for i in range(m):
+        s = 0.0
+        for j in range(n):
+            K[i, j] = Kt[j, i]
+            s += Kt[j, i] * nu[j]
+        z[i] += s
+    return True
+
+
+@jit
+def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
+    """P ← P − K P[:n, :] (H = [I 0 0]), symmetrised, in place; K is (3n, n)."""
+    m, n = K.shape
+    old = P.copy()
+    for i in range(m):
+        for j in range(i, m):
+            s = 0.0
+            t = 0.0
+            for k in range(n):
+                s += K[i, k] * old[k, j]
+                t += K[j, k] * old[k, i]
+            value = old[i, j] - 0.5 * (s + t)
+            P[i, j] = value
+            P[j, i] = value
+
+
+@jit
+def transition_into(
+    F: np.ndarray,
+    M_inv: np.ndarray,
+    ddq_dq: np.ndarray,
+    ddq_dv: np.ndarray,
+    v: np.ndarray,
+    friction: np.ndarray,
+    damping: np.ndarray,
+) -> None:
+    """F = ∂ż/∂z (3n, 3n) from ABA's derivatives, written into ``F`` (see the model).
+
+    Rows [0, n): [0 I 0]; rows [n, 2n): [∂q̈/∂q, ∂q̈/∂q̇ − M⁻¹ ∂R/∂q̇, M⁻¹] with
+    ∂R/∂q̇ = diag(friction / cosh²(q̇) + damping); rows [2n, 3n): 0. M_inv may hold only
+    its upper triangle (as Pinocchio fills it); it is used symmetric.
+    """
+    n = v.shape[0]
+    F[:, :] = 0.0
+    for i in range(n):
+        F[i, n + i] = 1.0
+        for j in range(n):
+            a = M_inv[i, j] if j >= i else M_inv[j, i]
+            F[n + i, 2 * n + j] = a
+            c = np.cosh(v[j])
+            F[n + i, j] = ddq_dq[i, j]
+            F[n + i, n + j] = ddq_dv[i, j] - a * (friction[j] / (c * c) + damping[j])
+
+
+@jit
+def add_contact_stiffness_into(
+    F: np.ndarray, J: np.ndarray, direction: np.ndarray, neg_stiffness: float
+) -> None:
+    """F[n:2n, :n] += M⁻¹ (−k Jᵀ e J_z) in place, with M⁻¹ = F[n:2n, 2n:].
+
+    Args:
+        F: ∂ż/∂z (3n, 3n).
+        J: The contact frame's linear Jacobian, world axes, (3, n).
+        direction: e, the contact force per unit normal force, (3,).
+        neg_stiffness: −k [N/m].
+    """
+    n = J.shape[1]
+    for c in range(n):  # column c of Jᵀ e J_z is (Jᵀ e) J_z[c]
+        col = np.zeros(n)
+        for k in range(n):
+            je = J[0, k] * direction[0] + J[1, k] * direction[1] + J[2, k] * direction[2]
+            col[k] = neg_stiffness * je * J[2, c]
+        for i in range(n):
+            s = 0.0
+            for k in range(n):
+                s += F[n + i, 2 * n + k] * col[k]
+            F[n + i, c] += s
