@@ -54,6 +54,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
 
+import numba
 import numpy as np
 import scipy.linalg
 from scipy.linalg import lapack
@@ -210,6 +211,46 @@ class _Residual(NamedTuple):
     xsx: np.ndarray  # X S X, shape (..., n, n)
 
 
+@numba.njit(cache=True, nogil=True)
+def _residual_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled (via _residual)
+    """:func:`_residual` for one matrix into ``out`` (4, n, n) = [res, S X, AᵀX + XA, X S X].
+
+    Returns:
+        (‖res‖_F, low).
+    """
+    n = X.shape[0]
+    res, sx, lyap, xsx = out[0], out[1], out[2], out[3]
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            a = 0.0
+            for k in range(n):
+                s += S[i, k] * X[k, j]
+                a += X[i, k] * A[k, j]
+            sx[i, j] = s
+            lyap[i, j] = a  # X A for now
+    for i in range(n):
+        for j in range(n):
+            s = 0.0
+            for k in range(n):
+                s += X[i, k] * sx[k, j]
+            xsx[i, j] = s
+    res_sq = 0.0
+    xsx_sq = 0.0
+    for i in range(n):
+        for j in range(i, n):
+            value = lyap[i, j] + lyap[j, i]
+            lyap[i, j] = value
+            lyap[j, i] = value
+    for i in range(n):
+        for j in range(n):
+            r = lyap[i, j] - xsx[i, j] + Q[i, j]
+            res[i, j] = r
+            res_sq += r * r
+            xsx_sq += xsx[i, j] * xsx[i, j]
+    return math.sqrt(res_sq), max(math.sqrt(xsx_sq), q_norm, 1e-300)
+
+
 def _residual(
     A: np.ndarray, S: np.ndarray, Q: np.ndarray, X: np.ndarray, q_norm: float
 ) -> _Residual:
@@ -222,17 +263,16 @@ def _residual(
         X: Candidate solution(s).
         q_norm: ‖Q‖_F.
     """
-    one = X.ndim == 2
-    mm = np.dot if one else np.matmul  # np.dot: less call overhead for one matrix
-    sx = mm(S, X)
-    xsx = mm(X, sx)
-    xa = mm(X, A)
-    lyap = xa + (xa.T if one else xa.transpose(0, 2, 1))
+    if X.ndim == 2:  # one matrix: compiled (numpy's per-call overhead dominates at n = 6)
+        out = np.empty((4, *X.shape))
+        norm, low = _residual_into(out, A, S, Q, X, q_norm)
+        return _new(_Residual, (out[0], norm, low, out[1], out[2], out[3]))
+    sx = np.matmul(S, X)
+    xsx = np.matmul(X, sx)
+    xa = np.matmul(X, A)
+    lyap = xa + xa.transpose(0, 2, 1)
     res = lyap - xsx
     res += Q
-    if one:  # the norms as floats, without function-call overhead
-        low = max(math.sqrt(np.vdot(xsx, xsx)), q_norm, 1e-300)
-        return _new(_Residual, (res, math.sqrt(np.vdot(res, res)), low, sx, lyap, xsx))
     low = np.maximum(_fro(xsx), max(q_norm, 1e-300))
     return _Residual(res, _fro(res), low, sx, lyap, xsx)
 
