@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy.linalg import lapack
 
@@ -41,6 +42,51 @@ def norm_from_gram(gram: np.ndarray) -> np.ndarray | float:
     return math.sqrt(max(float(w[-1]), 0.0))
 
 
+@numba.njit(cache=True, nogil=True)
+def _isotropic_gains(K, M_inv, r):  # pragma: no cover - compiled (tested via pd_gains)
+    """(17)–(18) with R⁻¹ = r I for one state: Gram matrices give gains and norms.
+
+    With P = K12 M⁻¹ and D = K22 M⁻¹ (K22 symmetric): K_SP = r P Pᵀ / ‖P‖₂ and
+    K_SD = r D Dᵀ / ‖D‖₂, ‖·‖₂ = sqrt(λ_max) of the Gram matrix; each Gram entry is
+    computed once, so the gains are exactly symmetric.
+    """
+    n = M_inv.shape[0]
+    gains = np.empty((2, n, n))
+    for block in range(2):
+        X = np.empty((n, n))
+        for i in range(n):  # rows i of K[block n + i, n:] @ M_inv
+            for j in range(n):
+                s = 0.0
+                for k in range(n):
+                    s += K[block * n + i, n + k] * M_inv[k, j]
+                X[i, j] = s
+        G = gains[block]
+        for i in range(n):
+            for j in range(i, n):
+                s = 0.0
+                for k in range(n):
+                    s += X[i, k] * X[j, k]
+                G[i, j] = s
+                G[j, i] = s
+        norm = math.sqrt(max(np.linalg.eigvalsh(G)[-1], 0.0))
+        scale = r / norm
+        for i in range(n):
+            for j in range(n):
+                G[i, j] *= scale
+    return gains[0], gains[1]
+
+
+@numba.njit(cache=True, nogil=True)
+def _isotropic_gains_stack(K, M_inv, r):  # pragma: no cover - compiled
+    """:func:`_isotropic_gains` for each member of stacks K (B, 2n, 2n), M_inv (B, n, n)."""
+    nb, n = M_inv.shape[0], M_inv.shape[1]
+    K_SP = np.empty((nb, n, n))
+    K_SD = np.empty((nb, n, n))
+    for b in range(nb):
+        K_SP[b], K_SD[b] = _isotropic_gains(K[b], M_inv[b], r)
+    return K_SP, K_SD
+
+
 def pd_gains(K: np.ndarray, M_inv: np.ndarray, R_inv) -> tuple[np.ndarray, np.ndarray]:
     """K_SP and K_SD of equations (17)–(18) from the Riccati solution.
 
@@ -50,7 +96,8 @@ def pd_gains(K: np.ndarray, M_inv: np.ndarray, R_inv) -> tuple[np.ndarray, np.nd
         K: CARE solution, shape (2n, 2n) or (..., 2n, 2n), blocks [[K11, K12], [K12ᵀ, K22]].
         M_inv: Inverse mass matrix, shape (n, n) or (..., n, n).
         R_inv: Inverse input weight, shape (n, n), or a Python float r when R⁻¹ = r I (then the
-            Gram matrices give both the gains and the norms, one product fewer).
+            Gram matrices give both the gains and the norms, compiled:
+            :func:`_isotropic_gains`).
 
     Returns:
         K_SP = K12 M⁻¹R⁻¹M⁻¹K12ᵀ / ‖K12 M⁻¹‖₂ and
@@ -58,19 +105,13 @@ def pd_gains(K: np.ndarray, M_inv: np.ndarray, R_inv) -> tuple[np.ndarray, np.nd
         exactly symmetric, positive semi-definite (definite when K12, K22 have full rank).
         The 2-norms are sqrt(λ_max) of the Gram matrices (see :func:`spectral_norm`).
     """
+    if isinstance(R_inv, float):  # compiled (one state, or a loop over a stack)
+        if K.ndim == 2:
+            return _isotropic_gains(K, M_inv, R_inv)
+        return _isotropic_gains_stack(K, M_inv, R_inv)
     n = M_inv.shape[-1]
     stacked = K[..., n:] @ M_inv  # [K12 M⁻¹; K22 M⁻¹] = [P; D] (K22 symmetric), (..., 2n, n)
     stacked_t = stacked.swapaxes(-1, -2)
-    if isinstance(R_inv, float):
-        gram = stacked @ stacked_t  # [[P Pᵀ, ·], [·, D Dᵀ]], (..., 2n, 2n)
-        gram += gram.swapaxes(-1, -2)  # exactly symmetric, doubled
-        gram_p, gram_d = gram[..., :n, :n], gram[..., n:, n:]
-        # sqrt(λ_max(2 G)) = √2 ‖·‖₂ and the gains need G / ‖·‖₂ = (2 G) / (2 ‖·‖₂)
-        norm_p, norm_d = norm_from_gram(gram_p), norm_from_gram(gram_d)
-        if gram.ndim > 2:
-            norm_p, norm_d = norm_p[..., None, None], norm_d[..., None, None]
-        root2 = math.sqrt(2.0)
-        return gram_p * (R_inv / (root2 * norm_p)), gram_d * (R_inv / (root2 * norm_d))
     gains = []
     for X, Xt in (
         (stacked[..., :n, :], stacked_t[..., :n]),

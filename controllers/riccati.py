@@ -213,7 +213,7 @@ class _Residual(NamedTuple):
 
 @numba.njit(cache=True, nogil=True)
 def _residual_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled (via _residual)
-    """:func:`_residual` for one matrix into ``out`` (4, n, n) = [res, S X, AᵀX + XA, X S X].
+    """:func:`_residual` of one matrix into ``out`` (4, n, n) = [res, S X, AᵀX + XA, X S X].
 
     Returns:
         (‖res‖_F, low).
@@ -251,6 +251,21 @@ def _residual_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled (via
     return math.sqrt(res_sq), max(math.sqrt(xsx_sq), q_norm, 1e-300)
 
 
+@numba.njit(cache=True, nogil=True)
+def _residual_stack_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled
+    """:func:`_residual_into` for each member of a stack; ``out`` is (4, b, n, n).
+
+    Returns:
+        ‖res‖_F (b,) and low (b,).
+    """
+    nb = X.shape[0]
+    norm = np.empty(nb)
+    low = np.empty(nb)
+    for b in range(nb):
+        norm[b], low[b] = _residual_into(out[:, b], A[b], S[b], Q, X[b], q_norm)
+    return norm, low
+
+
 def _residual(
     A: np.ndarray, S: np.ndarray, Q: np.ndarray, X: np.ndarray, q_norm: float
 ) -> _Residual:
@@ -263,18 +278,13 @@ def _residual(
         X: Candidate solution(s).
         q_norm: ‖Q‖_F.
     """
-    if X.ndim == 2:  # one matrix: compiled (numpy's per-call overhead dominates at n = 6)
+    if X.ndim == 2:  # compiled: numpy's per-call overhead dominates at n = 6
         out = np.empty((4, *X.shape))
         norm, low = _residual_into(out, A, S, Q, X, q_norm)
         return _new(_Residual, (out[0], norm, low, out[1], out[2], out[3]))
-    sx = np.matmul(S, X)
-    xsx = np.matmul(X, sx)
-    xa = np.matmul(X, A)
-    lyap = xa + xa.transpose(0, 2, 1)
-    res = lyap - xsx
-    res += Q
-    low = np.maximum(_fro(xsx), max(q_norm, 1e-300))
-    return _Residual(res, _fro(res), low, sx, lyap, xsx)
+    out = np.empty((4, *X.shape))  # (4, b, n, n): each field a contiguous stack
+    norm, low = _residual_stack_into(out, A, S, Q, X, q_norm)
+    return _Residual(out[0], norm, low, out[1], out[2], out[3])
 
 
 def _scale(r: _Residual) -> float | np.ndarray:
