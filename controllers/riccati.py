@@ -325,6 +325,21 @@ def _closed_loop_ext(r: _Residual, A: np.ndarray) -> np.ndarray:
     return ext
 
 
+@numba.njit(cache=True, nogil=True)
+def _kronecker_system(m_ext, first, second, rhs, upper):  # pragma: no cover - compiled
+    """The plan's operator ``m_ext[first] + m_ext[second]`` (p, p) and ``rhs.ravel()[upper]``."""
+    p = upper.size
+    op_t = np.empty((p, p))
+    for c in range(p):
+        for r in range(p):
+            op_t[c, r] = m_ext[first[c, r]] + m_ext[second[c, r]]
+    flat = rhs.ravel()
+    b = np.empty(p)
+    for i in range(p):
+        b[i] = flat[upper[i]]
+    return op_t, b
+
+
 def _lyapunov(
     m_ext: np.ndarray, rhs: np.ndarray
 ) -> tuple[np.ndarray | None, bool | np.ndarray, tuple | None]:
@@ -347,10 +362,10 @@ def _lyapunov(
     if rhs.ndim == 2:
         if n <= KRONECKER_MAX_STATES:  # LAPACK's dgesv on the p × p system
             plan = _kronecker_plan(n)
-            op_t = m_ext[plan.first]  # (p, p), the operator transposed (C order)
-            op_t += m_ext[plan.second]
-            # op_t.T: Fortran order, no copy; positional overwrite_a = overwrite_b = 1
-            lu, piv, d, info = lapack.dgesv(op_t.T, rhs.ravel()[plan.upper], 1, 1)
+            # op_t (p, p): the operator transposed (C order); op_t.T is Fortran order, no
+            # copy; positional overwrite_a = overwrite_b = 1
+            op_t, b = _kronecker_system(m_ext, plan.first, plan.second, rhs, plan.upper)
+            lu, piv, d, info = lapack.dgesv(op_t.T, b, 1, 1)
             if info != 0:
                 return None, False, None
             return d[plan.unpack], True, (lu, piv)

@@ -8,6 +8,7 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from scipy.linalg import lapack
 
@@ -48,6 +49,19 @@ def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
     rows.setflags(write=False)
     cols.setflags(write=False)
     return rows, cols
+
+
+@numba.njit(cache=True, nogil=True)
+def _quartic_flat(h0, h1, h2, h3, h4):  # pragma: no cover - compiled (via _quartic)
+    out = np.empty_like(h0)
+    for i in range(h0.size):
+        out[i] = (h0[i] - h3[i]) * 5.0 - (h1[i] - h2[i]) * 10.0 + h4[i]
+    return out
+
+
+def _quartic(*h: np.ndarray) -> np.ndarray:
+    """5 h0 − 10 h1 + 10 h2 − 5 h3 + h4 of five arrays of one shape, compiled (one pass)."""
+    return _quartic_flat(*(x.reshape(-1) for x in h)).reshape(h[0].shape)
 
 
 #: ``tuple.__new__``: builds a NamedTuple without its Python-level ``__new__`` (per tick).
@@ -160,13 +174,7 @@ class RiccatiGain:
             rest += h[3]
             start -= rest
             return start
-        start = np.subtract(h[0], h[3])  # 5 h0 − 10 h1 + 10 h2 − 5 h3 + h4
-        start *= 5.0
-        rest = np.subtract(h[1], h[2])
-        rest *= 10.0
-        start -= rest
-        start += h[4]
-        return start
+        return _quartic(h[0], h[1], h[2], h[3], h[4])
 
     def cold_solution(self, A: np.ndarray, B: np.ndarray) -> CareSolution:
         """The CARE solved without a warm start (the first tick of a trial)."""
