@@ -10,11 +10,15 @@ reference and duration (``python -m robots.prosthesis.run --iterations 1 --devic
 missed deadlines and skipped ticks, tick compute time p50 / p99, the tracking RMSE of both
 and their ratio, the flight log's size per minute and that pandas reads it back, and the
 machine's load average before and after (other work on the machine changes every timing).
+First (``--probe S``, default 20 s) the platform's floor: a periodic sleeper that does no
+work, on the loop's CPU and priority (:func:`realtime.clock.wake_latency`) — the deadlines
+that no loop could have kept on this machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -32,7 +36,7 @@ import pandas as pd  # noqa: E402
 
 from estimators import make_estimator  # noqa: E402
 from rbc.device import OSL  # noqa: E402
-from realtime import command  # noqa: E402
+from realtime import clock, command  # noqa: E402
 from robots.device_tuning import device_tuning  # noqa: E402
 from robots.prosthesis import realtime as leg_realtime  # noqa: E402
 from robots.prosthesis.experiment import (  # noqa: E402
@@ -42,6 +46,19 @@ from robots.prosthesis.experiment import (  # noqa: E402
 )
 from robots.prosthesis.playback import STRIDE  # noqa: E402
 from robots.prosthesis.reference import blended_reference  # noqa: E402
+
+
+def platform_floor(args) -> clock.WakeLatency:
+    """The do-nothing sleeper of :func:`realtime.clock.wake_latency` with the loop's settings."""
+    cpus = clock.pin_to_cpu(args.cpu)
+    fifo = clock.set_fifo_priority(args.priority)
+    clock.set_timer_slack()
+    try:
+        return clock.wake_latency(args.probe, args.period)
+    finally:
+        if fifo:
+            clock.set_normal_priority()
+        clock.restore_cpus(cpus)
 
 
 def realtime_run(rt_args, log_path):
@@ -76,6 +93,13 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=60.0, help="run length [s]")
     parser.add_argument("--no-offline", action="store_true", help="skip the offline run")
     parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    parser.add_argument(
+        "--probe",
+        type=float,
+        default=20.0,
+        metavar="S",
+        help="seconds of the do-nothing sleeper on the loop's CPU and priority first (0: none)",
+    )
     args, loop_options = parser.parse_known_args()
     rt_args = leg_realtime.build_parser().parse_args(
         ["--device", "sim", "--duration", str(args.duration), *loop_options]
@@ -85,6 +109,7 @@ def main() -> None:
     args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
     load_before = os.getloadavg()
+    floor = platform_floor(args) if args.probe > 0 else None
     with tempfile.TemporaryDirectory() as folder:
         log_path = os.path.join(folder, "flight.parquet")
         started, cpu = time.monotonic(), time.process_time()
@@ -119,6 +144,9 @@ def main() -> None:
         "wall_s": wall,
         "loop_process_cpu_s": cpu,
     }
+    if floor is not None:
+        out["platform_floor"] = dataclasses.asdict(floor)
+        out["platform_floor"]["over_period_percent"] = 100.0 * floor.over_period_fraction
     if not args.no_offline:
         offline = offline_run(args, reference)
         # over the same span as the real-time run's (a trip ends it early)
@@ -144,6 +172,14 @@ def main() -> None:
         f"missed deadlines {s.missed} (device held {s.device_late}), late {s.late}, skipped "
         f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks"
     )
+    if floor is not None:
+        print(
+            f"platform floor ({args.probe:g} s of a do-nothing sleeper, same CPU and priority, "
+            f"just before): late p50 {floor.p50_us:.1f}  p99 {floor.p99_us:.1f}  p99.9 "
+            f"{floor.p999_us:.1f}  max {floor.max_us:.1f} us; {floor.over_period} wake-ups "
+            f"more than a period late ({100 * floor.over_period_fraction:.3f} %) in "
+            f"{floor.stalls} stalls"
+        )
     print("RMSE real time     " + "  ".join(f"{x:.4g}" for x in s.rmse))
     if "rmse_offline" in out:
         print(

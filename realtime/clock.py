@@ -17,6 +17,8 @@
   imported modules, whose full collection takes 20–50 ms on a 2-core VM.
 * :func:`pin_to_cpu`, :func:`set_fifo_priority` and :func:`set_timer_slack` are the optional
   process settings (CPU affinity, ``SCHED_FIFO``, the kernel's timer slack).
+* :func:`wake_latency` measures the floor under any loop: how late a periodic sleeper that
+  does no work wakes on this machine (``bench/bench_realtime.py`` runs it beside the loop).
 * :class:`CpuLatency` holds the kernel's PM QoS request ``/dev/cpu_dma_latency`` at 0 µs
   while the loop runs (as ``cyclictest`` does): idle CPUs poll instead of halting. On the
   2-core VM a halted virtual CPU hands its core back to the host, and the next tick
@@ -34,6 +36,7 @@ import ctypes
 import gc
 import os
 import time
+from dataclasses import dataclass
 
 #: The shared monotonic clock [ns]: ``time.perf_counter_ns`` where it is CLOCK_MONOTONIC.
 now_ns = (
@@ -166,3 +169,64 @@ def set_timer_slack(slack_ns: int = 1_000) -> bool:
         return libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0) == 0
     except (OSError, AttributeError):  # pragma: no cover (not Linux)
         return False
+
+
+def set_normal_priority() -> None:
+    """Switch this process back to the normal scheduler (undoes :func:`set_fifo_priority`)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (PermissionError, OSError):  # pragma: no cover - lowering needs no privilege
+        pass
+
+
+@dataclass(frozen=True)
+class WakeLatency:
+    """How late a periodic sleeper that does no work wakes: the platform's floor.
+
+    Attributes:
+        periods: Deadlines waited for.
+        p50_us, p99_us, p999_us, max_us: Lateness of the wake-ups [µs] (median, 99th,
+            99.9th percentile, largest).
+        over_period: Wake-ups more than one period late — deadlines that a loop with no
+            work at all would have missed (one stall of s periods counts about s).
+        stalls: Distinct stalls: wake-ups more than one period late after one that was not.
+    """
+
+    periods: int
+    p50_us: float
+    p99_us: float
+    p999_us: float
+    max_us: float
+    over_period: int
+    stalls: int
+
+    @property
+    def over_period_fraction(self) -> float:
+        """``over_period`` / ``periods``."""
+        return self.over_period / self.periods if self.periods else 0.0
+
+
+def wake_latency(duration: float, period: float = 1e-3, spin_ns: int = 0) -> WakeLatency:
+    """Sleep to absolute deadlines every ``period`` [s] for ``duration`` [s], doing nothing.
+
+    :func:`sleep_until` as the loop uses it, in this process with its current CPU,
+    scheduler and timer slack (set them first, as the loop does), the collector paused:
+    what remains is the operating system's and the machine's lateness (``cyclictest``'s
+    measurement). Standard library only.
+    """
+    count = max(round(duration / period), 1)
+    T = round(period * 1e9)
+    late = [0] * count
+    with PausedGc(), CpuLatency():
+        start = now_ns()
+        for k in range(count):
+            deadline = start + (k + 1) * T
+            late[k] = sleep_until(deadline, spin_ns) - deadline
+    over = [x > T for x in late]
+    stalls = sum(1 for k in range(count) if over[k] and (k == 0 or not over[k - 1]))
+    ordered = sorted(late)
+
+    def pct(p: float) -> float:
+        return ordered[min(int(p / 100.0 * count), count - 1)] / 1e3
+
+    return WakeLatency(count, pct(50), pct(99), pct(99.9), ordered[-1] / 1e3, sum(over), stalls)

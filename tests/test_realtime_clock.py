@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import gc
 
-from realtime.clock import CpuLatency, PausedGc
+from realtime.clock import CpuLatency, PausedGc, wake_latency
 
 
 class _Cycle:
@@ -61,3 +61,16 @@ def test_cpu_latency_request_is_held_while_inside(tmp_path, monkeypatch):
     monkeypatch.setattr(CpuLatency, "PATH", str(tmp_path / "missing" / "file"))
     with CpuLatency(0) as latency:
         assert not latency.held
+
+
+def test_wake_latency_counts_every_deadline_and_orders_its_percentiles():
+    """wake_latency: one sample per deadline, percentiles ordered, stalls ≤ over-period wake-ups.
+
+    Whatever the machine does, a sleeper never wakes before its deadline (lateness ≥ 0).
+    """
+    lat = wake_latency(0.05, period=1e-3)
+    assert lat.periods == 50
+    assert 0.0 <= lat.p50_us <= lat.p99_us <= lat.p999_us <= lat.max_us
+    assert 0 <= lat.stalls <= lat.over_period <= lat.periods
+    assert lat.over_period_fraction == lat.over_period / 50
+    assert gc.isenabled()  # the collector is back
