@@ -23,10 +23,11 @@ after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop 
    that its timeline stays on the tick grid; without one, the law gets the true state from a
    simulated device (the offline "ideal" case);
 4. the supervisor checks the estimate; the **law**'s pure ``command`` is taken at
-   (t_k, q̂, q̂̇, r(t_k)); the supervisor checks and clips it; only then does the law's
-   ``update`` run — once per accepted tick;
+   (t_k, q̂, q̂̇, r(t_k)); the supervisor checks and clips it;
 5. the command (or the supervisor's damping, or DISABLE) is **written** to the device;
-   the row goes to the flight log, the state to the viewer's tap.
+   then, off the deadline's path, the law's ``update`` runs (once per accepted tick: its
+   warm start and learning advance; a failure there trips ``exception`` as a failed
+   command does), the row goes to the flight log, the state to the viewer's tap.
 
 **The late-tick rule.** A tick whose sample is not
 in hand by ``late_after`` × T after its release (the loop woke late, or the device's sample
@@ -397,6 +398,7 @@ def run_loop(
                         supervisor.check_estimate(k, t, estimate, reading)
                 u = None
                 out = None
+                accepted = None  # the law's update, run after the write (off the deadline)
                 if supervisor.running:
                     i = min(k, steps - 1)
                     ref = ReferenceSample(R[i], RD[i], RDD[i])
@@ -407,7 +409,7 @@ def run_loop(
                             out = law.command(t, estimate.q, estimate.v, ref)
                             u = supervisor.filter_command(k, t, out)
                             if u is not None:
-                                law.update(t, estimate.q, estimate.v, ref, out)
+                                accepted = (t, estimate.q, estimate.v, ref, out)
                         except Exception as exc:  # the law failed: stop safely, say why
                             supervisor.trip(
                                 k, t, Rule.EXCEPTION, f"law: {type(exc).__name__}: {exc}", estimate
@@ -425,6 +427,13 @@ def run_loop(
                     error = error or str(exc)
                 sent_ns = now_ns()
                 missed = sent_ns > start + k * T_ns
+                if accepted is not None:
+                    try:
+                        law.update(*accepted)
+                    except Exception as exc:  # as a failed command: stop safely, say why
+                        supervisor.trip(
+                            k, t, Rule.EXCEPTION, f"law: {type(exc).__name__}: {exc}", estimate
+                        )
                 c = record.count
                 if c < record.capacity:
                     record.count += 1

@@ -148,6 +148,74 @@ def test_a_sample_is_fresh_in_exactly_one_tick(pendulum, tmp_path):
     assert np.unique(record.meas_seq[record.fresh]).size == record.fresh.sum()
 
 
+class _RecordedLaw:
+    """Wraps a law: its calls go into ``events`` as (kind, tick, output)."""
+
+    def __init__(self, law, events: list) -> None:
+        self.law, self.events = law, events
+
+    def __getattr__(self, name):
+        if name in ("law", "events"):  # not yet set (a copy being made)
+            raise AttributeError(name)
+        return getattr(self.law, name)
+
+    def command(self, t, q, v, ref):
+        out = self.law.command(t, q, v, ref)
+        self.events.append(("command", round(t / fx.PERIOD), out))
+        return out
+
+    def update(self, t, q, v, ref, out) -> None:
+        self.events.append(("update", round(t / fx.PERIOD), out))
+        self.law.update(t, q, v, ref, out)
+
+
+class _RecordedDevice(TickZeroLostDevice):
+    """:class:`TickZeroLostDevice` whose writes go into ``events`` too."""
+
+    def __init__(self, events: list, *args) -> None:
+        super().__init__(*args)
+        self.events = events
+
+    def write(self, tick: int, u: np.ndarray) -> None:
+        self.events.append(("write", tick, None))
+        super().write(tick, u)
+
+
+def test_law_update_follows_the_write_once_per_commanded_tick(pendulum, tmp_path):
+    """Off the deadline's path: tick k's ``update`` runs after its command was written.
+
+    Each timed tick's update comes once, after that tick's ``write``, with the very output
+    its ``command`` returned (tick 0's, computed before the start, before any write).
+    """
+    _, robot = pendulum
+    r, rd, _ = fx.reference(robot)(0.0)
+    x0 = np.concatenate([r, rd])
+    events: list = []
+    device = _RecordedDevice(events, robot, x0, fx.PERIOD)
+    law = _RecordedLaw(fx.pd_law(robot), events)
+    run_session(
+        device,
+        law,
+        fx.reference(robot),
+        robot,
+        fx.DEVICE,
+        LoopConfig(period=fx.PERIOD, duration=0.05),
+        safety=SafetyConfig(watchdog=0.1),
+        initial_state=x0,
+    )
+    updates = [e for e in events if e[0] == "update"]
+    assert len(updates) >= 5
+    assert len({tick for _, tick, _ in updates}) == len(updates)  # once per tick
+    for i, (kind, tick, out) in enumerate(events):
+        if kind != "update" or tick == 0:
+            continue
+        before = events[:i]
+        last_command = [e for e in before if e[0] == "command" and e[1] == tick][-1]
+        assert last_command[2] is out
+        writes = [j for j, e in enumerate(before) if e[0] == "write" and e[1] == tick]
+        assert writes and writes[-1] > before.index(last_command), f"tick {tick}: update first"
+
+
 def test_normal_run(pendulum, tmp_path):
     """A run reaches its duration, stops by the rule 'end' and disables the device.
 
