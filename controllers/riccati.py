@@ -89,6 +89,16 @@ _LINE_SEARCH_RATIO = 0.2
 #: Below this relative residual a Newton step may reuse the previous step's LU factors.
 _CHORD_RESIDUAL = 1e-8
 
+#: A warm start whose relative residual lies in this range takes its first step as a chord
+#: step with the given factors (the previous tick's) although it is above
+#: ``_CHORD_RESIDUAL``: from there one Newton step does not reach ``tol`` (1e-10) either, so
+#: two steps are needed in any case, and the chord one gains nearly as much when the
+#: operator moved little since the factors were made. The leg's law on the EKF's estimates
+#: (quantisation noise in q̂, q̂̇) starts at ≈ 4e-4; a chord step leaves ≈ 8e-7 (a Newton
+#: step ≈ 5e-7), and the full Newton step that follows reaches the tolerance. On smooth
+#: states the start is below 1e-5 (≈ 1e-6) and nothing changes.
+_CHORD_NOISY = (1e-5, 1e-2)
+
 #: A Newton run stops as stalled after this many steps in a row that did not halve the
 #: smallest residual norm reached (the rounding floor, or convergence too slow to matter).
 _STALL_STEPS = 2
@@ -571,7 +581,10 @@ def _newton(
             return _failed(best, it, why, True, latest)
         if it == max_iter:
             break
-        if factors is not None and norm <= _CHORD_RESIDUAL * r.low:
+        if factors is not None and (
+            norm <= _CHORD_RESIDUAL * r.low
+            or (it == 0 and _CHORD_NOISY[0] * r.low < norm <= _CHORD_NOISY[1] * r.low)
+        ):
             D, factors = _lyapunov_resolve(factors, r.res), None
             if D is not None:
                 X = X + D
