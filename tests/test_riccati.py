@@ -366,6 +366,57 @@ def test_carried_factors_make_the_first_step_a_chord_step_with_the_same_acceptan
     assert reused >= 0.8 * (len(pairs) - 6), reused
 
 
+def test_noisy_warm_start_takes_one_factorisation_with_carried_factors(
+    robot: RobotModel, monkeypatch
+) -> None:
+    """A start of relative residual 1e-5…1e-2 (the law on a filtered estimate): chord first.
+
+    Along a path whose states jitter by 1e-4 (as an estimate does), the previous tick's
+    solution starts each solve: with the previous tick's factors the run factorises once
+    (a chord step, then one Newton step) where without them it factorises twice, and the
+    answer is the stabilising solution either way.
+    """
+    import controllers.riccati as riccati
+
+    calls = {"dgesv": 0}
+    real = riccati.lapack
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def dgesv(self, *args):
+            calls["dgesv"] += 1
+            return real.dgesv(*args)
+
+    monkeypatch.setattr(riccati, "lapack", Counting())
+    solver = CareSolver(Q_LEG, R_LEG)
+    rng = np.random.default_rng(11)
+    t = 1e-3 * np.arange(30)
+    q = np.column_stack([0.02 + 0.03 * np.sin(6 * t), 1.4 + 0.3 * np.sin(5 * t), 0.5 + 0.4 * t])
+    v = np.column_stack([0.18 * np.cos(6 * t), 1.5 * np.cos(5 * t), 0.4 + 0 * t])
+    q, v = q + rng.normal(scale=1e-4, size=q.shape), v + rng.normal(scale=1e-2, size=v.shape)
+    pairs = [robot.sdc_pair(qi, vi) for qi, vi in zip(q, v, strict=True)]
+    X = solve_care(*pairs[0], Q_LEG, R_LEG).X
+    factors = solver.newton_run(*pairs[0], X * (1 + 1e-6)).factors
+    noisy = 0
+    for k, (A, B) in enumerate(pairs[1:]):
+        start_rel = care_residual(A, B, Q_LEG, R_LEG, X)
+        per_run = {}
+        for given in (factors, None):
+            calls["dgesv"] = 0
+            run = solver.newton_run(A, B, X, given)
+            assert run.solution is not None, k
+            assert_stabilising(A, B, Q_LEG, R_LEG, run.solution)
+            assert relative_frobenius(run.solution.X, solve_care(A, B, Q_LEG, R_LEG).X) <= RTOL
+            per_run[given is None] = (calls["dgesv"], run)
+        if 1e-5 < start_rel <= 1e-2:
+            noisy += 1
+            assert per_run[False][0] == 1 and per_run[True][0] == 2, (k, per_run)
+        factors, X = per_run[False][1].factors, per_run[False][1].solution.X
+    assert noisy >= 20
+
+
 def test_foreign_factors_never_give_a_wrong_answer(robot: RobotModel) -> None:
     """Factors of a far state only cost steps: the answer is still the stabilising solution."""
     solver = CareSolver(Q_LEG, R_LEG)
