@@ -49,7 +49,10 @@ from robots.prosthesis.reference import blended_reference  # noqa: E402
 
 
 def platform_floor(args) -> clock.WakeLatency:
-    """The do-nothing sleeper of :func:`realtime.clock.wake_latency` with the loop's settings."""
+    """The do-nothing sleeper of :func:`realtime.clock.wake_latency` with the loop's settings.
+
+    CPU affinity and priority are restored after; the timer slack stays at the loop's 1 µs.
+    """
     cpus = clock.pin_to_cpu(args.cpu)
     fifo = clock.set_fifo_priority(args.priority)
     clock.set_timer_slack()

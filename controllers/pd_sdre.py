@@ -42,7 +42,13 @@ def norm_from_gram(gram: np.ndarray) -> np.ndarray | float:
     return math.sqrt(max(float(w[-1]), 0.0))
 
 
-@numba.njit(cache=True, nogil=True)
+# explicit signatures (compiled at import, any layout); inputs read only
+_M = numba.types.Array(numba.float64, 2, "A", readonly=True)
+_T3 = numba.types.Array(numba.float64, 3, "A", readonly=True)
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+@numba.njit(numba.types.UniTuple(numba.float64[:, :], 2)(_M, _M, numba.float64), **_JIT)
 def _isotropic_gains(K, M_inv, r):  # pragma: no cover - compiled (tested via pd_gains)
     """(17)–(18) with R⁻¹ = r I for one state: Gram matrices give gains and norms.
 
@@ -76,7 +82,7 @@ def _isotropic_gains(K, M_inv, r):  # pragma: no cover - compiled (tested via pd
     return gains[0], gains[1]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(numba.types.UniTuple(numba.float64[:, :, :], 2)(_T3, _T3, numba.float64), **_JIT)
 def _isotropic_gains_stack(K, M_inv, r):  # pragma: no cover - compiled
     """:func:`_isotropic_gains` for each member of stacks K (B, 2n, 2n), M_inv (B, n, n)."""
     nb, n = M_inv.shape[0], M_inv.shape[1]
@@ -106,9 +112,14 @@ def pd_gains(K: np.ndarray, M_inv: np.ndarray, R_inv) -> tuple[np.ndarray, np.nd
         The 2-norms are sqrt(λ_max) of the Gram matrices (see :func:`spectral_norm`).
     """
     if isinstance(R_inv, float):  # compiled (one state, or a loop over a stack)
-        if K.ndim == 2:
+        if K.ndim == 2 and M_inv.ndim == 2:
             return _isotropic_gains(K, M_inv, R_inv)
-        return _isotropic_gains_stack(K, M_inv, R_inv)
+        lead = np.broadcast_shapes(K.shape[:-2], M_inv.shape[:-2])
+        m, n = K.shape[-1], M_inv.shape[-1]
+        Ks = np.broadcast_to(K, (*lead, m, m)).reshape(-1, m, m)
+        Ms = np.broadcast_to(M_inv, (*lead, n, n)).reshape(-1, n, n)
+        K_SP, K_SD = _isotropic_gains_stack(Ks, Ms, R_inv)
+        return K_SP.reshape(*lead, n, n), K_SD.reshape(*lead, n, n)
     n = M_inv.shape[-1]
     stacked = K[..., n:] @ M_inv  # [K12 M⁻¹; K22 M⁻¹] = [P; D] (K22 symmetric), (..., 2n, n)
     stacked_t = stacked.swapaxes(-1, -2)

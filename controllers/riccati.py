@@ -221,7 +221,18 @@ class _Residual(NamedTuple):
     xsx: np.ndarray  # X S X, shape (..., n, n)
 
 
-@numba.njit(cache=True, nogil=True)
+# explicit signatures (compiled at import, any layout); inputs read only
+_M = numba.types.Array(numba.float64, 2, "A", readonly=True)
+_T3 = numba.types.Array(numba.float64, 3, "A", readonly=True)
+_IDX2 = numba.types.Array(numba.intp, 2, "A", readonly=True)
+_IDX1 = numba.types.Array(numba.intp, 1, "A", readonly=True)
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+@numba.njit(
+    numba.types.UniTuple(numba.float64, 2)(numba.float64[:, :, :], _M, _M, _M, _M, numba.float64),
+    **_JIT,
+)
 def _residual_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled (via _residual)
     """:func:`_residual` of one matrix into ``out`` (4, n, n) = [res, S X, AᵀX + XA, X S X].
 
@@ -261,7 +272,12 @@ def _residual_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled (via
     return math.sqrt(res_sq), max(math.sqrt(xsx_sq), q_norm, 1e-300)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(
+    numba.types.UniTuple(numba.float64[:], 2)(
+        numba.float64[:, :, :, :], _T3, _T3, _M, _T3, numba.float64
+    ),
+    **_JIT,
+)
 def _residual_stack_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled
     """:func:`_residual_into` for each member of a stack; ``out`` is (4, b, n, n).
 
@@ -335,7 +351,12 @@ def _closed_loop_ext(r: _Residual, A: np.ndarray) -> np.ndarray:
     return ext
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(
+    numba.types.Tuple((numba.float64[:, :], numba.float64[:]))(
+        numba.types.Array(numba.float64, 1, "A", readonly=True), _IDX2, _IDX2, _M, _IDX1
+    ),
+    **_JIT,
+)
 def _kronecker_system(m_ext, first, second, rhs, upper):  # pragma: no cover - compiled
     """The plan's operator ``m_ext[first] + m_ext[second]`` (p, p) and ``rhs.ravel()[upper]``."""
     p = upper.size

@@ -51,7 +51,10 @@ def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
     return rows, cols
 
 
-@numba.njit(cache=True, nogil=True)
+_V = numba.types.Array(numba.float64, 1, "A", readonly=True)  # explicit: compiled at import
+
+
+@numba.njit(numba.float64[:](_V, _V, _V, _V, _V), cache=True, nogil=True, error_model="numpy")
 def _quartic_flat(h0, h1, h2, h3, h4):  # pragma: no cover - compiled (via _quartic)
     out = np.empty_like(h0)
     for i in range(h0.size):

@@ -31,7 +31,7 @@ class RigidBodyEkf(ModelFilter):
         kernels.propagate_into(self.P, F, self.T, self.white, self.bias_var, self.work)
 
     def replace_prior(self, P: np.ndarray) -> None:
-        """The EKF's covariance becomes P."""
+        """The EKF's covariance becomes P (taken over: the filter updates it in place)."""
         self.P = P
 
     def prior(self) -> np.ndarray:

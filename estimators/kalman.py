@@ -99,7 +99,7 @@ class ModelFilter(abc.ABC):
         self.flagged_total = 0
         self.joints = np.arange(self.n)
         self.gate2 = uncertainty.gate**2
-        self.bias_var = bias_variance(self.bias, self.T, uncertainty.bias_time)  # (n,)
+        self.bias_var = bias_variance(self.bias, self.T, uncertainty.bias_time, self.n)
         self.K = np.empty((3 * self.n, self.n))  # the compiled update's gain
         self.work = np.empty((3, 3 * self.n, 3 * self.n))  # the kernels' scratch
         self.lower_limit = -self.actuator.limit  # (n,) [N or N m]

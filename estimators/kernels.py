@@ -6,8 +6,13 @@ its arithmetic. These kernels do the same algebra in one call each, compiled by 
 (``cache=True``: compiled once per machine, then loaded from ``__pycache__``). They are
 the only implementation: :func:`estimators.model.process_noise` and the filters call them.
 
-Shapes: n joints, z = (q, q̇, d) of 3n states. Arrays are float64 and C-contiguous; the
-functions that end in ``_into`` write their result into the first argument.
+Each kernel has an explicit signature (float64 arrays of any layout), so it is compiled —
+or loaded from the cache — when this module is imported, never on a first call inside a
+timed loop, and a new array layout never triggers a compilation. Division follows numpy
+(``error_model="numpy"``: inf or nan, no exception).
+
+Shapes: n joints, z = (q, q̇, d) of 3n states. The functions that end in ``_into`` write
+their result into the first argument.
 """
 
 from __future__ import annotations
@@ -15,10 +20,19 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-jit = numba.njit(cache=True, nogil=True)
+M = numba.float64[:, :]  # a matrix written to, any layout
+V = numba.float64[:]  # a vector written to
+RM = numba.types.Array(numba.float64, 2, "A", readonly=True)  # read only (also accepts
+RV = numba.types.Array(numba.float64, 1, "A", readonly=True)  # writeable arrays)
+F8 = numba.float64
 
 
-@jit
+def jit(signature):
+    """Numba's ``njit`` with this module's settings and an explicit (eager) signature."""
+    return numba.njit(signature, cache=True, nogil=True, error_model="numpy")
+
+
+@jit(numba.void(M, RM, F8, RV, RV))
 def process_noise_into(
     Q: np.ndarray, M_inv: np.ndarray, T: float, white: np.ndarray, bias_var: np.ndarray
 ) -> None:
@@ -49,7 +63,7 @@ def process_noise_into(
         Q[2 * n + i, 2 * n + i] = bias_var[i]
 
 
-@jit
+@jit(numba.void(M, RM, F8, RV, RV, numba.float64[:, :, :]))
 def propagate_into(
     P: np.ndarray,
     F: np.ndarray,
@@ -99,7 +113,7 @@ def propagate_into(
             P[j, i] = value
 
 
-@jit
+@jit(numba.boolean(RM, V, RV, RV, F8, M, M))
 def position_update(
     P: np.ndarray,
     z: np.ndarray,
@@ -111,7 +125,9 @@ def position_update(
 ) -> bool:
     """The Kalman update on a sample of every position, if every innovation passes the gate.
 
-    With H = [I 0 0]: ν = y − z[:n]; accepted when ν_j² ≤ gate2 (P_jj + r_j) for every j.
+    P must be symmetric (every filter keeps it exactly so): K Sᵀ = P[:, :n] is solved as
+    S Kᵀ = P[:n, :]. With H = [I 0 0]: ν = y − z[:n]; accepted when
+    ν_j² ≤ gate2 (P_jj + r_j) for every j.
     Then S = P[:n, :n] + diag(r), K = P[:, :n] S⁻¹ (``K``, (3n, n)) and z ← z + K ν. Nothing
     is written when some innovation fails the gate (the caller's general path decides).
 
@@ -150,7 +166,7 @@ def position_update(
     return True
 
 
-@jit
+@jit(numba.void(M, RM))
 def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
     """P ← P − K P[:n, :] (H = [I 0 0]), symmetrised, in place; K is (3n, n)."""
     m, n = K.shape
@@ -167,7 +183,7 @@ def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
             P[j, i] = value
 
 
-@jit
+@jit(numba.void(M, RM, RM, RM, RV, RV, RV))
 def transition_into(
     F: np.ndarray,
     M_inv: np.ndarray,
@@ -195,7 +211,7 @@ def transition_into(
             F[n + i, n + j] = ddq_dv[i, j] - a * (friction[j] / (c * c) + damping[j])
 
 
-@jit
+@jit(numba.void(M, RM, RV, F8))
 def add_contact_stiffness_into(
     F: np.ndarray, J: np.ndarray, direction: np.ndarray, neg_stiffness: float
 ) -> None:

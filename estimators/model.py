@@ -239,8 +239,10 @@ class PredictionModel:
     ) -> Lookahead:
         """One tick on under command u (n,, within the limits) from effort tau0 (n,).
 
-        The same numbers as :meth:`advance` (and, with ``linearise``, as
-        :meth:`linearised_step`) on ``ActuatorHold(u, tau0, ω)``, from one contact
+        The same numbers as :meth:`advance` — with ``linearise`` and the Euler integrator
+        those of :meth:`linearised_step` (the derivative call's q̈, equal to ``pin.aba``'s to
+        rounding; ``q``/``v`` are then the very arrays ``q_lin``/``v_lin``) — on
+        ``ActuatorHold(u, tau0, ω)``, from one contact
         evaluation, with the lag's constants computed once. With ``defer_contact`` the
         contact's stiffness is left out of F (``contact_at`` says where it is due) for
         :meth:`add_contact_stiffness` to add when F is used; with an integrator other than
@@ -287,7 +289,9 @@ class Lookahead(NamedTuple):
     """One tick on from a state under one command (:meth:`PredictionModel.lookahead`).
 
     Attributes:
-        q: Positions one tick on (:meth:`PredictionModel.advance`), (n,).
+        q: Positions one tick on (:meth:`PredictionModel.advance`; with F and the Euler
+            integrator :meth:`PredictionModel.linearised_step`'s, the same array as
+            ``q_lin``), (n,).
         v: Velocities one tick on, (n,).
         tau: The actuator's effort at the end of the tick, (n,) [N or N m].
         q_lin: Positions of :meth:`PredictionModel.linearised_step`, (n,), or None.
@@ -324,11 +328,15 @@ def process_noise(
     n = M_inv.shape[0]
     Q = np.empty((3 * n, 3 * n))
     white = np.ascontiguousarray(np.broadcast_to(white, (n,)), dtype=float)
-    bias_var = bias_variance(bias, period, bias_time)
+    bias_var = bias_variance(bias, period, bias_time, n)
     kernels.process_noise_into(Q, M_inv, float(period), white, bias_var)
     return Q
 
 
-def bias_variance(bias: np.ndarray, period: float, bias_time: float) -> np.ndarray:
-    """Variance of d's random walk over one tick, σ_d² T / bias_time per joint, (n,)."""
-    return np.ascontiguousarray(np.asarray(bias, dtype=float) ** 2 * (period / bias_time))
+def bias_variance(bias: np.ndarray, period: float, bias_time: float, n: int) -> np.ndarray:
+    """Variance of d's random walk over one tick, σ_d² T / bias_time per joint, (n,).
+
+    ``bias`` is σ_d per joint (n,) or one value for all.
+    """
+    sigma = np.broadcast_to(np.asarray(bias, dtype=float), (n,))
+    return np.ascontiguousarray(sigma**2 * (period / bias_time))

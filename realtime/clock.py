@@ -209,10 +209,11 @@ class WakeLatency:
 def wake_latency(duration: float, period: float = 1e-3, spin_ns: int = 0) -> WakeLatency:
     """Sleep to absolute deadlines every ``period`` [s] for ``duration`` [s], doing nothing.
 
-    :func:`sleep_until` as the loop uses it, in this process with its current CPU,
-    scheduler and timer slack (set them first, as the loop does), the collector paused:
-    what remains is the operating system's and the machine's lateness (``cyclictest``'s
-    measurement). Standard library only.
+    :func:`sleep_until` with a busy wait of ``spin_ns`` (0, as the loop under
+    ``SCHED_FIFO``; the loop spins 100 µs on the normal scheduler), in this process with its
+    current CPU, scheduler and timer slack (set them first, as the loop does), the collector
+    paused and the CPU wake-up latency held at 0: what remains is the operating system's
+    and the machine's lateness (``cyclictest``'s measurement). Standard library only.
     """
     count = max(round(duration / period), 1)
     T = round(period * 1e9)

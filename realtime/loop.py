@@ -25,9 +25,12 @@ after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop 
 4. the supervisor checks the estimate; the **law**'s pure ``command`` is taken at
    (t_k, q̂, q̂̇, r(t_k)); the supervisor checks and clips it;
 5. the command (or the supervisor's damping, or DISABLE) is **written** to the device;
-   then, off the deadline's path, the law's ``update`` runs (once per accepted tick: its
-   warm start and learning advance; a failure there trips ``exception`` as a failed
-   command does), the row goes to the flight log, the state to the viewer's tap.
+   then, off the deadline's path, the law's ``update`` runs (once per accepted tick whose
+   command was written: its warm start and learning advance; a failure there trips
+   ``exception`` as a failed command does — the tick's row then shows the law's command,
+   which was sent, with the supervisor tripped), the row goes to the flight log, the state
+   to the viewer's tap. The tick's compute time (sample in hand → command sent) therefore
+   leaves the update out.
 
 **The late-tick rule.** A tick whose sample is not
 in hand by ``late_after`` × T after its release (the loop woke late, or the device's sample
@@ -425,6 +428,7 @@ def run_loop(
                 except DeviceLostError as exc:
                     supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
                     error = error or str(exc)
+                    accepted = None  # the command never arrived: nothing to learn from
                 sent_ns = now_ns()
                 missed = sent_ns > start + k * T_ns
                 if accepted is not None:

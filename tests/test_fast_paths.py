@@ -130,6 +130,11 @@ def test_isotropic_pd_gains_equal_the_general_formula():
         for got, want in zip(fast, pd_gains(K, M_inv, gain.R_inv), strict=True):
             np.testing.assert_array_equal(got, got.T)
             assert_close(got, want, 1e-12, "PD gain")
+        # leading axes (2, 2) and a shared M⁻¹ broadcast: each member as alone, bit for bit
+        stacked = pd_gains(np.broadcast_to(K, (2, 2, 6, 6)), M_inv, float(gain.R_inv[0, 0]))
+        for got, alone in zip(stacked, fast, strict=True):
+            assert got.shape == (2, 2, 3, 3)
+            np.testing.assert_array_equal(got, np.broadcast_to(alone, (2, 2, 3, 3)))
 
 
 def test_extrapolated_warm_start_needs_one_newton_step_and_matches_cold_solves():

@@ -40,7 +40,8 @@ def test_propagation_is_phi_p_phit_plus_q(seed, n):
     M_inv = np.ascontiguousarray(F[n : 2 * n, 2 * n :])
     Q = np.empty_like(P)
     kernels.process_noise_into(Q, M_inv, T, white, bias_var)
-    np.testing.assert_allclose(Q, _reference_q(M_inv, white, bias_var), rtol=1e-13, atol=0)
+    Q_ref = _reference_q(M_inv, white, bias_var)  # sums with cancellation: scale the atol
+    np.testing.assert_allclose(Q, Q_ref, rtol=1e-12, atol=1e-13 * np.abs(Q_ref).max())
     FT = F * T
     Phi = np.eye(3 * n) + FT + FT @ FT / 2
     want = Phi @ P @ Phi.T + Q
@@ -105,3 +106,15 @@ def test_transition_and_contact_stiffness(seed, n):
     stiffness = -k * np.outer(J.T @ e, J[2])  # ∂(Jᵀ f)/∂q with f = k·pen·e, pen = h − z
     before[n : 2 * n, :n] += M_inv @ stiffness
     np.testing.assert_allclose(F, before, rtol=1e-12, atol=1e-9)
+
+
+def test_process_noise_takes_one_bias_for_all_joints():
+    """process_noise with a scalar σ_d equals it with σ_d repeated per joint."""
+    from estimators.model import process_noise
+
+    M_inv = np.array([[2.0, 0.1, 0.0], [0.1, 1.0, 0.2], [0.0, 0.2, 3.0]])
+    white = np.array([1.0, 2.0, 3.0])
+    one = process_noise(M_inv, T, white, 40.0, 1.0)
+    each = process_noise(M_inv, T, white, np.full(3, 40.0), 1.0)
+    np.testing.assert_array_equal(one, each)
+    np.testing.assert_allclose(np.diag(one)[6:], 40.0**2 * T)
