@@ -32,6 +32,28 @@ def jit(signature):
     return numba.njit(signature, cache=True, nogil=True, error_model="numpy")
 
 
+@jit(numba.void(M, RM, RM, RM, F8))
+def add_symmetrised_into(
+    out: np.ndarray, base: np.ndarray, X: np.ndarray, Y: np.ndarray, sign: float
+) -> None:
+    """Write base + sign · ½ (X Y + (X Y)ᵀ) into ``out``, exactly symmetric; X (m, p), Y (p, m).
+
+    Each pair (i, j), (j, i) is written once from the same two sums; ``out`` may be ``base``
+    only if X and Y do not read it.
+    """
+    m, p = X.shape
+    for i in range(m):
+        for j in range(i, m):
+            s = 0.0
+            t = 0.0
+            for k in range(p):
+                s += X[i, k] * Y[k, j]
+                t += X[j, k] * Y[k, i]
+            value = base[i, j] + sign * (0.5 * (s + t))
+            out[i, j] = value
+            out[j, i] = value
+
+
 @jit(numba.void(M, RM, F8, RV, RV))
 def process_noise_into(
     Q: np.ndarray, M_inv: np.ndarray, T: float, white: np.ndarray, bias_var: np.ndarray
@@ -101,16 +123,7 @@ def propagate_into(
                 s += phi[i, k] * P[k, j]
             tmp[i, j] = s
     process_noise_into(q, F[n : 2 * n, 2 * n :], T, white, bias_var)
-    for i in range(m):  # P = tmp Φᵀ + Q, upper triangle, mirrored
-        for j in range(i, m):
-            s = 0.0
-            t = 0.0
-            for k in range(m):
-                s += tmp[i, k] * phi[j, k]
-                t += tmp[j, k] * phi[i, k]
-            value = 0.5 * (s + t) + q[i, j]
-            P[i, j] = value
-            P[j, i] = value
+    add_symmetrised_into(P, q, tmp, phi.T, 1.0)  # P = Q + sym(Φ P Φᵀ)
 
 
 @jit(numba.boolean(RM, V, RV, RV, F8, M, M))
@@ -169,18 +182,9 @@ def position_update(
 @jit(numba.void(M, RM))
 def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
     """P ← P − K P[:n, :] (H = [I 0 0]), symmetrised, in place; K is (3n, n)."""
-    m, n = K.shape
+    n = K.shape[1]
     old = P.copy()
-    for i in range(m):
-        for j in range(i, m):
-            s = 0.0
-            t = 0.0
-            for k in range(n):
-                s += K[i, k] * old[k, j]
-                t += K[j, k] * old[k, i]
-            value = old[i, j] - 0.5 * (s + t)
-            P[i, j] = value
-            P[j, i] = value
+    add_symmetrised_into(P, old, K, old[:n, :], -1.0)
 
 
 @jit(numba.void(M, RM, RM, RM, RV, RV, RV))

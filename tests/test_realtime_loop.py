@@ -117,6 +117,22 @@ class TickZeroLostDevice:
         """Nothing to release."""
 
 
+def _short_run(robot: RobotModel, device, law, log=None):
+    """50 ms of the loop at 200 Hz from the reference's start, on an in-process device."""
+    r, rd, _ = fx.reference(robot)(0.0)
+    return run_session(
+        device,
+        law,
+        fx.reference(robot),
+        robot,
+        fx.DEVICE,
+        LoopConfig(period=fx.PERIOD, duration=0.05),
+        safety=SafetyConfig(watchdog=0.1),
+        initial_state=np.concatenate([r, rd]),
+        log_path=log,
+    )
+
+
 def test_a_sample_is_fresh_in_exactly_one_tick(pendulum, tmp_path):
     """Every device sample is fresh in one tick of the log only, also device tick −1's.
 
@@ -128,17 +144,7 @@ def test_a_sample_is_fresh_in_exactly_one_tick(pendulum, tmp_path):
     r, rd, _ = fx.reference(robot)(0.0)
     x0 = np.concatenate([r, rd])
     log = tmp_path / "fresh.parquet"
-    result = run_session(
-        TickZeroLostDevice(robot, x0, fx.PERIOD),
-        fx.pd_law(robot),
-        fx.reference(robot),
-        robot,
-        fx.DEVICE,
-        LoopConfig(period=fx.PERIOD, duration=0.05),
-        safety=SafetyConfig(watchdog=0.1),
-        initial_state=x0,
-        log_path=log,
-    )
+    result = _short_run(robot, TickZeroLostDevice(robot, x0, fx.PERIOD), fx.pd_law(robot), log)
     frame = check_log(log, result, "end")
     assert frame["tick"].iloc[0] == 0 and frame["fresh"].iloc[0]
     assert frame["meas_seq"].iloc[0] < -1
@@ -193,16 +199,7 @@ def test_law_update_follows_the_write_once_per_commanded_tick(pendulum, tmp_path
     events: list = []
     device = _RecordedDevice(events, robot, x0, fx.PERIOD)
     law = _RecordedLaw(fx.pd_law(robot), events)
-    run_session(
-        device,
-        law,
-        fx.reference(robot),
-        robot,
-        fx.DEVICE,
-        LoopConfig(period=fx.PERIOD, duration=0.05),
-        safety=SafetyConfig(watchdog=0.1),
-        initial_state=x0,
-    )
+    _short_run(robot, device, law)
     updates = [e for e in events if e[0] == "update"]
     assert len(updates) >= 5
     assert len({tick for _, tick, _ in updates}) == len(updates)  # once per tick
