@@ -142,7 +142,8 @@ def position_update(
     S Kᵀ = P[:n, :]. With H = [I 0 0]: ν = y − z[:n]; accepted when
     ν_j² ≤ gate2 (P_jj + r_j) for every j.
     Then S = P[:n, :n] + diag(r), K = P[:, :n] S⁻¹ (``K``, (3n, n)) and z ← z + K ν. Nothing
-    is written when some innovation fails the gate (the caller's general path decides).
+    is written when some innovation fails the gate or P[:n, :] is not finite (the caller's
+    general path decides).
 
     Args:
         P: Prior covariance (3n, 3n) (read only).
@@ -162,6 +163,10 @@ def position_update(
         nu = y[j] - z[j]
         if not nu * nu <= gate2 * (P[j, j] + r[j]):
             return False
+    for i in range(n):
+        for j in range(m):
+            if not np.isfinite(P[i, j]):  # the general path's LAPACK call decides
+                return False
     S = work
     for i in range(n):
         for j in range(n):

@@ -118,3 +118,22 @@ def test_process_noise_takes_one_bias_for_all_joints():
     each = process_noise(M_inv, T, white, np.full(3, 40.0), 1.0)
     np.testing.assert_array_equal(one, each)
     np.testing.assert_allclose(np.diag(one)[6:], 40.0**2 * T)
+
+
+def test_position_update_leaves_a_non_finite_covariance_to_the_general_path():
+    """A NaN anywhere in P[:n, :] (or in y) writes nothing and returns False."""
+    rng, _, P = _case(3, 3)
+    z = rng.normal(size=9)
+    y = z[:3] + 1e-6
+    for i, j in ((0, 5), (2, 8), (1, 1)):
+        bad = P.copy()
+        bad[i, j] = np.nan
+        K = np.full((9, 3), 7.0)
+        got = z.copy()
+        assert not kernels.position_update(bad, got, y, np.full(3, 1e-8), 25.0, K, np.empty((3, 3)))
+        np.testing.assert_array_equal(got, z)
+        assert np.all(K == 7.0)
+    nan_y = y.copy()
+    nan_y[1] = np.nan
+    r = np.full(3, 1e-8)
+    assert not kernels.position_update(P, z.copy(), nan_y, r, 25.0, K, np.empty((3, 3)))
