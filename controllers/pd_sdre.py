@@ -14,6 +14,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from controllers.sdre import ColdRiccatiGain, RiccatiController
+from rbc.jit import F8, IN_MATRIX, IN_STACK, MATRIX, STACK, jit
 
 
 def spectral_norm(P: np.ndarray) -> np.ndarray | float:
@@ -42,13 +43,7 @@ def norm_from_gram(gram: np.ndarray) -> np.ndarray | float:
     return math.sqrt(max(float(w[-1]), 0.0))
 
 
-# explicit signatures (compiled at import, any layout); inputs read only
-_M = numba.types.Array(numba.float64, 2, "A", readonly=True)
-_T3 = numba.types.Array(numba.float64, 3, "A", readonly=True)
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
-
-
-@numba.njit(numba.types.UniTuple(numba.float64[:, :], 2)(_M, _M, numba.float64), **_JIT)
+@jit(numba.types.UniTuple(MATRIX, 2)(IN_MATRIX, IN_MATRIX, F8))
 def _isotropic_gains(K, M_inv, r):  # pragma: no cover - compiled (tested via pd_gains)
     """(17)–(18) with R⁻¹ = r I for one state: Gram matrices give gains and norms.
 
@@ -82,7 +77,7 @@ def _isotropic_gains(K, M_inv, r):  # pragma: no cover - compiled (tested via pd
     return gains[0], gains[1]
 
 
-@numba.njit(numba.types.UniTuple(numba.float64[:, :, :], 2)(_T3, _T3, numba.float64), **_JIT)
+@jit(numba.types.UniTuple(STACK, 2)(IN_STACK, IN_STACK, F8))
 def _isotropic_gains_stack(K, M_inv, r):  # pragma: no cover - compiled
     """:func:`_isotropic_gains` for each member of stacks K (B, 2n, 2n), M_inv (B, n, n)."""
     nb, n = M_inv.shape[0], M_inv.shape[1]

@@ -60,6 +60,18 @@ import scipy.linalg
 from scipy.linalg import lapack
 
 from rbc.exceptions import NonFiniteError, ParameterError, RiccatiError, StateShapeError
+from rbc.jit import (
+    F8,
+    IN_INDEX,
+    IN_INDEX_MATRIX,
+    IN_MATRIX,
+    IN_STACK,
+    IN_VECTOR,
+    MATRIX,
+    STACK,
+    VECTOR,
+    jit,
+)
 
 __all__ = [
     "KRONECKER_MAX_STATES",
@@ -221,18 +233,7 @@ class _Residual(NamedTuple):
     xsx: np.ndarray  # X S X, shape (..., n, n)
 
 
-# explicit signatures (compiled at import, any layout); inputs read only
-_M = numba.types.Array(numba.float64, 2, "A", readonly=True)
-_T3 = numba.types.Array(numba.float64, 3, "A", readonly=True)
-_IDX2 = numba.types.Array(numba.intp, 2, "A", readonly=True)
-_IDX1 = numba.types.Array(numba.intp, 1, "A", readonly=True)
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
-
-
-@numba.njit(
-    numba.types.UniTuple(numba.float64, 2)(numba.float64[:, :, :], _M, _M, _M, _M, numba.float64),
-    **_JIT,
-)
+@jit(numba.types.UniTuple(F8, 2)(STACK, IN_MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, F8))
 def _residual_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled (via _residual)
     """:func:`_residual` of one matrix into ``out`` (4, n, n) = [res, S X, AᵀX + XA, X S X].
 
@@ -272,11 +273,10 @@ def _residual_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled (via
     return math.sqrt(res_sq), max(math.sqrt(xsx_sq), q_norm, 1e-300)
 
 
-@numba.njit(
-    numba.types.UniTuple(numba.float64[:], 2)(
-        numba.float64[:, :, :, :], _T3, _T3, _M, _T3, numba.float64
-    ),
-    **_JIT,
+@jit(
+    numba.types.UniTuple(VECTOR, 2)(
+        numba.float64[:, :, :, :], IN_STACK, IN_STACK, IN_MATRIX, IN_STACK, F8
+    )
 )
 def _residual_stack_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled
     """:func:`_residual_into` for each member of a stack; ``out`` is (4, b, n, n).
@@ -304,11 +304,10 @@ def _residual(
         X: Candidate solution(s).
         q_norm: ‖Q‖_F.
     """
+    out = np.empty((4, *X.shape))  # (4, [b,] n, n): each field a contiguous block
     if X.ndim == 2:  # compiled: numpy's per-call overhead dominates at n = 6
-        out = np.empty((4, *X.shape))
         norm, low = _residual_into(out, A, S, Q, X, q_norm)
         return _new(_Residual, (out[0], norm, low, out[1], out[2], out[3]))
-    out = np.empty((4, *X.shape))  # (4, b, n, n): each field a contiguous stack
     norm, low = _residual_stack_into(out, A, S, Q, X, q_norm)
     return _Residual(out[0], norm, low, out[1], out[2], out[3])
 
@@ -351,11 +350,10 @@ def _closed_loop_ext(r: _Residual, A: np.ndarray) -> np.ndarray:
     return ext
 
 
-@numba.njit(
-    numba.types.Tuple((numba.float64[:, :], numba.float64[:]))(
-        numba.types.Array(numba.float64, 1, "A", readonly=True), _IDX2, _IDX2, _M, _IDX1
-    ),
-    **_JIT,
+@jit(
+    numba.types.Tuple((MATRIX, VECTOR))(
+        IN_VECTOR, IN_INDEX_MATRIX, IN_INDEX_MATRIX, IN_MATRIX, IN_INDEX
+    )
 )
 def _kronecker_system(m_ext, first, second, rhs, upper):  # pragma: no cover - compiled
     """The plan's operator ``m_ext[first] + m_ext[second]`` (p, p) and ``rhs.ravel()[upper]``."""

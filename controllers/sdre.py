@@ -8,7 +8,6 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import NamedTuple
 
-import numba
 import numpy as np
 from scipy.linalg import lapack
 
@@ -18,6 +17,7 @@ from controllers.riccati import CareSolution, CareSolver
 from controllers.sliding_mode import SlidingMode
 from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError, RiccatiError
+from rbc.jit import IN_VECTOR, VECTOR, jit
 from rbc.model import DynamicsTerms, RobotModel
 from rbc.validation import spd_matrix
 
@@ -51,10 +51,7 @@ def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
     return rows, cols
 
 
-_V = numba.types.Array(numba.float64, 1, "A", readonly=True)  # explicit: compiled at import
-
-
-@numba.njit(numba.float64[:](_V, _V, _V, _V, _V), cache=True, nogil=True, error_model="numpy")
+@jit(VECTOR(IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
 def _quartic_flat(h0, h1, h2, h3, h4):  # pragma: no cover - compiled (via _quartic)
     out = np.empty_like(h0)
     for i in range(h0.size):

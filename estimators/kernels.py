@@ -6,10 +6,8 @@ its arithmetic. These kernels do the same algebra in one call each, compiled by 
 (``cache=True``: compiled once per machine, then loaded from ``__pycache__``). They are
 the only implementation: :func:`estimators.model.process_noise` and the filters call them.
 
-Each kernel has an explicit signature (float64 arrays of any layout), so it is compiled —
-or loaded from the cache — when this module is imported, never on a first call inside a
-timed loop, and a new array layout never triggers a compilation. Division follows numpy
-(``error_model="numpy"``: inf or nan, no exception).
+Each kernel has an explicit signature (:mod:`rbc.jit`: compiled or loaded from the cache
+when this module is imported, any array layout, numpy division semantics).
 
 Shapes: n joints, z = (q, q̇, d) of 3n states. The functions that end in ``_into`` write
 their result into the first argument.
@@ -20,19 +18,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-M = numba.float64[:, :]  # a matrix written to, any layout
-V = numba.float64[:]  # a vector written to
-RM = numba.types.Array(numba.float64, 2, "A", readonly=True)  # read only (also accepts
-RV = numba.types.Array(numba.float64, 1, "A", readonly=True)  # writeable arrays)
-F8 = numba.float64
+from rbc.jit import F8, IN_MATRIX, IN_VECTOR, MATRIX, STACK, VECTOR, jit
 
 
-def jit(signature):
-    """Numba's ``njit`` with this module's settings and an explicit (eager) signature."""
-    return numba.njit(signature, cache=True, nogil=True, error_model="numpy")
-
-
-@jit(numba.void(M, RM, RM, RM, F8))
+@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, F8))
 def add_symmetrised_into(
     out: np.ndarray, base: np.ndarray, X: np.ndarray, Y: np.ndarray, sign: float
 ) -> None:
@@ -54,7 +43,7 @@ def add_symmetrised_into(
             out[j, i] = value
 
 
-@jit(numba.void(M, RM, F8, RV, RV))
+@jit(numba.void(MATRIX, IN_MATRIX, F8, IN_VECTOR, IN_VECTOR))
 def process_noise_into(
     Q: np.ndarray, M_inv: np.ndarray, T: float, white: np.ndarray, bias_var: np.ndarray
 ) -> None:
@@ -85,7 +74,7 @@ def process_noise_into(
         Q[2 * n + i, 2 * n + i] = bias_var[i]
 
 
-@jit(numba.void(M, RM, F8, RV, RV, numba.float64[:, :, :]))
+@jit(numba.void(MATRIX, IN_MATRIX, F8, IN_VECTOR, IN_VECTOR, STACK))
 def propagate_into(
     P: np.ndarray,
     F: np.ndarray,
@@ -126,7 +115,7 @@ def propagate_into(
     add_symmetrised_into(P, q, tmp, phi.T, 1.0)  # P = Q + sym(Φ P Φᵀ)
 
 
-@jit(numba.boolean(RM, V, RV, RV, F8, M, M))
+@jit(numba.boolean(IN_MATRIX, VECTOR, IN_VECTOR, IN_VECTOR, F8, MATRIX, MATRIX))
 def position_update(
     P: np.ndarray,
     z: np.ndarray,
@@ -184,7 +173,7 @@ def position_update(
     return True
 
 
-@jit(numba.void(M, RM))
+@jit(numba.void(MATRIX, IN_MATRIX))
 def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
     """P ← P − K P[:n, :] (H = [I 0 0]), symmetrised, in place; K is (3n, n)."""
     n = K.shape[1]
@@ -192,7 +181,7 @@ def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
     add_symmetrised_into(P, old, K, old[:n, :], -1.0)
 
 
-@jit(numba.void(M, RM, RM, RM, RV, RV, RV))
+@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, IN_VECTOR, IN_VECTOR, IN_VECTOR))
 def transition_into(
     F: np.ndarray,
     M_inv: np.ndarray,
@@ -220,7 +209,7 @@ def transition_into(
             F[n + i, n + j] = ddq_dv[i, j] - a * (friction[j] / (c * c) + damping[j])
 
 
-@jit(numba.void(M, RM, RV, F8))
+@jit(numba.void(MATRIX, IN_MATRIX, IN_VECTOR, F8))
 def add_contact_stiffness_into(
     F: np.ndarray, J: np.ndarray, direction: np.ndarray, neg_stiffness: float
 ) -> None:

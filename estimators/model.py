@@ -203,10 +203,9 @@ class PredictionModel:
 
     def frame_jacobian(self, q: np.ndarray) -> np.ndarray:
         """The contact frame's linear Jacobian at q, world axes, (3, n)."""
-        J = pin.computeFrameJacobian(
+        return pin.computeFrameJacobian(
             self.model, self.data, q, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )
-        return np.ascontiguousarray(J[:3])
+        )[:3]
 
     def transition(
         self, q: np.ndarray, v: np.ndarray, total: np.ndarray, J: np.ndarray | None
@@ -324,10 +323,10 @@ def process_noise(
         bias: σ_d per joint [N or N m], (n,).
         bias_time: Time for d to change by σ_d [s].
     """
-    M_inv = np.ascontiguousarray(M_inv, dtype=float)
+    M_inv = np.asarray(M_inv, dtype=float)
     n = M_inv.shape[0]
     Q = np.empty((3 * n, 3 * n))
-    white = np.ascontiguousarray(np.broadcast_to(white, (n,)), dtype=float)
+    white = np.broadcast_to(np.asarray(white, dtype=float), (n,))
     bias_var = bias_variance(bias, period, bias_time, n)
     kernels.process_noise_into(Q, M_inv, float(period), white, bias_var)
     return Q
@@ -339,4 +338,4 @@ def bias_variance(bias: np.ndarray, period: float, bias_time: float, n: int) -> 
     ``bias`` is σ_d per joint (n,) or one value for all.
     """
     sigma = np.broadcast_to(np.asarray(bias, dtype=float), (n,))
-    return np.ascontiguousarray(sigma**2 * (period / bias_time))
+    return sigma**2 * (period / bias_time)
