@@ -5,14 +5,18 @@ The states, commands and device samples are those of one nominal trial on the OS
 device (device-aware gains, EKF in the loop). Every variant replays them in order, side by
 side in one process, interleaved over the repeats: one tick = the estimator's ``step``
 (none for the ideal-state tick) plus the law's ``command`` and ``update`` on its output.
-Also printed: the estimator's step alone (median, same ticks) and the law's Newton–Kleinman
-steps per tick (the law costs more on estimated states: its warm start predicts them less
-well).
+Also printed: the estimator's step alone (median, same ticks), the deadline's path (the
+estimator's step and the law's ``command``: what a real-time loop runs before it writes the
+command) and the ``update`` after it, and the law's Newton–Kleinman steps per tick (the law
+costs more on estimated states: its warm start predicts them less well). The EKF variant
+runs twice: with the gain solved in the command, and with it deferred to ``update`` for the
+next tick (``defer_gain``, the real-time command's default).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -44,7 +48,9 @@ def main() -> None:
     reference = reference_of("designed", 1)
     duration = reference.base.duration
     tuning = device_tuning(robot, reference(0.0)[0], OSL)
-    law = build_controller(pd_sdre_name(True), leg_setup(robot, reference, duration, tuning=tuning))
+    setup = leg_setup(robot, reference, duration, tuning=tuning)
+    law = build_controller(pd_sdre_name(True), setup)
+    deferred = build_controller(pd_sdre_name(True), dataclasses.replace(setup, defer_gain=True))
     plant_robot = leg_model()
     run = run_trials(
         RigidBodyPlant(plant_robot, belt(plant_robot)),
@@ -64,19 +70,19 @@ def main() -> None:
     refs = [ReferenceSample(r[k], rd[k], rdd[k]) for k in range(count)]
     sensor = OSL.device(robot)
     samples = [sensor.sample(run.t[k], np.concatenate([run.q[k], run.v[k]])) for k in range(count)]
-    variants = {"ideal state (law only)": None}
+    variants = {"ideal state (law only)": (None, law)}
     for name in ("difference", "ekf", "sdre"):
-        variants[f"{name} + law"] = name
-    best: dict[str, np.ndarray] = {}
-    alone: dict[str, np.ndarray] = {}
+        variants[f"{name} + law"] = (name, law)
+    variants["ekf + law, gain deferred"] = ("ekf", deferred)
+    best: dict[str, np.ndarray] = {}  # per tick: whole, estimator, deadline's path
     newton: dict[str, float] = {}
     for _ in range(args.repeats):
-        for label, name in variants.items():
-            law.reset()
+        for label, (name, ctrl) in variants.items():
+            ctrl.reset()
             est = None if name is None else make_estimator(name, robot, OSL, belt(robot))
             if est is not None:
                 est.reset(0.0, run.q[0], run.v[0])
-            times, est_times = np.empty(count), np.zeros(count)
+            times = np.zeros((3, count))
             for k in range(count):
                 m: Measurement = samples[k]
                 start = time.perf_counter()
@@ -85,27 +91,29 @@ def main() -> None:
                 else:
                     e = est.step(m, run.u[k - 1] if k else np.zeros(3))
                     q, v = e.q, e.v
-                    est_times[k] = time.perf_counter() - start
-                out = law.command(run.t[k], q, v, refs[k])
-                law.update(run.t[k], q, v, refs[k], out)
-                times[k] = time.perf_counter() - start
+                    times[1, k] = time.perf_counter() - start
+                out = ctrl.command(run.t[k], q, v, refs[k])
+                times[2, k] = time.perf_counter() - start
+                ctrl.update(run.t[k], q, v, refs[k], out)
+                times[0, k] = time.perf_counter() - start
             times *= 1e6
-            est_times *= 1e6
-            newton[label] = law.gain.newton_steps / count
-            if label not in best or np.median(times) < np.median(best[label]):
+            newton[label] = ctrl.gain.newton_steps / count
+            if label not in best or np.median(times[0]) < np.median(best[label][0]):
                 best[label] = times
-                alone[label] = est_times
-    base = float(np.median(best["ideal state (law only)"]))
+    base = float(np.median(best["ideal state (law only)"][0]))
     print(f"One tick on the OSL-class device, device-aware gains, {count} ticks at 1 kHz")
     print(
-        f"{'variant':24s} {'median µs':>10s} {'p90 µs':>8s} {'this/ideal':>11s}"
-        f" {'estimator µs':>13s} {'Newton/tick':>12s}"
+        f"{'variant':26s} {'median µs':>10s} {'p90 µs':>8s} {'this/ideal':>11s}"
+        f" {'estimator µs':>13s} {'deadline path µs':>17s} {'update µs':>10s}"
+        f" {'Newton/tick':>12s}"
     )
     for label, times in best.items():
-        med = float(np.median(times))
+        med = float(np.median(times[0]))
+        path = float(np.median(times[2]))
+        after = float(np.median(times[0] - times[2]))
         print(
-            f"{label:24s} {med:10.1f} {np.percentile(times, 90):8.1f} {med / base:11.2f}"
-            f" {np.median(alone[label]):13.1f} {newton[label]:12.2f}"
+            f"{label:26s} {med:10.1f} {np.percentile(times[0], 90):8.1f} {med / base:11.2f}"
+            f" {np.median(times[1]):13.1f} {path:17.1f} {after:10.1f} {newton[label]:12.2f}"
         )
 
 

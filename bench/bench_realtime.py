@@ -1,18 +1,19 @@
 """The leg at 1 kHz in real time against its offline run: timing, tracking, log size.
 
-Run ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 python bench/bench_realtime.py``
-(``--priority 50 --cpu 1 --device-cpu 0`` for SCHED_FIFO on pinned CPUs). It runs
-``python -m robots.prosthesis.realtime --device sim --duration 60 --estimator ekf --log F``
-— the simulated device in its own process, the loop in this one, the flight log written
-by its writer process — then the offline run of the same device model, estimator, gains,
-reference and duration (``python -m robots.prosthesis.run --iterations 1 --device osl
---estimator ekf --gains device``), and prints side by side: loop period p50 / p99 / max,
-missed deadlines and skipped ticks, tick compute time p50 / p99, the tracking RMSE of both
-and their ratio, the flight log's size per minute and that pandas reads it back, and the
-machine's load average before and after (other work on the machine changes every timing).
-First (``--probe S``, default 20 s) the platform's floor: a periodic sleeper that does no
-work, on the loop's CPU and priority (:func:`realtime.clock.wake_latency`) — the deadlines
-that no loop could have kept on this machine.
+Run ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 python
+bench/bench_realtime.py`` (``--priority 50 --cpu 1 --device-cpu 0`` for SCHED_FIFO on pinned
+CPUs). It runs ``python -m robots.prosthesis.realtime --device sim --duration 60 --estimator
+ekf --log F`` — the simulated device in its own process, the loop in this one, the flight
+log written by its writer process — then the offline run of the same device model,
+estimator, gains, reference, duration and gain timing (``python -m robots.prosthesis.run
+--iterations 1 --device osl --estimator ekf --gains device --defer-gain``), and prints side
+by side: loop period p50 / p99 / max, missed deadlines and skipped ticks, tick compute time
+p50 / p99, the tracking RMSE of both and their ratio, the flight log's size per minute and
+that pandas reads it back, and the machine's load average before and after (other work on
+the machine changes every timing). First (``--probe S``, default 20 s) the platform's floor:
+a periodic sleeper that does no work, on the loop's CPU and priority
+(:func:`realtime.clock.wake_latency`) — the deadlines that no loop could have kept on this
+machine.
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ def offline_run(args, reference):
         tuning=tuning,
         control_period=args.period,
         output_dt=args.period,
+        defer_gain=args.defer_gain,
     )
     return run.final.result
 
@@ -110,6 +112,7 @@ def main() -> None:
     args.period = command.device_model(rt_args).period
     args.estimator, args.priority = rt_args.estimator, rt_args.priority
     args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
+    args.defer_gain = not rt_args.gain_in_tick  # the offline run times its gain as the loop
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
     load_before = os.getloadavg()
     floor = platform_floor(args) if args.probe > 0 else None

@@ -259,6 +259,15 @@ class RiccatiController(Controller):
     (a zero-order hold on the gains; the errors e, ė and the other parts are still
     evaluated at every tick). 1, the default, is the exact per-tick SDRE.
 
+    ``defer_gain`` moves the Riccati solve out of :meth:`command`, for a real-time loop
+    whose deadline is the command: :meth:`update` (which a loop runs after writing the
+    command) solves at the tick's accepted state and derives the feedback gains, and the
+    next command uses them — a gain one tick (``gain_hold`` ticks) old. The solves are
+    those of the undeferred law, at the same states from the same warm starts (the same
+    K_k, bit for bit); only the tick they act on moves one on. The command then evaluates
+    M, C, G at its state and the parts, never a Riccati equation (except the first tick
+    after :meth:`reset`, which has no gain to hold yet).
+
     :meth:`command` is pure; it memoises its last Riccati solve so that :meth:`update`
     (once per accepted tick) accepts it into the warm-start history without solving again.
     Subclasses implement :meth:`feedback`.
@@ -273,6 +282,8 @@ class RiccatiController(Controller):
         effort_limit: Saturation limits (n,); default the URDF's.
         gain_hold: Ticks to hold K and the gains derived from it (≥ 1; 1 = solve at
             every tick).
+        defer_gain: Solve in :meth:`update` for the next command instead of in
+            :meth:`command` (a one-tick-old gain; see above).
     """
 
     def __init__(
@@ -286,6 +297,7 @@ class RiccatiController(Controller):
         learning: LearningLaw | None = None,
         effort_limit: np.ndarray | None = None,
         gain_hold: int = 1,
+        defer_gain: bool = False,
     ) -> None:
         super().__init__(robot, effort_limit)
         if isinstance(gain_hold, bool) or not isinstance(gain_hold, int | np.integer):
@@ -297,6 +309,7 @@ class RiccatiController(Controller):
         self.sliding_mode = sliding_mode
         self.learning = learning
         self.gain_hold = int(gain_hold)
+        self.defer_gain = bool(defer_gain)
         self._gain_cache: tuple[np.ndarray, np.ndarray, tuple] | None = None
         self._reset_hold()
 
@@ -304,6 +317,7 @@ class RiccatiController(Controller):
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # (M⁻¹, K)
         self._age = 0  # ticks since the held K was solved
         self._memo: tuple | None = None  # (q, v, M⁻¹, GainSolve) of the last command
+        self._terms: tuple | None = None  # (q, v, terms) of the last deferred command
 
     def reset(self) -> None:
         """Forget the warm start, the held gains and the counters (the learned H is kept)."""
@@ -341,25 +355,46 @@ class RiccatiController(Controller):
         """M⁻¹ of the mass matrix (Cholesky), shape (n, n)."""
         return inverse_spd(M)
 
+    def gains(self, M_inv: np.ndarray, K: np.ndarray):
+        """The feedback gains :meth:`feedback` derives from (M⁻¹, K) (subclasses; cached)."""
+        raise NotImplementedError
+
     def riccati(self, q, v, terms: DynamicsTerms) -> tuple[np.ndarray, np.ndarray]:
         """(M⁻¹, K) for a command at (q, v): held from an earlier tick, or solved now; pure."""
-        if self._held is not None and self._age < self.gain_hold:
+        if self._held is not None and (self.defer_gain or self._age < self.gain_hold):
+            if self.defer_gain:
+                self._terms = (q, v, terms)  # for update's solve at this state
             return self._held
+        return self._solve(q, v, terms)
+
+    def _solve(self, q, v, terms: DynamicsTerms) -> tuple[np.ndarray, np.ndarray]:
+        """Solve K at (q, v) without accepting it (memoised for :meth:`update`)."""
         M_inv = self.inverse(terms.M)
         result = self.gain.compute(M_inv, terms.C)
         self._memo = (q, v, M_inv, result)
         return M_inv, result.X
 
     def update(self, t, q, v, ref: ReferenceSample, out) -> None:
-        """Accept this tick's Riccati solution (warm-start history, held gain, counters)."""
+        """Accept this tick's Riccati solution (warm-start history, held gain, counters).
+
+        With ``defer_gain`` the solve happens here, at (q, v), and the feedback gains of
+        the next command are derived from it here too.
+        """
         if self._held is None or self._age >= self.gain_hold:
             memo = self._memo
             if memo is None or not (same_point(memo[0], q) and same_point(memo[1], v)):
-                self.riccati(q, v, self.model_terms(q, v))
+                known = self._terms
+                if known is not None and same_point(known[0], q) and same_point(known[1], v):
+                    terms = known[2]
+                else:
+                    terms = self.model_terms(q, v)
+                self._solve(q, v, terms)
                 memo = self._memo
             self._held = (memo[2], self.gain.accept(memo[3]))
             self._age = 0
-        self._memo = None
+            if self.defer_gain:
+                self.cached(*self._held, self.gains)
+        self._memo = self._terms = None
         self._age += 1
         if self.learning is not None:
             self.learning.observe(t, q, v, ref, out)
@@ -399,8 +434,11 @@ class Sdre(RiccatiController):
     The arguments are those of :class:`RiccatiController`.
     """
 
+    def gains(self, M_inv, K):
+        """K_p, K_d = R⁻¹BᵀK at a state (:func:`sdre_gains`), each (n, n)."""
+        return sdre_gains(K, M_inv, self.gain.R_inv)
+
     def feedback(self, e, e_dot, M_inv, K):
         """−R⁻¹ M⁻¹ (K12ᵀ e + K22 ė), i.e. −R⁻¹BᵀK[e; ė]."""
-        R_inv = self.gain.R_inv
-        K_p, K_d = self.cached(M_inv, K, lambda m, k: sdre_gains(k, m, R_inv))
+        K_p, K_d = self.cached(M_inv, K, self.gains)
         return -(K_p @ e + K_d @ e_dot)

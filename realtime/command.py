@@ -123,6 +123,12 @@ def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ek
         action="store_true",
         help="print the timing and tracking summary as JSON and nothing else",
     )
+    g.add_argument(
+        "--gain-in-tick",
+        action="store_true",
+        help="solve the Riccati gain inside each tick's command (the offline law's timing); "
+        "default: after the command is written, for the next tick",
+    )
     g.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
     g.add_argument("--device-cpu", type=int, default=None, help="pin the device to this CPU")
     g.add_argument(

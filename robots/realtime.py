@@ -67,7 +67,13 @@ def run(args: argparse.Namespace) -> int:
     x0 = initial_state(reference, robot.n, args.q0)
     tuning = device_tuning(robot, reference(0.0)[0], model)
     setup = ControllerSetup(
-        robot, reference, args.duration, tuning, contact=contact, ilc_dt=model.period
+        robot,
+        reference,
+        args.duration,
+        tuning,
+        contact=contact,
+        ilc_dt=model.period,
+        defer_gain=not args.gain_in_tick,
     )
     law = build_controller(args.controller, setup, TRACK_CONTROLLERS)
     plant = RigidBodyPlant(plant_robot, None if spec is None else spec.build(plant_robot))

@@ -92,6 +92,9 @@ class ControllerSetup:
         ilc_dt: Grid of the learned feedforward [s].
         learning_law: A learning law for the learning laws' slot instead of rule (27)
             (e.g. :class:`controllers.error_ilc.StrideLearning`), or ``None``.
+        defer_gain: The Riccati-based laws solve their gain after the command, for the
+            next tick (:class:`controllers.sdre.RiccatiController`, ``defer_gain``): a
+            real-time loop's setting; the other laws have no gain solve to defer.
     """
 
     robot: RobotModel
@@ -103,6 +106,7 @@ class ControllerSetup:
     gains: ComparisonGains | None = None
     ilc_dt: float = CONTROL_PERIOD
     learning_law: LearningLaw | None = None
+    defer_gain: bool = False
 
     def configuration(self) -> np.ndarray:
         """q₀, shape (n,): :attr:`q0` or the reference's first sample."""
@@ -167,6 +171,7 @@ class SdreFamily:
             contact=setup.contact,
             sliding_mode=setup.sliding_mode() if self.sliding_mode else None,
             learning=setup.learning() if self.learning else None,
+            **({"defer_gain": True} if setup.defer_gain else {}),
             **self.options,
         )
 

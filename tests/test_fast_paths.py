@@ -13,12 +13,14 @@ from controllers.pd_sdre import (
 )
 from controllers.riccati import solve_care
 from controllers.sdre import RiccatiGain, inverse_spd
+from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError
 from rbc.simulation import RigidBodyPlant
+from rbc.trajectory import ReferenceSample
 from robots.experiment import CONTROL_PERIOD, run_trials
 from robots.prosthesis.experiment import belt, leg_model, leg_pd_sdre, nominal_experiment
 from robots.prosthesis.gains import TABLE2
-from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
+from robots.prosthesis.parameters import HIP_NORMALISATION, NOMINAL, X_INITIAL
 from robots.prosthesis.reference import blended_reference
 from tests.utils import assert_close, leg, random_leg_states
 
@@ -32,6 +34,10 @@ HOLD = 5
 HOLD_RTOL = {"rmse": 1e-4, "rmsu": 1e-6, "rmsu_feedback": 1e-4}
 #: ... and it does change RMSE by more than this (the knob is not a no-op).
 HOLD_MIN_CHANGE = 1e-7
+#: Solving the gain after the command, for the next tick (``defer_gain``), changes each
+#: metric by less than these (measured on this window: RMSE 6.9e-6, RMSU 1.0e-7, feedback
+#: RMSU 1.7e-6 relative) and RMSE by more than HOLD_MIN_CHANGE.
+DEFER_RTOL = {"rmse": 1e-4, "rmsu": 1e-6, "rmsu_feedback": 2e-5}
 
 
 @pytest.fixture(scope="module")
@@ -92,6 +98,61 @@ def test_gain_hold_changes_the_metrics_slightly(reference, fast_run):
         if key.startswith("rmse"):
             rmse_change = max(rmse_change, float(np.max(np.abs(held[key] / value - 1.0))))
     assert rmse_change > HOLD_MIN_CHANGE, "gain_hold=5 should not reproduce the per-tick solve"
+
+
+def test_deferred_gain_changes_the_metrics_slightly(reference, fast_run):
+    """A one-tick-old gain changes RMSE < 1e-4, RMSU < 1e-6 relative, but not zero."""
+    deferred = _metric_vectors(_run(reference, defer_gain=True))
+    fast = _metric_vectors(fast_run)
+    rmse_change = 0.0
+    for key, value in fast.items():
+        assert_close(deferred[key], value, DEFER_RTOL[key.split("[")[0]], key)
+        if key.startswith("rmse"):
+            rmse_change = max(rmse_change, float(np.max(np.abs(deferred[key] / value - 1.0))))
+    assert rmse_change > HOLD_MIN_CHANGE, "the deferred gain should act one tick later"
+
+
+@pytest.mark.parametrize("hold", [1, 3])
+def test_deferred_gain_is_the_per_tick_solve_one_tick_later(hold):
+    """defer_gain: the same solves as the per-tick law, each acting one tick later.
+
+    The command never solves a CARE (after the first tick); update solves at the tick's
+    state, bit for bit the undeferred law's solution there, and the next command's
+    feedback is −K_SP e − K_SD ė with the gains of that solution.
+    """
+    robot = leg()
+    Q, R = np.asarray(TABLE2.Q), np.asarray(TABLE2.R)
+    contact = PlaneContact(robot, "foot", -NOMINAL.S_z, NOMINAL.k_b, NOMINAL.beta)
+    exact = PdSdre(robot, Q, R, contact=contact, gain_hold=hold)
+    deferred = PdSdre(robot, Q, R, contact=contact, gain_hold=hold, defer_gain=True)
+    t = 1e-3 * np.arange(60)  # [s]
+    q = np.column_stack([0.02 + 0.03 * np.sin(6 * t), 1.4 + 0.3 * np.sin(5 * t), 0.5 + 0.5 * t])
+    v = np.column_stack([0.18 * np.cos(6 * t), 1.5 * np.cos(5 * t), 0.5 + 0 * t])
+    ref = ReferenceSample(q[0] + 0.01, v[0] - 0.02, np.zeros(3))
+    compute, computed = deferred.gain.compute, []
+    deferred.gain.compute = lambda *args: computed.append(1) or compute(*args)
+    solved_before = None  # (M⁻¹, K) the exact law used at the previous solving tick
+    for k in range(t.size):
+        solves, calls = deferred.gain.solves, len(computed)
+        out = deferred.command(t[k], q[k], v[k], ref)
+        assert deferred.command(t[k], q[k], v[k], ref).u.tolist() == out.u.tolist()  # pure
+        expected = exact.command(t[k], q[k], v[k], ref)
+        if k == 0:
+            np.testing.assert_array_equal(out.u, expected.u)  # nothing to hold yet: solved
+        else:
+            assert len(computed) == calls, f"tick {k}: the command solved a CARE"
+            K_SP, K_SD = deferred.gains(*solved_before)
+            e, e_dot = q[k] - ref.r, v[k] - ref.rd
+            np.testing.assert_array_equal(out.feedback, -(K_SP @ e + K_SD @ e_dot))
+            np.testing.assert_array_equal(out.compensation, expected.compensation)
+        exact.update(t[k], q[k], v[k], ref, expected)
+        deferred.update(t[k], q[k], v[k], ref, out)
+        assert deferred.gain.solves == exact.gain.solves
+        if deferred.gain.solves > solves:  # a solve this tick: the same one as the exact law's
+            np.testing.assert_array_equal(deferred.gain.X, exact.gain.X)
+            solved_before = exact._held
+    assert deferred.gain.newton_steps == exact.gain.newton_steps
+    assert exact.gain.solves == -(-t.size // hold)
 
 
 def test_gain_hold_must_be_a_positive_integer():

@@ -85,6 +85,15 @@ def test_bad_option_values_exit_non_zero():
     assert exc.value.code != 0
 
 
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [(("--walk", "2"), "drop --walk"), (("--continuous",), "drop --continuous")],
+)
+def test_defer_gain_outside_the_sampled_trials_is_refused(extra, needle):
+    """--defer-gain (the real-time loop's gain timing) with --walk or --continuous: one line."""
+    _assert_clean_error(_cli("--defer-gain", *extra), "--defer-gain", needle)
+
+
 def test_reference_in_degrees_is_refused(tmp_path):
     """A CSV in degrees leaves the URDF's limits: one line saying SI units are expected."""
     text = "t,hip_vertical,thigh,knee\n" + "".join(

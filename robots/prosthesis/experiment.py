@@ -180,6 +180,7 @@ def leg_run(
     pushes: tuple[Push, ...] = (),
     x0: np.ndarray = X_INITIAL,
     learning_law: LearningLaw | None = None,
+    defer_gain: bool = False,
     **run_kwargs,
 ) -> LearningRun:
     """``trials`` trials of the leg controller ``name`` from ``x0``.
@@ -200,6 +201,8 @@ def leg_run(
         x0: Initial state, shape (6,).
         learning_law: Another learning law for a learning controller's slot instead of
             rule (27), built on ``controller_robot`` (``ControllerSetup.learning_law``).
+        defer_gain: The PD-SDRE family solves its gain after each command, for the next
+            tick, as the real-time loop runs it (``ControllerSetup.defer_gain``).
         **run_kwargs: ``progress`` (default False), ``on_trial``, ``control_period``
             [s] (default :data:`~robots.experiment.CONTROL_PERIOD`; None: the controller
             inside the integrator) and the simulator's (max_step, sensor, ...).
@@ -219,7 +222,11 @@ def leg_run(
         raise ParameterError("pushes act on the URDF leg; leave plant=None to use them")
     run_kwargs.setdefault("progress", False)
     run_kwargs.setdefault("control_period", CONTROL_PERIOD)
-    setup = replace(leg_setup(robot, reference, duration, gains, tuning), learning_law=learning_law)
+    setup = replace(
+        leg_setup(robot, reference, duration, gains, tuning),
+        learning_law=learning_law,
+        defer_gain=defer_gain,
+    )
     return run_registered(
         name,
         setup,

@@ -5,8 +5,11 @@
 feedforward is still zero) with device-aware gains (``--gains device``, the default; Table
 2's with ``--gains table2``) on the blended gait from x_initial, through the soft real-time
 loop of :mod:`realtime.loop`, with the belt in the simulated plant. ``--json`` prints the
-timing and tracking summary. The same setting offline is ``python -m robots.prosthesis.run
---iterations 1 --device osl --estimator ekf --gains device --duration S``.
+timing and tracking summary. The law solves its Riccati gain after each command is
+written, for the next tick (``defer_gain``: the command on the deadline's path holds no
+Riccati solve; ``--gain-in-tick`` for the offline law's timing). The same setting offline
+is ``python -m robots.prosthesis.run --iterations 1 --device osl --estimator ekf --gains
+device --defer-gain --duration S``.
 """
 
 from __future__ import annotations
@@ -57,7 +60,8 @@ def parts(args: argparse.Namespace) -> command.RunParts:
     reference = blended_reference(strides=max(math.ceil(args.duration / STRIDE), 1))
     tuning = device_tuning(robot, reference(0.0)[0], model) if args.gains == "device" else TABLE2
     setup = leg_setup(robot, reference, args.duration, tuning=tuning)
-    law = build_controller(pd_sdre_name(True), dataclasses.replace(setup, ilc_dt=model.period))
+    setup = dataclasses.replace(setup, ilc_dt=model.period, defer_gain=not args.gain_in_tick)
+    law = build_controller(pd_sdre_name(True), setup)
     plant_robot = leg_model()
     return command.RunParts(
         robot=robot,

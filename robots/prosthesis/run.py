@@ -171,6 +171,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="the controller's model from another URDF than the plant's (a wrong model)",
     )
     add_device_options(p, gains=("table2", "device"), gains_default="table2", with_delay=False)
+    p.add_argument(
+        "--defer-gain",
+        action="store_true",
+        help="solve the PD-SDRE gain after each command, for the next tick (the real-time "
+        "loop's timing: python -m robots.prosthesis.realtime)",
+    )
     viz = p.add_argument_group("viewer")
     viz.add_argument(
         "--viz", action="store_true", help="serve a Meshcat view on 127.0.0.1 and play the run"
@@ -243,11 +249,15 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--max-step must be > 0 s, got {args.max_step}")
     if args.viz_iteration is not None and not 1 <= args.viz_iteration <= args.iterations:
         parser.error(f"--viz-iteration must be in 1..{args.iterations}, got {args.viz_iteration}")
+    if args.defer_gain and args.continuous:
+        parser.error("--defer-gain needs the sampled controller; drop --continuous")
     if args.walk is not None:
         if not 1 <= args.walk <= 3000:
             parser.error(f"--walk must be in 1..3000 strides, got {args.walk}")
         if args.continuous:
             parser.error("--walk needs the sampled controller; drop --continuous")
+        if args.defer_gain:
+            parser.error("--defer-gain is for the trials of the nominal experiment; drop --walk")
         if args.duration is not None:
             parser.error("--walk sets the run's length (STRIDES periods); drop --duration")
     elif args.perturb:
@@ -395,6 +405,7 @@ def run(args: argparse.Namespace) -> int:
         tuning=tuning,
         pushes=tuple(args.push),
         controller_robot=model_robot,
+        defer_gain=args.defer_gain,
     )
     metrics = run_.metrics_dict()
     metrics["rmsu_note"] = FEEDBACK_NOTE
