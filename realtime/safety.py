@@ -43,12 +43,14 @@ import enum
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from estimators import FilteredDifference
 from rbc.control import ControlOutput, Estimate, Measurement
 from rbc.device import DeviceModel
 from rbc.exceptions import ParameterError
+from rbc.jit import IN_VECTOR, jit
 from rbc.model import RobotModel
 from rbc.validation import positive_fields
 from realtime.interface import DeviceReading
@@ -59,6 +61,77 @@ _FAULT, _COMMAND_TIMEOUT, _ENABLED = (
     int(Status.COMMAND_TIMEOUT),
     int(Status.ENABLED),
 )
+
+
+#: Integer vectors (the saturation counters), written to.
+_COUNTS = numba.int64[:]
+
+
+# The per-tick tests of the rules, compiled: each says only whether a rule may have fired
+# (numbers compared as numpy compares them); the Python side then names the joint and part,
+# on the rare tick that needs it. About 1 µs each instead of 5–10 µs of small numpy calls.
+@jit(numba.int64(IN_VECTOR, IN_VECTOR, IN_VECTOR))
+def _reading_flags(q, lower, upper):
+    """1: a NaN or Inf in q; 2: a position outside [lower, upper]; 0: neither."""
+    flags = 0
+    for j in range(q.size):
+        if not np.isfinite(q[j]):
+            return 1
+        if q[j] < lower[j] or q[j] > upper[j]:
+            flags = 2
+    return flags
+
+
+@jit(numba.int64(IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
+def _estimate_flags(q_hat, v, v_limit, q, residual):
+    """1: a NaN or Inf in (q̂, v); else bit 2: |v| > v_limit, bit 4: |q̂ − q| > residual."""
+    for j in range(q_hat.size):
+        if not (np.isfinite(q_hat[j]) and np.isfinite(v[j])):
+            return 1
+    flags = 0
+    for j in range(q_hat.size):
+        if abs(v[j]) > v_limit[j]:
+            flags |= 2
+        if abs(q_hat[j] - q[j]) > residual[j]:
+            flags |= 4
+    return flags
+
+
+@jit(
+    numba.int64(
+        IN_VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        _COUNTS,
+        numba.int64,
+        numba.float64[:],
+    )
+)
+def _command_flags(
+    u, unsaturated, feedback, robust, learning, compensation, limit, at_limit, saturated, ticks, out
+):
+    """1: a NaN or Inf in a part (nothing written); else 2 if a counter reached ``ticks``.
+
+    Otherwise 0; in both cases ``out`` = u clipped to ±limit and the counters of ticks at
+    the limit advanced (reset where below it).
+    """
+    for part in (u, unsaturated, feedback, robust, learning, compensation):
+        for j in range(part.size):
+            if not np.isfinite(part[j]):
+                return 1
+    flags = 0
+    for j in range(u.size):
+        x = min(max(u[j], -limit[j]), limit[j])
+        out[j] = x
+        saturated[j] = saturated[j] + 1 if abs(x) >= at_limit[j] else 0
+        if saturated[j] >= ticks:
+            flags = 2
+    return flags
 
 
 # (str, Enum), not StrEnum: str() of a member stays "Rule.NAME" for code that prints it
@@ -231,7 +304,7 @@ class SafetySupervisor:
         self.previous: DeviceReading | None = None
         self.reading: DeviceReading | None = None
         self.rejecting = 0
-        self.saturated = np.zeros(self.n, dtype=int)
+        self.saturated = np.zeros(self.n, dtype=np.int64)  # ticks at the effort limit
         self.u = np.zeros(self.n)
 
     # ----------------------------------------------------------------- trips
@@ -332,12 +405,13 @@ class SafetySupervisor:
                 )
             elif expect_enabled and not status & _ENABLED:
                 self.trip(tick, t, Rule.DEVICE_FAULT, f"device not enabled (seq {reading.seq})")
-        q = reading.q
-        if not np.isfinite(q).all():
+        q = np.asarray(reading.q, dtype=float)
+        flags = _reading_flags(q, self.lower, self.upper)
+        if flags == 1:
             self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {q.tolist()}")
             return
-        outside = (q < self.lower) | (q > self.upper)
-        if self.state is State.RUN and outside.any():
+        if self.state is State.RUN and flags:
+            outside = (q < self.lower) | (q > self.upper)
             self._trip_joint(
                 tick,
                 t,
@@ -354,17 +428,18 @@ class SafetySupervisor:
         """Finiteness, velocity limits and divergence of the estimate."""
         if self.state is not State.RUN:
             return
-        q_hat, v = estimate.q, estimate.v
-        if not (np.isfinite(q_hat).all() and np.isfinite(v).all()):
+        q_hat, v = np.asarray(estimate.q, dtype=float), np.asarray(estimate.v, dtype=float)
+        q = np.asarray(reading.q, dtype=float)
+        limit = self.limits.velocity
+        flags = _estimate_flags(q_hat, v, limit, q, self.residual)
+        if flags == 1:
             for name, value in (("q", q_hat), ("v", v)):
                 if not self.check_finite(tick, t, f"estimate {name}", value):
                     return
-        limit = self.limits.velocity
-        fast = np.abs(v) > limit
-        if fast.any() and self._trip_joint(
+        if flags & 2 and self._trip_joint(
             tick,
             t,
-            fast,
+            np.abs(v) > limit,
             Rule.VELOCITY_LIMIT,
             lambda j, name: f"{name} velocity {v[j]:.4g} beyond ±{limit[j]:.4g}",
             estimate,
@@ -380,9 +455,8 @@ class SafetySupervisor:
                 estimate,
             )
             return
-        q = reading.q
-        off = np.abs(q_hat - q) > self.residual
-        if reading.fresh and off.any():
+        if reading.fresh and flags & 4:
+            off = np.abs(q_hat - q) > self.residual
             self._trip_joint(
                 tick,
                 t,
@@ -404,20 +478,20 @@ class SafetySupervisor:
 
     def filter_command(self, tick: int, t: float, out: ControlOutput) -> np.ndarray | None:
         """The law's command clipped to the effort limits, or None if it tripped a rule."""
-        if not np.isfinite(np.concatenate(out)).all():  # one test; name the part only then
-            for name, value in zip(ControlOutput._fields, out, strict=True):
+        parts = [np.asarray(value, dtype=float) for value in out]
+        limit = self.limits.effort
+        u = np.empty(self.n)
+        flags = _command_flags(
+            *parts, limit, self.at_limit, self.saturated, self.saturation_ticks, u
+        )
+        if flags == 1:  # name the part only now
+            for name, value in zip(ControlOutput._fields, parts, strict=True):
                 if not self.check_finite(tick, t, f"command {name}", value):
                     return None
-        limit = self.limits.effort
-        u = np.minimum(np.maximum(out.u, -limit), limit)
-        at_limit = np.abs(u) >= self.at_limit
-        if at_limit.any() or self.saturated.any():
-            self.saturated = np.where(at_limit, self.saturated + 1, 0)
-        long = self.saturated >= self.saturation_ticks
-        if long.any() and self._trip_joint(
+        if flags and self._trip_joint(
             tick,
             t,
-            long,
+            self.saturated >= self.saturation_ticks,
             Rule.TORQUE_LIMIT,
             lambda j, name: (
                 f"{name} at its effort limit ±{limit[j]:.4g} for "

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import urdf
 from rbc.control import ControlOutput, Estimate
 from rbc.device import OSL
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
+from realtime import safety
 from realtime.interface import DeviceReading
 from realtime.protocol import Status
 from realtime.safety import Rule, SafetyConfig, SafetySupervisor, State
@@ -132,3 +135,53 @@ def test_bad_config_is_refused():
     """Non-positive times and margins are refused with the field's name."""
     with pytest.raises(ParameterError, match="watchdog"):
         SafetyConfig(watchdog=0.0)
+
+
+# ------------------------------------------------------- the compiled tests of the rules
+_SPECIAL = st.sampled_from([np.nan, np.inf, -np.inf, 0.0, 1.0, -1.0, 2.5])
+
+
+def _vector(seed: int, n: int, special: float, where: int) -> np.ndarray:
+    x = np.random.default_rng(seed).normal(size=n) * 2.0
+    if where < n:
+        x[where] = special
+    return x
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6), _SPECIAL, st.integers(0, 8))
+def test_compiled_rule_tests_decide_as_numpy(seed, n, special, where):
+    """The three kernels flag exactly what the numpy formulas of the rules flag."""
+    rng = np.random.default_rng(seed + 1)
+    q = _vector(seed, n, special, where)
+    lower, upper = -rng.random(n) * 3.0, rng.random(n) * 3.0
+    want = 1 if not np.isfinite(q).all() else 2 * bool(((q < lower) | (q > upper)).any())
+    assert safety._reading_flags(q, lower, upper) == want
+
+    q_hat, v = rng.normal(size=n), _vector(seed + 2, n, special, where)
+    v_limit = np.where(rng.random(n) < 0.2, np.inf, rng.random(n) * 2.0)
+    residual = rng.random(n) * 2.0
+    if not (np.isfinite(q_hat).all() and np.isfinite(v).all()):
+        want = 1
+    else:
+        want = 2 * bool((np.abs(v) > v_limit).any()) | 4 * bool(
+            (np.abs(q_hat - q) > residual).any()
+        )
+    assert safety._estimate_flags(q_hat, v, v_limit, q, residual) == want
+
+    parts = [rng.normal(size=n) * 100.0 for _ in range(6)]
+    parts[where % 6] = _vector(seed + 3, n, special, where)
+    limit = rng.random(n) * 100.0
+    at_limit = limit * (1.0 - 1e-12)
+    counts = rng.integers(0, 5, size=n)
+    before = counts.copy()
+    out = np.full(n, -7.0)
+    flags = safety._command_flags(*parts, limit, at_limit, counts, 4, out)
+    if not np.isfinite(np.concatenate(parts)).all():
+        assert flags == 1
+        np.testing.assert_array_equal(counts, before)  # nothing advanced
+        return
+    u = np.minimum(np.maximum(parts[0], -limit), limit)
+    np.testing.assert_array_equal(out, u)
+    np.testing.assert_array_equal(counts, np.where(np.abs(u) >= at_limit, before + 1, 0))
+    assert flags == 2 * bool((counts >= 4).any())
