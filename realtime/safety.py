@@ -67,11 +67,12 @@ _FAULT, _COMMAND_TIMEOUT, _ENABLED = (
 _COUNTS = numba.int64[:]
 
 
-# The per-tick tests of the rules, compiled: each says only whether a rule may have fired
-# (numbers compared as numpy compares them); the Python side then names the joint and part,
-# on the rare tick that needs it. About 1 µs each instead of 5–10 µs of small numpy calls.
+# The per-tick tests of the rules, compiled (public for their tests): each says only
+# whether a rule may have fired (numbers compared as numpy compares them); the supervisor
+# then names the joint and part, on the rare tick that needs it. About 1 µs each instead
+# of 5–10 µs of small numpy calls.
 @jit(numba.int64(IN_VECTOR, IN_VECTOR, IN_VECTOR))
-def _reading_flags(q, lower, upper):
+def reading_flags(q, lower, upper):
     """1: a NaN or Inf in q; 2: a position outside [lower, upper]; 0: neither."""
     flags = 0
     for j in range(q.size):
@@ -83,7 +84,7 @@ def _reading_flags(q, lower, upper):
 
 
 @jit(numba.int64(IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
-def _estimate_flags(q_hat, v, v_limit, q, residual):
+def estimate_flags(q_hat, v, v_limit, q, residual):
     """1: a NaN or Inf in (q̂, v); else bit 2: |v| > v_limit, bit 4: |q̂ − q| > residual."""
     for j in range(q_hat.size):
         if not (np.isfinite(q_hat[j]) and np.isfinite(v[j])):
@@ -112,7 +113,7 @@ def _estimate_flags(q_hat, v, v_limit, q, residual):
         numba.float64[:],
     )
 )
-def _command_flags(
+def command_flags(
     u, unsaturated, feedback, robust, learning, compensation, limit, at_limit, saturated, ticks, out
 ):
     """1: a NaN or Inf in a part (nothing written); else 2 if a counter reached ``ticks``.
@@ -406,7 +407,7 @@ class SafetySupervisor:
             elif expect_enabled and not status & _ENABLED:
                 self.trip(tick, t, Rule.DEVICE_FAULT, f"device not enabled (seq {reading.seq})")
         q = np.asarray(reading.q, dtype=float)
-        flags = _reading_flags(q, self.lower, self.upper)
+        flags = reading_flags(q, self.lower, self.upper)
         if flags == 1:
             self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {q.tolist()}")
             return
@@ -431,7 +432,7 @@ class SafetySupervisor:
         q_hat, v = np.asarray(estimate.q, dtype=float), np.asarray(estimate.v, dtype=float)
         q = np.asarray(reading.q, dtype=float)
         limit = self.limits.velocity
-        flags = _estimate_flags(q_hat, v, limit, q, self.residual)
+        flags = estimate_flags(q_hat, v, limit, q, self.residual)
         if flags == 1:
             for name, value in (("q", q_hat), ("v", v)):
                 if not self.check_finite(tick, t, f"estimate {name}", value):
@@ -481,7 +482,7 @@ class SafetySupervisor:
         parts = [np.asarray(value, dtype=float) for value in out]
         limit = self.limits.effort
         u = np.empty(self.n)
-        flags = _command_flags(
+        flags = command_flags(
             *parts, limit, self.at_limit, self.saturated, self.saturation_ticks, u
         )
         if flags == 1:  # name the part only now

@@ -150,7 +150,7 @@ def test_deferred_gain_is_the_per_tick_solve_one_tick_later(hold):
         assert deferred.gain.solves == exact.gain.solves
         if deferred.gain.solves > solves:  # a solve this tick: the same one as the exact law's
             np.testing.assert_array_equal(deferred.gain.X, exact.gain.X)
-            solved_before = exact._held
+            solved_before = (inverse_spd(robot.terms(q[k], v[k]).M), exact.gain.X)
     assert deferred.gain.newton_steps == exact.gain.newton_steps
     assert exact.gain.solves == -(-t.size // hold)
 

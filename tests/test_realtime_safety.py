@@ -156,7 +156,7 @@ def test_compiled_rule_tests_decide_as_numpy(seed, n, special, where):
     q = _vector(seed, n, special, where)
     lower, upper = -rng.random(n) * 3.0, rng.random(n) * 3.0
     want = 1 if not np.isfinite(q).all() else 2 * bool(((q < lower) | (q > upper)).any())
-    assert safety._reading_flags(q, lower, upper) == want
+    assert safety.reading_flags(q, lower, upper) == want
 
     q_hat, v = rng.normal(size=n), _vector(seed + 2, n, special, where)
     v_limit = np.where(rng.random(n) < 0.2, np.inf, rng.random(n) * 2.0)
@@ -167,7 +167,7 @@ def test_compiled_rule_tests_decide_as_numpy(seed, n, special, where):
         want = 2 * bool((np.abs(v) > v_limit).any()) | 4 * bool(
             (np.abs(q_hat - q) > residual).any()
         )
-    assert safety._estimate_flags(q_hat, v, v_limit, q, residual) == want
+    assert safety.estimate_flags(q_hat, v, v_limit, q, residual) == want
 
     parts = [rng.normal(size=n) * 100.0 for _ in range(6)]
     parts[where % 6] = _vector(seed + 3, n, special, where)
@@ -176,7 +176,7 @@ def test_compiled_rule_tests_decide_as_numpy(seed, n, special, where):
     counts = rng.integers(0, 5, size=n)
     before = counts.copy()
     out = np.full(n, -7.0)
-    flags = safety._command_flags(*parts, limit, at_limit, counts, 4, out)
+    flags = safety.command_flags(*parts, limit, at_limit, counts, 4, out)
     if not np.isfinite(np.concatenate(parts)).all():
         assert flags == 1
         np.testing.assert_array_equal(counts, before)  # nothing advanced
