@@ -84,6 +84,7 @@ def offline_run(args, reference):
         control_period=args.period,
         output_dt=args.period,
         defer_gain=args.defer_gain,
+        gain_hold=args.gain_hold,
     )
     return run.final.result
 
@@ -113,6 +114,7 @@ def main() -> None:
     args.estimator, args.priority = rt_args.estimator, rt_args.priority
     args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
     args.defer_gain = not rt_args.gain_in_tick  # the offline run times its gain as the loop
+    args.gain_hold = rt_args.gain_hold
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
     load_before = os.getloadavg()
     floor = platform_floor(args) if args.probe > 0 else None

@@ -76,6 +76,16 @@ def _stall(text: str) -> DeviceStall:
         ) from None
 
 
+def _gain_hold(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number of ticks >= 1, got {text!r}")
+    return value
+
+
 def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ekf") -> None:
     """Add the real-time options to ``parser``."""
     g = parser.add_argument_group("real-time loop")
@@ -128,6 +138,14 @@ def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ek
         action="store_true",
         help="solve the Riccati gain inside each tick's command (the offline law's timing); "
         "default: after the command is written, for the next tick",
+    )
+    g.add_argument(
+        "--gain-hold",
+        type=_gain_hold,
+        default=1,
+        metavar="K",
+        help="ticks between the law's Riccati solves, the gain held in between (default: "
+        "%(default)s, every tick)",
     )
     g.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
     g.add_argument("--device-cpu", type=int, default=None, help="pin the device to this CPU")

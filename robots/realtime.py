@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         contact=contact,
         ilc_dt=model.period,
         defer_gain=not args.gain_in_tick,
+        gain_hold=args.gain_hold,
     )
     law = build_controller(args.controller, setup, TRACK_CONTROLLERS)
     plant = RigidBodyPlant(plant_robot, None if spec is None else spec.build(plant_robot))

@@ -95,6 +95,8 @@ class ControllerSetup:
         defer_gain: The Riccati-based laws solve their gain after the command, for the
             next tick (:class:`controllers.sdre.RiccatiController`, ``defer_gain``): a
             real-time loop's setting; the other laws have no gain solve to defer.
+        gain_hold: Ticks between the Riccati-based laws' solves (``gain_hold`` of
+            :class:`controllers.sdre.RiccatiController`; 1: every tick).
     """
 
     robot: RobotModel
@@ -107,6 +109,16 @@ class ControllerSetup:
     ilc_dt: float = CONTROL_PERIOD
     learning_law: LearningLaw | None = None
     defer_gain: bool = False
+    gain_hold: int = 1
+
+    def gain_timing(self) -> dict[str, object]:
+        """The keywords of :attr:`defer_gain` and :attr:`gain_hold` that differ from the default."""
+        timing: dict[str, object] = {}
+        if self.defer_gain:
+            timing["defer_gain"] = True
+        if self.gain_hold != 1:
+            timing["gain_hold"] = self.gain_hold
+        return timing
 
     def configuration(self) -> np.ndarray:
         """q₀, shape (n,): :attr:`q0` or the reference's first sample."""
@@ -171,8 +183,7 @@ class SdreFamily:
             contact=setup.contact,
             sliding_mode=setup.sliding_mode() if self.sliding_mode else None,
             learning=setup.learning() if self.learning else None,
-            **({"defer_gain": True} if setup.defer_gain else {}),
-            **self.options,
+            **{**setup.gain_timing(), **self.options},
         )
 
 

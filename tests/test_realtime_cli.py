@@ -91,6 +91,8 @@ def test_bad_input_is_one_line(capsys):
         (["--stall", "0.5", "--device", "osl"], "--stall needs --device sim"),
         (["--estimator", "measured"], "velocity sensing"),
         (["--period", "1"], "--period"),
+        (["--gain-hold", "0"], "--gain-hold"),
+        (["--gain-hold", "2.5"], "--gain-hold"),
     ):
         with pytest.raises(SystemExit) as exit_info:
             realtime_command.main(extra)

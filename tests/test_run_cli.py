@@ -86,12 +86,17 @@ def test_bad_option_values_exit_non_zero():
 
 
 @pytest.mark.parametrize(
-    ("extra", "needle"),
-    [(("--walk", "2"), "drop --walk"), (("--continuous",), "drop --continuous")],
+    ("extra", "needles"),
+    [
+        (("--defer-gain", "--walk", "2"), ("--defer-gain", "drop --walk")),
+        (("--defer-gain", "--continuous"), ("--defer-gain", "drop --continuous")),
+        (("--gain-hold", "2", "--continuous"), ("--gain-hold", "drop --continuous")),
+        (("--gain-hold", "0"), ("--gain-hold", "must be >= 1")),
+    ],
 )
-def test_defer_gain_outside_the_sampled_trials_is_refused(extra, needle):
-    """--defer-gain (the real-time loop's gain timing) with --walk or --continuous: one line."""
-    _assert_clean_error(_cli("--defer-gain", *extra), "--defer-gain", needle)
+def test_gain_timing_outside_the_sampled_trials_is_refused(extra, needles):
+    """--defer-gain / --gain-hold with --walk or --continuous, or a hold < 1: one line."""
+    _assert_clean_error(_cli(*extra), *needles)
 
 
 def test_reference_in_degrees_is_refused(tmp_path):

@@ -181,6 +181,7 @@ def leg_run(
     x0: np.ndarray = X_INITIAL,
     learning_law: LearningLaw | None = None,
     defer_gain: bool = False,
+    gain_hold: int = 1,
     **run_kwargs,
 ) -> LearningRun:
     """``trials`` trials of the leg controller ``name`` from ``x0``.
@@ -203,6 +204,7 @@ def leg_run(
             rule (27), built on ``controller_robot`` (``ControllerSetup.learning_law``).
         defer_gain: The PD-SDRE family solves its gain after each command, for the next
             tick, as the real-time loop runs it (``ControllerSetup.defer_gain``).
+        gain_hold: Ticks between its Riccati solves (``ControllerSetup.gain_hold``).
         **run_kwargs: ``progress`` (default False), ``on_trial``, ``control_period``
             [s] (default :data:`~robots.experiment.CONTROL_PERIOD`; None: the controller
             inside the integrator) and the simulator's (max_step, sensor, ...).
@@ -226,6 +228,7 @@ def leg_run(
         leg_setup(robot, reference, duration, gains, tuning),
         learning_law=learning_law,
         defer_gain=defer_gain,
+        gain_hold=gain_hold,
     )
     return run_registered(
         name,

@@ -60,7 +60,9 @@ def parts(args: argparse.Namespace) -> command.RunParts:
     reference = blended_reference(strides=max(math.ceil(args.duration / STRIDE), 1))
     tuning = device_tuning(robot, reference(0.0)[0], model) if args.gains == "device" else TABLE2
     setup = leg_setup(robot, reference, args.duration, tuning=tuning)
-    setup = dataclasses.replace(setup, ilc_dt=model.period, defer_gain=not args.gain_in_tick)
+    setup = dataclasses.replace(
+        setup, ilc_dt=model.period, defer_gain=not args.gain_in_tick, gain_hold=args.gain_hold
+    )
     law = build_controller(pd_sdre_name(True), setup)
     plant_robot = leg_model()
     return command.RunParts(

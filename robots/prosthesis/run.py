@@ -177,6 +177,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="solve the PD-SDRE gain after each command, for the next tick (the real-time "
         "loop's timing: python -m robots.prosthesis.realtime)",
     )
+    p.add_argument(
+        "--gain-hold",
+        type=int,
+        default=1,
+        metavar="K",
+        help="ticks between the PD-SDRE gain's Riccati solves, held in between (default: "
+        "%(default)s, every tick)",
+    )
     viz = p.add_argument_group("viewer")
     viz.add_argument(
         "--viz", action="store_true", help="serve a Meshcat view on 127.0.0.1 and play the run"
@@ -249,15 +257,20 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--max-step must be > 0 s, got {args.max_step}")
     if args.viz_iteration is not None and not 1 <= args.viz_iteration <= args.iterations:
         parser.error(f"--viz-iteration must be in 1..{args.iterations}, got {args.viz_iteration}")
-    if args.defer_gain and args.continuous:
-        parser.error("--defer-gain needs the sampled controller; drop --continuous")
+    if args.gain_hold < 1:
+        parser.error(f"--gain-hold must be >= 1 tick, got {args.gain_hold}")
+    if (args.defer_gain or args.gain_hold != 1) and args.continuous:
+        parser.error("--defer-gain and --gain-hold need the sampled controller; drop --continuous")
     if args.walk is not None:
         if not 1 <= args.walk <= 3000:
             parser.error(f"--walk must be in 1..3000 strides, got {args.walk}")
         if args.continuous:
             parser.error("--walk needs the sampled controller; drop --continuous")
-        if args.defer_gain:
-            parser.error("--defer-gain is for the trials of the nominal experiment; drop --walk")
+        if args.defer_gain or args.gain_hold != 1:
+            parser.error(
+                "--defer-gain and --gain-hold are for the trials of the nominal experiment; "
+                "drop --walk"
+            )
         if args.duration is not None:
             parser.error("--walk sets the run's length (STRIDES periods); drop --duration")
     elif args.perturb:
@@ -406,6 +419,7 @@ def run(args: argparse.Namespace) -> int:
         pushes=tuple(args.push),
         controller_robot=model_robot,
         defer_gain=args.defer_gain,
+        gain_hold=args.gain_hold,
     )
     metrics = run_.metrics_dict()
     metrics["rmsu_note"] = FEEDBACK_NOTE
