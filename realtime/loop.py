@@ -26,7 +26,9 @@ after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop 
    (t_k, q̂, q̂̇, r(t_k)); the supervisor checks and clips it;
 5. the command (or the supervisor's damping, or DISABLE) is **written** to the device;
    then, off the deadline's path, the law's ``update`` runs (once per accepted tick whose
-   command was written: its warm start and learning advance; a failure there trips
+   command was written: its warm start and learning advance, and a law with a deferred
+   gain — the real-time commands' default, ``defer_gain`` — solves its Riccati equation
+   there for the next tick; a failure there trips
    ``exception`` as a failed command does — the tick's row then shows the law's command,
    which was sent, with the supervisor tripped), the row goes to the flight log, the state
    to the viewer's tap. The tick's compute time (sample in hand → command sent) therefore
