@@ -88,6 +88,8 @@ class BatchPdSdre(PdSdre):
         learning: The learned feedforward, batched (e.g.
             ``IterativeLearning(..., batch=B)``), or None.
         effort_limit: Saturation limits, shape (n,) [N or N m]; default the URDF's.
+        gain_hold, defer_gain: The gain timing, as the serial law's
+            (:class:`~controllers.sdre.RiccatiController`).
     """
 
     def __init__(
@@ -100,9 +102,18 @@ class BatchPdSdre(PdSdre):
         sliding_mode: SlidingMode | None = None,
         learning: LearningLaw | None = None,
         effort_limit: np.ndarray | None = None,
+        gain_hold: int = 1,
+        defer_gain: bool = False,
     ) -> None:
         super().__init__(
-            robot, Q, R, sliding_mode=sliding_mode, learning=learning, effort_limit=effort_limit
+            robot,
+            Q,
+            R,
+            sliding_mode=sliding_mode,
+            learning=learning,
+            effort_limit=effort_limit,
+            gain_hold=gain_hold,
+            defer_gain=defer_gain,
         )
         self.dynamics = dynamics
         self.gain = BatchRiccatiGain(robot.n, self.gain.Q, self.gain.R)

@@ -360,7 +360,11 @@ class RiccatiController(Controller):
         raise NotImplementedError
 
     def riccati(self, q, v, terms: DynamicsTerms) -> tuple[np.ndarray, np.ndarray]:
-        """(M⁻¹, K) for a command at (q, v): held from an earlier tick, or solved now; pure."""
+        """(M⁻¹, K) for a command at (q, v): held from an earlier tick, or solved now.
+
+        Pure in its results: it only memoises (the solve, or with ``defer_gain`` the
+        model terms) for :meth:`update` at the same state.
+        """
         if self._held is not None and (self.defer_gain or self._age < self.gain_hold):
             if self.defer_gain:
                 self._terms = (q, v, terms)  # for update's solve at this state

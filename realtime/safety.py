@@ -70,7 +70,8 @@ _COUNTS = numba.int64[:]
 # The per-tick tests of the rules, compiled (public for their tests): each says only
 # whether a rule may have fired (numbers compared as numpy compares them); the supervisor
 # then names the joint and part, on the rare tick that needs it. About 1 µs each instead
-# of 5–10 µs of small numpy calls.
+# of 5–10 µs of small numpy calls. Every array is one joint vector of one length n: the
+# supervisor checks the shapes first (Numba does not check bounds).
 @jit(numba.int64(IN_VECTOR, IN_VECTOR, IN_VECTOR))
 def reading_flags(q, lower, upper):
     """1: a NaN or Inf in q; 2: a position outside [lower, upper]; 0: neither."""
@@ -279,6 +280,7 @@ class SafetySupervisor:
         self.config = config = config or SafetyConfig()
         self.limits = limits = SafetyLimits.from_robot(robot)
         self.n = robot.n
+        self.shape = (robot.n,)
         self.period = float(device.period)
         margin = config.position_margin * limits.span
         self.lower, self.upper = limits.lower - margin, limits.upper + margin
@@ -406,7 +408,7 @@ class SafetySupervisor:
                 )
             elif expect_enabled and not status & _ENABLED:
                 self.trip(tick, t, Rule.DEVICE_FAULT, f"device not enabled (seq {reading.seq})")
-        q = np.asarray(reading.q, dtype=float)
+        q = self._joint_vector("measurement q", reading.q)
         flags = reading_flags(q, self.lower, self.upper)
         if flags == 1:
             self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {q.tolist()}")
@@ -429,8 +431,9 @@ class SafetySupervisor:
         """Finiteness, velocity limits and divergence of the estimate."""
         if self.state is not State.RUN:
             return
-        q_hat, v = np.asarray(estimate.q, dtype=float), np.asarray(estimate.v, dtype=float)
-        q = np.asarray(reading.q, dtype=float)
+        q_hat = self._joint_vector("estimate q", estimate.q)
+        v = self._joint_vector("estimate v", estimate.v)
+        q = self._joint_vector("measurement q", reading.q)
         limit = self.limits.velocity
         flags = estimate_flags(q_hat, v, limit, q, self.residual)
         if flags == 1:
@@ -470,6 +473,17 @@ class SafetySupervisor:
                 estimate,
             )
 
+    def _joint_vector(self, what: str, value) -> np.ndarray:
+        """``value`` as a float vector of the n joints (the compiled tests read n of each).
+
+        Raises:
+            ValueError: Not of shape (n,).
+        """
+        x = np.asarray(value, dtype=float)
+        if x.shape != self.shape:
+            raise ValueError(f"{what} has shape {x.shape}, expected {self.shape}")
+        return x
+
     def check_finite(self, tick: int, t: float, what: str, value: np.ndarray) -> bool:
         """Trip ``non_finite`` if ``value`` has a NaN or Inf; True when finite."""
         if np.isfinite(value).all():
@@ -479,7 +493,10 @@ class SafetySupervisor:
 
     def filter_command(self, tick: int, t: float, out: ControlOutput) -> np.ndarray | None:
         """The law's command clipped to the effort limits, or None if it tripped a rule."""
-        parts = [np.asarray(value, dtype=float) for value in out]
+        parts = [
+            self._joint_vector(f"command {name}", value)
+            for name, value in zip(ControlOutput._fields, out, strict=True)
+        ]
         limit = self.limits.effort
         u = np.empty(self.n)
         flags = command_flags(

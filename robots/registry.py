@@ -92,10 +92,11 @@ class ControllerSetup:
         ilc_dt: Grid of the learned feedforward [s].
         learning_law: A learning law for the learning laws' slot instead of rule (27)
             (e.g. :class:`controllers.error_ilc.StrideLearning`), or ``None``.
-        defer_gain: The Riccati-based laws solve their gain after the command, for the
-            next tick (:class:`controllers.sdre.RiccatiController`, ``defer_gain``): a
-            real-time loop's setting; the other laws have no gain solve to defer.
-        gain_hold: Ticks between the Riccati-based laws' solves (``gain_hold`` of
+        defer_gain: The SDRE-family laws (:class:`SdreFamily`: PD-SDRE and SDRE, with or
+            without SMC and ILC) solve their gain after the command, for the next tick
+            (:class:`controllers.sdre.RiccatiController`, ``defer_gain``): a real-time
+            loop's setting. Other laws do not take it (:func:`check_gain_timing`).
+        gain_hold: Ticks between the SDRE-family laws' solves (``gain_hold`` of
             :class:`controllers.sdre.RiccatiController`; 1: every tick).
     """
 
@@ -110,6 +111,11 @@ class ControllerSetup:
     learning_law: LearningLaw | None = None
     defer_gain: bool = False
     gain_hold: int = 1
+
+    def __post_init__(self) -> None:
+        hold = self.gain_hold
+        if isinstance(hold, bool) or not isinstance(hold, int | np.integer) or hold < 1:
+            raise ParameterError(f"gain_hold must be an integer >= 1, got {hold!r}")
 
     def gain_timing(self) -> dict[str, object]:
         """The keywords of :attr:`defer_gain` and :attr:`gain_hold` that differ from the default."""
@@ -183,7 +189,8 @@ class SdreFamily:
             contact=setup.contact,
             sliding_mode=setup.sliding_mode() if self.sliding_mode else None,
             learning=setup.learning() if self.learning else None,
-            **{**setup.gain_timing(), **self.options},
+            **setup.gain_timing(),
+            **self.options,
         )
 
 
@@ -334,6 +341,26 @@ TRACK_CONTROLLERS = CONTROLLERS.subset(
 )
 
 
+def check_gain_timing(name: str, setup: ControllerSetup, registry: Registry = CONTROLLERS) -> None:
+    """ParameterError if ``setup`` asks for a gain timing that the law ``name`` does not take.
+
+    Only the :class:`SdreFamily` laws take ``defer_gain`` and ``gain_hold`` (from the setup,
+    not also from their registry options).
+    """
+    timing = setup.gain_timing()
+    if not timing:
+        return
+    build = registry.entry(name).build
+    if not isinstance(build, SdreFamily):
+        raise ParameterError(
+            f"controller {name!r} has no SDRE gain to time ({', '.join(timing)}: for the "
+            "PD-SDRE and SDRE laws only)"
+        )
+    both = sorted(set(timing) & set(build.options))
+    if both:
+        raise ParameterError(f"controller {name!r} sets {', '.join(both)} itself")
+
+
 def build_controller(
     name: str, setup: ControllerSetup, registry: Registry = CONTROLLERS
 ) -> ControlLaw:
@@ -346,8 +373,10 @@ def build_controller(
 
     Raises:
         ChoiceError: ``name`` is not in ``registry`` (the message lists its names).
-        ParameterError: A comparison law without ``setup.gains``.
+        ParameterError: A comparison law without ``setup.gains``; a gain timing the law
+            does not take (:func:`check_gain_timing`).
     """
+    check_gain_timing(name, setup, registry)
     return registry.entry(name).build(setup)
 
 

@@ -122,8 +122,12 @@ def reference():
     return blended_reference()
 
 
-def test_batched_closed_loop_equals_the_serial_runs(reference):
-    """Two ILC trials of two plants at once give each serial run's metrics to 1e-9."""
+@pytest.mark.parametrize("defer_gain", [False, True])
+def test_batched_closed_loop_equals_the_serial_runs(reference, defer_gain):
+    """Two ILC trials of two plants at once give each serial run's metrics to 1e-9.
+
+    Also with the gain solved after each command for the next tick (``defer_gain``).
+    """
     duration, trials = 0.3, 2
     x0 = np.stack([X_INITIAL, X_INITIAL + np.array([0.004, 0.02, -0.02, 0.0, 0.1, 0.0])])
     robot = leg_model()
@@ -131,7 +135,13 @@ def test_batched_closed_loop_equals_the_serial_runs(reference):
     legs = BatchLeg.nominal()
     learning = IterativeLearning(base.learning.times, base.learning.desired, TABLE2.alpha, 2)
     controller = BatchPdSdre(
-        robot, legs, TABLE2.Q, TABLE2.R, sliding_mode=base.sliding_mode, learning=learning
+        robot,
+        legs,
+        TABLE2.Q,
+        TABLE2.R,
+        sliding_mode=base.sliding_mode,
+        learning=learning,
+        defer_gain=defer_gain,
     )
     for trial in range(trials):
         controller.reset()
@@ -141,7 +151,9 @@ def test_batched_closed_loop_equals_the_serial_runs(reference):
         controller.end_trial(trial)
     assert batch.recoveries == 0
     for i in range(2):
-        serial = nominal_experiment(reference, duration, trials, progress=False, x0=x0[i])
+        serial = nominal_experiment(
+            reference, duration, trials, progress=False, x0=x0[i], defer_gain=defer_gain
+        )
         want = serial.final.metrics
         got = compute_metrics(batch.member(i), HIP_NORMALISATION)
         for key in ("rmse", "rmsu", "rmsu_feedback"):

@@ -106,6 +106,24 @@ def test_comparison_laws_need_tuned_gains():
     assert build_controller("pd-sdre", bare, CONTROLLERS).learning is None
 
 
+def test_gain_timing_is_taken_by_the_sdre_laws_only():
+    """defer_gain / gain_hold build into every SDRE-family law and are refused by the others."""
+    robot = leg()
+    reference = blended_reference(strides=1)
+    timed = ControllerSetup(
+        robot, reference, 0.1, TABLE2, gains=GAINS, defer_gain=True, gain_hold=2
+    )
+    for name in ("ilc-pd-sdre-smc", "pd-sdre-smc", "pd-sdre", "sdre", "ilc-sdre-smc"):
+        law = build_controller(name, timed)
+        assert (law.defer_gain, law.gain_hold) == (True, 2), name
+    for name in ("integral-sdre-smc", "adaptive-impedance", "pd-gravity", "computed-torque", "lqr"):
+        with pytest.raises(ParameterError, match=f"{name!r} has no SDRE gain to time"):
+            build_controller(name, timed)
+    for bad in (0, True, 1.5):
+        with pytest.raises(ParameterError, match="gain_hold"):
+            dataclasses.replace(timed, gain_hold=bad)
+
+
 def test_unknown_parameter_lists_the_valid_ones():
     """A parameter name outside P1…P8 raises ChoiceError listing P1…P8."""
     with pytest.raises(ChoiceError) as info:

@@ -185,3 +185,20 @@ def test_compiled_rule_tests_decide_as_numpy(seed, n, special, where):
     np.testing.assert_array_equal(out, u)
     np.testing.assert_array_equal(counts, np.where(np.abs(u) >= at_limit, before + 1, 0))
     assert flags == 2 * bool((counts >= 4).any())
+
+
+def test_vectors_of_the_wrong_length_are_refused_not_read_past():
+    """A reading, estimate or command part that is not (n,) raises ValueError naming it."""
+    s = supervisor()
+    s.check_reading(0, 0.0, reading(0), 0)
+    with pytest.raises(ValueError, match=r"measurement q has shape \(2,\)"):
+        s.check_reading(1, 1e-3, reading(1, Q[:2]), 1_000_000)
+    with pytest.raises(ValueError, match=r"estimate v has shape \(4,\)"):
+        s.check_estimate(1, 1e-3, Estimate(Q, np.zeros(4)), reading(1))
+    short = output([10.0, 10.0])
+    with pytest.raises(ValueError, match=r"command u has shape \(2,\)"):
+        s.filter_command(1, 1e-3, short)
+    long = ControlOutput(*(np.zeros(4) for _ in ControlOutput._fields))
+    with pytest.raises(ValueError, match=r"command u has shape \(4,\)"):
+        s.filter_command(1, 1e-3, long)
+    assert s.state is State.RUN and s.saturated.shape == (3,)

@@ -426,6 +426,7 @@ def run(args: argparse.Namespace) -> int:
     metrics["reference"] = args.reference or f"default ({args.strides} strides)"
     metrics.update(estimation_metrics(run_, device, args.estimator))
     metrics["gains"] = args.gains
+    metrics["gain_timing"] = {"defer_gain": args.defer_gain, "gain_hold": args.gain_hold}
     if margins is not None:
         metrics["device_tuning"] = {
             **tuning.as_dict(),
