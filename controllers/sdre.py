@@ -251,6 +251,17 @@ class ColdRiccatiGain(RiccatiGain):
         return GainSolve(sol.X, sol.residual, recovered, 0, True)
 
 
+def check_gain_hold(gain_hold) -> None:
+    """ParameterError unless ``gain_hold`` is an integer ≥ 1 (not a bool)."""
+    if isinstance(gain_hold, bool) or not isinstance(gain_hold, int | np.integer) or gain_hold < 1:
+        raise ParameterError(f"gain_hold must be an integer >= 1, got {gain_hold!r}")
+
+
+def _memo_at(memo: tuple | None, q: np.ndarray, v: np.ndarray) -> bool:
+    """Whether a (q, v, ...) memo was made at the state (q, v)."""
+    return memo is not None and same_point(memo[0], q) and same_point(memo[1], v)
+
+
 class RiccatiController(Controller):
     """Shared structure of the SDRE-family laws: gain, SMC, ILC, compensation.
 
@@ -300,10 +311,7 @@ class RiccatiController(Controller):
         defer_gain: bool = False,
     ) -> None:
         super().__init__(robot, effort_limit)
-        if isinstance(gain_hold, bool) or not isinstance(gain_hold, int | np.integer):
-            raise ParameterError(f"gain_hold must be an integer >= 1, got {gain_hold!r}")
-        if gain_hold < 1:
-            raise ParameterError(f"gain_hold must be an integer >= 1, got {gain_hold!r}")
+        check_gain_hold(gain_hold)
         self.gain = RiccatiGain(robot.n, Q, R)
         self.compensation = ModelCompensation(contact)
         self.sliding_mode = sliding_mode
@@ -385,15 +393,10 @@ class RiccatiController(Controller):
         the next command are derived from it here too.
         """
         if self._held is None or self._age >= self.gain_hold:
-            memo = self._memo
-            if memo is None or not (same_point(memo[0], q) and same_point(memo[1], v)):
+            if not _memo_at(self._memo, q, v):
                 known = self._terms
-                if known is not None and same_point(known[0], q) and same_point(known[1], v):
-                    terms = known[2]
-                else:
-                    terms = self.model_terms(q, v)
-                self._solve(q, v, terms)
-                memo = self._memo
+                self._solve(q, v, known[2] if _memo_at(known, q, v) else self.model_terms(q, v))
+            memo = self._memo
             self._held = (memo[2], self.gain.accept(memo[3]))
             self._age = 0
             if self.defer_gain:

@@ -31,7 +31,7 @@ from controllers.integral_sdre import IntegralSdre
 from controllers.lqr import FixedLqr
 from controllers.pd_gravity import PdGravity
 from controllers.pd_sdre import PdSdre
-from controllers.sdre import Sdre
+from controllers.sdre import Sdre, check_gain_hold
 from controllers.sliding_mode import SlidingMode
 from rbc.contact import PlaneContact
 from rbc.control import ControlLaw
@@ -113,9 +113,7 @@ class ControllerSetup:
     gain_hold: int = 1
 
     def __post_init__(self) -> None:
-        hold = self.gain_hold
-        if isinstance(hold, bool) or not isinstance(hold, int | np.integer) or hold < 1:
-            raise ParameterError(f"gain_hold must be an integer >= 1, got {hold!r}")
+        check_gain_hold(self.gain_hold)
 
     def gain_timing(self) -> dict[str, object]:
         """The keywords of :attr:`defer_gain` and :attr:`gain_hold` that differ from the default."""

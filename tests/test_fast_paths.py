@@ -88,28 +88,23 @@ def test_fast_path_metrics_equal_the_slow_reference_path(reference, fast_run):
         assert_close(fast[key], value, METRICS_RTOL, key)
 
 
-def test_gain_hold_changes_the_metrics_slightly(reference, fast_run):
-    """Holding the gains 5 ticks changes RMSE < 1e-4, RMSU < 1e-6 relative, but not zero."""
-    held = _metric_vectors(_run(reference, gain_hold=HOLD))
+@pytest.mark.parametrize(
+    ("timing", "rtol", "why"),
+    [
+        ({"gain_hold": HOLD}, HOLD_RTOL, "gain_hold=5 should not reproduce the per-tick solve"),
+        ({"defer_gain": True}, DEFER_RTOL, "the deferred gain should act one tick later"),
+    ],
+)
+def test_gain_timing_changes_the_metrics_slightly(reference, fast_run, timing, rtol, why):
+    """Holding the gains 5 ticks, or a one-tick-old gain: RMSE < 1e-4, RMSU < 1e-6, not zero."""
+    timed = _metric_vectors(_run(reference, **timing))
     fast = _metric_vectors(fast_run)
     rmse_change = 0.0
     for key, value in fast.items():
-        assert_close(held[key], value, HOLD_RTOL[key.split("[")[0]], key)
+        assert_close(timed[key], value, rtol[key.split("[")[0]], key)
         if key.startswith("rmse"):
-            rmse_change = max(rmse_change, float(np.max(np.abs(held[key] / value - 1.0))))
-    assert rmse_change > HOLD_MIN_CHANGE, "gain_hold=5 should not reproduce the per-tick solve"
-
-
-def test_deferred_gain_changes_the_metrics_slightly(reference, fast_run):
-    """A one-tick-old gain changes RMSE < 1e-4, RMSU < 1e-6 relative, but not zero."""
-    deferred = _metric_vectors(_run(reference, defer_gain=True))
-    fast = _metric_vectors(fast_run)
-    rmse_change = 0.0
-    for key, value in fast.items():
-        assert_close(deferred[key], value, DEFER_RTOL[key.split("[")[0]], key)
-        if key.startswith("rmse"):
-            rmse_change = max(rmse_change, float(np.max(np.abs(deferred[key] / value - 1.0))))
-    assert rmse_change > HOLD_MIN_CHANGE, "the deferred gain should act one tick later"
+            rmse_change = max(rmse_change, float(np.max(np.abs(timed[key] / value - 1.0))))
+    assert rmse_change > HOLD_MIN_CHANGE, why
 
 
 @pytest.mark.parametrize("hold", [1, 3])
