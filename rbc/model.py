@@ -1,5 +1,10 @@
 """Rigid-body model of a fixed-base URDF robot, backed by Pinocchio.
 
+The model is built in three modules, one concept each: :mod:`rbc.urdf_ingest` (URDF file
+→ Pinocchio models), :mod:`rbc.dynamics` (the terms of the equation of motion) and
+:mod:`rbc.sdc` (the SDC pair of equation (7)); :class:`RobotModel` is their one face and
+the names of all three stay importable from here.
+
 :class:`RobotModel` wraps a ``pinocchio.Model`` and its ``Data`` and exposes the
 terms of the joint-space equation of motion
 
@@ -38,45 +43,56 @@ joint moving no inertia, named; ``armature=`` adds rotor inertia instead).
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 import xml.etree.ElementTree as ET
-from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
+from rbc.dynamics import DynamicsTerms, ForwardDerivatives, JointSpaceDynamics, MimicCoupling
 from rbc.exceptions import (
-    ChoiceError,
     FloatingBaseError,
     FrameNotFoundError,
     JointNotFoundError,
-    LockedJointError,
     MasslessJointError,
-    NoMovingJointError,
     ParameterError,
     StateShapeError,
-    UnsupportedJointError,
-    URDFNotFoundError,
-    URDFParseError,
+)
+from rbc.sdc import sdc_from_terms
+from rbc.urdf_ingest import (
+    BASE_CHOICES,
+    FLOATING_JOINT_TYPES,
+    MOVING_JOINT_TYPES,
+    SUPPORTED_JOINT_TYPES,
+    LoadedUrdf,
+    MimicJoint,
+    check_urdf,
+    coupled_model,
+    load_urdf,
+    mimic_joints,
+    prepare_urdf,
 )
 
-#: URDF joint types the framework models (one coordinate each, or none).
-SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
-
-#: URDF joint types that give a robot a floating base.
-FLOATING_JOINT_TYPES = ("floating", "planar")
-
-#: Joint types with one coordinate.
-MOVING_JOINT_TYPES = ("revolute", "continuous", "prismatic")
-
-#: Base handling of :meth:`RobotModel.from_urdf`.
-BASE_CHOICES = ("auto", "fixed")
-
-#: Placeholder limit written for a continuous joint before Pinocchio parses it [rad];
-#: the model then carries ±inf.
-_UNBOUNDED = 1.0e9
+__all__ = [
+    "BASE_CHOICES",
+    "FLOATING_JOINT_TYPES",
+    "LEG_DROP_FRACTION",
+    "MASSLESS_FRACTION",
+    "MOVING_JOINT_TYPES",
+    "SUPPORTED_JOINT_TYPES",
+    "DynamicsTerms",
+    "ForwardDerivatives",
+    "LoadedUrdf",
+    "MimicJoint",
+    "RobotModel",
+    "check_urdf",
+    "coupled_model",
+    "joint_kinds",
+    "load_urdf",
+    "mimic_joints",
+    "prepare_urdf",
+    "sdc_from_terms",
+]
 
 #: A limb "hangs" (is a leg) when it reaches this fraction of the robot's extent below
 #: its root joint at the check pose.
@@ -86,296 +102,12 @@ LEG_DROP_FRACTION = 0.3
 MASSLESS_FRACTION = 1e-10
 
 
-class DynamicsTerms(NamedTuple):
-    """Joint-space dynamics at one state, computed once and shared.
-
-    Attributes:
-        M: Mass matrix, shape (n, n), symmetric positive definite [kg, kg m, kg m²].
-        C: Coriolis matrix from ``computeCoriolisMatrix``, shape (n, n).
-        g: Generalized gravity G(q), shape (n,) [N or N m].
-        friction: Joint friction and damping R(q̇), shape (n,) [N or N m].
-    """
-
-    M: np.ndarray
-    C: np.ndarray
-    g: np.ndarray
-    friction: np.ndarray
-
-
-class MimicJoint(NamedTuple):
-    """A URDF joint coupled to a driving joint: q = multiplier · q_driver + offset.
-
-    Attributes:
-        name: The mimic joint.
-        driver: The driving (actuated) joint it follows.
-        multiplier: k [-].
-        offset: c [m or rad].
-    """
-
-    name: str
-    driver: str
-    multiplier: float
-    offset: float
-
-
-def _float_attr(path: str, element: ET.Element, key: str, default: float, where: str) -> float:
-    text = element.get(key)
-    return default if text is None else _number(path, f"{where} {key}", text)
-
-
-def check_urdf(path: str, base: str = "auto") -> ET.Element:
-    """Read a URDF file and check its joints and inertias before Pinocchio parses it.
-
-    Only top-level ``<joint>`` elements are joints (urdfdom ignores the ``<joint>``
-    elements of ``<gazebo>``, ``<transmission>`` and other extension blocks).
-
-    Args:
-        path: Path to the URDF file.
-        base: ``"auto"`` refuses a floating or planar joint; ``"fixed"`` accepts it (it is
-            then welded, see :func:`prepare_urdf`).
-
-    Returns:
-        The parsed ``<robot>`` element.
-
-    Raises:
-        URDFNotFoundError: If ``path`` is not a readable file.
-        URDFParseError: If the file is not well-formed XML, has no ``<robot>`` root, a
-            joint without a name or type, or a mimic tag naming no moving joint.
-        UnsupportedJointError: For a joint type outside :data:`SUPPORTED_JOINT_TYPES`
-            (and the floating ones).
-        FloatingBaseError: For a floating or planar joint when ``base="auto"``.
-        NoMovingJointError: If no joint is revolute, continuous or prismatic.
-        LockedJointError: For a revolute or prismatic joint with lower ≥ upper.
-    """
-    if base not in BASE_CHOICES:
-        raise ChoiceError("base", base, list(BASE_CHOICES))
-    if not os.path.isfile(path):
-        raise URDFNotFoundError(path)
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, LookupError, ValueError) as exc:  # LookupError: bad encoding name
-        raise URDFParseError(path, str(exc)) from exc
-    if root.tag != "robot":
-        raise URDFParseError(path, f"root element is <{root.tag}>, expected <robot>")
-    joints = root.findall("joint")
-    types: dict[str, str] = {}
-    for joint in joints:
-        name = joint.get("name")
-        if name is None:
-            raise URDFParseError(path, "a top-level <joint> has no name attribute")
-        joint_type = joint.get("type")
-        if joint_type is None:
-            raise URDFParseError(path, f"joint {name!r} has no type attribute")
-        if joint_type in FLOATING_JOINT_TYPES:
-            if base == "auto":
-                child = joint.find("child")
-                link = child.get("link", "?") if child is not None else "?"
-                raise FloatingBaseError(
-                    path, f"joint {name!r} is of type {joint_type!r} (a floating base)", link
-                )
-        elif joint_type not in SUPPORTED_JOINT_TYPES:
-            raise UnsupportedJointError(path, name, joint_type)
-        types[name] = joint_type
-    moving = [n for n, t in types.items() if t in MOVING_JOINT_TYPES]
-    if not moving:
-        raise NoMovingJointError(path, root.get("name", "?"), len(types))
-    for joint in joints:
-        name, joint_type = joint.get("name"), joint.get("type")
-        mimic = joint.find("mimic")
-        if joint_type not in MOVING_JOINT_TYPES:
-            continue
-        if mimic is not None:
-            driver = mimic.get("joint")
-            if types.get(driver) not in MOVING_JOINT_TYPES:
-                raise URDFParseError(
-                    path,
-                    f"joint {name!r} mimics {driver!r}, which is not a moving joint "
-                    f"(moving joints: {moving})",
-                )
-            continue  # a mimic joint's own limits are not used
-        limit = joint.find("limit")
-        if joint_type in ("revolute", "prismatic") and limit is not None:
-            where = f"joint {name!r} limit"
-            lower = _float_attr(path, limit, "lower", 0.0, where)
-            upper = _float_attr(path, limit, "upper", 0.0, where)
-            if not lower < upper:
-                raise LockedJointError(path, name, lower, upper)
-    for link in root.findall("link"):
-        _check_inertial(path, link)
-    return root
-
-
-def mimic_joints(root: ET.Element) -> list[MimicJoint]:
-    """The mimic tags of the moving top-level joints of a checked ``<robot>`` element."""
-    out = []
-    for joint in root.findall("joint"):
-        mimic = joint.find("mimic")
-        if mimic is None or joint.get("type") not in MOVING_JOINT_TYPES:
-            continue
-        out.append(
-            MimicJoint(
-                joint.get("name"),
-                mimic.get("joint"),
-                float(mimic.get("multiplier", "1")),
-                float(mimic.get("offset", "0")),
-            )
-        )
-    return out
-
-
-def prepare_urdf(root: ET.Element) -> tuple[str, list[str]]:
-    """The URDF text Pinocchio parses, and the names of the continuous joints.
-
-    Continuous joints become revolute joints with placeholder limits ±1e9 rad (their
-    model limits are then set to ±inf), floating and planar joints become fixed (a
-    welded base; only reached with ``base="fixed"``), and ``<mimic>`` tags of fixed
-    joints are dropped (they couple nothing).
-
-    Args:
-        root: A ``<robot>`` element accepted by :func:`check_urdf` (it is not modified).
-    """
-    root = ET.fromstring(ET.tostring(root))  # a copy
-    continuous = []
-    for joint in root.findall("joint"):
-        joint_type = joint.get("type")
-        if joint_type in FLOATING_JOINT_TYPES:
-            joint.set("type", "fixed")
-        elif joint_type == "continuous":
-            continuous.append(joint.get("name"))
-            joint.set("type", "revolute")
-            limit = joint.find("limit")
-            if limit is None:
-                limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
-            limit.set("lower", repr(-_UNBOUNDED))
-            limit.set("upper", repr(_UNBOUNDED))
-        if joint.get("type") == "fixed":
-            for mimic in joint.findall("mimic"):
-                joint.remove(mimic)
-    return ET.tostring(root, encoding="unicode"), continuous
-
-
-def coupled_model(full: pin.Model, mimics: list[MimicJoint], path: str) -> pin.Model:
-    """The model whose coordinates are the driving joints, mimic joints coupled to them.
-
-    Pinocchio's ``JointModelMimic`` must follow the joint it mimics in the model's joint
-    order, which is the URDF tree's depth-first order with children sorted by name, so a
-    mimic joint can come before its driver (Romeo's ``LFinger21`` before ``LHand``). The
-    first joint of each coupled group then carries the group's coordinate: with
-    multiplier 1 and offset 0 its angle is the driver's, and the driver becomes a mimic of
-    it. Each group's coordinate keeps the driver's name, limits and effort limit
-    (:class:`RobotModel` reads them from ``full``).
-
-    Args:
-        full: The model with every joint independent.
-        mimics: The couplings (mimic joint → driver, multiplier, offset).
-        path: The URDF, for error messages.
-
-    Raises:
-        URDFParseError: If a mimic joint with multiplier ≠ 1 or offset ≠ 0 comes before its
-            driver, or a mimic joint's driver is itself a mimic joint.
-    """
-    mimicking = {m.name for m in mimics}
-    groups: dict[str, list[MimicJoint]] = {}
-    for m in mimics:
-        if m.driver in mimicking:
-            raise URDFParseError(
-                path, f"joint {m.name!r} mimics {m.driver!r}, which mimics another joint"
-            )
-        groups.setdefault(m.driver, []).append(m)
-    model = full
-    for driver, members in groups.items():
-        first = min(members, key=lambda m: full.getJointId(m.name))
-        primary = driver
-        if full.getJointId(first.name) < full.getJointId(driver):
-            if first.multiplier != 1.0 or first.offset != 0.0:
-                raise URDFParseError(
-                    path,
-                    f"mimic joint {first.name!r} (multiplier {first.multiplier:g}, offset "
-                    f"{first.offset:g}) comes before its driver {driver!r} in the joint "
-                    "order; only multiplier 1 and offset 0 are supported there",
-                )
-            primary = first.name
-        followers = [MimicJoint(driver, primary, 1.0, 0.0)] if primary != driver else []
-        followers += [m for m in members if m.name != primary]
-        for m in followers:
-            model = pin.transformJointIntoMimic(
-                model, model.getJointId(primary), model.getJointId(m.name), m.multiplier, m.offset
-            )
-    return model
-
-
-def _number(path: str, where: str, text: str | None) -> float:
-    try:
-        value = float(text if text is not None else "")
-    except ValueError:
-        raise URDFParseError(path, f"{where} is not a number: {text!r}") from None
-    if not np.isfinite(value):
-        raise URDFParseError(path, f"{where} is not finite: {text!r}")
-    return value
-
-
-def _check_inertial(path: str, link: ET.Element) -> None:
-    """Refuse a link whose mass or inertia is missing, non-finite, negative or unphysical.
-
-    urdfdom drops a malformed ``<inertial>`` with a warning and Pinocchio then builds a
-    massless link; this check makes that an error naming the link.
-    """
-    inertial = link.find("inertial")
-    if inertial is None:
-        return
-    name = link.get("name")
-    mass = inertial.find("mass")
-    if mass is None:
-        raise URDFParseError(path, f"link {name!r}: <inertial> has no <mass>")
-    m = _number(path, f"link {name!r} mass", mass.get("value"))
-    if m < 0.0:
-        raise URDFParseError(path, f"link {name!r}: mass {m} kg is negative")
-    tensor = inertial.find("inertia")
-    if tensor is None:
-        raise URDFParseError(path, f"link {name!r}: <inertial> has no <inertia>")
-    keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-    i = {k: _number(path, f"link {name!r} inertia {k}", tensor.get(k, "0")) for k in keys}
-    inertia = np.array(
-        [
-            [i["ixx"], i["ixy"], i["ixz"]],
-            [i["ixy"], i["iyy"], i["iyz"]],
-            [i["ixz"], i["iyz"], i["izz"]],
-        ]
-    )
-    eig = np.linalg.eigvalsh(inertia)
-    if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
-        raise URDFParseError(
-            path, f"link {name!r}: inertia is not positive semi-definite (eigenvalues {eig})"
-        )
-
-
-@contextlib.contextmanager
-def _captured_stderr():
-    """Collect what C++ libraries write to file descriptor 2 during the block.
-
-    Yields a list that is filled with the captured lines when the block ends. The lines
-    are not echoed: the caller turns them into one clear error or drops them.
-    """
-    lines: list[str] = []
-    try:
-        saved = os.dup(2)
-    except OSError:  # no usable stderr: nothing to capture
-        yield lines
-        return
-    with tempfile.TemporaryFile(mode="w+b") as sink:
-        os.dup2(sink.fileno(), 2)
-        try:
-            yield lines
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            sink.seek(0)
-            text = sink.read().decode(errors="replace")
-            lines.extend(ln.strip() for ln in text.splitlines() if ln.strip())
-
-
-class RobotModel:
+class RobotModel(JointSpaceDynamics):
     """A fixed-base robot: Pinocchio model and data plus the URDF's joint limits.
+
+    The dynamics (M, C, G, R, forward and inverse dynamics and their derivatives) are
+    :class:`~rbc.dynamics.JointSpaceDynamics`'; this class adds the joints, limits,
+    checks, kinematics and the SDC pair.
 
     Every method takes joint positions ``q`` [m or rad], shape (n,), and where
     relevant velocities ``v`` [m/s or rad/s], shape (n,), of the driving joints (mimic
@@ -420,10 +152,7 @@ class RobotModel:
         """
         if model.nq != model.nv:
             raise StateShapeError("configuration (nq vs nv)", model.nv, (model.nq,))
-        self.model = model
-        self.data = model.createData()
         self.path = path
-        self.n = model.nv
         moving = [
             j for j in range(1, model.njoints) if model.joints[j].shortname() != "JointModelMimic"
         ]
@@ -433,6 +162,12 @@ class RobotModel:
         stand_in = {m.name: m.driver for m in self.mimics}
         self.joint_names = [stand_in.get(model.names[j], model.names[j]) for j in moving]
         self._model_joint = dict(zip(self.joint_names, moving, strict=True))
+        if self.mimics and full_model is None:
+            raise ParameterError("a model with mimic joints needs full_model=")
+        coupling = None
+        if self.mimics:  # q_full = G q + offset
+            coupling = MimicCoupling.build(full_model, self.joint_names, self.mimics)
+        super().__init__(model, coupling)
         source = model if full_model is None else full_model
         ids = [source.getJointId(name) for name in self.joint_names]
         rows = [source.joints[j].idx_v for j in ids]
@@ -456,37 +191,7 @@ class RobotModel:
         model.upperPositionLimit = self.upper.copy()
         self.armature = np.array(model.armature, dtype=float)
         self.frame_names = [f.name for f in model.frames]
-        self._zero = np.zeros(self.n)
-        self._lower = np.tril_indices(self.n, -1)
         self._frame_ids: dict[str, int] = {}  # frame_id's answers, by name
-        # the mimic coupling: q_full = G q + offset (None: no mimic joint, q_full = q)
-        self._full = None
-        self.friction = np.array(model.friction, dtype=float)
-        self.damping = np.array(model.damping, dtype=float)
-        if self.mimics:
-            if full_model is None:
-                raise ParameterError("a model with mimic joints needs full_model=")
-            self._set_coupling(full_model)
-
-    def _set_coupling(self, full: pin.Model) -> None:
-        """G (n_full, n), the offsets and R's coefficients in the full model's coordinates."""
-        index = {name: k for k, name in enumerate(self.joint_names)}
-        drivers = {m.name: m for m in self.mimics}
-        G = np.zeros((full.nv, self.n))
-        offset = np.zeros(full.nq)
-        for j in range(1, full.njoints):
-            name, i = full.names[j], full.joints[j].idx_v
-            if name in index:
-                G[i, index[name]] = 1.0
-            else:
-                mimic = drivers[name]
-                G[i, index[mimic.driver]] = mimic.multiplier
-                offset[i] = mimic.offset
-        friction = np.array(full.friction, dtype=float)
-        damping = np.array(full.damping, dtype=float)
-        self._full = (full, full.createData(), G, offset, friction, damping)
-        self.friction = np.abs(G.T) @ friction
-        self.damping = (G.T**2) @ damping
 
     @classmethod
     def from_urdf(
@@ -513,27 +218,8 @@ class RobotModel:
             ParameterError: On a negative or non-finite armature, or a wrong length.
         """
         path = os.fspath(path)
-        root = check_urdf(path, base)
-        xml, continuous = prepare_urdf(root)
-        mimics = mimic_joints(root)
-        failure = None
-        full = None
-        with _captured_stderr() as messages:
-            try:
-                full = pin.buildModelFromXML(xml)
-            except (RuntimeError, ValueError) as exc:
-                failure = exc
-        # urdfdom explains a malformed element on stderr (and sometimes carries on)
-        errors = [ln.removeprefix("Error:").strip() for ln in messages if ln.startswith("Error")]
-        if failure is not None or errors:
-            reason = errors[0] if errors else str(failure).strip().splitlines()[0]
-            raise URDFParseError(path, f"urdfdom: {reason}") from failure
-        model = coupled_model(full, mimics, path) if mimics else full
-        if armature is not None:
-            values = np.broadcast_to(np.asarray(armature, dtype=float), (model.nv,))
-            if not np.all(np.isfinite(values)) or np.any(values < 0.0):
-                raise ParameterError(f"armature must be finite and >= 0, got {values.tolist()}")
-            model.armature = values.copy()
+        loaded = load_urdf(path, base, armature)
+        model, full, mimics, continuous, root = loaded
         robot = cls(model, path=path, full_model=full, mimics=mimics, continuous=continuous)
         q = robot.check_pose()
         if base == "auto":
@@ -542,13 +228,6 @@ class RobotModel:
         return robot
 
     # ------------------------------------------------------------------ checks
-    def check_vector(self, x: np.ndarray, what: str = "q") -> np.ndarray:
-        """Return ``x`` as a float array of shape (n,), or raise StateShapeError."""
-        x = np.asarray(x, dtype=float)
-        if x.shape != (self.n,):
-            raise StateShapeError(what, self.n, x.shape)
-        return x
-
     def check_pose(self) -> np.ndarray:
         """The pose where the loader checks the robot: q = 0 clipped into the limits, (n,)."""
         return np.clip(np.zeros(self.n), self.lower, self.upper)
@@ -681,156 +360,6 @@ class RobotModel:
             raise JointNotFoundError(name, self.joint_names)
         return self.model.joints[j].idx_q
 
-    # ---------------------------------------------------------------- dynamics
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """M(q) by CRBA (armature included), full symmetric, shape (n, n)."""
-        q = self.check_vector(q)
-        M = np.array(pin.crba(self.model, self.data, q))  # upper triangle is CRBA's
-        M[self._lower] = M.T[self._lower]
-        return M
-
-    def _full_state(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        _, _, G, offset, _, _ = self._full
-        return G @ q + offset, G @ v
-
-    def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """C(q, q̇) from ``computeCoriolisMatrix`` (Ṁ − 2C skew), shape (n, n).
-
-        With mimic joints, C = Gᵀ C_full(G q + c, G q̇) G (Pinocchio's Coriolis matrix does
-        not handle mimic joints).
-        """
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        if self._full is None:
-            return pin.computeCoriolisMatrix(self.model, self.data, q, v).copy()
-        full, data, G = self._full[:3]
-        qf, vf = self._full_state(q, v)
-        return G.T @ pin.computeCoriolisMatrix(full, data, qf, vf) @ G
-
-    def gravity(self, q: np.ndarray) -> np.ndarray:
-        """G(q), the generalized gravity force, shape (n,) [N or N m]."""
-        q = self.check_vector(q)
-        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
-
-    def joint_friction(self, v: np.ndarray) -> np.ndarray:
-        """R(q̇) = f · tanh(q̇) + b · q̇ from the URDF's dynamics tags, shape (n,).
-
-        With mimic joints, R = Gᵀ (f_full · tanh(G q̇) + b_full · G q̇): each mimic joint's
-        friction and damping act on its own velocity and reach the driver through G.
-        """
-        v = self.check_vector(v, "v")
-        if self._full is None:
-            return self.friction * np.tanh(v) + self.damping * v
-        _, _, G, _, f, b = self._full
-        vf = G @ v
-        return G.T @ (f * np.tanh(vf) + b * vf)
-
-    def friction_derivative(self, v: np.ndarray) -> np.ndarray:
-        """∂R/∂q̇ at ``v``, shape (n, n) [N s/m or N m s/rad] (for implicit integrators)."""
-        v = self.check_vector(v, "v")
-        if self._full is None:
-            return np.diag(self.friction / np.cosh(v) ** 2 + self.damping)
-        _, _, G, _, f, b = self._full
-        vf = G @ v
-        return G.T @ ((f / np.cosh(vf) ** 2 + b)[:, None] * G)
-
-    def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """C(q, q̇) q̇ + G(q) by RNEA with zero acceleration, shape (n,)."""
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        return pin.nonLinearEffects(self.model, self.data, q, v).copy()
-
-    def rnea(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, gravity: bool = True) -> np.ndarray:
-        """Inverse dynamics M q̈ + C q̇ (+ G if ``gravity``), without friction, shape (n,).
-
-        Args:
-            q: Positions, shape (n,).
-            v: Velocities, shape (n,).
-            a: Accelerations, shape (n,).
-            gravity: Include G(q). With ``False`` this is M(q) a + C(q, v) v,
-                the "desired dynamics" of ILC.
-        """
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        a = self.check_vector(a, "a")
-        tau = pin.rnea(self.model, self.data, q, v, a).copy()  # armature included
-        if not gravity:
-            tau -= pin.computeGeneralizedGravity(self.model, self.data, q)
-        return tau
-
-    def terms(self, q: np.ndarray, v: np.ndarray) -> DynamicsTerms:
-        """M, C, G and R at one state, computed once for a controller tick."""
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        model, data = self.model, self.data
-        M = np.array(pin.crba(model, data, q))  # upper triangle is CRBA's
-        lower = self._lower
-        M[lower] = M.T[lower]
-        if self._full is None:
-            C = np.array(pin.computeCoriolisMatrix(model, data, q, v))
-            friction = np.tanh(v)
-            friction *= self.friction
-            friction += self.damping * v
-        else:
-            C = self.coriolis_matrix(q, v)
-            friction = self.joint_friction(v)
-        g = np.array(pin.computeGeneralizedGravity(model, data, q))
-        return DynamicsTerms(M, C, g, friction)
-
-    def forward_dynamics(
-        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Joint accelerations q̈ = M⁻¹(τ + τ_ext − C q̇ − G − R), shape (n,).
-
-        ABA, or (with mimic joints, which ABA does not handle) a Cholesky solve with M.
-
-        Args:
-            q: Positions, shape (n,).
-            v: Velocities, shape (n,).
-            tau: Actuator efforts, shape (n,) [N or N m].
-            tau_ext: External generalized forces (e.g. contact Jᵀf), shape (n,).
-        """
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        tau = self.check_vector(tau, "tau")
-        if self._full is None:
-            total = tau - self.friction * np.tanh(v)
-            total -= self.damping * v
-        else:
-            total = tau - self.joint_friction(v)
-        if tau_ext is not None:
-            total += self.check_vector(tau_ext, "tau_ext")
-        if self._full is None:
-            return np.array(pin.aba(self.model, self.data, q, v, total))
-        total -= pin.nonLinearEffects(self.model, self.data, q, v)
-        return np.linalg.solve(self.mass_matrix(q), total)
-
-    def acceleration_jacobian(
-        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """∂q̈/∂q and ∂q̈/∂q̇ of :meth:`forward_dynamics` (no τ_ext), each (n, n) [1/s², 1/s].
-
-        Pinocchio's analytic ABA derivatives, with the friction's ∂R/∂q̇ added; with mimic
-        joints (no ABA) the approximation ∂q̈/∂q ≈ 0, ∂q̈/∂q̇ ≈ −M⁻¹ (C + ∂R/∂q̇), enough
-        for the Newton iterations of an implicit integrator.
-
-        Args:
-            q: Positions, shape (n,).
-            v: Velocities, shape (n,).
-            tau: Actuator efforts, shape (n,) [N or N m].
-        """
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        tau = self.check_vector(tau, "tau")
-        dR = self.friction_derivative(v)  # (n, n)
-        if self._full is None:
-            total = tau - self.friction * np.tanh(v) - self.damping * v
-            da_dq, da_dv, M_inv = pin.computeABADerivatives(self.model, self.data, q, v, total)
-            M_inv = np.triu(M_inv) + np.triu(M_inv, 1).T
-            return np.array(da_dq), np.array(da_dv) - M_inv @ dR
-        M_inv = np.linalg.inv(self.mass_matrix(q))
-        return np.zeros((self.n, self.n)), -M_inv @ (self.coriolis_matrix(q, v) + dR)
-
     # -------------------------------------------------------------- kinematics
     def frame_placement(self, q: np.ndarray, frame: str) -> pin.SE3:
         """Placement of ``frame`` in the world, as a ``pinocchio.SE3`` (translation in m)."""
@@ -857,26 +386,6 @@ class RobotModel:
         """
         t = self.terms(q, v)
         return sdc_from_terms(t.M, t.C)
-
-
-def sdc_from_terms(M: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """SDC pair (A, B) of equation (7) from a mass matrix and a Coriolis matrix.
-
-    Args:
-        M: Mass matrix, shape (n, n).
-        C: Coriolis matrix, shape (n, n).
-
-    Returns:
-        A of shape (2n, 2n) and B of shape (2n, n).
-    """
-    n = M.shape[0]
-    Minv = np.linalg.inv(M)
-    A = np.zeros((2 * n, 2 * n))
-    A[:n, n:] = np.eye(n)
-    A[n:, n:] = -Minv @ C
-    B = np.zeros((2 * n, n))
-    B[n:, :] = Minv
-    return A, B
 
 
 def joint_kinds(robot: RobotModel) -> list[str]:
