@@ -20,6 +20,7 @@ from controllers.sdre import GainSolve, RiccatiGain
 from controllers.sliding_mode import SlidingMode
 from rbc.batch import BatchDynamics, BatchTerms
 from rbc.model import RobotModel
+from rbc.sdc import sdc_pair
 
 __all__ = ["BatchContact", "BatchPdSdre", "BatchRiccatiGain"]
 
@@ -36,14 +37,7 @@ class BatchRiccatiGain(RiccatiGain):
 
     def sdc_pair(self, M_inv: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A, B of equation (7) for stacks M⁻¹, C of shape (B, n, n): (B, 2n, 2n), (B, 2n, n)."""
-        n = self.n
-        nb = M_inv.shape[0]
-        A = np.zeros((nb, 2 * n, 2 * n))
-        A[:, :n, n:] = np.eye(n)
-        A[:, n:, n:] = -M_inv @ C
-        B = np.zeros((nb, 2 * n, n))
-        B[:, n:, :] = M_inv
-        return A, B
+        return sdc_pair(M_inv, C)
 
     def compute(self, M_inv: np.ndarray, C: np.ndarray) -> GainSolve:
         """K(x) for every member, shape (B, 2n, 2n); pure.

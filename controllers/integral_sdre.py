@@ -28,6 +28,7 @@ from controllers.sliding_mode import SlidingMode
 from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError, RiccatiError
 from rbc.model import DynamicsTerms, RobotModel
+from rbc.sdc import sdc_pair
 from rbc.validation import spd_matrix
 
 
@@ -52,8 +53,8 @@ class AugmentedRiccatiGain:
         self.R_inv = np.linalg.inv(self.R)
         self._A = np.zeros((3 * n, 3 * n))
         self._A[:n, n : 2 * n] = np.eye(n)
-        self._A[n : 2 * n, 2 * n :] = np.eye(n)
         self._B = np.zeros((3 * n, n))
+        self._A[n : 2 * n, 2 * n :] = np.eye(n)  # with the (e, ė) block: equation (7)'s A
         self.reset()
 
     def reset(self) -> None:
@@ -63,10 +64,12 @@ class AugmentedRiccatiGain:
         self.solves = 0
 
     def sdc_pair(self, M_inv: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """A_I (3n, 3n) and B_I (3n, n) from M⁻¹ and C, each (n, n); reuses buffers."""
+        """A_I (3n, 3n) and B_I (3n, n) from M⁻¹ and C, each (n, n); reuses buffers.
+
+        The (e, ė) rows and columns are equation (7)'s pair (:func:`rbc.sdc.sdc_pair`).
+        """
         n = self.n
-        self._A[2 * n :, 2 * n :] = -M_inv @ C
-        self._B[2 * n :, :] = M_inv
+        sdc_pair(M_inv, C, out=(self._A[n:, n:], self._B[n:]))
         return self._A, self._B
 
     def compute(self, M_inv: np.ndarray, C: np.ndarray) -> GainSolve:

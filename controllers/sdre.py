@@ -1,6 +1,7 @@
 """SDRE control, equations (8)–(13), and the per-tick Riccati gain it needs.
 
-The SDC pair is equation (7): A(x) = [[0, I], [0, −M⁻¹C]], B(x) = [[0], [M⁻¹]].
+The SDC pair is equation (7), A(x) = [[0, I], [0, −M⁻¹C]], B(x) = [[0], [M⁻¹]]
+(:mod:`rbc.sdc`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError, RiccatiError
 from rbc.jit import IN_VECTOR, VECTOR, jit
 from rbc.model import DynamicsTerms, RobotModel
+from rbc.sdc import sdc_buffers, sdc_pair
 from rbc.validation import spd_matrix
 
 
@@ -132,9 +134,7 @@ class RiccatiGain:
         self.R_inv = np.linalg.inv(self.R)
         self.extrapolation = extrapolation
         self.care = CareSolver(self.Q, self.R, tol=tol)
-        self._A = np.zeros((2 * n, 2 * n))
-        self._A[:n, n:] = np.eye(n)
-        self._B = np.zeros((2 * n, n))
+        self._sdc = sdc_buffers(n)
         self.reset()
 
     def reset(self) -> None:
@@ -149,11 +149,11 @@ class RiccatiGain:
         self.factorisations = 0
 
     def sdc_pair(self, M_inv: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """A, B of equation (7) from M⁻¹ (n, n) and C (n, n); reuses two buffers."""
-        n = self.n  # (no views kept as attributes: a deepcopy would detach them)
-        np.matmul(-M_inv, C, out=self._A[n:, n:])
-        self._B[n:] = M_inv
-        return self._A, self._B
+        """A, B of equation (7) from M⁻¹ (n, n) and C (n, n) (:func:`rbc.sdc.sdc_pair`).
+
+        Reuses two buffers (whole arrays: a deepcopy of a view would detach it).
+        """
+        return sdc_pair(M_inv, C, out=self._sdc)
 
     def predict(self) -> np.ndarray | None:
         """Warm start for the next solve, shape (2n, 2n), or None before the first."""

@@ -1,11 +1,11 @@
 """Extended Kalman filter on the rigid-body dynamics, predicting across the device's delay.
 
 Prediction (one tick T): the state z = (q, q̇, d) is integrated with the model of
-:class:`estimators.model.PredictionModel` (Pinocchio's ABA, the plane contact, friction,
-the known applied command through the actuator's lag); the covariance with the
-linearisation F = ∂ż/∂z at the start of the tick (``pin.computeABADerivatives`` plus the
-contact stiffness; by default one semi-implicit Euler step whose acceleration is the
-derivative call's), Φ = I + F T + (F T)² / 2, P ← Φ P Φᵀ + Q (Q by the rules of
+:class:`estimators.model.PredictionModel` (the model's forward dynamics, the plane contact,
+friction, the known applied command through the actuator's lag); the covariance with the
+linearisation F = ∂ż/∂z at the start of the tick (the model's forward-dynamics
+derivatives plus the contact stiffness; by default one semi-implicit Euler step whose
+acceleration is the derivative call's), Φ = I + F T + (F T)² / 2, P ← Φ P Φᵀ + Q (Q by the rules of
 :mod:`estimators.model`). Correction: the standard Kalman update on the accepted
 components, P ← (I − K H) P, symmetrised. See :mod:`estimators.kalman` for the timeline,
 the delay and the gating. The covariance algebra is compiled (:mod:`estimators.kernels`).

@@ -34,7 +34,7 @@ from estimators.model import (
     force_scale,
 )
 from rbc.contact import PlaneContact
-from rbc.control import Estimate, Measurement
+from rbc.control import Estimate, Measurement, saturate
 from rbc.device import DeviceModel
 from rbc.model import RobotModel
 
@@ -102,7 +102,6 @@ class ModelFilter(abc.ABC):
         self.bias_var = bias_variance(self.bias, self.T, uncertainty.bias_time, self.n)
         self.K = np.empty((3 * self.n, self.n))  # the compiled update's gain
         self.work = np.empty((3, 3 * self.n, 3 * self.n))  # the kernels' scratch
-        self.lower_limit = -self.actuator.limit  # (n,) [N or N m]
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
     # ----------------------------------------------------------------- protocol
@@ -156,8 +155,7 @@ class ModelFilter(abc.ABC):
         q, v, tau = first.q, first.v, first.tau
         d, limit = self.z[2 * n :], self.actuator.limit
         for u in self.pending[1:]:
-            u = np.minimum(np.maximum(u, -limit), limit)
-            q, v, tau = self.dynamics.lookahead(q, v, d, u, tau, False)[:3]
+            q, v, tau = self.dynamics.lookahead(q, v, d, saturate(u, limit), tau, False)[:3]
         return q.copy(), v.copy()
 
     def lookahead(self, u: np.ndarray, defer_contact: bool = True) -> Lookahead:
@@ -173,7 +171,7 @@ class ModelFilter(abc.ABC):
         if self.ahead is not None and self.ahead[0] is u:
             return self.ahead[1]
         n, act = self.n, self.actuator
-        u_lim = np.minimum(np.maximum(u, self.lower_limit), act.limit)
+        u_lim = saturate(u, act.limit)
         tau0 = u_lim if act.fresh else act.tau
         z = self.z
         result = self.dynamics.lookahead(

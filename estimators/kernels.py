@@ -181,32 +181,32 @@ def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
     add_symmetrised_into(P, old, K, old[:n, :], -1.0)
 
 
-@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, IN_VECTOR, IN_VECTOR, IN_VECTOR))
+@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX))
 def transition_into(
     F: np.ndarray,
     M_inv: np.ndarray,
     ddq_dq: np.ndarray,
-    ddq_dv: np.ndarray,
-    v: np.ndarray,
-    friction: np.ndarray,
-    damping: np.ndarray,
+    ddq_dv_rigid: np.ndarray,
+    friction_slope: np.ndarray,
 ) -> None:
-    """F = ∂ż/∂z (3n, 3n) from ABA's derivatives, written into ``F`` (see the model).
+    """F = ∂ż/∂z (3n, 3n) from the forward-dynamics derivatives, written into ``F``.
 
-    Rows [0, n): [0 I 0]; rows [n, 2n): [∂q̈/∂q, ∂q̈/∂q̇ − M⁻¹ ∂R/∂q̇, M⁻¹] with
-    ∂R/∂q̇ = diag(friction / cosh²(q̇) + damping); rows [2n, 3n): 0. M_inv may hold only
-    its upper triangle (as Pinocchio fills it); it is used symmetric.
+    Rows [0, n): [0 I 0]; rows [n, 2n): [∂q̈/∂q, ∂q̈/∂q̇|_R − M⁻¹ ∂R/∂q̇, M⁻¹]; rows
+    [2n, 3n): 0 (:class:`rbc.dynamics.ForwardDerivatives`' fields). M_inv may hold only its
+    upper triangle (as Pinocchio fills it); it is used symmetric.
     """
-    n = v.shape[0]
+    n = ddq_dq.shape[0]
     F[:, :] = 0.0
     for i in range(n):
         F[i, n + i] = 1.0
         for j in range(n):
-            a = M_inv[i, j] if j >= i else M_inv[j, i]
-            F[n + i, 2 * n + j] = a
-            c = np.cosh(v[j])
+            F[n + i, 2 * n + j] = M_inv[i, j] if j >= i else M_inv[j, i]
+            s = 0.0
+            for k in range(n):
+                a = M_inv[i, k] if k >= i else M_inv[k, i]
+                s += a * friction_slope[k, j]
             F[n + i, j] = ddq_dq[i, j]
-            F[n + i, n + j] = ddq_dv[i, j] - a * (friction[j] / (c * c) + damping[j])
+            F[n + i, n + j] = ddq_dv_rigid[i, j] - s
 
 
 @jit(numba.void(MATRIX, IN_MATRIX, IN_VECTOR, F8))

@@ -1,11 +1,16 @@
 """The model the estimators predict with, and the documented rules for their covariances.
 
 :class:`PredictionModel` is the rigid-body dynamics of a :class:`rbc.model.RobotModel`
-(Pinocchio's ABA), the modelled plane contact (:class:`rbc.contact.PlaneContact`), the
-URDF joint friction, the device's actuator (effort limit and first-order lag, solved
-exactly over each tick) and an unknown generalized force d, held constant over a tick:
+(its forward dynamics and their derivatives, in the robot's own coordinates: mimic and
+continuous joints included), the modelled plane contact
+(:class:`rbc.contact.PlaneContact`), the URDF joint friction, the device's actuator
+(effort limit and first-order lag, solved exactly over each tick:
+:class:`rbc.device.LagInterval`) and an unknown generalized force d, held constant over a
+tick:
 
-    q̈ = ABA(q, q̇, τ_act(t) + d + Jᵀf(q) − R(q̇)),   ḋ = white noise.
+    q̈ = FD(q, q̇, τ_act(t) + d + Jᵀf(q)),   ḋ = white noise,
+
+FD the model's forward dynamics (friction R(q̇) included).
 
 State z = (q, q̇, d), shape (3n,). d absorbs what the model does not know (a wrong mass,
 friction, the belt) and so keeps the velocity estimate unbiased under model error.
@@ -34,11 +39,10 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 
 from estimators import kernels
 from rbc.contact import PlaneContact
-from rbc.device import ActuatorHold, DeviceModel
+from rbc.device import ActuatorHold, DeviceModel, LagInterval
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
 from rbc.validation import positive_fields
@@ -110,34 +114,25 @@ class PredictionModel:
         self.integrator = integrator
         self.n = robot.n
         self.T = float(device.period)
-        self.model, self.data = robot.model, robot.data
-        self.friction = np.asarray(robot.friction, dtype=float)
-        self.damping = np.asarray(robot.damping, dtype=float)
         if contact is not None:  # e = β t̂ + ẑ, the contact force's direction, and −k
             self.force_direction = contact.friction_coefficient * contact.belt_direction
             self.force_direction[2] += 1.0
             self.neg_stiffness = -contact.stiffness
         # the actuator's lag over one tick, as ActuatorHold.mean / .torque compute it
         self.omega = device.actuator(robot).omega  # (n,) [rad/s] or None
-        if self.omega is not None:
-            self.lag_w = self.omega * self.T
-            self.lag_mean = -np.expm1(-self.lag_w)
-            self.lag_decay = np.exp(-self.omega * self.T)
+        self.lag = None if self.omega is None else LagInterval.of(self.omega, self.T)
 
     # ------------------------------------------------------------------ dynamics
-    def applied(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
-        """Total generalized force τ + Jᵀf(q) − R(q̇), (n,), and the contact state."""
-        total = tau - self.friction * np.tanh(v)
-        total -= self.damping * v
+    def external(self, q: np.ndarray):
+        """The contact's generalized force Jᵀf(q), (n,), and the contact state; None without."""
         if self.contact is None:
-            return total, None
+            return None, None
         force = self.contact.force(q)
-        return total + force.generalized, force
+        return force.generalized, force
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ under generalized force ``tau`` (actuators + d), with contact and friction, (n,)."""
-        total, _ = self.applied(q, v, tau)
-        return np.array(pin.aba(self.model, self.data, q, v, total))
+        return self.robot.forward_dynamics(q, v, tau, self.external(q)[0])
 
     def advance(self, q: np.ndarray, v: np.ndarray, d: np.ndarray, hold: ActuatorHold):
         """The state one tick later under the effort profile ``hold`` and constant d.
@@ -173,7 +168,8 @@ class PredictionModel:
     def linearised_step(self, q: np.ndarray, v: np.ndarray, d: np.ndarray, hold: ActuatorHold):
         """One tick on, and F = ∂ż/∂z of the augmented state at the start, (3n, 3n).
 
-        ∂q̈/∂q and ∂q̈/∂q̇ come from ``pin.computeABADerivatives`` with the contact force
+        ∂q̈/∂q and ∂q̈/∂q̇ come from the model's
+        :meth:`~rbc.dynamics.JointSpaceDynamics.forward_derivatives` with the contact force
         Jᵀf(q) and friction in the applied force (the tick's mean effort + d); the contact's
         stiffness adds M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z (e = β t̂ + ẑ, the force direction;
         ∂J/∂q · f is left out; J at q) and friction
@@ -184,10 +180,11 @@ class PredictionModel:
             (q, v, F) after one tick.
         """
         T = self.T
-        total, force = self.applied(q, v, hold.mean(T) + d)
-        F = self.transition(q, v, total, self.contact_jacobian(q, force))
+        tau = hold.mean(T) + d
+        ext, force = self.external(q)
+        F, ddq = self.transition(q, v, tau, ext, self.contact_jacobian(q, force))
         if self.integrator == "euler":
-            v1 = v + T * self.data.ddq
+            v1 = v + T * ddq
             return q + T * v1, v1, F
         q1, v1 = self.advance(q, v, d, hold)
         return q1, v1, F
@@ -195,7 +192,7 @@ class PredictionModel:
     def contact_jacobian(self, q: np.ndarray, force) -> np.ndarray | None:
         """The contact frame's linear Jacobian (3, n) at q, world axes; None out of contact.
 
-        ``force`` is :meth:`applied`'s contact state.
+        ``force`` is :meth:`external`'s contact state.
         """
         if force is None or not force.normal > 0.0:
             return None
@@ -203,28 +200,32 @@ class PredictionModel:
 
     def frame_jacobian(self, q: np.ndarray) -> np.ndarray:
         """The contact frame's linear Jacobian at q, world axes, (3, n)."""
-        return pin.computeFrameJacobian(
-            self.model, self.data, q, self.contact.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]
+        return self.robot.frame_jacobian(q, self.contact.frame)[:3]
 
     def transition(
-        self, q: np.ndarray, v: np.ndarray, total: np.ndarray, J: np.ndarray | None
-    ) -> np.ndarray:
-        """F = ∂ż/∂z (3n, 3n) of :meth:`linearised_step` under the applied force ``total``.
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau: np.ndarray,
+        external: np.ndarray | None,
+        J: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """F = ∂ż/∂z (3n, 3n) of :meth:`linearised_step` under ``tau`` (actuators + d), and q̈.
 
-        Calls ``pin.computeABADerivatives`` (its ``data.ddq`` is then q̈ at the state) and
-        :func:`estimators.kernels.transition_into`; with the contact Jacobian ``J`` (3, n)
-        of :meth:`contact_jacobian` the contact's stiffness −k M⁻¹ Jᵀ e J_z is added.
+        The model's forward-dynamics derivatives with the contact's generalized force
+        ``external`` (n,) held, assembled by :func:`estimators.kernels.transition_into`;
+        with the contact Jacobian ``J`` (3, n) of :meth:`contact_jacobian` the contact's
+        stiffness −k M⁻¹ Jᵀ e J_z is added.
+
+        Returns:
+            F and q̈ at the state, (n,).
         """
-        data = self.data
-        pin.computeABADerivatives(self.model, data, q, v, total)
+        d = self.robot.forward_derivatives(q, v, tau, external)
         F = np.empty((3 * self.n, 3 * self.n))
-        kernels.transition_into(
-            F, data.Minv, data.ddq_dq, data.ddq_dv, v, self.friction, self.damping
-        )
+        kernels.transition_into(F, d.M_inv, d.ddq_dq, d.ddq_dv_rigid, d.friction_slope)
         if J is not None:
             kernels.add_contact_stiffness_into(F, J, self.force_direction, self.neg_stiffness)
-        return F
+        return F, d.ddq
 
     def lookahead(
         self,
@@ -239,8 +240,8 @@ class PredictionModel:
         """One tick on under command u (n,, within the limits) from effort tau0 (n,).
 
         The same numbers as :meth:`advance` — with ``linearise`` and the Euler integrator
-        those of :meth:`linearised_step` (the derivative call's q̈, equal to ``pin.aba``'s to
-        rounding; ``q``/``v`` are then the very arrays ``q_lin``/``v_lin``) — on
+        those of :meth:`linearised_step` (the derivative call's q̈, equal to the forward
+        dynamics' to rounding; ``q``/``v`` are then the very arrays ``q_lin``/``v_lin``) — on
         ``ActuatorHold(u, tau0, ω)``, from one contact
         evaluation, with the lag's constants computed once. With ``defer_contact`` the
         contact's stiffness is left out of F (``contact_at`` says where it is due) for
@@ -248,29 +249,28 @@ class PredictionModel:
         ``"euler"`` F is then not computed at all (None: :meth:`linearised_step` later).
         """
         T = self.T
-        if self.omega is None:
+        if self.lag is None:
             mean = end = u
         else:
-            du = tau0 - u
-            mean = u + du * self.lag_mean / self.lag_w
-            end = u + du * self.lag_decay
+            mean, end = self.lag.mean(u, tau0), self.lag.end(u, tau0)
         if self.integrator != "euler":
             hold = ActuatorHold(u, tau0, self.omega)
             q1, v1 = self.advance(q, v, d, hold)
             if linearise and not defer_contact:
                 return Lookahead(q1, v1, end, *self.linearised_step(q, v, d, hold), None)
             return Lookahead(q1, v1, end, None, None, None, None)  # F left to the prediction
-        total, force = self.applied(q, v, mean + d)
+        tau = mean + d
+        ext, force = self.external(q)
         if not linearise:
-            v1 = v + T * pin.aba(self.model, self.data, q, v, total)
+            v1 = v + T * self.robot.forward_dynamics(q, v, tau, ext)
             return Lookahead(q + T * v1, v1, end, None, None, None, None)
         J = contact_at = None
         if defer_contact:
             contact_at = q.copy() if force is not None and force.normal > 0.0 else None
         else:
             J = self.contact_jacobian(q, force)
-        F = self.transition(q, v, total, J)
-        v1 = v + T * self.data.ddq  # the derivative call's q̈: the step's and F's
+        F, ddq = self.transition(q, v, tau, ext, J)
+        v1 = v + T * ddq  # the derivative call's q̈: the step's and F's
         q1 = q + T * v1
         return Lookahead(q1, v1, end, q1, v1, F, contact_at)
 

@@ -9,7 +9,8 @@ here, so this is the standard SDRE filter (the dual of SDRE control; Mracek, Clo
 D'Souza 1996), written for our model and device:
 
 * The state z = (q, q̇, d) is predicted with the full nonlinear model (as the EKF does:
-  ABA, contact, friction, the actuator's lag; :class:`estimators.model.PredictionModel`).
+  the model's forward dynamics, contact, friction, the actuator's lag;
+  :class:`estimators.model.PredictionModel`).
 * The gain comes from the state-dependent coefficient (SDC) form of equation (7) of the
   paper, ż = A(z) z + …, with A = [[0, I, 0], [0, −M⁻¹C, M⁻¹], [0, 0, 0]] (M, C from
   CRBA and ``computeCoriolisMatrix`` at the estimate; G, the contact and friction are
@@ -32,6 +33,7 @@ from scipy.linalg import solve_discrete_are
 from estimators.kalman import ModelFilter
 from estimators.model import process_noise
 from rbc.exceptions import ParameterError
+from rbc.sdc import sdc_from_terms
 
 
 class SdreFilter(ModelFilter):
@@ -106,16 +108,19 @@ class SdreFilter(ModelFilter):
         self.P_open = 0.5 * (P + P.T)
 
     def sdc_matrix(self) -> tuple[np.ndarray, np.ndarray]:
-        """A(z) of the SDC form at the estimate, (3n, 3n), and M⁻¹ (n, n)."""
+        """A(z) of the SDC form at the estimate, (3n, 3n), and M⁻¹ (n, n).
+
+        A = [[A₇, B₇], [0, 0]] with (A₇, B₇) equation (7)'s pair (:func:`rbc.sdc.sdc_from_terms`):
+        d enters as the actuators do.
+        """
         n = self.n
         q, v = self.z[:n], self.z[n : 2 * n]
         terms = self.robot.terms(q, v)
-        M_inv = np.linalg.inv(terms.M)
+        A7, B7 = sdc_from_terms(terms.M, terms.C)
         A = np.zeros((3 * n, 3 * n))
-        A[:n, n : 2 * n] = np.eye(n)
-        A[n : 2 * n, n : 2 * n] = -M_inv @ terms.C
-        A[n : 2 * n, 2 * n :] = M_inv
-        return A, M_inv
+        A[: 2 * n, : 2 * n] = A7
+        A[: 2 * n, 2 * n :] = B7
+        return A, B7[n:]
 
     def solve(self) -> np.ndarray:
         """The a-priori P of the filter DARE at the estimate, (3n, 3n)."""

@@ -33,10 +33,11 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
-from rbc.control import Measurement
+from rbc.control import Measurement, saturate
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.model import RobotModel, joint_kinds
 from rbc.validation import nonnegative_per_joint, positive_per_joint
@@ -49,9 +50,13 @@ __all__ = [
     "ActuatorHold",
     "Device",
     "DeviceModel",
+    "LagInterval",
     "Spike",
     "StuckEncoder",
     "joint_kinds",
+    "lag_decay",
+    "lag_end",
+    "lag_mean",
     "preset",
 ]
 
@@ -318,14 +323,64 @@ class ActuatorHold:
         """τ(t_k + s) = u + (τ_k − u) exp(−ω s), shape (n,), for 0 ≤ s ≤ period."""
         if self.omega is None or s == 0.0:
             return self.u if self.omega is None else self.tau0
-        return self.u + (self.tau0 - self.u) * np.exp(-self.omega * s)
+        return lag_end(self.u, self.tau0, lag_decay(self.omega, s))
 
     def mean(self, s: float) -> np.ndarray:
         """Average effort over [t_k, t_k + s], shape (n,) (exact integral of the lag)."""
         if self.omega is None or s <= 0.0:
             return self.u if self.omega is None else self.tau0
-        w = self.omega * s
-        return self.u + (self.tau0 - self.u) * (-np.expm1(-w)) / w
+        lag = LagInterval.of(self.omega, s)
+        return lag_mean(self.u, self.tau0, lag.w, lag.rise)
+
+
+def lag_decay(omega: np.ndarray, s: float) -> np.ndarray:
+    """exp(−ω s): what is left of the lag's initial error after ``s`` seconds, (n,)."""
+    return np.exp(-omega * s)
+
+
+def lag_end(u: np.ndarray, tau0: np.ndarray, decay: np.ndarray) -> np.ndarray:
+    """The lag's effort after an interval: u + (τ₀ − u) · decay, (n,) (τ̇ = ω (u − τ))."""
+    return u + (tau0 - u) * decay
+
+
+def lag_mean(u: np.ndarray, tau0: np.ndarray, w: np.ndarray, rise: np.ndarray) -> np.ndarray:
+    """The lag's mean effort over an interval: u + (τ₀ − u) · rise / w, (n,).
+
+    Args:
+        u: Command, (n,).
+        tau0: Effort at the start, (n,).
+        w: ω s, (n,).
+        rise: 1 − exp(−w), (n,) (:attr:`LagInterval.rise`).
+    """
+    return u + (tau0 - u) * rise / w
+
+
+class LagInterval(NamedTuple):
+    """The constants of the actuator's lag over an interval of length s (computed once).
+
+    Attributes:
+        w: ω s, (n,).
+        rise: 1 − exp(−ω s) by ``expm1``, (n,).
+        decay: exp(−ω s), (n,).
+    """
+
+    w: np.ndarray
+    rise: np.ndarray
+    decay: np.ndarray
+
+    @classmethod
+    def of(cls, omega: np.ndarray, s: float) -> LagInterval:
+        """The constants for bandwidths ω (n,) [rad/s] over ``s`` seconds."""
+        w = omega * s
+        return cls(w, -np.expm1(-w), lag_decay(omega, s))
+
+    def end(self, u: np.ndarray, tau0: np.ndarray) -> np.ndarray:
+        """:func:`lag_end` over this interval."""
+        return lag_end(u, tau0, self.decay)
+
+    def mean(self, u: np.ndarray, tau0: np.ndarray) -> np.ndarray:
+        """:func:`lag_mean` over this interval."""
+        return lag_mean(u, tau0, self.w, self.rise)
 
 
 class Actuator:
@@ -358,7 +413,7 @@ class Actuator:
 
     def hold(self, u: np.ndarray) -> ActuatorHold:
         """The effort profile for the interval that starts now under command ``u`` (n,)."""
-        u = np.minimum(np.maximum(u, -self.limit), self.limit)
+        u = saturate(u, self.limit)
         if self.fresh:
             self.fresh = False
             self.tau = u.copy()

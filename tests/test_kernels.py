@@ -89,15 +89,17 @@ def test_transition_and_contact_stiffness(seed, n):
     upper = np.triu(M_inv)  # Pinocchio may fill only the upper triangle
     dq, dv = rng.normal(size=(n, n)), rng.normal(size=(n, n))
     v, friction, damping = rng.normal(size=n) * 3, rng.random(n), rng.random(n)
-    for given_m in (M_inv, upper):
-        F = np.full((3 * n, 3 * n), np.nan)
-        kernels.transition_into(F, given_m, dq, dv, v, friction, damping)
-        want = np.zeros((3 * n, 3 * n))
-        want[:n, n : 2 * n] = np.eye(n)
-        want[n : 2 * n, :n] = dq
-        want[n : 2 * n, n : 2 * n] = dv - M_inv * (friction / np.cosh(v) ** 2 + damping)
-        want[n : 2 * n, 2 * n :] = M_inv
-        np.testing.assert_allclose(F, want, rtol=1e-14, atol=1e-14)
+    G = rng.normal(size=(n + 2, n))  # a mimic-like coupling: ∂R/∂q̇ = Gᵀ diag(c) G, full
+    for slope in (np.diag(friction / np.cosh(v) ** 2 + damping), G.T @ (damping[0] * G)):
+        for given_m in (M_inv, upper):
+            F = np.full((3 * n, 3 * n), np.nan)
+            kernels.transition_into(F, given_m, dq, dv, slope)
+            want = np.zeros((3 * n, 3 * n))
+            want[:n, n : 2 * n] = np.eye(n)
+            want[n : 2 * n, :n] = dq
+            want[n : 2 * n, n : 2 * n] = dv - M_inv @ slope
+            want[n : 2 * n, 2 * n :] = M_inv
+            np.testing.assert_allclose(F, want, rtol=1e-14, atol=1e-13 * np.abs(want).max())
     J = rng.normal(size=(3, n))
     e = np.array([-0.3, 0.0, 1.0])
     k = 4e4
