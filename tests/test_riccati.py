@@ -376,10 +376,10 @@ def test_noisy_warm_start_takes_one_factorisation_with_carried_factors(
     (a chord step, then one Newton step) where without them it factorises twice, and the
     answer is the stabilising solution either way.
     """
-    import controllers.riccati as riccati
+    import controllers.care.lyapunov as lyapunov
 
     calls = {"dgesv": 0}
-    real = riccati.lapack
+    real = lyapunov.lapack
 
     class Counting:
         def __getattr__(self, name):
@@ -389,7 +389,7 @@ def test_noisy_warm_start_takes_one_factorisation_with_carried_factors(
             calls["dgesv"] += 1
             return real.dgesv(*args)
 
-    monkeypatch.setattr(riccati, "lapack", Counting())
+    monkeypatch.setattr(lyapunov, "lapack", Counting())
     solver = CareSolver(Q_LEG, R_LEG)
     rng = np.random.default_rng(11)
     t = 1e-3 * np.arange(30)
