@@ -15,11 +15,12 @@ import numpy as np
 import repo_path  # noqa: F401  (this tree first on sys.path)
 
 from controllers.base import ReferenceSample
-from controllers.pd_sdre import PdSdre, SlowPdSdre
+from controllers.pd_sdre import PdSdre
 from controllers.sdre import inverse_spd
 from robots.prosthesis.experiment import leg_model, leg_setup, nominal_experiment
 from robots.prosthesis.reference import blended_reference
 from robots.registry import SdreFamily
+from tests.oracles import SlowPdSdre
 
 
 def _controller(robot, reference, duration, cls=PdSdre, **kwargs):

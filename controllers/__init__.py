@@ -13,7 +13,7 @@ from controllers.ilc import IterativeLearning, desired_dynamics
 from controllers.integral_sdre import AugmentedRiccatiGain, IntegralSdre
 from controllers.lqr import FixedLqr
 from controllers.pd_gravity import PdGravity
-from controllers.pd_sdre import PdSdre, SlowPdSdre, pd_gains
+from controllers.pd_sdre import PdSdre, pd_gains
 from controllers.riccati import CareSolution, CareSolver, care_residual, solve_care
 from controllers.sdre import ColdRiccatiGain, RiccatiGain, Sdre
 from controllers.sliding_mode import SlidingMode
@@ -37,7 +37,6 @@ __all__ = [
     "RiccatiGain",
     "Sdre",
     "SlidingMode",
-    "SlowPdSdre",
     "care_residual",
     "desired_dynamics",
     "pd_gains",

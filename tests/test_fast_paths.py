@@ -5,12 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.pd_sdre import (
-    PdSdre,
-    SlowPdSdre,
-    pd_gains,
-    spectral_norm,
-)
+from controllers.pd_sdre import PdSdre, pd_gains
 from controllers.riccati import solve_care
 from controllers.sdre import RiccatiGain, inverse_spd
 from rbc.contact import PlaneContact
@@ -22,6 +17,7 @@ from robots.prosthesis.experiment import belt, leg_model, leg_pd_sdre, nominal_e
 from robots.prosthesis.gains import TABLE2
 from robots.prosthesis.parameters import HIP_NORMALISATION, NOMINAL, X_INITIAL
 from robots.prosthesis.reference import blended_reference
+from tests.oracles import SlowPdSdre, pd_gains_reference
 from tests.utils import assert_close, leg, random_leg_states
 
 DURATION = 0.6  # [s]: the blend into the gait and the first stance (belt contact)
@@ -158,8 +154,8 @@ def test_gain_hold_must_be_a_positive_integer():
             PdSdre(robot, np.asarray(TABLE2.Q), np.asarray(TABLE2.R), gain_hold=bad)
 
 
-def test_inverse_spd_and_spectral_norm_match_numpy():
-    """Cholesky inverse of M and sqrt(λ_max) norms equal numpy's inv and SVD to 1e-12."""
+def test_inverse_spd_matches_numpy():
+    """The Cholesky inverse of M is exactly symmetric and equals numpy's inv to 1e-12."""
     robot = leg()
     rng = np.random.default_rng(3)
     qs, vs = random_leg_states(rng, 30)
@@ -168,12 +164,10 @@ def test_inverse_spd_and_spectral_norm_match_numpy():
         M_inv = inverse_spd(terms.M)
         np.testing.assert_array_equal(M_inv, M_inv.T)
         assert_close(M_inv, np.linalg.inv(terms.M), 1e-12, "M⁻¹")
-        P = rng.normal(size=(3, 3)) * 10.0 ** rng.uniform(-3, 6)
-        assert spectral_norm(P) == pytest.approx(np.linalg.svd(P)[1][0], rel=1e-12)
 
 
-def test_isotropic_pd_gains_equal_the_general_formula():
-    """With R = r I the Gram-matrix shortcut gives pd_gains' K_SP, K_SD to 1e-12, symmetric."""
+def test_pd_gains_equal_the_numpy_formula():
+    """pd_gains (R = r I, and a general R) give the SVD formula's K_SP, K_SD to 1e-12."""
     robot = leg()
     gain = RiccatiGain(3, np.asarray(TABLE2.Q), np.asarray(TABLE2.R))
     qs, vs = random_leg_states(np.random.default_rng(5), 20)
@@ -183,9 +177,16 @@ def test_isotropic_pd_gains_equal_the_general_formula():
         gain.reset()
         K = gain.solve(M_inv, terms.C)
         fast = pd_gains(K, M_inv, float(gain.R_inv[0, 0]))
-        for got, want in zip(fast, pd_gains(K, M_inv, gain.R_inv), strict=True):
+        for got, want in zip(fast, pd_gains_reference(K, M_inv, gain.R_inv), strict=True):
             np.testing.assert_array_equal(got, got.T)
             assert_close(got, want, 1e-12, "PD gain")
+        R_inv = np.diag([10.0, 3.0, 0.5]) + 0.2  # a general (non-diagonal) R⁻¹, SPD
+        general = pd_gains(K, M_inv, R_inv)
+        for got, want in zip(general, pd_gains_reference(K, M_inv, R_inv), strict=True):
+            np.testing.assert_array_equal(got, got.T)
+            assert_close(got, want, 1e-12, "PD gain, general R")
+        for got, alone in zip(pd_gains(np.stack([K, K]), M_inv, R_inv), general, strict=True):
+            np.testing.assert_array_equal(got, np.stack([alone, alone]))
         # leading axes (2, 2) and a shared M⁻¹ broadcast: each member as alone, bit for bit
         stacked = pd_gains(np.broadcast_to(K, (2, 2, 6, 6)), M_inv, float(gain.R_inv[0, 0]))
         for got, alone in zip(stacked, fast, strict=True):
