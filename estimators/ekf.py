@@ -39,14 +39,6 @@ class RigidBodyEkf(ModelFilter):
         return self.P
 
     def posterior(self, K: np.ndarray | None, index: np.ndarray, complete: bool) -> None:
-        """P ← (I − K H) P with H selecting ``index``, symmetrised."""
-        if K is None:
-            return
-        if isinstance(index, slice):  # the positions 0..n−1: the compiled form
-            kernels.subtract_gain_into(self.P, K)
-            return
-        P = K @ self.P[index]
-        np.subtract(self.P, P, out=P)
-        P += P.T
-        P *= 0.5
-        self.P = P
+        """P ← (I − K H) P with H selecting ``index``, symmetrised, in place."""
+        if K is not None:
+            kernels.subtract_gain_into(self.P, K, index)

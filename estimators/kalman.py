@@ -21,7 +21,6 @@ from __future__ import annotations
 import abc
 
 import numpy as np
-from scipy.linalg import lapack
 
 from estimators import kernels
 from estimators.model import (
@@ -37,21 +36,6 @@ from rbc.contact import PlaneContact
 from rbc.control import Estimate, Measurement, saturate
 from rbc.device import DeviceModel
 from rbc.model import RobotModel
-
-
-def solve(S: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """S⁻¹ B for a small S (m, m) and B (m, k): LAPACK's ``gesv``, as ``np.linalg.solve``.
-
-    The same LU with partial pivoting (the same numbers) without numpy's per-call
-    overhead.
-
-    Raises:
-        numpy.linalg.LinAlgError: S is singular.
-    """
-    _, _, x, info = lapack.dgesv(S, B)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"singular innovation covariance (LAPACK info {info})")
-    return np.ascontiguousarray(x)  # C order as numpy's: later products sum in its order
 
 
 class ModelFilter(abc.ABC):
@@ -233,11 +217,11 @@ class ModelFilter(abc.ABC):
         n = self.n
         P = self.prior()  # (3n, 3n)
         if index is self.joints and kernels.position_update(
-            P, self.z, y, r, self.gate2, self.K, self.work[0, :n, :n]
-        ):  # every position, nothing else, all within the gate: the compiled update
+            P, self.z, index, y, r, self.gate2, self.K, self.work[0, :n, :n]
+        ):  # every position, nothing else, all within the gate: no bookkeeping
             self.rejections[:] = 0
             self.last_reading[:] = y
-            self.posterior(self.K, slice(0, n), complete=dropped == 0)
+            self.posterior(self.K, index, complete=dropped == 0)
             return dropped
         nu = y - self.z[index]
         ok = nu**2 <= self.gate2 * (P[index, index] + r)
@@ -255,13 +239,11 @@ class ModelFilter(abc.ABC):
                 self.rejections[j] = 0
         self.rejections[index[ok & pos]] = 0
         self.last_reading[index[pos]] = y[pos]
-        index, nu, r = index[ok], nu[ok], r[ok]
+        index, r = index[ok], r[ok]
         K = None
         if index.size:
-            PHt = P[:, index]  # (3n, m)
-            S = PHt[index] + np.diag(r)
-            K = solve(S, PHt.T).T  # (3n, m)
-            self.z += K @ nu
+            K = np.empty((3 * n, index.size))
+            kernels.kalman_update(P, self.z, index, y[ok], r, K, self.work[0])
         self.posterior(K, index, complete=dropped + rejected == 0)
         return dropped + rejected
 
@@ -283,7 +265,7 @@ class ModelFilter(abc.ABC):
 
     @abc.abstractmethod
     def posterior(self, K: np.ndarray | None, index: np.ndarray, complete: bool) -> None:
-        """After the correction with gain K (3n, m) on state components ``index`` (or a slice).
+        """After the correction with gain K (3n, m) on the state components ``index`` (m,).
 
         K is None when nothing was accepted; ``complete`` is False when some sample was
         missing or rejected.

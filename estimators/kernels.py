@@ -18,7 +18,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from rbc.jit import F8, IN_MATRIX, IN_VECTOR, MATRIX, STACK, VECTOR, jit
+from rbc.jit import F8, IN_INDEX, IN_MATRIX, IN_VECTOR, MATRIX, STACK, VECTOR, jit
 
 
 @jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, F8))
@@ -115,28 +115,86 @@ def propagate_into(
     add_symmetrised_into(P, q, tmp, phi.T, 1.0)  # P = Q + sym(Φ P Φᵀ)
 
 
-@jit(numba.boolean(IN_MATRIX, VECTOR, IN_VECTOR, IN_VECTOR, F8, MATRIX, MATRIX))
+@jit(numba.void(IN_MATRIX, VECTOR, IN_INDEX, IN_VECTOR, IN_VECTOR, MATRIX, MATRIX))
+def kalman_update(
+    P: np.ndarray,
+    z: np.ndarray,
+    index: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    K: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """The Kalman update on the measured components ``index`` of z: the gain and the state.
+
+    H selects ``index`` (m,); with ν = y − z[index], S = P[index][:, index] + diag(r),
+    K = P Hᵀ S⁻¹ (``K``, (3n, m)) and z ← z + K ν. P must be symmetric (every filter keeps
+    it exactly so): K Sᵀ = P Hᵀ is solved as S Kᵀ = P[index, :]. A non-finite P[index, :]
+    gives a non-finite K and z (as LAPACK would).
+
+    Args:
+        P: Prior covariance (3n, 3n) (read only).
+        z: State (3n,), updated.
+        index: Measured state components (m,).
+        y: Their measured values (m,).
+        r: Their variances (m,).
+        K: Output gain, (3n, m).
+        work: Scratch, at least (m, m).
+
+    Raises:
+        numpy.linalg.LinAlgError: S is singular.
+    """
+    m = index.shape[0]
+    nz = z.shape[0]
+    rows = np.empty((m, nz))
+    finite = True
+    for a in range(m):
+        for j in range(nz):
+            rows[a, j] = P[index[a], j]
+            if not np.isfinite(rows[a, j]):
+                finite = False
+    if not finite:
+        K[:, :] = np.nan
+        z[:] = np.nan
+        return
+    S = work[:m, :m]
+    for a in range(m):
+        for b in range(m):
+            S[a, b] = rows[a, index[b]]
+        S[a, a] += r[a]
+    Kt = np.linalg.solve(S, rows)  # (m, 3n)
+    nu = np.empty(m)
+    for a in range(m):
+        nu[a] = y[a] - z[index[a]]
+    for i in range(nz):
+        s = 0.0
+        for a in range(m):
+            K[i, a] = Kt[a, i]
+            s += Kt[a, i] * nu[a]
+        z[i] += s
+
+
+@jit(numba.boolean(IN_MATRIX, VECTOR, IN_INDEX, IN_VECTOR, IN_VECTOR, F8, MATRIX, MATRIX))
 def position_update(
     P: np.ndarray,
     z: np.ndarray,
+    joints: np.ndarray,
     y: np.ndarray,
     r: np.ndarray,
     gate2: float,
     K: np.ndarray,
     work: np.ndarray,
 ) -> bool:
-    """The Kalman update on a sample of every position, if every innovation passes the gate.
+    """:func:`kalman_update` on a sample of every position, if every innovation passes the gate.
 
-    P must be symmetric (every filter keeps it exactly so): K Sᵀ = P[:, :n] is solved as
-    S Kᵀ = P[:n, :]. With H = [I 0 0]: ν = y − z[:n]; accepted when
-    ν_j² ≤ gate2 (P_jj + r_j) for every j.
-    Then S = P[:n, :n] + diag(r), K = P[:, :n] S⁻¹ (``K``, (3n, n)) and z ← z + K ν. Nothing
-    is written when some innovation fails the gate or P[:n, :] is not finite (the caller's
-    general path decides).
+    With H = [I 0 0] (``joints`` = 0 … n−1): accepted when ν_j² ≤ gate2 (P_jj + r_j) for
+    every j. Nothing is written when some innovation fails the gate or P[:n, :] is not
+    finite (the caller's general path decides).
 
     Args:
         P: Prior covariance (3n, 3n) (read only).
         z: State (3n,), updated.
+        joints: 0 … n−1, (n,).
         y: Measured positions (n,).
         r: Their variances (n,).
         gate2: The gate in standard deviations, squared.
@@ -154,31 +212,20 @@ def position_update(
             return False
     for i in range(n):
         for j in range(m):
-            if not np.isfinite(P[i, j]):  # the general path's LAPACK call decides
+            if not np.isfinite(P[i, j]):  # the general path decides
                 return False
-    S = work
-    for i in range(n):
-        for j in range(n):
-            S[i, j] = P[i, j]
-        S[i, i] += r[i]
-    # K Sᵀ = P[:, :n] with S symmetric: solve S Kᵀ = P[:n, :]
-    Kt = np.linalg.solve(S, np.ascontiguousarray(P[:n, :]))  # (n, 3n)
-    nu = y - z[:n]
-    for i in range(m):
-        s = 0.0
-        for j in range(n):
-            K[i, j] = Kt[j, i]
-            s += Kt[j, i] * nu[j]
-        z[i] += s
+    kalman_update(P, z, joints, y, r, K, work)
     return True
 
 
-@jit(numba.void(MATRIX, IN_MATRIX))
-def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
-    """P ← P − K P[:n, :] (H = [I 0 0]), symmetrised, in place; K is (3n, n)."""
-    n = K.shape[1]
+@jit(numba.void(MATRIX, IN_MATRIX, IN_INDEX))
+def subtract_gain_into(P: np.ndarray, K: np.ndarray, index: np.ndarray) -> None:
+    """P ← P − K P[index, :] (H selects ``index``), symmetrised, in place; K is (3n, m)."""
     old = P.copy()
-    add_symmetrised_into(P, old, K, old[:n, :], -1.0)
+    rows = np.empty((index.shape[0], P.shape[1]))
+    for a in range(index.shape[0]):
+        rows[a] = old[index[a]]
+    add_symmetrised_into(P, old, K, rows, -1.0)
 
 
 @jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX))

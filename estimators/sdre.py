@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from estimators import kernels
 from estimators.kalman import ModelFilter
 from estimators.model import process_noise
 from rbc.exceptions import ParameterError
@@ -102,10 +103,10 @@ class SdreFilter(ModelFilter):
         if complete:
             self.P_open = None
             return
-        P = self.prior() if self.P_open is None else self.P_open
+        P = (self.prior() if self.P_open is None else self.P_open).copy()
         if K is not None:
-            P = P - K @ P[index]
-        self.P_open = 0.5 * (P + P.T)
+            kernels.subtract_gain_into(P, K, index)
+        self.P_open = P
 
     def sdc_matrix(self) -> tuple[np.ndarray, np.ndarray]:
         """A(z) of the SDC form at the estimate, (3n, 3n), and M⁻¹ (n, n).

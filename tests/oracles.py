@@ -52,3 +52,25 @@ class SlowPdSdre(PdSdre):
     def gains(self, M_inv, K):
         """(17)–(18) by :func:`pd_gains_reference`."""
         return pd_gains_reference(K, M_inv, self.gain.R_inv)
+
+
+def kalman_update_reference(
+    P: np.ndarray, z: np.ndarray, index: np.ndarray, y: np.ndarray, r: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The textbook Kalman update with an explicit H selecting ``index`` (m,).
+
+    Args:
+        P: Prior covariance (N, N).
+        z: Prior state (N,).
+        index: Measured components (m,).
+        y: Measurements (m,).
+        r: Their variances (m,).
+
+    Returns:
+        K = P Hᵀ (H P Hᵀ + diag r)⁻¹ (N, m), z + K (y − H z) (N,) and the symmetrised
+        (I − K H) P (N, N).
+    """
+    H = np.eye(z.size)[index]
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + np.diag(r))
+    post = (np.eye(z.size) - K @ H) @ P
+    return K, z + K @ (y - H @ z), 0.5 * (post + post.T)

@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from estimators import kernels
+from tests.oracles import kalman_update_reference
 
 T = 1e-3
 
@@ -63,20 +64,45 @@ def test_position_update_is_the_kalman_update_or_nothing(seed, n, gate):
     passes = bool(np.all(nu**2 <= gate**2 * (P.diagonal()[:n] + r)))
     K = np.full((3 * n, n), np.nan)
     got = z.copy()
-    accepted = kernels.position_update(P, got, y, r, gate**2, K, np.empty((n, n)))
+    joints = np.arange(n)
+    accepted = kernels.position_update(P, got, joints, y, r, gate**2, K, np.empty((n, n)))
     assert accepted == passes
     if not passes:
         np.testing.assert_array_equal(got, z)
         assert np.all(np.isnan(K))
         return
-    K_want = P[:, :n] @ np.linalg.inv(P[:n, :n] + np.diag(r))
+    K_want, z_want, P_want = kalman_update_reference(P, z, joints, y, r)
     np.testing.assert_allclose(K, K_want, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(got, z + K_want @ nu, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got, z_want, rtol=1e-9, atol=1e-12)
     P_post = P.copy()
-    kernels.subtract_gain_into(P_post, K)
-    want = P - K @ P[:n]
-    np.testing.assert_allclose(P_post, 0.5 * (want + want.T), rtol=1e-12, atol=1e-12)
+    kernels.subtract_gain_into(P_post, K, joints)
+    np.testing.assert_allclose(P_post, P_want, rtol=1e-9, atol=1e-12 * np.abs(P).max())
     np.testing.assert_array_equal(P_post, P_post.T)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6))
+def test_kalman_update_on_any_components_is_the_textbook_update(seed, n):
+    """kalman_update + subtract_gain_into on a subset of (q, q̇): the explicit-H formulas."""
+    rng, _, P = _case(seed, n)
+    z = rng.normal(size=3 * n)
+    index = np.sort(rng.choice(2 * n, size=int(rng.integers(1, 2 * n + 1)), replace=False))
+    y = z[index] + rng.normal(size=index.size)
+    r = rng.random(index.size) * 0.1 + 1e-6
+    K = np.full((3 * n, index.size), np.nan)
+    got = z.copy()
+    kernels.kalman_update(P, got, index, y, r, K, np.empty((3 * n, 3 * n)))
+    K_want, z_want, P_want = kalman_update_reference(P, z, index, y, r)
+    np.testing.assert_allclose(K, K_want, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(got, z_want, rtol=1e-9, atol=1e-12)
+    P_post = P.copy()
+    kernels.subtract_gain_into(P_post, K, index)
+    np.testing.assert_allclose(P_post, P_want, rtol=1e-9, atol=1e-12 * np.abs(P).max())
+    np.testing.assert_array_equal(P_post, P_post.T)
+    bad = P.copy()
+    bad[index[0], 0] = bad[0, index[0]] = np.nan  # a non-finite covariance: non-finite z
+    kernels.kalman_update(bad, got, index, y, r, K, np.empty((3 * n, 3 * n)))
+    assert np.all(np.isnan(got)) and np.all(np.isnan(K))
 
 
 @settings(max_examples=30, deadline=None)
@@ -132,10 +158,11 @@ def test_position_update_leaves_a_non_finite_covariance_to_the_general_path():
         bad[i, j] = np.nan
         K = np.full((9, 3), 7.0)
         got = z.copy()
-        assert not kernels.position_update(bad, got, y, np.full(3, 1e-8), 25.0, K, np.empty((3, 3)))
+        joints, r = np.arange(3), np.full(3, 1e-8)
+        assert not kernels.position_update(bad, got, joints, y, r, 25.0, K, np.empty((3, 3)))
         np.testing.assert_array_equal(got, z)
         assert np.all(K == 7.0)
     nan_y = y.copy()
     nan_y[1] = np.nan
     r = np.full(3, 1e-8)
-    assert not kernels.position_update(P, z.copy(), nan_y, r, 25.0, K, np.empty((3, 3)))
+    assert not kernels.position_update(P, z.copy(), joints, nan_y, r, 25.0, K, np.empty((3, 3)))
