@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from controllers.base import LearningLaw
 from controllers.pd_sdre import PdSdre
 from controllers.riccati import solve_care_batch
 from controllers.sdre import GainSolve, RiccatiGain
-from controllers.sliding_mode import SlidingMode
 from rbc.batch import BatchDynamics, BatchTerms
+from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
 from rbc.sdc import sdc_pair
 
@@ -78,37 +77,19 @@ class BatchPdSdre(PdSdre):
         dynamics: The controller's batched model: M, C, G, R and τ_ext for u_add.
         Q: State weight, shape (2n, 2n) or its diagonal (2n,).
         R: Input weight, shape (n, n) or its diagonal (n,).
-        sliding_mode: The robust term, or None.
-        learning: The learned feedforward, batched (e.g.
-            ``IterativeLearning(..., batch=B)``), or None.
-        effort_limit: Saturation limits, shape (n,) [N or N m]; default the URDF's.
-        gain_hold, defer_gain: The gain timing, as the serial law's
-            (:class:`~controllers.sdre.RiccatiController`).
+        **options: As the serial law's (:class:`~controllers.sdre.RiccatiController`):
+            ``sliding_mode``, ``learning`` (batched, e.g. ``IterativeLearning(...,
+            batch=B)``), ``effort_limit`` and the gain timing ``gain_hold``,
+            ``defer_gain``; not ``contact`` (the contact is the batched model's).
+
+    Raises:
+        ParameterError: If ``contact`` is given.
     """
 
-    def __init__(
-        self,
-        robot: RobotModel,
-        dynamics: BatchDynamics,
-        Q,
-        R,
-        *,
-        sliding_mode: SlidingMode | None = None,
-        learning: LearningLaw | None = None,
-        effort_limit: np.ndarray | None = None,
-        gain_hold: int = 1,
-        defer_gain: bool = False,
-    ) -> None:
-        super().__init__(
-            robot,
-            Q,
-            R,
-            sliding_mode=sliding_mode,
-            learning=learning,
-            effort_limit=effort_limit,
-            gain_hold=gain_hold,
-            defer_gain=defer_gain,
-        )
+    def __init__(self, robot: RobotModel, dynamics: BatchDynamics, Q, R, **options) -> None:
+        if "contact" in options:
+            raise ParameterError("the batched law takes its contact from dynamics, not contact=")
+        super().__init__(robot, Q, R, **options)
         self.dynamics = dynamics
         self.gain = BatchRiccatiGain(robot.n, self.gain.Q, self.gain.R)
         self.compensation.contact = BatchContact(dynamics)

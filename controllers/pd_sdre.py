@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from controllers.sdre import RiccatiController
+from rbc.dense import add_symmetrised_into
 from rbc.jit import F8, IN_MATRIX, IN_STACK, MATRIX, STACK, jit
 
 #: The R⁻¹ argument of the kernels when R⁻¹ = r I (the scalar r is passed instead).
@@ -32,6 +33,7 @@ def pd_gains_into(K, M_inv, R_inv, r):  # pragma: no cover - compiled (tested vi
     n = M_inv.shape[0]
     isotropic = R_inv.shape[0] == 0
     gains = np.empty((2, n, n))
+    zero = np.zeros((n, n))
     X = np.empty((n, n))
     Y = np.empty((n, n))
     for block in range(2):
@@ -42,13 +44,7 @@ def pd_gains_into(K, M_inv, R_inv, r):  # pragma: no cover - compiled (tested vi
                     s += K[block * n + i, n + k] * M_inv[k, j]
                 X[i, j] = s
         G = gains[block]
-        for i in range(n):
-            for j in range(i, n):
-                s = 0.0
-                for k in range(n):
-                    s += X[i, k] * X[j, k]
-                G[i, j] = s
-                G[j, i] = s
+        add_symmetrised_into(G, zero, X, X.T, 1.0)  # the Gram matrix X Xᵀ
         norm = math.sqrt(max(np.linalg.eigvalsh(G)[-1], 0.0))
         if isotropic:
             scale = r / norm
@@ -62,16 +58,10 @@ def pd_gains_into(K, M_inv, R_inv, r):  # pragma: no cover - compiled (tested vi
                 for k in range(n):
                     s += X[i, k] * R_inv[k, j]
                 Y[i, j] = s
+        add_symmetrised_into(G, zero, Y, X.T, 1.0)  # X R⁻¹ Xᵀ, symmetrised
         for i in range(n):
-            for j in range(i, n):
-                s = 0.0
-                t = 0.0
-                for k in range(n):
-                    s += Y[i, k] * X[j, k]
-                    t += Y[j, k] * X[i, k]
-                value = 0.5 * (s + t) / norm
-                G[i, j] = value
-                G[j, i] = value
+            for j in range(n):
+                G[i, j] /= norm
     return gains[0], gains[1]
 
 

@@ -18,29 +18,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from rbc.dense import add_symmetrised_into
 from rbc.jit import F8, IN_INDEX, IN_MATRIX, IN_VECTOR, MATRIX, STACK, VECTOR, jit
-
-
-@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, F8))
-def add_symmetrised_into(
-    out: np.ndarray, base: np.ndarray, X: np.ndarray, Y: np.ndarray, sign: float
-) -> None:
-    """Write base + sign · ½ (X Y + (X Y)ᵀ) into ``out``, exactly symmetric; X (m, p), Y (p, m).
-
-    Each pair (i, j), (j, i) is written once from the same two sums; ``out`` may be ``base``
-    only if X and Y do not read it.
-    """
-    m, p = X.shape
-    for i in range(m):
-        for j in range(i, m):
-            s = 0.0
-            t = 0.0
-            for k in range(p):
-                s += X[i, k] * Y[k, j]
-                t += X[j, k] * Y[k, i]
-            value = base[i, j] + sign * (0.5 * (s + t))
-            out[i, j] = value
-            out[j, i] = value
 
 
 @jit(numba.void(MATRIX, IN_MATRIX, F8, IN_VECTOR, IN_VECTOR))

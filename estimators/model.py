@@ -35,7 +35,7 @@ number is tuned for a run):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -77,8 +77,7 @@ class Uncertainty:
     gate: float = 5.0
 
     def __post_init__(self) -> None:
-        names = ("white", "bias", "bias_time", "initial_speed", "gate")
-        positive_fields(self, names, "uncertainty")
+        positive_fields(self, tuple(f.name for f in fields(self)), "uncertainty")
 
 
 def force_scale(robot: RobotModel) -> np.ndarray:

@@ -52,6 +52,17 @@ def test_propagation_is_phi_p_phit_plus_q(seed, n):
     np.testing.assert_array_equal(got, got.T)
 
 
+def _assert_textbook_update(P, z, index, y, r, K, z_post):
+    """K and z_post as the explicit-H update, and subtract_gain_into's P as (I − K H) P."""
+    K_want, z_want, P_want = kalman_update_reference(P, z, index, y, r)
+    np.testing.assert_allclose(K, K_want, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(z_post, z_want, rtol=1e-9, atol=1e-12)
+    P_post = P.copy()
+    kernels.subtract_gain_into(P_post, K, index)
+    np.testing.assert_allclose(P_post, P_want, rtol=1e-9, atol=1e-12 * np.abs(P).max())
+    np.testing.assert_array_equal(P_post, P_post.T)
+
+
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 6), st.floats(0.1, 10.0))
 def test_position_update_is_the_kalman_update_or_nothing(seed, n, gate):
@@ -71,13 +82,7 @@ def test_position_update_is_the_kalman_update_or_nothing(seed, n, gate):
         np.testing.assert_array_equal(got, z)
         assert np.all(np.isnan(K))
         return
-    K_want, z_want, P_want = kalman_update_reference(P, z, joints, y, r)
-    np.testing.assert_allclose(K, K_want, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(got, z_want, rtol=1e-9, atol=1e-12)
-    P_post = P.copy()
-    kernels.subtract_gain_into(P_post, K, joints)
-    np.testing.assert_allclose(P_post, P_want, rtol=1e-9, atol=1e-12 * np.abs(P).max())
-    np.testing.assert_array_equal(P_post, P_post.T)
+    _assert_textbook_update(P, z, joints, y, r, K, got)
 
 
 @settings(max_examples=30, deadline=None)
@@ -92,13 +97,7 @@ def test_kalman_update_on_any_components_is_the_textbook_update(seed, n):
     K = np.full((3 * n, index.size), np.nan)
     got = z.copy()
     kernels.kalman_update(P, got, index, y, r, K, np.empty((3 * n, 3 * n)))
-    K_want, z_want, P_want = kalman_update_reference(P, z, index, y, r)
-    np.testing.assert_allclose(K, K_want, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(got, z_want, rtol=1e-9, atol=1e-12)
-    P_post = P.copy()
-    kernels.subtract_gain_into(P_post, K, index)
-    np.testing.assert_allclose(P_post, P_want, rtol=1e-9, atol=1e-12 * np.abs(P).max())
-    np.testing.assert_array_equal(P_post, P_post.T)
+    _assert_textbook_update(P, z, index, y, r, K, got)
     bad = P.copy()
     bad[index[0], 0] = bad[0, index[0]] = np.nan  # a non-finite covariance: non-finite z
     kernels.kalman_update(bad, got, index, y, r, K, np.empty((3 * n, 3 * n)))
