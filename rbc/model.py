@@ -12,7 +12,10 @@ terms of the joint-space equation of motion
 
 where R(q̇) = f · tanh(q̇) + b · q̇ collects the URDF's ``<dynamics friction
 damping>`` (Pinocchio reads them into ``model.friction`` / ``model.damping`` but
-its algorithms do not apply them, so this module does).
+its algorithms do not apply them, so :mod:`rbc.dynamics` does). Everything the
+controllers and estimators need of the dynamics is a method here (forward dynamics and
+its derivatives included), in the robot's own coordinates: no caller needs Pinocchio's
+algorithms, which do not all handle mimic joints.
 
 Joints (top-level ``<joint>`` elements only; a ``<joint>`` inside ``<gazebo>`` or
 ``<transmission>`` is not a joint of the robot, as for urdfdom):
