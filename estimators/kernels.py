@@ -218,19 +218,24 @@ def transition_into(
     """F = ∂ż/∂z (3n, 3n) from the forward-dynamics derivatives, written into ``F``.
 
     Rows [0, n): [0 I 0]; rows [n, 2n): [∂q̈/∂q, ∂q̈/∂q̇|_R − M⁻¹ ∂R/∂q̇, M⁻¹]; rows
-    [2n, 3n): 0 (:class:`rbc.dynamics.ForwardDerivatives`' fields). M_inv may hold only its
-    upper triangle (as Pinocchio fills it); it is used symmetric.
+    [2n, 3n): 0 (:class:`rbc.dynamics.ForwardDerivatives`' fields). ``friction_slope`` is
+    ∂R/∂q̇ (n, n), or its diagonal as one row (1, n). M_inv may hold only its upper
+    triangle (as Pinocchio fills it); it is used symmetric.
     """
     n = ddq_dq.shape[0]
+    diagonal = friction_slope.shape[0] == 1 and n > 1
     F[:, :] = 0.0
     for i in range(n):
         F[i, n + i] = 1.0
         for j in range(n):
-            F[n + i, 2 * n + j] = M_inv[i, j] if j >= i else M_inv[j, i]
-            s = 0.0
-            for k in range(n):
-                a = M_inv[i, k] if k >= i else M_inv[k, i]
-                s += a * friction_slope[k, j]
+            a = M_inv[i, j] if j >= i else M_inv[j, i]
+            F[n + i, 2 * n + j] = a
+            if diagonal:
+                s = a * friction_slope[0, j]
+            else:
+                s = 0.0
+                for k in range(n):
+                    s += (M_inv[i, k] if k >= i else M_inv[k, i]) * friction_slope[k, j]
             F[n + i, j] = ddq_dq[i, j]
             F[n + i, n + j] = ddq_dv_rigid[i, j] - s
 

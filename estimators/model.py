@@ -42,7 +42,7 @@ import numpy as np
 
 from estimators import kernels
 from rbc.contact import PlaneContact
-from rbc.device import ActuatorHold, DeviceModel, LagInterval
+from rbc.device import ActuatorHold, DeviceModel, LagInterval, lag_end, lag_mean
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
 from rbc.validation import positive_fields
@@ -221,7 +221,10 @@ class PredictionModel:
         """
         d = self.robot.forward_derivatives(q, v, tau, external)
         F = np.empty((3 * self.n, 3 * self.n))
-        kernels.transition_into(F, d.M_inv, d.ddq_dq, d.ddq_dv_rigid, d.friction_slope)
+        slope = d.friction_slope  # (n, n), or its diagonal (n,): one row for the kernel
+        kernels.transition_into(
+            F, d.M_inv, d.ddq_dq, d.ddq_dv_rigid, slope if slope.ndim == 2 else slope[None, :]
+        )
         if J is not None:
             kernels.add_contact_stiffness_into(F, J, self.force_direction, self.neg_stiffness)
         return F, d.ddq
@@ -251,7 +254,9 @@ class PredictionModel:
         if self.lag is None:
             mean = end = u
         else:
-            mean, end = self.lag.mean(u, tau0), self.lag.end(u, tau0)
+            lag = self.lag
+            mean = lag_mean(u, tau0, lag.w, lag.rise)
+            end = lag_end(u, tau0, lag.decay)
         if self.integrator != "euler":
             hold = ActuatorHold(u, tau0, self.omega)
             q1, v1 = self.advance(q, v, d, hold)

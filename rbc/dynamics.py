@@ -23,6 +23,11 @@ import pinocchio as pin
 from rbc.exceptions import StateShapeError
 from rbc.urdf_ingest import MimicJoint
 
+_FLOAT = np.dtype(float)
+
+#: ``tuple.__new__``: a NamedTuple from a tuple without its Python-level ``__new__`` (per tick).
+_new = tuple.__new__
+
 
 class DynamicsTerms(NamedTuple):
     """Joint-space dynamics at one state, computed once and shared.
@@ -44,7 +49,7 @@ class ForwardDerivatives(NamedTuple):
     """q̈ of :meth:`JointSpaceDynamics.forward_dynamics` and its derivatives at one state.
 
     ∂q̈/∂q̇ = ``ddq_dv_rigid`` − M⁻¹ ``friction_slope``; ∂q̈/∂τ = M⁻¹. The arrays may be
-    the model's scratch space (valid until its next call).
+    the model's scratch space (valid until its next call of the method).
 
     Attributes:
         ddq: Accelerations q̈, shape (n,) [m/s² or rad/s²].
@@ -52,7 +57,8 @@ class ForwardDerivatives(NamedTuple):
         ddq_dv_rigid: ∂q̈/∂q̇ of the rigid body (R held fixed), shape (n, n) [1/s].
         M_inv: M⁻¹, shape (n, n); its upper triangle is M⁻¹'s, the strict lower triangle
             may be unset (read it symmetric).
-        friction_slope: ∂R/∂q̇, shape (n, n) [N s/m or N m s/rad].
+        friction_slope: ∂R/∂q̇ [N s/m or N m s/rad]: shape (n, n), or its diagonal (n,)
+            when R acts joint by joint (a robot without mimic joints).
     """
 
     ddq: np.ndarray
@@ -81,7 +87,11 @@ def net_effort(tau, v: np.ndarray, friction: np.ndarray, damping: np.ndarray) ->
 
 def friction_slope(v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
     """dR/dq̇ per joint, f / cosh²(q̇) + b, shape (n,) (the diagonal of ∂R/∂q̇)."""
-    return friction / np.cosh(v) ** 2 + damping
+    slope = np.cosh(v)
+    slope *= slope
+    np.divide(friction, slope, out=slope)
+    slope += damping
+    return slope
 
 
 class MimicCoupling(NamedTuple):
@@ -156,6 +166,7 @@ class JointSpaceDynamics:
         self.n = model.nv
         self.coupling = coupling
         self._lower = np.tril_indices(self.n, -1)
+        self._shape = (self.n,)
         if coupling is None:
             self.friction = np.array(model.friction, dtype=float)
             self.damping = np.array(model.damping, dtype=float)
@@ -165,8 +176,10 @@ class JointSpaceDynamics:
 
     def check_vector(self, x: np.ndarray, what: str = "q") -> np.ndarray:
         """Return ``x`` as a float array of shape (n,), or raise StateShapeError."""
+        if x.__class__ is np.ndarray and x.dtype == _FLOAT and x.shape == self._shape:
+            return x  # the common case, without asarray's cost
         x = np.asarray(x, dtype=float)
-        if x.shape != (self.n,):
+        if x.shape != self._shape:
             raise StateShapeError(what, self.n, x.shape)
         return x
 
@@ -310,13 +323,18 @@ class JointSpaceDynamics:
         """
         q = self.check_vector(q)
         v = self.check_vector(v, "v")
-        total = self.applied(v, self.check_vector(tau, "tau"), tau_ext)
-        slope = self.friction_derivative(v)
+        tau = self.check_vector(tau, "tau")
         coupling = self.coupling
-        if coupling is None:
+        if coupling is None:  # (applied's sum, inline: once per estimator tick)
+            total = net_effort(tau, v, self.friction, self.damping)
+            if tau_ext is not None:
+                total += self.check_vector(tau_ext, "tau_ext")
+            slope = friction_slope(v, self.friction, self.damping)  # ∂R/∂q̇ is diagonal
             data = self.data
-            pin.computeABADerivatives(self.model, data, q, v, total)
-            return ForwardDerivatives(data.ddq, data.ddq_dq, data.ddq_dv, data.Minv, slope)
+            dq, dv, M_inv = pin.computeABADerivatives(self.model, data, q, v, total)
+            return _new(ForwardDerivatives, (data.ddq, dq, dv, M_inv, slope))
+        total = self.applied(v, tau, tau_ext)
+        slope = self.friction_derivative(v)
         total -= pin.nonLinearEffects(self.model, self.data, q, v)
         M_inv = np.linalg.inv(self.mass_matrix(q))
         ddq = M_inv @ total
@@ -341,4 +359,5 @@ class JointSpaceDynamics:
         """
         d = self.forward_derivatives(q, v, tau)
         M_inv = np.triu(d.M_inv) + np.triu(d.M_inv, 1).T
-        return np.array(d.ddq_dq), np.array(d.ddq_dv_rigid) - M_inv @ d.friction_slope
+        slope = np.diag(d.friction_slope) if d.friction_slope.ndim == 1 else d.friction_slope
+        return np.array(d.ddq_dq), np.array(d.ddq_dv_rigid) - M_inv @ slope

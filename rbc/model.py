@@ -375,9 +375,9 @@ class RobotModel(JointSpaceDynamics):
         """Jacobian of ``frame`` in LOCAL_WORLD_ALIGNED axes, shape (6, n): [linear; angular]."""
         q = self.check_vector(q)
         fid = self.frame_id(frame)
-        return pin.computeFrameJacobian(
+        return pin.computeFrameJacobian(  # a new array (Pinocchio returns it by value)
             self.model, self.data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        ).copy()
+        )
 
     # ---------------------------------------------------------------- SDC form
     def sdc_pair(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

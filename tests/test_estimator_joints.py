@@ -208,7 +208,8 @@ def test_forward_derivatives_equal_finite_differences(which, tmp_path_factory):
         v, tau, ext = rng.normal(size=n), rng.normal(size=n) * 5.0, rng.normal(size=n)
         d = robot.forward_derivatives(q, v, tau, ext)
         M_inv = np.triu(d.M_inv) + np.triu(d.M_inv, 1).T
-        ddq_dv = d.ddq_dv_rigid - M_inv @ d.friction_slope
+        slope = np.diag(d.friction_slope) if d.friction_slope.ndim == 1 else d.friction_slope
+        ddq_dv = d.ddq_dv_rigid - M_inv @ slope
         np.testing.assert_allclose(d.ddq, robot.forward_dynamics(q, v, tau, ext), rtol=1e-9)
         eps = 1e-6
         num_q, num_v, num_tau = (np.empty((n, n)) for _ in range(3))
@@ -232,4 +233,4 @@ def test_forward_derivatives_equal_finite_differences(which, tmp_path_factory):
         alone = robot.forward_derivatives(q, v, tau)  # acceleration_jacobian: no τ_ext
         dq, dv = robot.acceleration_jacobian(q, v, tau)
         np.testing.assert_array_equal(dq, alone.ddq_dq)
-        np.testing.assert_allclose(dv, alone.ddq_dv_rigid - M_inv @ alone.friction_slope)
+        np.testing.assert_allclose(dv, alone.ddq_dv_rigid - M_inv @ slope)

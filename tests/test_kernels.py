@@ -115,14 +115,16 @@ def test_transition_and_contact_stiffness(seed, n):
     dq, dv = rng.normal(size=(n, n)), rng.normal(size=(n, n))
     v, friction, damping = rng.normal(size=n) * 3, rng.random(n), rng.random(n)
     G = rng.normal(size=(n + 2, n))  # a mimic-like coupling: ∂R/∂q̇ = Gᵀ diag(c) G, full
-    for slope in (np.diag(friction / np.cosh(v) ** 2 + damping), G.T @ (damping[0] * G)):
+    diagonal = friction / np.cosh(v) ** 2 + damping
+    for slope in (np.diag(diagonal), G.T @ (damping[0] * G), diagonal[None, :]):
         for given_m in (M_inv, upper):
             F = np.full((3 * n, 3 * n), np.nan)
             kernels.transition_into(F, given_m, dq, dv, slope)
+            full = np.diag(slope[0]) if slope.shape[0] == 1 else slope  # (1, n): diagonal
             want = np.zeros((3 * n, 3 * n))
             want[:n, n : 2 * n] = np.eye(n)
             want[n : 2 * n, :n] = dq
-            want[n : 2 * n, n : 2 * n] = dv - M_inv @ slope
+            want[n : 2 * n, n : 2 * n] = dv - M_inv @ full
             want[n : 2 * n, 2 * n :] = M_inv
             np.testing.assert_allclose(F, want, rtol=1e-14, atol=1e-13 * np.abs(want).max())
     J = rng.normal(size=(3, n))
