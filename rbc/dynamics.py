@@ -9,8 +9,9 @@ the robot's own coordinates — the driving joints; mimic joints follow them
 (:class:`MimicCoupling`) — and is the base of :class:`rbc.model.RobotModel`, which adds
 the joints, limits, checks and kinematics.
 
-The friction formula is written once (:func:`net_effort`, its slope once in
-:func:`friction_slope`); every other method and package uses them through the model.
+The friction formula is written once (:func:`friction_terms`, summed as R by
+:func:`friction_force` and subtracted from an effort by :func:`net_effort`; its slope once
+in :func:`friction_slope`); every other method and package uses them through the model.
 """
 
 from __future__ import annotations
@@ -68,20 +69,43 @@ class ForwardDerivatives(NamedTuple):
     friction_slope: np.ndarray
 
 
-def net_effort(tau, v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
-    """τ − R(q̇) with R(q̇) = f · tanh(q̇) + b · q̇, shape (n,) (the one place R is written).
-
-    Computed as (τ − f · tanh(q̇)) − b · q̇. R itself is ``−net_effort(0, q̇, f, b)``: the
-    same numbers as f · tanh(q̇) + b · q̇ (rounding is symmetric under negation).
+def friction_terms(
+    v: np.ndarray, friction: np.ndarray, damping: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The two terms of R(q̇) = f · tanh(q̇) + b · q̇, each (n,) (the one place R is written).
 
     Args:
-        tau: Effort, shape (n,) [N or N m], or 0.
+        v: Velocities, shape (n,) [m/s or rad/s].
+        friction: f, shape (n,).
+        damping: b, shape (n,).
+
+    Returns:
+        f · tanh(q̇) (a new array, free to be overwritten) and b · q̇ [N or N m].
+    """
+    coulomb = np.tanh(v)
+    coulomb *= friction
+    return coulomb, damping * v
+
+
+def friction_force(v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
+    """R(q̇) = f · tanh(q̇) + b · q̇, shape (n,) [N or N m] (:func:`friction_terms` summed)."""
+    force, viscous = friction_terms(v, friction, damping)
+    force += viscous
+    return force
+
+
+def net_effort(tau, v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
+    """τ − R(q̇), computed as (τ − f · tanh(q̇)) − b · q̇ (:func:`friction_terms`), (n,).
+
+    Args:
+        tau: Effort, shape (n,) [N or N m].
         v: Velocities, shape (n,) [m/s or rad/s].
         friction: f, shape (n,).
         damping: b, shape (n,).
     """
-    total = tau - friction * np.tanh(v)
-    total -= damping * v
+    total, viscous = friction_terms(v, friction, damping)
+    np.subtract(tau, total, out=total)
+    total -= viscous
     return total
 
 
@@ -219,9 +243,9 @@ class JointSpaceDynamics:
         v = self.check_vector(v, "v")
         coupling = self.coupling
         if coupling is None:
-            return -net_effort(0.0, v, self.friction, self.damping)
+            return friction_force(v, self.friction, self.damping)
         vf = coupling.G @ v
-        return coupling.G.T @ -net_effort(0.0, vf, coupling.friction, coupling.damping)
+        return coupling.G.T @ friction_force(vf, coupling.friction, coupling.damping)
 
     def friction_derivative(self, v: np.ndarray) -> np.ndarray:
         """∂R/∂q̇ at ``v``, shape (n, n) [N s/m or N m s/rad] (for implicit integrators)."""
