@@ -122,7 +122,51 @@ def animation_tracks(html: str) -> dict[tuple[str, str], list[dict]]:
     return tracks
 
 
-def screenshot(page: Path, png: Path, profile: Path, budget_ms: int, timeout: float = 40.0) -> None:
+#: Script appended to an exported page by :func:`seek_page`; ``{count}`` and ``{time}`` filled.
+_SEEK_SCRIPT = """<script>
+(function () {{
+  // The pane stays hidden until the animation has been paused and set to {time} s: a
+  // screenshot taken any earlier is blank, never a moment chosen by the wall clock.
+  var pane = document.getElementById("meshcat-pane");
+  pane.style.visibility = "hidden";
+  var handled = 0;
+  var handle = viewer.handle_command_bytearray.bind(viewer);
+  viewer.handle_command_bytearray = function (bytes) {{
+    handle(bytes);
+    handled += 1;
+    if (handled === {count}) {{
+      requestAnimationFrame(function () {{ requestAnimationFrame(seek); }});
+    }}
+  }};
+  function seek() {{
+    viewer.animator.pause();
+    viewer.animator.seek({time});
+    viewer.render();
+    document.title = "seeked {time}";
+    requestAnimationFrame(function () {{ pane.style.visibility = "visible"; }});
+  }}
+}})();
+</script>
+"""
+
+
+def seek_page(html: str, time: float) -> str:
+    """The exported page ``html``, its animation paused at ``time`` [s] once every command ran.
+
+    The page's commands arrive through asynchronous ``fetch`` calls; the appended script
+    counts them, then pauses the viewer's animator and seeks it to ``time`` (Meshcat's
+    ``Animator.seek``), renders, and only then shows the 3-D pane.
+    """
+    count = html.count('fetch("data:application/octet-binary;base64,')
+    if count == 0 or "var viewer = new MeshCat.Viewer" not in html:
+        raise ValueError("not an exported Meshcat page (no viewer, no inlined commands)")
+    head, body, tail = html.rpartition("</body>")
+    if not body:
+        raise ValueError("the page has no </body>")
+    return head + _SEEK_SCRIPT.format(count=count, time=repr(float(time))) + body + tail
+
+
+def screenshot(page: Path, png: Path, profile: Path, budget_ms: int, timeout: float = 90.0) -> None:
     """Render ``page`` in headless Chromium (SwiftShader WebGL) after ``budget_ms`` virtual ms."""
     command = [
         CHROMIUM,

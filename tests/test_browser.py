@@ -1,4 +1,9 @@
-"""A real headless Chromium (SwiftShader WebGL) renders the exported page of a walk."""
+"""A real headless Chromium (SwiftShader WebGL) renders the exported page of a walk.
+
+Each screenshot is taken at a set animation time: the page is paused and seeked to it
+(:func:`tests.browser_utils.seek_page`) and its 3-D pane stays hidden until then, so the
+moment shown does not depend on how fast the machine loads the page.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +16,7 @@ import pytest
 from PIL import Image
 
 from rbc.model import RobotModel
-from tests.browser_utils import CHROMIUM, PROSTHESIS_URDF, screenshot, walk_playback
+from tests.browser_utils import CHROMIUM, PROSTHESIS_URDF, screenshot, seek_page, walk_playback
 from viz import MeshcatServer, Scene, write_html
 
 pytestmark = pytest.mark.skipif(
@@ -19,8 +24,13 @@ pytestmark = pytest.mark.skipif(
 )
 
 WIDTH, HEIGHT = 800, 600
-#: Virtual-time budgets of the two screenshots [ms]; 0.5 s apart in the 1 Hz walk.
-BUDGETS = (400, 900)
+#: Animation times of the two screenshots [s]: 0.5 s apart in the 1 Hz walk, half-way
+#: between two 30 fps keyframes (a key's own time is a rounding away from its neighbour).
+MOMENTS = (9.5 / 30, 24.5 / 30)
+#: Virtual-time budget of a screenshot [ms]: ample for loading, the moment is set by seeking.
+BUDGET_MS = 4000
+#: Colours of the phase bar (unlit MeshBasicMaterial): fill 0x2A9D8F, back 0xC8C8C8.
+BAR_FILL, BAR_BACK = (42, 157, 143), (200, 200, 200)
 
 
 def _is_orange(rgb: np.ndarray) -> np.ndarray:
@@ -45,12 +55,12 @@ def _project(points: np.ndarray, target: np.ndarray, distance: float) -> np.ndar
     return np.stack([(ndc_x + 1) / 2 * WIDTH, (1 - ndc_y) / 2 * HEIGHT], axis=1)
 
 
-def _segment_box(robot, playback, scene, start: str, end: str, margin: float = 35.0):
-    """Pixel box (c0, r0, c1, r1) holding the link from frame ``start`` to ``end`` all run."""
+def _segment_box(robot, playback, scene, start: str, end: str, margin: float = 35.0, q=None):
+    """Pixel box (c0, r0, c1, r1) holding the link from ``start`` to ``end`` (all run or at q)."""
     points = []
-    for q in playback.q[::5]:
+    for pose in playback.q[::5] if q is None else [q]:
         for frame in (start, end):
-            points.append(robot.frame_placement(q, frame).translation)
+            points.append(robot.frame_placement(pose, frame).translation)
     pixels = _project(np.array(points), scene.target, scene.camera_distance)
     low, high = pixels.min(axis=0) - margin, pixels.max(axis=0) + margin
     return (*low, *high)
@@ -72,10 +82,13 @@ def shots(tmp_path_factory) -> dict:
     page = Path(write_html(robot, playback, folder / "walk.html"))
     with MeshcatServer() as server:  # the same scene, to know where its camera looks
         scene = Scene(server.visualizer, robot.model, str(PROSTHESIS_URDF), playback)
+    html = page.read_text(encoding="utf-8")
     images = []
-    for budget in BUDGETS:
-        png = folder / f"walk_{budget}.png"
-        screenshot(page, png, folder / f"profile_{budget}", budget)
+    for i, moment in enumerate(MOMENTS):
+        still = folder / f"walk_{i}.html"
+        still.write_text(seek_page(html, moment), encoding="utf-8")
+        png = folder / f"walk_{i}.png"
+        screenshot(still, png, folder / f"profile_{i}", BUDGET_MS)
         images.append(np.asarray(Image.open(png).convert("RGB")))
     return {
         "robot": robot,
@@ -119,6 +132,43 @@ def test_belt_is_drawn_below_the_leg(shots):
         band = image[int(row) - 25 : int(row) + 25].astype(int)
         dark = (band.max(axis=2) < 90).any(axis=0)  # columns with belt pixels
         assert dark.mean() > 0.5
+
+
+def _bar_fraction(image: np.ndarray) -> float:
+    """Filled fraction of the HUD's phase bar: fill columns / (fill + back columns)."""
+    fill = (np.abs(image.astype(int) - BAR_FILL) <= 3).all(axis=2)
+    back = (np.abs(image.astype(int) - BAR_BACK) <= 3).all(axis=2)
+    rows = np.unique(np.nonzero(fill)[0])
+    assert rows.size, "no phase bar drawn"
+    band = slice(rows.min(), rows.max() + 1)
+    fill_columns = fill[band].any(axis=0)
+    back_columns = back[band].any(axis=0) & ~fill_columns
+    return fill_columns.sum() / (fill_columns.sum() + back_columns.sum())
+
+
+def test_each_screenshot_shows_its_own_moment(shots):
+    """The phase bar reads the seeked time's phase, and each link is where it is then.
+
+    The walk's phase is t mod 1 s, so the bar's filled fraction is the animation time
+    (within 0.02: a pixel of the bar and the keyframe interpolation). The thigh's pixels
+    lie in the box of the thigh at that moment, and nearer its own moment's projected
+    mid-point than the other moment's.
+    """
+    robot, playback, scene = shots["robot"], shots["playback"], shots["scene"]
+    middles = []
+    for moment in MOMENTS:
+        q = playback.q[playback.index_at(moment)]
+        ends = np.array([robot.frame_placement(q, f).translation for f in ("hip", "shank")])
+        middles.append(_project(ends, scene.target, scene.camera_distance).mean(axis=0))
+    for i, (moment, image) in enumerate(zip(MOMENTS, shots["images"], strict=True)):
+        assert _bar_fraction(image) == pytest.approx(moment % 1.0, abs=0.02), moment
+        q = playback.q[playback.index_at(moment)]
+        orange = _is_orange(image)
+        assert _inside(orange, _segment_box(robot, playback, scene, "hip", "shank", q=q)) > 0.95
+        rows, columns = np.nonzero(orange)
+        centroid = np.array([columns.mean(), rows.mean()])
+        own, other = (np.linalg.norm(centroid - middles[j]) for j in (i, 1 - i))
+        assert own < other, (moment, own, other)
 
 
 def test_two_moments_of_the_animation_differ(shots):
