@@ -19,6 +19,7 @@ import pytest
 
 from estimators import FilteredDifference
 from rbc.model import RobotModel
+from rbc.simulation import RigidBodyPlant, simulate
 from realtime.clock import now_ns
 from realtime.flight_log import read_metadata
 from realtime.interface import DeviceReading
@@ -216,8 +217,9 @@ def test_law_update_follows_the_write_once_per_commanded_tick(pendulum, tmp_path
 def test_normal_run(pendulum, tmp_path):
     """A run reaches its duration, stops by the rule 'end' and disables the device.
 
-    Its log has the measurement, the true state and the command of every tick, and the
-    law tracked the reference.
+    Its log has the measurement, the true state and the command of every tick; the
+    measurement is the true position quantised to the encoder's 14 bits. (How well it
+    tracks: :func:`test_tracking_is_the_offline_runs`.)
     """
     path, robot = pendulum
     log = tmp_path / "run.parquet"
@@ -232,7 +234,55 @@ def test_normal_run(pendulum, tmp_path):
     # the measurement is the true position of its own tick, quantised to 14 bits
     step = 2 * np.pi / 2**14
     assert np.max(np.abs(run["q_meas.shoulder"] - run["q_true.shoulder"])) <= step / 2 + 1e-12
-    assert max(s.rmse) < 0.2
+
+
+#: Tracking RMSE real time / offline allowed per joint: measured 1.0038 / 1.0046 (pendulum,
+#: filtered difference, 1 s at 200 Hz, no late tick; one late tick moves it by ≈ 0.003).
+RATIO_BOUND = 0.02
+#: Largest fraction of late, missed or skipped ticks the comparison accepts; a host stall
+#: beyond it fails the run, which the file's retry mark repeats.
+LATE_FRACTION = 0.02
+
+
+def test_tracking_is_the_offline_runs(pendulum):
+    """The loop tracks as ``rbc.simulation.simulate`` does the same experiment offline.
+
+    Same robot, law (:func:`tests.realtime_fixtures.estimated_pd_law`), estimator
+    (filtered difference) and OSL device model at 200 Hz, the offline run over the same
+    span: per joint, RMSE real time / offline within 1 ± :data:`RATIO_BOUND` (the README's
+    1 kHz leg with the EKF: 1.000–1.006). Only a run with at most :data:`LATE_FRACTION`
+    late, missed or skipped ticks is compared (more is a stall of the host, not the loop).
+    """
+    path, robot = pendulum
+    duration = 1.0
+    result, _ = fx.run(
+        path,
+        fx.estimated_pd_law(robot),
+        duration,
+        estimator=FilteredDifference(robot, fx.DEVICE),
+    )
+    s = result.summary
+    assert [t["rule"] for t in s.trips] == ["end"], s.trips
+    stalled = s.late + s.missed + s.skipped
+    assert stalled <= LATE_FRACTION * s.ticks, f"host stall: {stalled} of {s.ticks} ticks late"
+    traj = fx.reference(robot)
+    r, rd, _ = traj(0.0)
+    offline = simulate(
+        RigidBodyPlant(robot),
+        fx.estimated_pd_law(robot),
+        traj,
+        np.concatenate([r, rd]),
+        duration,
+        control_period=fx.PERIOD,
+        output_dt=fx.PERIOD,
+        device=fx.DEVICE.device(robot),
+        estimator=FilteredDifference(robot, fx.DEVICE),
+    )
+    span = offline.t <= (s.ticks + s.skipped - 1) * fx.PERIOD + 1e-9
+    assert span.sum() == s.ticks + s.skipped
+    rmse = np.sqrt(np.mean((offline.q[span] - offline.r[span]) ** 2, axis=0))
+    ratio = np.asarray(s.rmse) / rmse
+    np.testing.assert_allclose(ratio, 1.0, atol=RATIO_BOUND, err_msg=f"ratio {ratio}")
 
 
 def test_joint_driven_past_its_limit(pendulum, tmp_path):
