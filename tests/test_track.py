@@ -14,6 +14,7 @@ from rbc.exceptions import ChoiceError, NonFiniteError
 from robots import registry
 from robots import track as track_cli
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM_FILES
+from robots.prr_mixed.urdf_gen import SHIPPED as ARM_FILES
 from robots.registry import TRACK_CONTROLLERS
 from robots.track import ContactSpec, check_finite_metrics, initial_state, track
 from tests.utils import PUBLIC_URDF, run_module
@@ -57,8 +58,19 @@ def test_json_prints_only_the_metrics(tmp_path, capsys):
     assert (tmp_path / "timeseries.csv").stat().st_size > 0
 
 
+#: The prr_mixed arm's joints and their (position, effort) units: prismatic m / N,
+#: revolute rad / N m.
+ARM_UNITS = {"lift": ("m", "N"), "turn": ("rad", "N m"), "pitch": ("rad", "N m"),
+             "extend": ("m", "N")}  # fmt: skip
+
+
 def test_run_module_prints_a_table():
-    """Python -m robots.prr_mixed.run (real subprocess) exits 0 and prints per-joint RMSEs."""
+    """Python -m robots.prr_mixed.run (real subprocess) prints per-joint RMSEs of its run.
+
+    One row per joint, in the URDF's order, with the joint's units; its RMSE, RMSU total,
+    RMSU feedback and time saturated are those of the same run made in-process with
+    :func:`robots.track.track` (the shipped URDF and reference), at the printed 4 digits.
+    """
     proc = run_module(
         "robots.prr_mixed.run",
         "--iterations",
@@ -69,7 +81,21 @@ def test_run_module_prints_a_table():
         timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
-    assert "| lift |" in proc.stdout and "| extend |" in proc.stdout
+    lines = proc.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("| joint | RMSE |"))
+    rows = [line.strip().strip("|").split("|") for line in lines[header + 2 :]]
+    rows = [[cell.strip() for cell in row] for row in rows if len(row) == 5]
+    result = track(ARM_FILES.urdf_path, ARM_FILES.reference_path, iterations=1, duration=0.2)
+    m = result.run.final.metrics
+    assert [row[0] for row in rows] == result.robot.joint_names == list(ARM_UNITS)
+    for j, (name, *cells) in enumerate(rows):
+        pu, eu = ARM_UNITS[name]
+        assert cells == [
+            f"{m.rmse[j]:.4g} {pu}",
+            f"{m.rmsu[j]:.4g} {eu}",
+            f"{m.rmsu_feedback[j]:.4g} {eu}",
+            f"{100 * m.saturation_fraction[j]:.1f}%",
+        ], name
 
 
 def test_initial_state_defaults_to_the_reference():
