@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from rbc.model import RobotModel
-from tests.browser_utils import CHROMIUM, PROSTHESIS_URDF, screenshot, seek_page, walk_playback
+from tests.browser_utils import CHROMIUM, screenshot, seek_page, walk_playback
 from viz import MeshcatServer, Scene, write_html
 
 pytestmark = pytest.mark.skipif(
@@ -27,8 +26,9 @@ WIDTH, HEIGHT = 800, 600
 #: Animation times of the two screenshots [s]: 0.5 s apart in the 1 Hz walk, half-way
 #: between two 30 fps keyframes (a key's own time is a rounding away from its neighbour).
 MOMENTS = (9.5 / 30, 24.5 / 30)
-#: Virtual-time budget of a screenshot [ms]: ample for loading, the moment is set by seeking.
-BUDGET_MS = 4000
+#: Virtual-time budget of a screenshot [ms]: the seek is done by 100 ms (virtual time waits
+#: for the inlined fetches); the moment itself is set by seeking, not by this budget.
+BUDGET_MS = 2000
 #: Colours of the phase bar (unlit MeshBasicMaterial): fill 0x2A9D8F, back 0xC8C8C8.
 BAR_FILL, BAR_BACK = (42, 157, 143), (200, 200, 200)
 
@@ -75,13 +75,13 @@ def _inside(mask: np.ndarray, box) -> float:
 
 
 @pytest.fixture(scope="module")
-def shots(tmp_path_factory) -> dict:
+def shots(tmp_path_factory, leg_model) -> dict:
     folder = tmp_path_factory.mktemp("browser")
-    robot = RobotModel.from_urdf(PROSTHESIS_URDF)
+    robot = leg_model
     playback = walk_playback(robot, duration=4.0)
     page = Path(write_html(robot, playback, folder / "walk.html"))
     with MeshcatServer() as server:  # the same scene, to know where its camera looks
-        scene = Scene(server.visualizer, robot.model, str(PROSTHESIS_URDF), playback)
+        scene = Scene(server.visualizer, robot.model, str(robot.path), playback)
     html = page.read_text(encoding="utf-8")
     images = []
     for i, moment in enumerate(MOMENTS):
