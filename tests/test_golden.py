@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import re
 import shlex
+import subprocess
 import sys
 from pathlib import Path
 
@@ -149,9 +150,13 @@ def test_whole_command_reproduces_the_fingerprint(fingerprint):
 
 def write() -> None:
     """Run the command and write the fingerprint (``python -m tests.test_golden --write``)."""
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+    ).stdout.strip()
     data = {
         "command": COMMAND,
         "environment": "OPENBLAS_NUM_THREADS=1",
+        "tree": f"{commit} (regenerate with python -m tests.test_golden --write)",
         "note": "README 'Results: the nominal experiment (section 4.1)': iteration 1 and the "
         "last; numbers as the command's --json prints them (true state, no device model)",
         **headline(run_command()),
