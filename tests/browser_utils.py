@@ -142,7 +142,6 @@ _SEEK_SCRIPT = """<script>
     viewer.animator.pause();
     viewer.animator.seek({time});
     viewer.render();
-    document.title = "seeked {time}";
     requestAnimationFrame(function () {{ pane.style.visibility = "visible"; }});
   }}
 }})();
