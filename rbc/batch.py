@@ -30,9 +30,10 @@ from typing import NamedTuple, Protocol
 import numpy as np
 from scipy.integrate import RK45
 
-from rbc.control import ControlLaw, ControlOutput
+from rbc.control import ControlLaw, ControlOutput, Measurement
 from rbc.exceptions import NonFiniteError, ParameterError, StateShapeError
 from rbc.simulation import MAX_STEP, OUTPUT_DT, SimulationResult
+from rbc.tick import ControlTick
 from rbc.trajectory import ReferenceSample
 
 __all__ = [
@@ -224,7 +225,8 @@ def simulate_batch(
 ) -> BatchResult:
     """B sampled closed loops (zero-order hold) stepped together, each member as serially.
 
-    Each tick takes the batched law's command and runs its update once, then integrates
+    Each tick (:class:`rbc.tick.ControlTick`, as serially) takes the batched law's command
+    and runs its update once, then integrates
     the (B, 2n) states over the period with :func:`rk45_interval`: scipy's RK45 with
     per-member error control, step rejection and step size, starting with one step of
     min(max_step, period), so each member follows the steps
@@ -276,16 +278,15 @@ def simulate_batch(
         return rhs
 
     states, outputs = [], []
+    tick = ControlTick(controller)  # the serial loop's tick, over a leading batch axis
+    valid = np.ones((nb, n), dtype=bool)
     x = x0.copy()
     for k in range(steps + 1):
         t0 = k * control_period
         r, rd, rdd = reference(t0)
         ref = ReferenceSample(np.asarray(r), np.asarray(rd), np.asarray(rdd))
-        q, v = x[:, :n], x[:, n:]
-        out = controller.command(t0, q, v, ref)
-        if not np.all(np.isfinite(out.unsaturated)):
-            raise NonFiniteError("command", f"t = {t0:.6f} s")
-        controller.update(t0, q, v, ref, out)
+        measurement = Measurement(t0, x[:, :n], x[:, n:], valid)  # the true states
+        out = tick.run(t0, measurement, None, ref).output
         if k % every == 0:
             states.append(x)
             outputs.append(out)
@@ -305,5 +306,6 @@ def simulate_batch(
         force[:, j], point[:, j] = plant.contact(X[:, j, :n])
     recoveries, limit = controller.recoveries, controller.effort_limit
     return BatchResult.from_series(
-        t_out, X, fields, reference, (force, point), recoveries, steps + 1, limit, joint_names
-    )
+        t_out, X, fields, reference, (force, point), recoveries, tick.evaluations, limit,
+        joint_names,
+    )  # fmt: skip

@@ -1,14 +1,17 @@
 """Closed-loop simulation of a plant under a control law tracking a reference.
 
-The law follows the contract of :mod:`rbc.control`. Two ways to run the loop, both
-integrated by scipy (RK45, or an implicit method for a stiff plant, see below):
+The law follows the contract of :mod:`rbc.control`, run tick by tick through the one
+:class:`rbc.tick.ControlTick`. Two ways to run the loop, both integrated by scipy (RK45, or
+an implicit method for a stiff plant, see below):
 
-* ``control_period=T``: a sampled controller at 1/T Hz with the command held between ticks
-  (zero-order hold); per tick the sensor is read, the estimator (if any) folds it in, the
-  law's ``command`` is taken and its ``update`` runs once, then the plant is integrated
-  over the hold interval by ``solve_ivp``. A :class:`rbc.device.Device` there supplies the
-  measurement (encoders, delay, faults) and the actuators: the plant feels the held
-  command through the device's first-order lag, solved exactly within the interval.
+* ``control_period=T`` (default 1 ms, the commands' 1 kHz): a sampled controller at 1/T Hz
+  with the command held between ticks (zero-order hold); per tick the sensor is read, the
+  estimator (if any) folds it in, the law's ``command`` is taken and its ``update`` runs
+  once, then the plant is integrated over the hold interval by the one hold-interval
+  integrator (:class:`rbc.hold.HoldIntegrator`, which the simulated device uses too). A
+  :class:`rbc.device.Device` there supplies the measurement (encoders, delay, faults) and
+  the actuators: the plant feels the held command through the device's first-order lag,
+  solved exactly within the interval.
 * ``control_period=None``: the controller lives inside the integrator — the command is a
   continuous function of (t, x), as in a continuous-time SDRE design, evaluated at every
   Runge–Kutta stage (``command`` is pure); ``update`` runs once per accepted step. The
@@ -31,83 +34,53 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
 
 import numpy as np
-from scipy.integrate import BDF, RK45, Radau, solve_ivp
 from tqdm.auto import tqdm
 
-from rbc.contact import ContactForce, PlaneContact
 from rbc.control import PARTS, ControlLaw, ControlOutput, Measurement, StateEstimator
 from rbc.device import Device
-from rbc.exceptions import (
-    ChoiceError,
-    DivergenceError,
-    NonFiniteError,
-    ParameterError,
-    StateShapeError,
-)
+from rbc.exceptions import DivergenceError, NonFiniteError, ParameterError, StateShapeError
 from rbc.faults import SensorModel
-from rbc.model import RobotModel
+from rbc.hold import (
+    INTEGRATORS,
+    SOLVERS,
+    STIFF_RATIO,
+    STIFF_VELOCITY_ATOL,
+    HoldIntegrator,
+    IntegratorChoice,
+    choose_integrator,
+    state_derivative,
+    state_jacobian,
+    tolerances,
+)
+from rbc.plant import Plant, RigidBodyPlant
+from rbc.tick import ControlTick, check_finite
 from rbc.trajectory import ReferenceSample
+
+__all__ = [
+    "CONTROL_PERIOD",
+    "INTEGRATORS",
+    "MAX_STEP",
+    "OUTPUT_DT",
+    "STIFF_RATIO",
+    "STIFF_VELOCITY_ATOL",
+    "IntegratorChoice",
+    "Plant",
+    "RigidBodyPlant",
+    "SimulationResult",
+    "choose_integrator",
+    "simulate",
+]
 
 #: Default recording grid [s]; a sampled controller's period must divide it.
 OUTPUT_DT = 1e-3
 
+#: Default controller period [s]: the 1 kHz every command runs at.
+CONTROL_PERIOD = 1e-3
+
 #: Default largest integrator step [s] (the convergence knob of the RK45).
 MAX_STEP = 1e-3
-
-
-class Plant(Protocol):
-    """What the simulator integrates: q̈ = f(q, q̇, τ), plus the contact it feels."""
-
-    n: int
-
-    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Joint accelerations, shape (n,), under actuator efforts ``tau`` (n,)."""
-
-    def contact_force(self, q: np.ndarray) -> ContactForce | None:
-        """The contact at ``q`` (None without contact)."""
-
-
-class RigidBodyPlant:
-    """A URDF robot (with its joint friction) and an optional plane contact.
-
-    Args:
-        robot: The plant's model (may differ from the controller's).
-        contact: Penalty contact of a frame against a plane, or ``None``.
-    """
-
-    def __init__(self, robot: RobotModel, contact: PlaneContact | None = None) -> None:
-        self.robot = robot
-        self.contact = contact
-        self.n = robot.n
-
-    def contact_force(self, q: np.ndarray) -> ContactForce | None:
-        """The plane contact at ``q``, or None."""
-        return None if self.contact is None else self.contact.force(q)
-
-    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q̈ = M⁻¹(τ + Jᵀf − C q̇ − G − R), shape (n,)."""
-        contact = self.contact_force(q)
-        ext = None if contact is None else contact.generalized
-        return self.robot.forward_dynamics(q, v, tau, ext)
-
-    def damping_rate(self, q: np.ndarray, v: np.ndarray) -> float:
-        """ρ = max |λ(M⁻¹ ∂R/∂q̇)|, the fastest velocity relaxation [1/s] (see the module)."""
-        M = self.robot.mass_matrix(q)
-        rates = np.linalg.eigvals(np.linalg.solve(M, self.robot.friction_derivative(v)))
-        return float(np.max(np.abs(rates)))
-
-    def state_jacobian(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """∂ẋ/∂x of x = (q, q̇) under held ``tau`` (contact left out), shape (2n, 2n)."""
-        n = self.n
-        da_dq, da_dv = self.robot.acceleration_jacobian(q, v, tau)
-        J = np.zeros((2 * n, 2 * n))
-        J[:n, n:] = np.eye(n)
-        J[n:, :n] = da_dq
-        J[n:, n:] = da_dv
-        return J
 
 
 @dataclass(frozen=True)
@@ -217,75 +190,6 @@ class SimulationResult:
         return self.q - self.r
 
 
-#: Integrators of :func:`simulate`: ``auto`` picks RK45 or Radau (:func:`choose_integrator`).
-INTEGRATORS = ("auto", "RK45", "Radau", "BDF")
-
-#: ρ h above which ``auto`` takes the implicit Radau method (RK45's real-axis limit is 3.3).
-STIFF_RATIO = 2.0
-
-#: Absolute tolerance of the velocities under an implicit method [m/s or rad/s]. On the
-#: allegro hand (0.3 s, 1 kHz) it changes q by ≤ 1.7e-7 rad against 1e-8 (tracking RMSE
-#: 1.2e-5 rad) for 6 times fewer right-hand-side evaluations than 1e-6.
-STIFF_VELOCITY_ATOL = 1e-4
-
-_SOLVERS = {"RK45": RK45, "Radau": Radau, "BDF": BDF}
-
-
-class IntegratorChoice(NamedTuple):
-    """Which integrator a run uses and why.
-
-    Attributes:
-        method: ``"RK45"``, ``"Radau"`` or ``"BDF"``.
-        rate: ρ at the initial state [1/s] (0 if the plant cannot tell).
-        step: The explicit step it was compared with [s].
-        stiff: Whether ρ · step > :data:`STIFF_RATIO`.
-    """
-
-    method: str
-    rate: float
-    step: float
-    stiff: bool
-
-    def describe(self) -> str:
-        """One line for a log."""
-        product = self.rate * self.step
-        why = f"damping rate {self.rate:.3g} 1/s × step {self.step:.3g} s = {product:.3g}"
-        if self.stiff:
-            return f"integrator {self.method} (stiff plant: {why} > {STIFF_RATIO:g})"
-        return f"integrator {self.method} ({why})"
-
-
-def choose_integrator(
-    plant: Plant, x0: np.ndarray, step: float, method: str = "auto"
-) -> IntegratorChoice:
-    """The integrator for ``plant`` from ``x0`` with explicit steps of ``step`` seconds.
-
-    Args:
-        plant: The plant; one without ``damping_rate`` counts as not stiff.
-        x0: Initial state (q, q̇), shape (2n,).
-        step: Largest explicit step the run would take [s] (``max_step`` or the period).
-        method: One of :data:`INTEGRATORS`; anything but ``"auto"`` is kept.
-
-    Raises:
-        ChoiceError: For an unknown method.
-    """
-    if method not in INTEGRATORS:
-        raise ChoiceError("integrator", method, list(INTEGRATORS))
-    n = plant.n
-    rate_of = getattr(plant, "damping_rate", None)
-    rate = 0.0 if rate_of is None else rate_of(x0[:n], x0[n:])
-    stiff = rate * step > STIFF_RATIO
-    if method == "auto":
-        method = "Radau" if stiff else "RK45"
-    return IntegratorChoice(method, rate, step, stiff)
-
-
-def _check_finite(what: str, t: float, value: np.ndarray, tick: int | None = None) -> None:
-    if not np.all(np.isfinite(value)):
-        where = f"t = {t:.6f} s" if tick is None else f"tick {tick} (t = {t:.6f} s)"
-        raise NonFiniteError(what, where)
-
-
 class _DivergenceGuard:
     """Stops a run whose positions leave the joint limits by more than a margin."""
 
@@ -318,7 +222,7 @@ def simulate(
     duration: float,
     *,
     output_dt: float = OUTPUT_DT,
-    control_period: float | None = None,
+    control_period: float | None = CONTROL_PERIOD,
     max_step: float = MAX_STEP,
     rtol: float = 1e-7,
     atol: float = 1e-9,
@@ -342,8 +246,9 @@ def simulate(
         x0: Initial state (q, q̇), shape (2n,).
         duration: Length of the run [s].
         output_dt: Recording grid spacing [s].
-        control_period: Sampled controller period [s] with zero-order hold, or ``None``
-            for the controller inside the integrator.
+        control_period: Sampled controller period [s] with zero-order hold (default
+            :data:`CONTROL_PERIOD`, the commands' 1 kHz), or ``None`` for the controller
+            inside the integrator.
         max_step: Largest integrator step [s] (the convergence knob).
         rtol: Relative tolerance of the integrator.
         atol: Absolute tolerance of the integrator.
@@ -372,6 +277,58 @@ def simulate(
     """
     n = plant.n
     x0 = np.asarray(x0, dtype=float)
+    sampled = _check_arguments(
+        n, x0, duration, output_dt, control_period, sensor, device, estimator
+    )
+    # the recorded grid: whole output steps only (a duration of 1.2004 s runs 1.200 s), so
+    # that states, reference and commands are compared at the same instants
+    t_out = np.arange(int(np.floor(duration / output_dt + 1e-9)) + 1) * output_dt
+    duration = float(t_out[-1])
+    guard = (
+        None
+        if position_limits is None
+        else _DivergenceGuard(position_limits, divergence_margin, list(joint_names or []))
+    )
+    step = max_step if not sampled else min(max_step, control_period)
+    choice = choose_integrator(plant, x0, step, method)
+    tick = ControlTick(controller, estimator)
+    loop = _Loop(plant, tick, reference, guard, disturbance, choice.method)
+    loop.bar = _progress_bar(duration, progress)
+    if not sampled:
+        atol_x = tolerances(n, atol, choice.method)
+        X, outputs = loop.continuous(x0, t_out, max_step, rtol, atol_x)
+    else:
+        every = _ticks_per_output(output_dt, control_period)
+        measure = None if sensor is None or sensor.ideal else sensor.sensor(n).measure
+        tick.reset(0.0, x0[:n].copy(), x0[n:].copy())
+        if device is not None:
+            device.reset()
+        hold = HoldIntegrator(
+            plant, choice.method, max_step=max_step, rtol=rtol, atol=atol, disturbance=disturbance
+        )
+        X, outputs = loop.sampled(x0, duration, control_period, every, hold, measure, device)
+        X, outputs = X[: t_out.size], outputs[: t_out.size]
+    loop.bar.close()
+    seen = loop.seen[: t_out.size] if loop.seen else None
+    return _record(
+        plant,
+        reference,
+        t_out,
+        X,
+        outputs,
+        controller.recoveries,
+        tick.evaluations,
+        controller.effort_limit,
+        joint_names,
+        seen,
+        tick.flagged,
+        0 if device is None else device.faults,
+        choice.method,
+    )
+
+
+def _check_arguments(n, x0, duration, output_dt, control_period, sensor, device, estimator):
+    """One-line errors for a run that cannot be; returns whether the controller is sampled."""
     if x0.shape != (2 * n,):
         raise StateShapeError("initial state x0", 2 * n, x0.shape)
     if not duration > 0.0:
@@ -387,24 +344,23 @@ def simulate(
         raise ParameterError("a device needs a sampled controller (give control_period)")
     if device is not None and sensor is not None and not sensor.ideal:
         raise ParameterError("give either a sensor model or a device, not both")
-    _check_finite("initial state", 0.0, x0)
-    # the recorded grid: whole output steps only (a duration of 1.2004 s runs 1.200 s), so
-    # that states, reference and commands are compared at the same instants
-    t_out = np.arange(int(np.floor(duration / output_dt + 1e-9)) + 1) * output_dt
-    duration = float(t_out[-1])
-    guard = (
-        None
-        if position_limits is None
-        else _DivergenceGuard(position_limits, divergence_margin, list(joint_names or []))
-    )
-    step = max_step if not sampled else min(max_step, control_period)
-    choice = choose_integrator(plant, x0, step, method)
-    loop = _Loop(plant, controller, reference, guard, disturbance, choice.method)
-    if choice.method != "RK45":
-        # the implicit method steps over each tick's stiff velocity transient (≈ 1 µs for
-        # the hand) instead of resolving it: velocities to STIFF_VELOCITY_ATOL
-        atol = np.concatenate([np.full(n, atol), np.full(n, max(atol, STIFF_VELOCITY_ATOL))])
-    loop.bar = tqdm(
+    check_finite("initial state", 0.0, x0)
+    return sampled
+
+
+def _ticks_per_output(output_dt: float, control_period: float) -> int:
+    """Controller ticks per recorded instant; output_dt must be a whole multiple of the period."""
+    ratio = output_dt / control_period
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise ParameterError(
+            f"output_dt ({output_dt} s) must be a whole multiple of control_period "
+            f"({control_period} s)"
+        )
+    return round(ratio)
+
+
+def _progress_bar(duration: float, progress: bool):
+    return tqdm(
         total=round(duration, 9),
         desc="trial",
         unit="s",
@@ -413,107 +369,31 @@ def simulate(
         disable=not progress,
         bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]",
     )
-    if not sampled:
-        X, outputs = loop.continuous(x0, t_out, max_step, rtol, atol)
-    else:
-        ratio = output_dt / control_period
-        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ParameterError(
-                f"output_dt ({output_dt} s) must be a whole multiple of control_period "
-                f"({control_period} s)"
-            )
-        measure = None if sensor is None or sensor.ideal else sensor.sensor(n).measure
-        if estimator is not None:
-            estimator.reset(0.0, x0[:n].copy(), x0[n:].copy())
-        if device is not None:
-            device.reset()
-        X, outputs = loop.sampled(
-            x0,
-            duration,
-            control_period,
-            round(ratio),
-            max_step,
-            rtol,
-            atol,
-            measure,
-            estimator,
-            device,
-        )
-        X, outputs = X[: t_out.size], outputs[: t_out.size]
-    loop.bar.close()
-    seen = loop.seen[: t_out.size] if loop.seen else None
-    return _record(
-        plant,
-        reference,
-        t_out,
-        X,
-        outputs,
-        controller.recoveries,
-        loop.evaluations,
-        controller.effort_limit,
-        joint_names,
-        seen,
-        loop.flagged,
-        0 if device is None else device.faults,
-        choice.method,
-    )
 
 
 class _Loop:
-    """One run's closed loop: reference, law, guards and the plant's right-hand side."""
+    """One run's closed loop: the tick, reference, guards and the plant's integration."""
 
-    def __init__(self, plant, controller, reference, guard, disturbance, method="RK45") -> None:
+    def __init__(self, plant, tick: ControlTick, reference, guard, disturbance, method) -> None:
         self.plant = plant
         self.method = method
         self.bar = None
         self.n = plant.n
-        self.controller = controller
+        self.tick = tick
         self.reference = reference
         self.guard = guard
         self.disturbance = disturbance
-        self.evaluations = 0
         self.seen: list[np.ndarray] = []  # (q, v) the law acted on, at recorded ticks
-        self.flagged = 0
-
-    def command(self, t: float, q: np.ndarray, v: np.ndarray, ref, tick=None) -> ControlOutput:
-        """The law's (pure) command at (t, q, v), checked finite."""
-        self.evaluations += 1
-        out = self.controller.command(t, q, v, ref)
-        _check_finite("command", t, out.unsaturated, tick)
-        return out
 
     def check_state(self, t: float, x: np.ndarray, tick=None) -> None:
-        _check_finite("state", t, x, tick)
+        check_finite("state", t, x, tick)
         if self.guard is not None:
             self.guard.check(t, x[: self.n])
 
     def reference_at(self, t: float, tick=None) -> ReferenceSample:
         r, rd, rdd = self.reference(t)
-        _check_finite("reference", t, np.concatenate([r, rd, rdd]), tick)
+        check_finite("reference", t, np.concatenate([r, rd, rdd]), tick)
         return ReferenceSample(r, rd, rdd)
-
-    def rhs(self, u: Callable[[float, np.ndarray], np.ndarray]):
-        n, plant, disturbance = self.n, self.plant, self.disturbance
-
-        def rhs(t: float, x: np.ndarray) -> np.ndarray:
-            _check_finite("state", t, x)
-            tau = u(t, x)
-            if disturbance is not None:
-                tau = tau + disturbance(t, x[:n])
-            return np.concatenate([x[n:], plant.acceleration(x[:n], x[n:], tau)])
-
-        return rhs
-
-    def jacobian(self, u: Callable[[float, np.ndarray], np.ndarray]):
-        """∂ẋ/∂x for an implicit method, or None (scipy then differences the rhs)."""
-        n, of = self.n, getattr(self.plant, "state_jacobian", None)
-        if of is None or self.method == "RK45":
-            return None
-
-        def jac(t: float, x: np.ndarray) -> np.ndarray:
-            return of(x[:n], x[n:], u(t, x))
-
-        return jac
 
     def advance(self, t: float) -> None:
         """Move the progress bar to ``t`` [s]."""
@@ -526,15 +406,16 @@ class _Loop:
         Returns the states on ``t_out`` (dense output, as ``solve_ivp(t_eval=...)``) and
         the commands there.
         """
-        n = self.n
+        n, tick = self.n, self.tick
 
         def u(t: float, x: np.ndarray) -> np.ndarray:
             self.check_state(t, x)
-            return self.command(t, x[:n], x[n:], self.reference_at(t)).u
+            return tick.command(t, x[:n], x[n:], self.reference_at(t)).u
 
-        options = {} if self.method == "RK45" else {"jac": self.jacobian(u)}
-        solver = _SOLVERS[self.method](
-            self.rhs(u),
+        jac = state_jacobian(self.plant, u, self.method)
+        options = {} if self.method == "RK45" else {"jac": jac}
+        solver = SOLVERS[self.method](
+            state_derivative(self.plant, u, self.disturbance),
             0.0,
             x0,
             float(t_out[-1]),
@@ -556,22 +437,20 @@ class _Loop:
                 for t_k in t_out[i:i_new]:
                     x_k = dense(t_k)
                     states.append(x_k)
-                    outputs.append(self.command(t_k, x_k[:n], x_k[n:], self.reference_at(t_k)))
+                    outputs.append(tick.command(t_k, x_k[:n], x_k[n:], self.reference_at(t_k)))
                 i = i_new
             ref = self.reference_at(t)
-            out = self.command(t, x[:n], x[n:], ref)
-            self.controller.update(t, x[:n], x[n:], ref, out)
+            out = tick.command(t, x[:n], x[n:], ref)
+            tick.update(t, x[:n], x[n:], ref, out)
             self.advance(t)
         return np.array(states), outputs
 
-    def sampled(
-        self, x0, duration, period, every, max_step, rtol, atol, measure, estimator, device
-    ):
-        """Zero-order-hold loop: one controller tick, then one integration over the period.
+    def sampled(self, x0, duration, period, every, hold: HoldIntegrator, measure, device):
+        """Zero-order-hold loop: one controller tick, then the plant over the hold interval.
 
         Returns the states and the controller outputs at every ``every``-th tick.
         """
-        n, controller = self.n, self.controller
+        n, tick = self.n, self.tick
         steps = round(duration / period)
         # the reference on the whole tick grid at once (vectorised), checked once
         t_ticks = np.arange(steps + 1) * period
@@ -579,7 +458,9 @@ class _Loop:
         bad = ~np.all(np.isfinite(np.hstack(ticks)), axis=1)
         if bad.any():
             k = int(np.argmax(bad))
-            _check_finite("reference", float(t_ticks[k]), np.array([np.nan]), k)
+            check_finite("reference", float(t_ticks[k]), np.array([np.nan]), k)
+        actuator = None if device is None or device.actuator.ideal else device.actuator
+        record_seen = tick.estimator is not None or measure is not None
         valid = np.ones(n, dtype=bool)
         states, outputs = [], []
         x = x0
@@ -588,53 +469,22 @@ class _Loop:
             t0 = k * period
             self.check_state(t0, x, k)
             ref = ReferenceSample(ticks[0][k], ticks[1][k], ticks[2][k])
-            if device is not None:
-                measurement = device.sample(t0, x)
+            if device is not None:  # without an estimator the law gets the true state
+                measurement, truth = device.sample(t0, x), x
             else:
                 y = x if measure is None else measure(x)
-                measurement = Measurement(t0, y[:n], y[n:], valid)
-            if estimator is not None:
-                estimate = estimator.step(measurement, u_applied)
-                q, v = estimate.q, estimate.v
-                self.flagged += estimate.flagged
-            elif device is not None:  # no estimator: the law gets the true state
-                q, v = x[:n], x[n:]
-            else:
-                q, v = measurement.q, measurement.v
-            out = self.command(t0, q, v, ref, k)
-            controller.update(t0, q, v, ref, out)
+                measurement, truth = Measurement(t0, y[:n], y[n:], valid), None
+            estimate, out = tick.run(t0, measurement, u_applied, ref, truth, k)
             u_applied = out.u
             if k % every == 0:
                 states.append(x)
                 outputs.append(out)
-                if estimator is not None or measure is not None:
-                    self.seen.append(np.concatenate([q, v]))
+                if record_seen:
+                    self.seen.append(np.concatenate([estimate.q, estimate.v]))
             if k == steps:
                 break
             t1 = (k + 1) * period
-            step = min(max_step, t1 - t0)  # one RK45 step per tick unless the error asks for more
-            if device is None or device.actuator.ideal:
-                held = lambda t, x, u=out.u: u  # noqa: E731
-            else:
-                hold = device.actuator.hold(out.u)
-                held = lambda t, x, h=hold, t0=t0: h.torque(t - t0)  # noqa: E731
-            options = {} if self.method == "RK45" else {"jac": self.jacobian(held)}
-            sol = solve_ivp(
-                self.rhs(held),
-                (t0, t1),
-                x,
-                method=self.method,
-                max_step=step,
-                first_step=step,
-                rtol=rtol,
-                atol=atol,
-                **options,
-            )
-            if sol.status != 0:
-                raise NonFiniteError("integration", f"t = {sol.t[-1]:.6f} s ({sol.message})")
-            x = sol.y[:, -1]
-            if device is not None and not device.actuator.ideal:
-                device.actuator.advance(hold, t1 - t0)
+            x = hold.advance(t0, t1, x, out.u, actuator)
             self.advance(t1)
         return np.array(states), outputs
 

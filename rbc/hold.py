@@ -1,0 +1,265 @@
+"""The plant over one hold interval: zero-order hold, actuator lag, RK45 or Radau.
+
+One implementation, used by :func:`rbc.simulation.simulate` (sampled: one interval per
+controller tick) and by the simulated device (``realtime.sim_device``: one per device tick):
+:class:`HoldIntegrator` integrates x = (q, q̇) over [t₀, t₁] under the command held over the
+interval, seen through the device's actuators when there are any (effort limit and
+first-order lag, exact within the interval: :meth:`rbc.device.Actuator.hold`,
+:meth:`rbc.device.ActuatorHold.torque`, :meth:`rbc.device.Actuator.advance`), by scipy's
+``solve_ivp`` with a first step of min(max_step, t₁ − t₀).
+
+**The method** is the run's :func:`choose_integrator`: scipy's ``Radau`` (implicit, with the
+plant's analytic ``state_jacobian`` when it has one, velocities kept to
+:data:`STIFF_VELOCITY_ATOL`) for a stiff plant, RK45 otherwise (see :mod:`rbc.simulation`).
+
+**A plant that steps itself** (a physics engine with its own stepper) offers
+``hold_interval(t0, t1, x, effort)`` (:class:`SelfSteppingPlant`): the integrator then hands
+it the interval and the effort profile τ(t, x) instead of calling scipy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+from scipy.integrate import BDF, RK45, Radau, solve_ivp
+
+from rbc.device import Actuator
+from rbc.exceptions import ChoiceError, NonFiniteError
+from rbc.plant import Plant
+from rbc.tick import check_finite
+
+__all__ = [
+    "INTEGRATORS",
+    "SOLVERS",
+    "STIFF_RATIO",
+    "STIFF_VELOCITY_ATOL",
+    "HoldIntegrator",
+    "IntegratorChoice",
+    "SelfSteppingPlant",
+    "choose_integrator",
+    "state_derivative",
+    "state_jacobian",
+    "tolerances",
+]
+
+#: An effort profile over an interval: τ(t, x) [N or N m], shape (n,).
+Effort = Callable[[float, np.ndarray], np.ndarray]
+
+
+#: Integrators of :func:`rbc.simulation.simulate`: ``auto`` picks RK45 or Radau
+#: (:func:`choose_integrator`).
+INTEGRATORS = ("auto", "RK45", "Radau", "BDF")
+
+#: ρ h above which ``auto`` takes the implicit Radau method (RK45's real-axis limit is 3.3).
+STIFF_RATIO = 2.0
+
+#: Absolute tolerance of the velocities under an implicit method [m/s or rad/s]. On the
+#: allegro hand (0.3 s, 1 kHz) it changes q by ≤ 1.7e-7 rad against 1e-8 (tracking RMSE
+#: 1.2e-5 rad) for 6 times fewer right-hand-side evaluations than 1e-6.
+STIFF_VELOCITY_ATOL = 1e-4
+
+#: scipy's stepping solvers by name (the law inside the integrator steps one by hand).
+SOLVERS = {"RK45": RK45, "Radau": Radau, "BDF": BDF}
+
+
+class IntegratorChoice(NamedTuple):
+    """Which integrator a run uses and why.
+
+    Attributes:
+        method: ``"RK45"``, ``"Radau"`` or ``"BDF"``.
+        rate: ρ at the initial state [1/s] (0 if the plant cannot tell).
+        step: The explicit step it was compared with [s].
+        stiff: Whether ρ · step > :data:`STIFF_RATIO`.
+    """
+
+    method: str
+    rate: float
+    step: float
+    stiff: bool
+
+    def describe(self) -> str:
+        """One line for a log."""
+        product = self.rate * self.step
+        why = f"damping rate {self.rate:.3g} 1/s × step {self.step:.3g} s = {product:.3g}"
+        if self.stiff:
+            return f"integrator {self.method} (stiff plant: {why} > {STIFF_RATIO:g})"
+        return f"integrator {self.method} ({why})"
+
+
+def choose_integrator(
+    plant: Plant, x0: np.ndarray, step: float, method: str = "auto"
+) -> IntegratorChoice:
+    """The integrator for ``plant`` from ``x0`` with explicit steps of ``step`` seconds.
+
+    Args:
+        plant: The plant; one without ``damping_rate`` counts as not stiff.
+        x0: Initial state (q, q̇), shape (2n,).
+        step: Largest explicit step the run would take [s] (``max_step`` or the period).
+        method: One of :data:`INTEGRATORS`; anything but ``"auto"`` is kept.
+
+    Raises:
+        ChoiceError: For an unknown method.
+    """
+    if method not in INTEGRATORS:
+        raise ChoiceError("integrator", method, list(INTEGRATORS))
+    n = plant.n
+    rate_of = getattr(plant, "damping_rate", None)
+    rate = 0.0 if rate_of is None else rate_of(x0[:n], x0[n:])
+    stiff = rate * step > STIFF_RATIO
+    if method == "auto":
+        method = "Radau" if stiff else "RK45"
+    return IntegratorChoice(method, rate, step, stiff)
+
+
+def tolerances(n: int, atol: float, method: str) -> float | np.ndarray:
+    """The absolute tolerance of a run: ``atol``, or per state under an implicit method.
+
+    The implicit method steps over each tick's stiff velocity transient (≈ 1 µs for a hand)
+    instead of resolving it: velocities to :data:`STIFF_VELOCITY_ATOL`, positions to ``atol``.
+    """
+    if method == "RK45":
+        return atol
+    return np.concatenate([np.full(n, atol), np.full(n, max(atol, STIFF_VELOCITY_ATOL))])
+
+
+def state_derivative(
+    plant: Plant, effort: Effort, disturbance: Callable | None = None
+) -> Callable[[float, np.ndarray], np.ndarray]:
+    """ẋ(t, x) = (q̇, q̈) under ``effort`` (+ the disturbance τ_d(t, q)), checked finite.
+
+    Args:
+        plant: The plant.
+        effort: τ(t, x), shape (n,) [N or N m].
+        disturbance: Extra generalized force τ_d(t, q), shape (n,), or None.
+    """
+    n = plant.n
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        check_finite("state", t, x)
+        tau = effort(t, x)
+        if disturbance is not None:
+            tau = tau + disturbance(t, x[:n])
+        return np.concatenate([x[n:], plant.acceleration(x[:n], x[n:], tau)])
+
+    return rhs
+
+
+def state_jacobian(plant: Plant, effort: Effort, method: str):
+    """∂ẋ/∂x(t, x) for an implicit method from the plant's ``state_jacobian``, or None.
+
+    None under RK45, or for a plant without one (scipy then differences the rhs). The
+    disturbance is left out of the Jacobian.
+    """
+    n, of = plant.n, getattr(plant, "state_jacobian", None)
+    if of is None or method == "RK45":
+        return None
+
+    def jac(t: float, x: np.ndarray) -> np.ndarray:
+        return of(x[:n], x[n:], effort(t, x))
+
+    return jac
+
+
+@runtime_checkable
+class SelfSteppingPlant(Protocol):
+    """A plant that integrates itself over a hold interval (its own stepper)."""
+
+    n: int
+
+    def hold_interval(self, t0: float, t1: float, x: np.ndarray, effort: Effort) -> np.ndarray:
+        """The state at ``t1`` [s] from ``x`` (2n,) at ``t0`` under the effort τ(t, x) (n,)."""
+
+
+class HoldIntegrator:
+    """The plant over one hold interval after another (module docstring).
+
+    Args:
+        plant: The plant (a :class:`SelfSteppingPlant` steps itself).
+        method: ``"RK45"``, ``"Radau"`` or ``"BDF"`` (:func:`choose_integrator`'s choice).
+        max_step: Largest step [s].
+        rtol: Relative tolerance.
+        atol: Absolute tolerance (widened for the velocities by :func:`tolerances`).
+        disturbance: Extra generalized force τ_d(t, q) on the plant, shape (n,), or None.
+    """
+
+    def __init__(
+        self,
+        plant: Plant,
+        method: str = "RK45",
+        *,
+        max_step: float,
+        rtol: float,
+        atol: float,
+        disturbance: Callable | None = None,
+    ) -> None:
+        if method not in SOLVERS:
+            raise ChoiceError("hold-interval integrator", method, list(SOLVERS))
+        self.plant = plant
+        self.method = method
+        self.max_step = max_step
+        self.rtol = rtol
+        self.atol = tolerances(plant.n, atol, method)
+        self.disturbance = disturbance
+        own = getattr(plant, "hold_interval", None)
+        self.own = own if callable(own) else None
+
+    def advance(
+        self,
+        t0: float,
+        t1: float,
+        x: np.ndarray,
+        u: np.ndarray,
+        actuator: Actuator | None = None,
+    ) -> np.ndarray:
+        """The state at ``t1`` from ``x`` at ``t0`` [s] under the command ``u`` (n,) held.
+
+        Args:
+            t0: Start of the interval [s].
+            t1: End [s], > t0.
+            x: State (q, q̇) at t0, shape (2n,).
+            u: The held command [N or N m].
+            actuator: The device's actuators (advanced to t1 here), or None: the plant
+                feels ``u`` as is.
+
+        Raises:
+            NonFiniteError: The state became NaN or Inf, or the integration failed.
+        """
+        if actuator is None:
+            effort = lambda t, x, u=u: u  # noqa: E731
+        else:
+            hold = actuator.hold(u)
+            effort = lambda t, x, h=hold, t0=t0: h.torque(t - t0)  # noqa: E731
+        if self.own is not None:
+            disturbance = self.disturbance
+            felt = (
+                effort
+                if disturbance is None
+                else lambda t, x: effort(t, x) + disturbance(t, x[: self.plant.n])
+            )
+            x1 = np.asarray(self.own(t0, t1, x, felt), dtype=float)
+        else:
+            x1 = self._solve(t0, t1, x, effort)
+        if actuator is not None:
+            actuator.advance(hold, t1 - t0)
+        return x1
+
+    def _solve(self, t0: float, t1: float, x: np.ndarray, effort: Effort) -> np.ndarray:
+        step = min(self.max_step, t1 - t0)  # one RK45 step per tick unless the error asks more
+        jac = state_jacobian(self.plant, effort, self.method)
+        options = {} if self.method == "RK45" else {"jac": jac}
+        sol = solve_ivp(
+            state_derivative(self.plant, effort, self.disturbance),
+            (t0, t1),
+            x,
+            method=self.method,
+            max_step=step,
+            first_step=step,
+            rtol=self.rtol,
+            atol=self.atol,
+            **options,
+        )
+        if sol.status != 0:
+            raise NonFiniteError("integration", f"t = {sol.t[-1]:.6f} s ({sol.message})")
+        return sol.y[:, -1]
