@@ -9,10 +9,16 @@ shifts the later ones. The control time of tick k is t_k = k T — the instant i
 acts, as in :func:`rbc.simulation.simulate` — and its measurement is stamped (k − d) T for
 a device delay of d ticks.
 
-Tick 0 is computed before the start (:func:`_first_command`): the plant is held at x₀
-until then, so the sample tick 0 would read is already in hand, and a law's first tick
-after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed loop runs ticks
-1, 2, …; each, in order:
+:func:`run_loop` is the scheduler — timing, the late / missed / skip rules, signals, the
+device's read and write; what a tick computes is :mod:`realtime.stages`, on the control tick
+of the offline runs (:class:`rbc.tick.ControlTick`): the loop inserts only its supervisor
+checks, the write and the timing between the law's command and its update, so it runs what
+:func:`rbc.simulation.simulate` validated (``tests/test_tick.py`` checks it tick by tick).
+
+Tick 0 is computed before the start (:meth:`realtime.stages.LoopTick.first_command`): the
+plant is held at x₀ until then, so the sample tick 0 would read is already in hand, and a
+law's first tick after ``reset`` (a cold Riccati solve) cannot miss its deadline. The timed
+loop runs ticks 1, 2, …; each, in order:
 
 1. **read** the newest sample, waiting on the socket until ``late_after`` × T after the
    release for a fresh one;
@@ -55,16 +61,15 @@ ticking through the damping until the device is disabled.
 
 from __future__ import annotations
 
-import copy
 import signal
 from contextlib import nullcontext
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
-from rbc.control import ControlLaw, Estimate, Measurement, StateEstimator
-from rbc.exceptions import DeviceLostError, NonFiniteError, ParameterError
-from rbc.trajectory import ReferenceSample
+from rbc.control import ControlLaw, StateEstimator
+from rbc.exceptions import DeviceLostError, ParameterError
 from realtime.clock import (
     SPIN_NS,
     CpuLatency,
@@ -78,12 +83,48 @@ from realtime.clock import (
 )
 from realtime.flight_log import FlightLog
 from realtime.interface import DeviceInterface, DeviceReading
-from realtime.protocol import Status
 from realtime.safety import Rule, SafetySupervisor, State, Trip
+from realtime.stages import (
+    TAP_EVERY,
+    LoopTick,
+    ReferenceGrid,
+    TickOutputs,
+    TickTimes,
+    check_first_reading,
+)
 from realtime.tap import StateTap
 
-#: Every this many ticks the viewer's tap is refreshed (100 Hz at 1 kHz).
-TAP_EVERY = 10
+__all__ = [
+    "SYSTEM_CLOCK",
+    "TAP_EVERY",
+    "LoopClock",
+    "LoopConfig",
+    "LoopResult",
+    "SystemClock",
+    "TickRecord",
+    "run_loop",
+]
+
+
+class LoopClock(Protocol):
+    """The clock a loop's schedule runs on (the shared monotonic clock, or a virtual one)."""
+
+    def now_ns(self) -> int:
+        """The time now [ns]."""
+
+    def sleep_until(self, deadline_ns: int, spin_ns: int) -> int:
+        """Wait until ``deadline_ns`` (spinning the last ``spin_ns``); returns the wake time."""
+
+
+class SystemClock:
+    """The shared monotonic clock of :mod:`realtime.clock` (every process of the machine)."""
+
+    now_ns = staticmethod(now_ns)
+    sleep_until = staticmethod(sleep_until)
+
+
+#: The clock of a real run.
+SYSTEM_CLOCK = SystemClock()
 
 
 @dataclass(frozen=True)
@@ -179,6 +220,27 @@ class TickRecord:
             setattr(self, name, np.zeros(c, dtype=bool))
         self.truth_q = np.full((c, self.n), np.nan)
 
+    def add(self, k, times, start, late, missed, running, device_late, reading) -> None:
+        """Tick ``k``'s row (``times``: :class:`realtime.stages.TickTimes`, after ``start``).
+
+        Rows beyond the capacity are dropped (the flight log has them).
+        """
+        c = self.count
+        if c >= self.capacity:
+            return
+        self.count += 1
+        self.wake_ns[c] = times.wake - start
+        self.sample_ns[c] = times.sample - start
+        self.sent_ns[c] = times.sent - start
+        self.tick[c] = k
+        self.late[c] = late
+        self.missed[c] = missed
+        self.running[c] = running
+        self.device_late[c] = device_late
+        self.meas_seq[c] = reading.seq
+        self.fresh[c] = reading.fresh
+        self.truth_q[c] = reading.truth[: self.n]
+
     def trimmed(self) -> TickRecord:
         """A copy holding the executed ticks only."""
         out = TickRecord(0, self.n, self.count, self.skipped)
@@ -256,6 +318,7 @@ def run_loop(
     initial_state: np.ndarray | None = None,
     log: FlightLog | None = None,
     tap: StateTap | None = None,
+    clock: LoopClock | None = None,
 ) -> LoopResult:
     """Run the loop of the module docstring on an opened device; it ends disabled.
 
@@ -270,347 +333,184 @@ def run_loop(
             measurement at rest.
         log: Flight log to append every tick to, or None.
         tap: Viewer's slot, or None.
+        clock: The clock the schedule runs on; None: the shared monotonic clock
+            (:data:`SYSTEM_CLOCK`). A virtual clock (:class:`realtime.inprocess.VirtualClock`)
+            runs the loop without real time, deterministically.
 
     Raises:
         NonFiniteError: The reference has a NaN or Inf on the tick grid (before starting).
         ParameterError: No estimator but the device does not report its true state, or
             the device's first measurement is outside the position limits (before starting).
     """
+    clock = SYSTEM_CLOCK if clock is None else clock
     n, T = device.n, config.period
-    T_ns = round(T * 1e9)
     steps = config.ticks
-    t_grid = np.arange(steps) * T
-    R, RD, RDD = (np.asarray(a, dtype=float) for a in reference.evaluate(t_grid))
-    bad = ~np.all(np.isfinite(np.hstack([R, RD, RDD])), axis=1)
-    if bad.any():
-        k = int(np.argmax(bad))
-        raise NonFiniteError("reference", f"tick {k} (t = {t_grid[k]:.6f} s)")
-    first = device.read(now_ns() + 2_000_000_000)
-    if not np.all(np.isfinite(first.q)):
-        raise ParameterError(f"the device's first measurement is not finite: {first.q.tolist()}")
-    outside = (first.q < supervisor.lower) | (first.q > supervisor.upper)
-    if outside.any():
-        j = int(np.argmax(outside))
-        raise ParameterError(
-            f"refusing to start: {supervisor.limits.names[j]} = {first.q[j]:.6g} is outside "
-            f"[{supervisor.lower[j]:.6g}, {supervisor.upper[j]:.6g}]"
-        )
-    if estimator is None and not np.all(np.isfinite(first.truth)):
-        raise ParameterError(
-            "without an estimator the law needs the true state, which only a simulated "
-            "device reports; choose an estimator"
-        )
+    grid = ReferenceGrid.of(reference, steps, T)
+    first = device.read(clock.now_ns() + 2_000_000_000)
+    check_first_reading(first, supervisor, estimator)
     if initial_state is None:
         q0, v0 = first.q.copy(), np.zeros(n)
     else:
         q0, v0 = np.asarray(initial_state[:n], float), np.asarray(initial_state[n:], float)
-    _warm_up(law, estimator, first, q0, v0, ReferenceSample(R[0], RD[0], RDD[0]), T, n)
-    if estimator is not None:
-        estimator.reset(0.0, q0, v0)
-    law.reset()
-    law.start_trial(0)
-    supervisor.reset()
-    u0, row0 = _first_command(law, estimator, supervisor, first, R, RD, RDD, n, T)
+    parts = LoopTick(law, estimator, supervisor, grid)
+    u0, row0 = parts.start(first, q0, v0, T)
     record = TickRecord(steps + round(2.0 / T) + 16, n)
+    outputs = TickOutputs(record, log, tap, grid, supervisor, clock.now_ns)
     previous_cpus = pin_to_cpu(config.cpu)
     fifo = set_fifo_priority(config.priority)
     set_timer_slack()
-    phase_ns = round(config.phase * T_ns)
-    late_ns = round(config.late_after * T_ns)
-    spin = config.spin if config.spin is not None else (0.0 if fifo else SPIN_NS * 1e-9)
-    spin_ns = round(spin * 1e9)
-    watchdog_ticks = max(supervisor.watchdog_ns // T_ns, 1)
-    zeros = np.zeros(n)
-    u_prev = zeros
-    sent: dict[int, np.ndarray] = {-1: zeros}  # the last 64 commands by tick (-1: none yet)
-    error = None
-    disabled = False
+    run = _Scheduler(device, parts, outputs, supervisor, config, clock, fifo)
     try:
         with (
             _Signals() as signals,
             PausedGc() if config.freeze_gc else nullcontext(),
             CpuLatency() if config.cpu_latency else nullcontext(),
         ):
-            start = now_ns() + round(config.start_delay * 1e9)
-            device.enable(start)
-            device.write(0, u0)  # tick 0, computed before the start (see _first_command)
-            sent[0] = u_prev = u0
-            reading = device.read()
-            t0 = now_ns()
-            record.count = 1
-            record.wake_ns[0] = record.sample_ns[0] = record.sent_ns[0] = t0 - start
-            record.running[0], record.fresh[0], record.meas_seq[0] = True, True, first.seq
-            record.truth_q[0] = first.truth[:n]
-            if log is not None:
-                times = (t0, t0, t0, t0)
-                _log_row(
-                    log,
-                    0,
-                    0.0,
-                    start,
-                    times,
-                    (False, False, 0),
-                    row0[0],
-                    row0[1],
-                    (R[0], RD[0]),
-                    u0,
-                    row0[2],
-                    supervisor,
-                )
-            k = 1
-            while True:
-                release = start + (k - 1) * T_ns + phase_ns
-                wake = sleep_until(release, spin_ns)
-                skipped = int((wake - release) // T_ns)
-                if skipped:  # a whole period or more behind: skip to the present tick
-                    if estimator is not None and supervisor.running and skipped <= watchdog_ticks:
-                        measurement = Measurement(reading.t, reading.q, None, reading.valid)
-                        for _ in range(skipped):  # keep the estimator on the tick grid
-                            estimator.step(measurement, u_prev)
-                    k += skipped
-                    record.skipped += skipped
-                    release = start + (k - 1) * T_ns + phase_ns
-                t = k * T
-                supervisor.begin_tick()
-                if skipped > watchdog_ticks and supervisor.running:
-                    supervisor.trip(
-                        k,
-                        t,
-                        Rule.LOOP_OVERRUN,
-                        f"the loop woke {skipped} ticks behind its schedule",
-                    )
-                if signals.name is not None and supervisor.running:
-                    supervisor.trip(k, t, Rule.SIGNAL, signals.name)
-                if signals.count > 1:
-                    supervisor.state = State.DISABLED
-                if k >= steps and supervisor.running:
-                    supervisor.trip(k, t, Rule.END, f"duration {config.duration:g} s reached")
-                try:
-                    reading = device.read(release + late_ns)
-                except DeviceLostError as exc:
-                    supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
-                    error = str(exc)
-                    reading = reading._replace(fresh=False)
-                sample_ns = now_ns()
-                late = k > 0 and sample_ns > release + late_ns  # tick 0 has nothing to hold
-                if reading.fresh:  # what the device applied over the last tick, by its seq
-                    u_prev = sent.get(reading.command_seq, u_prev)
-                supervisor.check_reading(k, t, reading, sample_ns)
-                estimate = None
-                if supervisor.running:  # the safe mode does not use the estimate
-                    estimate = _estimate(estimator, reading, u_prev, n, supervisor, k, t)
-                    if estimate is not None:
-                        supervisor.check_estimate(k, t, estimate, reading)
-                u = None
-                out = None
-                accepted = None  # the law's update, run after the write (off the deadline)
-                if supervisor.running:
-                    i = min(k, steps - 1)
-                    ref = ReferenceSample(R[i], RD[i], RDD[i])
-                    if late:
-                        u = u_prev
-                    else:
-                        try:
-                            out = law.command(t, estimate.q, estimate.v, ref)
-                            u = supervisor.filter_command(k, t, out)
-                            if u is not None:
-                                accepted = (t, estimate.q, estimate.v, ref, out)
-                        except Exception as exc:  # the law failed: stop safely, say why
-                            supervisor.trip(
-                                k, t, Rule.EXCEPTION, f"law: {type(exc).__name__}: {exc}", estimate
-                            )
-                            u = None
-                if not supervisor.running:
-                    u = supervisor.safe_command(k, u_prev)
-                try:
-                    if u is None:
-                        disabled = device.disable(k, timeout=0.0) or disabled
-                    else:
-                        device.write(k, u)
-                except DeviceLostError as exc:
-                    supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
-                    error = error or str(exc)
-                    accepted = None  # the command never arrived: nothing to learn from
-                sent_ns = now_ns()
-                missed = sent_ns > start + k * T_ns
-                if accepted is not None:
-                    try:
-                        law.update(*accepted)
-                    except Exception as exc:  # as a failed command: stop safely, say why
-                        supervisor.trip(
-                            k, t, Rule.EXCEPTION, f"law: {type(exc).__name__}: {exc}", estimate
-                        )
-                c = record.count
-                if c < record.capacity:
-                    record.count += 1
-                    record.wake_ns[c] = wake - start
-                    record.sample_ns[c] = sample_ns - start
-                    record.sent_ns[c] = sent_ns - start
-                    record.tick[c] = k
-                    record.late[c] = late and supervisor.running
-                    record.missed[c] = missed
-                    record.running[c] = supervisor.running
-                    record.device_late[c] = bool(reading.status & Status.COMMAND_LATE)
-                    record.meas_seq[c] = reading.seq
-                    record.fresh[c] = reading.fresh
-                    record.truth_q[c] = reading.truth[:n]
-                if log is not None:
-                    i = min(k, steps - 1)
-                    times = (release, wake, sample_ns, sent_ns)
-                    _log_row(
-                        log,
-                        k,
-                        t,
-                        start,
-                        times,
-                        (late, missed, skipped),
-                        reading,
-                        estimate,
-                        (R[i], RD[i]),
-                        u,
-                        out,
-                        supervisor,
-                    )
-                if tap is not None and k % TAP_EVERY == 0:
-                    shown = (
-                        reading.truth[:n] if np.all(np.isfinite(reading.truth[:n])) else reading.q
-                    )
-                    tap.publish(t, shown, R[min(k, steps - 1)])
-                u_prev = zeros if u is None else u
-                sent[k] = u_prev
-                sent.pop(k - 64, None)
-                k += 1
-                if supervisor.state is State.DISABLED:
-                    break
-        if not disabled and error is None:
-            disabled = device.disable(k, timeout=0.2)
+            run.begin(u0, row0)
+            while run.step(signals):
+                pass
+        if not run.disabled and run.error is None:
+            run.disabled = device.disable(run.k, timeout=0.2)
     finally:
         restore_cpus(previous_cpus)
     first_trip = supervisor.first_trip
     if first_trip is not None and first_trip.rule == Rule.END.value:
         law.end_trial(0)  # trial-wise learning only after a whole, undisturbed trial
     return LoopResult(
-        record.trimmed(), list(supervisor.trips), supervisor.state, disabled, R, start, error
-    )
+        record.trimmed(), list(supervisor.trips), supervisor.state, run.disabled, grid.r,
+        run.start, run.error,
+    )  # fmt: skip
 
 
-def _first_command(law, estimator, supervisor, first, R, RD, RDD, n, T):
-    """Tick 0's command, computed before the start from the device's held initial state.
+class _Scheduler:
+    """One run's schedule: releases, deadlines, the late / missed / skip rules, read, write.
 
-    The plant is held at x₀ until tick 0 (a simulated device's FROZEN samples), so the
-    sample tick 0 would read — device tick −1 — is the one in hand: the estimator's first
-    step, the law's ``command`` and ``update`` for t = 0 run now, off the clock, and the
-    first tick of the timed loop is tick 1. (A law's first tick after ``reset`` is a cold
-    solve that would miss the deadline.) Tick 0's row keeps the device seq of the sample
-    read before the start (on the device's free phase, far below −1; stamped −T, as the
-    estimator is told), not −1: device tick −1's own sample is read by tick 1 when tick 0's
-    sample comes late, and a sample is fresh in exactly one tick.
-
-    Returns:
-        (u₀ (n,), (reading, estimate, output) for the log).
-
-    Raises:
-        ParameterError: The first estimate or command fails the supervisor.
+    What a tick computes is :class:`realtime.stages.LoopTick`'s; where its numbers go,
+    :class:`realtime.stages.TickOutputs`'.
     """
-    reading = first._replace(t=-T, fresh=True)
-    ref = ReferenceSample(R[0], RD[0], RDD[0])
-    if estimator is None:
-        estimate = Estimate(first.truth[:n].copy(), first.truth[n:].copy(), 0)
-    else:
-        estimate = estimator.step(Measurement(-T, first.q, None, first.valid), np.zeros(n))
-    supervisor.check_estimate(0, 0.0, estimate, reading)
-    out = law.command(0.0, estimate.q, estimate.v, ref)
-    u = supervisor.filter_command(0, 0.0, out)
-    if u is None or not supervisor.running:
-        raise ParameterError(f"refusing to start: {supervisor.first_trip.detail}")
-    law.update(0.0, estimate.q, estimate.v, ref, out)
-    return u, (reading, estimate, out)
 
+    def __init__(
+        self, device, parts: LoopTick, outputs: TickOutputs, supervisor, config, clock, fifo
+    ):
+        self.device, self.parts, self.outputs = device, parts, outputs
+        self.supervisor, self.config, self.clock = supervisor, config, clock
+        self.now_ns = clock.now_ns
+        T_ns = round(config.period * 1e9)
+        self.T, self.T_ns, self.steps = config.period, T_ns, config.ticks
+        self.phase_ns = round(config.phase * T_ns)
+        self.late_ns = round(config.late_after * T_ns)
+        spin = config.spin if config.spin is not None else (0.0 if fifo else SPIN_NS * 1e-9)
+        self.spin_ns = round(spin * 1e9)
+        self.watchdog_ticks = max(supervisor.watchdog_ns // T_ns, 1)
+        self.zeros = np.zeros(device.n)
+        self.u_prev = self.zeros
+        self.sent: dict[int, np.ndarray] = {-1: self.zeros}  # the last 64 commands by tick
+        self.error: str | None = None
+        self.disabled = False
+        self.k = 0
+        self.start = 0
+        self.reading: DeviceReading | None = None
 
-def _warm_up(law, estimator, reading, q0, v0, ref0, T, n, ticks: int = 20) -> None:
-    """Run the estimator and law on copies for a few ticks before the start.
+    def begin(self, u0: np.ndarray, row0) -> None:
+        """Enable the device, write tick 0's command (computed before the start), log it."""
+        device = self.device
+        self.start = self.outputs.start = self.now_ns() + round(self.config.start_delay * 1e9)
+        device.enable(self.start)
+        device.write(0, u0)  # tick 0, computed before the start (LoopTick.first_command)
+        self.sent[0] = self.u_prev = u0
+        self.reading = device.read()
+        t0 = self.now_ns()
+        reading, estimate, out = row0
+        times = TickTimes(t0, t0, t0, t0)
+        self.outputs.tick(0, 0.0, times, (False, False, 0), reading, estimate, u0, out, False)
+        self.k = 1
 
-    The first calls of a law or filter are slow (lazy imports, caches, a cold Riccati
-    solve); on copies they cost nothing to the run. Then one pure ``command`` on the
-    original at tick 0's own arguments (a law may memoise it) — ``command`` is pure.
-    """
-    law_copy, est_copy = copy.deepcopy(law), copy.deepcopy(estimator)
-    law_copy.reset()
-    law_copy.start_trial(0)
-    u = np.zeros(n)
-    if est_copy is not None:
-        est_copy.reset(0.0, q0, v0)
-    for k in range(ticks):
-        q, v = q0, v0
-        if est_copy is not None:
-            e = est_copy.step(Measurement((k - 1) * T, reading.q, None, reading.valid), u)
-            q, v = e.q, e.v
-        out = law_copy.command(k * T, q, v, ref0)
-        law_copy.update(k * T, q, v, ref0, out)
-        u = np.zeros(n)
-    law.reset()
-    law.command(0.0, q0, v0, ref0)
+    def step(self, signals: _Signals) -> bool:
+        """One tick of the module docstring; False once the supervisor is disabled."""
+        supervisor, parts = self.supervisor, self.parts
+        k, release, wake, skipped = self.wake()
+        t = k * self.T
+        self.rules(k, t, skipped, signals)
+        reading, sample_ns, late = self.read(k, t, release)
+        if reading.fresh:  # what the device applied over the last tick, by its seq
+            self.u_prev = self.sent.get(reading.command_seq, self.u_prev)
+        supervisor.check_reading(k, t, reading, sample_ns)
+        estimate = parts.estimate(k, t, reading, self.u_prev)
+        u, out, accepted = parts.command(k, t, estimate, late, self.u_prev)
+        if not supervisor.running:
+            u = supervisor.safe_command(k, self.u_prev)
+        if not self.write(k, t, u):
+            accepted = None  # the command never arrived: nothing to learn from
+        sent_ns = self.now_ns()
+        missed = sent_ns > self.start + k * self.T_ns
+        parts.update(k, accepted, estimate)  # after the write: off the deadline's path
+        times = TickTimes(release, wake, sample_ns, sent_ns)
+        self.outputs.tick(k, t, times, (late, missed, skipped), reading, estimate, u, out)
+        self.u_prev = self.zeros if u is None else u
+        self.sent[k] = self.u_prev
+        self.sent.pop(k - 64, None)
+        self.k = k + 1
+        return supervisor.state is not State.DISABLED
 
+    def release_of(self, k: int) -> int:
+        """Release of tick ``k`` on the clock [ns]: just after the device's tick k − 1."""
+        return self.start + (k - 1) * self.T_ns + self.phase_ns
 
-def _estimate(estimator, reading: DeviceReading, u_prev, n, supervisor, k, t) -> Estimate | None:
-    """The estimator's step (or the true state); a raising estimator trips the supervisor."""
-    if estimator is None:
-        return Estimate(reading.truth[:n].copy(), reading.truth[n:].copy(), 0)
-    try:
-        return estimator.step(Measurement(reading.t, reading.q, None, reading.valid), u_prev)
-    except Exception as exc:  # the estimator failed: stop safely, say why
-        supervisor.trip(k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}")
-        return None
+    def wake(self) -> tuple[int, int, int, int]:
+        """Sleep until the next release; skip the ticks a late wake-up left behind.
 
+        Returns:
+            (tick, its release, the wake-up [ns], ticks skipped).
+        """
+        k = self.k
+        release = self.release_of(k)
+        wake = self.clock.sleep_until(release, self.spin_ns)
+        skipped = int((wake - release) // self.T_ns)
+        if skipped:  # a whole period or more behind: skip to the present tick
+            if self.supervisor.running and skipped <= self.watchdog_ticks:
+                self.parts.catch_up(self.reading, self.u_prev, skipped)
+            k += skipped
+            self.outputs.record.skipped += skipped
+            release = self.release_of(k)
+        return k, release, wake, skipped
 
-def _log_row(log, k, t, start, times, flags, reading, estimate, ref, u, out, supervisor):
-    """Append tick ``k``'s row to the flight log.
+    def rules(self, k: int, t: float, skipped: int, signals: _Signals) -> None:
+        """The scheduler's rules: overrun, signals, the end of the run."""
+        supervisor = self.supervisor
+        supervisor.begin_tick()
+        if skipped > self.watchdog_ticks and supervisor.running:
+            supervisor.trip(
+                k, t, Rule.LOOP_OVERRUN, f"the loop woke {skipped} ticks behind its schedule"
+            )
+        if signals.name is not None and supervisor.running:
+            supervisor.trip(k, t, Rule.SIGNAL, signals.name)
+        if signals.count > 1:
+            supervisor.state = State.DISABLED
+        if k >= self.steps and supervisor.running:
+            supervisor.trip(k, t, Rule.END, f"duration {self.config.duration:g} s reached")
 
-    ``times`` = (release, wake, sample, sent) [ns, shared clock], ``flags`` = (late, missed,
-    skipped), ``ref`` = (r, ṙ).
-    """
-    n = reading.q.shape[0]
-    nan = np.full(n, np.nan)
-    est_q, est_v = (nan, nan) if estimate is None else (estimate.q, estimate.v)
-    parts = (
-        (nan,) * 5
-        if out is None
-        else (out.unsaturated, out.feedback, out.robust, out.learning, out.compensation)
-    )
-    release, wake, sample_ns, sent_ns = times
-    late, missed, skipped = flags
-    log.append(
-        (
-            k,
-            t,
-            release - start,
-            wake - start,
-            sample_ns - start,
-            sent_ns - start,
-            now_ns() - start,
-            late,
-            missed,
-            skipped,
-            reading.seq,
-            reading.t,
-            reading.fresh,
-            int(reading.status),
-            reading.command_seq,
-            0 if estimate is None else estimate.flagged,
-            int(supervisor.state),
-            supervisor.fired,
-        ),
-        (
-            reading.q,
-            reading.valid,
-            reading.tau,
-            reading.truth[:n],
-            reading.truth[n:],
-            est_q,
-            est_v,
-            ref[0],
-            ref[1],
-            nan if u is None else u,
-            *parts,
-        ),
-    )
+    def read(self, k: int, t: float, release: int) -> tuple[DeviceReading, int, bool]:
+        """The newest sample, waited for until the late time; (reading, in hand [ns], late)."""
+        try:
+            reading = self.device.read(release + self.late_ns)
+        except DeviceLostError as exc:
+            self.supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
+            self.error = str(exc)
+            reading = self.reading._replace(fresh=False)
+        self.reading = reading
+        sample_ns = self.now_ns()
+        late = k > 0 and sample_ns > release + self.late_ns  # tick 0 has nothing to hold
+        return reading, sample_ns, late
+
+    def write(self, k: int, t: float, u: np.ndarray | None) -> bool:
+        """Write ``u`` for tick ``k`` (None: disable); False when the device is lost."""
+        try:
+            if u is None:
+                self.disabled = self.device.disable(k, timeout=0.0) or self.disabled
+            else:
+                self.device.write(k, u)
+        except DeviceLostError as exc:
+            self.supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
+            self.error = self.error or str(exc)
+            return False
+        return True

@@ -6,9 +6,11 @@ writes the pickled :class:`SimulatedDeviceSpec` on its stdin) runs a
 
 * the plant is any :class:`rbc.simulation.Plant` — a URDF robot with its joint friction and
   a plane contact (:class:`rbc.simulation.RigidBodyPlant`), or another model — integrated
-  over each device tick by scipy's RK45 (``solve_ivp``, the tolerances of
-  :func:`rbc.simulation.simulate`) under the command held over the tick, seen through the
-  device model's actuators (effort limit and first-order lag, exact within the tick:
+  over each device tick by the hold-interval integrator of :func:`rbc.simulation.simulate`
+  (:class:`rbc.hold.HoldIntegrator`: the same tolerances, and the same method — Radau for a
+  stiff plant, RK45 otherwise, :func:`rbc.hold.choose_integrator` at x₀ with steps of
+  min(max_step, period)) under the command held over the tick, seen through the device
+  model's actuators (effort limit and first-order lag, exact within the tick:
   :class:`rbc.device.ActuatorHold`). Before tick 0 the plant is held at x₀.
 * The measurement is :meth:`rbc.device.Device.sample` of the device model — encoder
   resolution, noise, spikes, stuck encoders, dropped samples — sent as encoder counts. Its
@@ -29,10 +31,10 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from rbc.device import DeviceModel
-from rbc.exceptions import NonFiniteError, ParameterError
+from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
+from rbc.hold import INTEGRATORS, HoldIntegrator, choose_integrator
 from rbc.model import RobotModel
 from rbc.simulation import Plant
 from realtime.clock import SPIN_NS, pin_to_cpu, set_fifo_priority
@@ -76,6 +78,8 @@ class SimulatedDeviceSpec:
         max_step: Largest integrator step [s].
         rtol: Relative tolerance of the integrator.
         atol: Absolute tolerance of the integrator.
+        method: Integrator, one of :data:`rbc.hold.INTEGRATORS` (``"auto"``: Radau for a
+            stiff plant, RK45 otherwise, as :func:`rbc.simulation.simulate` chooses).
     """
 
     plant: Plant
@@ -89,6 +93,7 @@ class SimulatedDeviceSpec:
     max_step: float = 1e-3
     rtol: float = 1e-7
     atol: float = 1e-9
+    method: str = "auto"
 
     def __post_init__(self) -> None:
         n = self.robot.n
@@ -98,6 +103,8 @@ class SimulatedDeviceSpec:
         object.__setattr__(self, "x0", x0)
         if not self.command_timeout > 0.0:
             raise ParameterError(f"command timeout must be > 0 s, got {self.command_timeout}")
+        if self.method not in INTEGRATORS:
+            raise ChoiceError("integrator", self.method, list(INTEGRATORS))
 
     @property
     def lsb(self) -> np.ndarray:
@@ -126,6 +133,17 @@ class SimulatedBackend:
         self.device = spec.device.with_(delay_ticks=delay).device(spec.robot)
         self.actuator = self.device.actuator
         self.plant = spec.plant
+        period = spec.device.period
+        self.integrator = choose_integrator(
+            spec.plant, spec.x0, min(spec.max_step, period), spec.method
+        )
+        self.hold = HoldIntegrator(
+            spec.plant,
+            self.integrator.method,
+            max_step=spec.max_step,
+            rtol=spec.rtol,
+            atol=spec.atol,
+        )
         self.reset()
         for k in range(5):  # warm up the integrator's first calls on a copy of x₀
             self.actuate(k * 1e-3, (k + 1) * 1e-3, np.zeros(self.n), False)
@@ -156,28 +174,15 @@ class SimulatedBackend:
         """Integrate the plant over [t0, t1] [s] under ``u`` (None: zero) through the lag."""
         if frozen or t1 <= t0:
             return
-        n, plant = self.n, self.plant
-        hold = self.actuator.hold(np.zeros(n) if u is None else u)
-
-        def rhs(t: float, x: np.ndarray) -> np.ndarray:
-            return np.concatenate([x[n:], plant.acceleration(x[:n], x[n:], hold.torque(t - t0))])
-
-        step = min(self.spec.max_step, t1 - t0)
-        sol = solve_ivp(
-            rhs,
-            (t0, t1),
-            self.x,
-            method="RK45",
-            max_step=step,
-            first_step=step,
-            rtol=self.spec.rtol,
-            atol=self.spec.atol,
-        )
-        x = sol.y[:, -1]
-        if sol.status != 0 or not np.all(np.isfinite(x)):
-            raise NonFiniteError("simulated plant", f"t = {t1:.6f} s ({sol.message})")
+        u = np.zeros(self.n) if u is None else u
+        try:
+            x = self.hold.advance(t0, t1, self.x, u, self.actuator)
+        except NonFiniteError as exc:
+            detail = f"t = {t1:.6f} s ({exc.signal} at {exc.where})"
+            raise NonFiniteError("simulated plant", detail) from None
+        if not np.all(np.isfinite(x)):
+            raise NonFiniteError("simulated plant", f"t = {t1:.6f} s")
         self.x = x
-        self.actuator.advance(hold, t1 - t0)
 
     def close(self) -> None:
         """Nothing to release."""
