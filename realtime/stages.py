@@ -152,7 +152,7 @@ def warm_up(law, estimator, reading, q0, v0, ref0, T, ticks: int = 20) -> None:
         measurement = Measurement((k - 1) * T, reading.q, None, reading.valid)
         tick.run(k * T, measurement, u, ref0, truth)
     law.reset()
-    law.command(0.0, q0, v0, ref0)
+    ControlTick(law, check=False).command(0.0, q0, v0, ref0)
 
 
 class LoopTick:
