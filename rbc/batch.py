@@ -295,14 +295,20 @@ def simulate_batch(
         t1 = (k + 1) * control_period
         x = rk45_interval(rhs_with(out.u), x, t0, t1, min(max_step, t1 - t0), rtol, atol)
     t_out = np.linspace(0.0, duration, round(duration / output_dt) + 1)
-    X = np.stack(states[: t_out.size], axis=1)  # (B, N, 2n)
-    outs = outputs[: t_out.size]
+    return _batch_result(plant, controller, reference, t_out, states, outputs, tick, joint_names)
+
+
+def _batch_result(plant, controller, reference, t_out, states, outputs, tick, joint_names):
+    """The :class:`BatchResult` of the recorded (B, 2n) states and batched outputs."""
+    n, N = plant.n, t_out.size
+    X = np.stack(states[:N], axis=1)  # (B, N, 2n)
+    outs = outputs[:N]
     fields = {
         name: np.stack([getattr(o, name) for o in outs], axis=1) for name in ControlOutput._fields
     }
-    force = np.zeros((nb, t_out.size, 3))
-    point = np.zeros((nb, t_out.size, 3))
-    for j in range(t_out.size):
+    nb = X.shape[0]
+    force, point = np.zeros((nb, N, 3)), np.zeros((nb, N, 3))
+    for j in range(N):
         force[:, j], point[:, j] = plant.contact(X[:, j, :n])
     recoveries, limit = controller.recoveries, controller.effort_limit
     return BatchResult.from_series(

@@ -3,14 +3,18 @@
 A control law turns (t, q, q̇, reference) into a command made of named parts. The core
 defines the contract here and never imports a law; ``controllers`` implements it.
 
-Per controller tick the caller (:func:`rbc.simulation.simulate`, :func:`rbc.batch.simulate_batch`,
-a real-time loop) does, in this order::
+Per controller tick every caller (:func:`rbc.simulation.simulate`, :func:`rbc.batch.simulate_batch`,
+the real-time loop ``realtime.loop``) runs :class:`rbc.tick.ControlTick`, the one
+implementation of this order::
 
     measurement = sensor(x)                       # what the device reports
-    q̂, q̂̇       = estimator.step(measurement, u)  # optional; the true state without one
-    out          = law.command(t, q̂, q̂̇, ref)     # pure: no state changes
-    law.update(t, q̂, q̂̇, ref, out)               # once per accepted tick: state advances
+    q̂, q̂̇       = estimator.step(measurement, u)  # ControlTick.estimate; else the true state
+    out          = law.command(t, q̂, q̂̇, ref)     # ControlTick.command: pure, checked finite
+    ...                                           # the caller's own step (the real-time
+                                                  # supervisor's checks, the device write)
+    law.update(t, q̂, q̂̇, ref, out)               # ControlTick.update: once per accepted tick
     apply out.u                                   # zero-order hold until the next tick
+                                                  # (rbc.hold.HoldIntegrator, or the device)
 
 ``command`` may be called any number of times at any (t, x) — at Runge–Kutta stages when
 the law lives inside the integrator, again while recording — and must return the same

@@ -298,33 +298,18 @@ def simulate(
         atol_x = tolerances(n, atol, choice.method)
         X, outputs = loop.continuous(x0, t_out, max_step, rtol, atol_x)
     else:
-        every = _ticks_per_output(output_dt, control_period)
-        measure = None if sensor is None or sensor.ideal else sensor.sensor(n).measure
-        tick.reset(0.0, x0[:n].copy(), x0[n:].copy())
-        if device is not None:
-            device.reset()
         hold = HoldIntegrator(
             plant, choice.method, max_step=max_step, rtol=rtol, atol=atol, disturbance=disturbance
         )
-        X, outputs = loop.sampled(x0, duration, control_period, every, hold, measure, device)
-        X, outputs = X[: t_out.size], outputs[: t_out.size]
+        every = _ticks_per_output(output_dt, control_period)
+        X, outputs = loop.sampled(x0, t_out, control_period, every, hold, sensor, device)
     loop.bar.close()
     seen = loop.seen[: t_out.size] if loop.seen else None
+    faults = 0 if device is None else device.faults
     return _record(
-        plant,
-        reference,
-        t_out,
-        X,
-        outputs,
-        controller.recoveries,
-        tick.evaluations,
-        controller.effort_limit,
-        joint_names,
-        seen,
-        tick.flagged,
-        0 if device is None else device.faults,
-        choice.method,
-    )
+        plant, reference, t_out, X, outputs, controller.recoveries, tick.evaluations,
+        controller.effort_limit, joint_names, seen, tick.flagged, faults, choice.method,
+    )  # fmt: skip
 
 
 def _check_arguments(n, x0, duration, output_dt, control_period, sensor, device, estimator):
@@ -445,13 +430,17 @@ class _Loop:
             self.advance(t)
         return np.array(states), outputs
 
-    def sampled(self, x0, duration, period, every, hold: HoldIntegrator, measure, device):
+    def sampled(self, x0, t_out, period, every, hold: HoldIntegrator, sensor, device):
         """Zero-order-hold loop: one controller tick, then the plant over the hold interval.
 
-        Returns the states and the controller outputs at every ``every``-th tick.
+        Returns the states and the controller outputs on ``t_out`` (every ``every``-th tick).
         """
         n, tick = self.n, self.tick
-        steps = round(duration / period)
+        measure = None if sensor is None or sensor.ideal else sensor.sensor(n).measure
+        tick.reset(0.0, x0[:n].copy(), x0[n:].copy())
+        if device is not None:
+            device.reset()
+        steps = round(float(t_out[-1]) / period)
         # the reference on the whole tick grid at once (vectorised), checked once
         t_ticks = np.arange(steps + 1) * period
         ticks = self.reference.evaluate(t_ticks)
@@ -486,7 +475,7 @@ class _Loop:
             t1 = (k + 1) * period
             x = hold.advance(t0, t1, x, out.u, actuator)
             self.advance(t1)
-        return np.array(states), outputs
+        return np.array(states)[: t_out.size], outputs[: t_out.size]
 
 
 def _record(
