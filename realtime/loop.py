@@ -6,8 +6,8 @@ k − 1 (``phase`` φ, default 0.05), and its **deadline** is t₀ + k T, when t
 applies the command of tick k. Deadlines are absolute: the loop sleeps until ``spin``
 before the release, then spins (:func:`realtime.clock.sleep_until`), so a late tick never
 shifts the later ones. The control time of tick k is t_k = k T — the instant its command
-acts, as in :func:`rbc.simulation.simulate` — and its measurement is stamped (k − d) T for
-a device delay of d ticks.
+acts, as in :func:`rbc.simulation.simulate` — and its measurement is stamped max(k − d, 0) T
+for a device delay of d ≥ 1 ticks, as offline (early on, the device's first sample).
 
 :func:`run_loop` is the scheduler — timing, the late / missed / skip rules, signals, the
 device's read and write; what a tick computes is :mod:`realtime.stages`, on the control tick
