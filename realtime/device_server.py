@@ -81,6 +81,18 @@ class Backend(Protocol):
         """Release the hardware (or nothing)."""
 
 
+def sample_status(enabled: bool, frozen: bool, fault: bool) -> Status:
+    """A sample's state bits: ENABLED, FROZEN (the plant held), FAULT (the backend's flag)."""
+    status = Status(0)
+    if enabled:
+        status |= Status.ENABLED
+    if frozen:
+        status |= Status.FROZEN
+    if fault:
+        status |= Status.FAULT
+    return status
+
+
 class DeviceServer:
     """The clocked device loop of the module docstring.
 
@@ -244,13 +256,7 @@ class DeviceServer:
                 t = tick * P * 1e-9
                 u, command_status = self.command_for(tick)  # its seq goes with the sample
                 stamp, counts, valid, tau, truth, fault = self.backend.sample(tick, t, frozen)
-                status |= command_status | self.sticky
-                if self.enabled:
-                    status |= Status.ENABLED
-                if frozen:
-                    status |= Status.FROZEN
-                if fault:
-                    status |= Status.FAULT
+                status |= command_status | self.sticky | sample_status(self.enabled, frozen, fault)
                 last = (tick, round(stamp * 1e9), valid, counts, tau, truth)
                 self.send(tick, round(stamp * 1e9), status, valid, counts, tau, truth)
                 self.backend.actuate(t, (tick + 1) * P * 1e-9, u, frozen)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from realtime.device_server import IDLE_OFFSET_NS, Backend
+from realtime.device_server import IDLE_OFFSET_NS, Backend, sample_status
 from realtime.interface import DeviceReading
 from realtime.protocol import Status
 
@@ -108,24 +108,10 @@ class VirtualDevice:
         t = tick * self.period_ns * 1e-9
         u, status = self._command_for(tick)
         stamp, counts, valid, tau, truth, fault = self.backend.sample(tick, t, frozen)
-        if self.enabled:
-            status |= Status.ENABLED
-        if frozen:
-            status |= Status.FROZEN
-        if fault:
-            status |= Status.FAULT
-        self.latest = DeviceReading(
-            seq=tick,
-            t=round(stamp * 1e9) * 1e-9,
-            q=counts * self.backend.lsb,
-            valid=valid,
-            status=status,
-            fresh=True,
-            received_ns=now,
-            tau=tau,
-            truth=truth,
-            command_seq=self.command_seq,
-        )
+        status |= sample_status(self.enabled, frozen, fault)
+        q, stamp = counts * self.backend.lsb, round(stamp * 1e9) * 1e-9  # as the link decodes
+        reading = (tick, stamp, q, valid, status, True, now, tau, truth, self.command_seq)
+        self.latest = DeviceReading(*reading)
         self.backend.actuate(t, (tick + 1) * self.period_ns * 1e-9, u, frozen)
 
     def read(self, wait_until_ns: int | None = None) -> DeviceReading:

@@ -38,30 +38,25 @@ from tests.test_simulation import STIFF_URDF, HeldEffort
 PERIOD, TICKS = OSL.period, 300
 
 
-class RecordedLaw:
-    """Wraps a law: its ``command`` and ``update`` calls go into ``calls``."""
+def recorded(law):
+    """``law``, its ``command`` and ``update`` calls recorded in ``law.calls`` (copies too)."""
 
-    def __init__(self, law) -> None:
-        self.law, self.calls = law, []
+    class Recorded(type(law)):
+        def command(self, t, q, v, ref):
+            out = super().command(t, q, v, ref)
+            self.calls.append(("command", t, np.array(q), np.array(v), out.u.copy()))
+            return out
 
-    def __getattr__(self, name):
-        if name in ("law", "calls"):  # not yet set (a copy being made)
-            raise AttributeError(name)
-        return getattr(self.law, name)
+        def update(self, t, q, v, ref, out) -> None:
+            self.calls.append(("update", t, np.array(q), np.array(v), out.u.copy()))
+            super().update(t, q, v, ref, out)
 
-    def command(self, t, q, v, ref):
-        """The wrapped law's command, recorded."""
-        out = self.law.command(t, q, v, ref)
-        self.calls.append(("command", t, np.array(q), np.array(v), out.u.copy()))
-        return out
-
-    def update(self, t, q, v, ref, out) -> None:
-        """Recorded, then the wrapped law's update."""
-        self.calls.append(("update", t, np.array(q), np.array(v), out.u.copy()))
-        self.law.update(t, q, v, ref, out)
+    law.__class__ = Recorded
+    law.calls = []
+    return law
 
 
-def _updates(law: RecordedLaw) -> list:
+def _updates(law) -> list:
     return [c for c in law.calls if c[0] == "update"]
 
 
@@ -76,8 +71,8 @@ def leg_runs():
         leg_setup(robot, reference, duration, tuning=tuning), ilc_dt=PERIOD, defer_gain=True
     )
 
-    def law() -> RecordedLaw:
-        return RecordedLaw(build_controller(pd_sdre_name(True), setup))
+    def law():
+        return recorded(build_controller(pd_sdre_name(True), setup))
 
     def plant():
         plant_robot = leg_model()
@@ -323,8 +318,7 @@ def test_the_loop_reaches_the_law_only_through_the_one_tick(through_tick, stiff)
 @pytest.fixture(scope="module")
 def stiff(tmp_path_factory) -> RobotModel:
     """The stiff rotor of ``tests/test_simulation.py`` (relaxation in 0.1 µs)."""
-    path = tmp_path_factory.mktemp("stiff") / "stiff.urdf"
-    path.write_text(STIFF_URDF)
+    (path := tmp_path_factory.mktemp("stiff") / "stiff.urdf").write_text(STIFF_URDF)
     return RobotModel.from_urdf(path)
 
 
