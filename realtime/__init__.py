@@ -15,7 +15,11 @@ as :class:`rbc.control.ControlLaw` objects):
 * :mod:`realtime.flight_log` / :mod:`realtime.log_writer` — the Parquet flight log and
   its writer process;
 * :mod:`realtime.tap` — the latest state for a viewer process;
-* :mod:`realtime.loop` — :func:`run_loop`;
+* :mod:`realtime.loop` — :func:`run_loop`, the scheduler;
+* :mod:`realtime.stages` — what a loop tick computes (on :class:`rbc.tick.ControlTick`) and
+  where its numbers go;
+* :mod:`realtime.inprocess` — a virtual clock and an in-process device: the loop without
+  real time;
 * :mod:`realtime.session` — :func:`run_session` (start to safe stop) and its summary.
 
 Names are imported lazily (PEP 562), so that ``python -m realtime.osl_bridge`` in the SDK's
