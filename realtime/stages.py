@@ -29,7 +29,6 @@ from realtime.safety import Rule, SafetySupervisor
 
 __all__ = [
     "TAP_EVERY",
-    "Accepted",
     "LoopTick",
     "ReferenceGrid",
     "TickOutputs",
@@ -74,16 +73,6 @@ class ReferenceGrid(NamedTuple):
         """The sample of tick ``k`` (the last one after the grid's end)."""
         i = min(k, self.r.shape[0] - 1)
         return ReferenceSample(self.r[i], self.rd[i], self.rdd[i])
-
-
-class Accepted(NamedTuple):
-    """A tick whose command the supervisor passed: the law's update arguments."""
-
-    t: float
-    q: np.ndarray
-    v: np.ndarray
-    ref: ReferenceSample
-    out: ControlOutput
 
 
 class TickTimes(NamedTuple):
@@ -178,6 +167,7 @@ class LoopTick:
         self.estimator = estimator
         self.supervisor = supervisor
         self.grid = grid
+        self.last = grid.r.shape[0] - 1
 
     def start(self, first: DeviceReading, q0: np.ndarray, v0: np.ndarray, T: float):
         """Warm up, reset law, estimator and supervisor, and compute tick 0's command.
@@ -247,8 +237,9 @@ class LoopTick:
         supervisor = self.supervisor
         if not supervisor.running:  # the safe mode does not use the estimate
             return None
+        measurement = Measurement(reading.t, reading.q, None, reading.valid)
         try:
-            estimate = self.tick.estimate(_measurement(reading), u_prev, reading.truth)
+            estimate = self.tick.estimate(measurement, u_prev, reading.truth)
         except Exception as exc:  # the estimator failed: stop safely, say why
             supervisor.trip(k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}")
             return None
@@ -257,19 +248,22 @@ class LoopTick:
 
     def command(
         self, k: int, t: float, estimate: Estimate | None, late: bool, u_prev: np.ndarray
-    ) -> tuple[np.ndarray | None, ControlOutput | None, Accepted | None]:
+    ) -> tuple[np.ndarray | None, ControlOutput | None, tuple | None]:
         """The law's pure command through the supervisor, or the held one on a late tick.
 
         Returns:
             (what to write, or None for the scheduler to ask the safe mode; the law's
-            output or None; the update's arguments when the supervisor passed it).
+            output or None; the update's arguments (t, q̂, q̂̇, ref, output) when the
+            supervisor passed it — a plain tuple: this is the deadline's path).
         """
         supervisor = self.supervisor
         if not supervisor.running:
             return None, None, None
         if late:  # hold the last command, no command or update on stale timing
             return u_prev, None, None
-        ref = self.grid.at(k)
+        i = k if k < self.last else self.last  # the grid's last sample after its end
+        grid = self.grid
+        ref = ReferenceSample(grid.r[i], grid.rd[i], grid.rdd[i])
         try:
             out = self.tick.command(t, estimate.q, estimate.v, ref, k)
             u = supervisor.filter_command(k, t, out)
@@ -278,17 +272,23 @@ class LoopTick:
             return None, None, None
         if u is None:
             return None, out, None
-        return u, out, Accepted(t, estimate.q, estimate.v, ref, out)
+        return u, out, (t, estimate.q, estimate.v, ref, out)
 
-    def update(self, k: int, accepted: Accepted | None, estimate: Estimate | None) -> None:
-        """The law's update after the write (off the deadline); a failure trips ``exception``."""
+    def update(self, k: int, accepted: tuple | None, estimate: Estimate | None) -> None:
+        """The law's update after the write (off the deadline); a failure trips ``exception``.
+
+        Args:
+            k: The tick.
+            accepted: (t, q̂, q̂̇, ref, output) of :meth:`command`, or None (no update).
+            estimate: The tick's estimate (for the trip's record).
+        """
         if accepted is None:
             return
         try:
             self.tick.update(*accepted)
         except Exception as exc:  # as a failed command: stop safely, say why
             self.supervisor.trip(
-                k, accepted.t, Rule.EXCEPTION, f"law: {type(exc).__name__}: {exc}", estimate
+                k, accepted[0], Rule.EXCEPTION, f"law: {type(exc).__name__}: {exc}", estimate
             )
 
 
