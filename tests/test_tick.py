@@ -60,15 +60,20 @@ def _updates(law) -> list:
     return [c for c in law.calls if c[0] == "update"]
 
 
-@pytest.fixture(scope="module")
-def leg_runs():
-    """The leg offline and through the real-time loop, from the same builders."""
+@pytest.fixture(scope="module", params=[("ekf", True), ("ekf", False)], ids=str)
+def leg_runs(request):
+    """The leg offline and through the real-time loop, from the same builders.
+
+    Parameters: (estimator, gain deferred to the update — the real-time default — or
+    solved in the command, the offline law's timing).
+    """
+    name, defer = request.param
     robot = leg_model()
     reference = blended_reference(strides=1)
     duration = TICKS * PERIOD
     tuning = device_tuning(robot, reference(0.0)[0], OSL)  # Table 2's race the knee's limit
     setup = dataclasses.replace(
-        leg_setup(robot, reference, duration, tuning=tuning), ilc_dt=PERIOD, defer_gain=True
+        leg_setup(robot, reference, duration, tuning=tuning), ilc_dt=PERIOD, defer_gain=defer
     )
 
     def law():
@@ -90,7 +95,7 @@ def leg_runs():
         duration,
         control_period=PERIOD,
         device=OSL.device(plant_robot),
-        estimator=make_estimator("ekf", robot, OSL, belt(robot)),
+        estimator=make_estimator(name, robot, OSL, belt(robot)),
     )
     online = law()
     plant_robot, leg_plant = plant()
@@ -103,7 +108,7 @@ def leg_runs():
         reference,
         SafetySupervisor(robot, OSL, SafetyConfig(watchdog=0.1)),
         LoopConfig(period=PERIOD, duration=duration, freeze_gc=False, cpu_latency=False),
-        estimator=make_estimator("ekf", robot, OSL, belt(robot)),
+        estimator=make_estimator(name, robot, OSL, belt(robot)),
         initial_state=X_INITIAL,
         clock=clock,
     )
