@@ -1,0 +1,509 @@
+"""MuJoCo as an independent plant, compiled from the same URDF as the controller's model.
+
+Every other plant of the framework is the controller's own Pinocchio model. :class:`MujocoPlant`
+is a second engine: MuJoCo compiles the robot's URDF file itself (``mujoco.MjSpec.from_file``),
+and the plant steps MuJoCo's own integrator over each hold interval
+(:class:`rbc.hold.SelfSteppingPlant`: :class:`rbc.hold.HoldIntegrator` hands it the interval and
+the effort profile). Pinocchio stays the controller's and the estimator's model and the default
+plant (:class:`rbc.plant.RigidBodyPlant`).
+
+**Joint map** (:class:`JointMap`, by joint name). The framework's coordinates are the driving
+joints of :class:`rbc.model.RobotModel` (one per joint; a continuous joint is its unwrapped
+angle, as MuJoCo's unlimited hinge is). MuJoCo keeps a mimic joint as a joint of its own,
+coupled by the equality constraint its URDF parser makes (q_mimic = k q_driver + c);
+:data:`EQUALITY_SOLREF_STEPS` and :data:`STIFF_SOLIMP` make it stiff. A state maps as
+q_mj = G q + c, v_mj = G v (G the coupling, shape (nv_mj, n)); back by reading the drivers.
+
+**From the URDF** (read by MuJoCo's parser, checked against the RobotModel by the tests):
+damping → ``dof_damping`` (applied by MuJoCo, implicitly under ``implicitfast``), friction →
+``dof_frictionloss``, effort limits → ``jnt_actfrcrange`` (replaced by the RobotModel's
+``effort_limit``, which a tuning may have changed; one motor per driving joint carries τ).
+Armature is not a URDF tag: the RobotModel's ``armature`` goes to the driver's
+``dof_armature``. Position limits are off by default (the Pinocchio plant has no end stops;
+``joint_limits=True`` keeps MuJoCo's).
+
+**Friction** (:data:`FRICTION_LAWS`): ``"smooth"`` (default) is the framework's law
+f · tanh(q̇) per MuJoCo joint (a mimic joint's on its own velocity, as
+:meth:`rbc.model.RobotModel.joint_friction`), applied as a generalized force evaluated at
+each MuJoCo step's start; ``"dry"`` is MuJoCo's ``frictionloss``, a dry-friction constraint
+(stiction), which is not the framework's law.
+
+**Contact** (:data:`CONTACT_MODES`) with a :class:`rbc.contact.PlaneContact` (the belt):
+
+* ``"force"``: the framework's belt spring, F_Z = k_b d, F_X = β F_Z at the contact frame,
+  applied as the contact's generalized force Jᵀf (``qfrc_applied``) evaluated at each
+  MuJoCo step's start. Only the integrator differs from the Pinocchio plant.
+* ``"mujoco"``: MuJoCo's own soft contact. A sphere of radius :data:`FOOT_RADIUS` at the
+  contact frame (on the body of its parent joint) touches a belt box whose top is at
+  ``height − FOOT_RADIUS`` (so that the sphere's penetration equals the frame's depth below
+  the plane, as for the spring). The belt is a body on a slide joint along the belt
+  direction, its velocity held at ``belt_speed`` (and its position reset each interval: the
+  box is translation invariant). Friction: Coulomb, μ = β (condim 3, pyramidal cone).
+  solref/solimp from the belt's stiffness k_b [N/m] and damping b_b [N s/m]: with
+  solimp d = dmin = dmax (:data:`STIFF_SOLIMP`, d = 0.9999) and MuJoCo's direct solref
+  (−K, −B), the constraint gives the penetration r the dynamics
+  r̈ = −B ṙ − K r + (1 − d) a₀ (a₀: unconstrained acceleration), a mass-normalised
+  spring-damper; with the contact's effective mass m_eff = 1 / (J_z M⁻¹ J_zᵀ) at the
+  interval's start, **K = k_b / m_eff, B = b_b / m_eff** reproduce the belt's natural
+  frequency √(k_b / m_eff) and its damping; re-set every hold interval. Unlike the spring,
+  MuJoCo's constraint also cancels the load (a₀), so a standing foot sinks by (1 − d) a₀ / K
+  rather than F / k_b: a different contact law, which is the point of this mode.
+
+**Integrator and step** (:class:`MujocoOptions`): ``implicitfast`` at 1e-4 s by default,
+the choice of the cross-check (tests/test_mujoco_plant.py): the joint damping is integrated
+implicitly (the stiff fixtures are stable), and 10 steps per 1 ms tick resolve the belt
+(√(k_b / m_eff) ≈ 30–90 rad/s). Forces the plant adds (τ, smooth friction, the spring) are
+held over each MuJoCo step.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from rbc.contact import ContactForce, PlaneContact
+from rbc.exceptions import ChoiceError, JointNotFoundError, ParameterError
+from rbc.model import RobotModel
+from rbc.tick import check_finite
+
+__all__ = [
+    "CONTACT_MODES",
+    "FOOT_RADIUS",
+    "FRICTION_LAWS",
+    "INTEGRATORS",
+    "JointMap",
+    "MujocoOptions",
+    "MujocoPlant",
+    "belt_solref",
+    "build_model",
+    "joint_map",
+]
+
+#: An effort profile over an interval: τ(t, x) [N or N m], shape (n,) (as rbc.hold's).
+Effort = Callable[[float, np.ndarray], np.ndarray]
+
+#: MuJoCo integrators by name.
+INTEGRATORS = {
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+#: Joint friction laws of the plant (module docstring).
+FRICTION_LAWS = ("smooth", "dry")
+
+#: Contact modes with a plane contact (module docstring).
+CONTACT_MODES = ("force", "mujoco")
+
+#: Radius of the contact sphere of mode ``"mujoco"`` [m].
+FOOT_RADIUS = 0.01
+
+#: solimp of the mimic equality constraints and of the belt contact: d = 0.9999 (MuJoCo's
+#: largest impedance), constant over the violation.
+STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+
+#: Time constant of the mimic equality constraints, in MuJoCo steps (MuJoCo asks ≥ 2).
+EQUALITY_SOLREF_STEPS = 2.0
+
+#: Half extents of the belt box [m] (length along and across the belt, thickness).
+BELT_BOX = (50.0, 5.0, 0.05)
+
+#: Mass of the belt body [kg] (its velocity is re-set every step; the mass only keeps the
+#: contact's reaction on it negligible within a step).
+BELT_MASS = 1.0e4
+
+
+@dataclass(frozen=True)
+class MujocoOptions:
+    """How MuJoCo integrates the plant.
+
+    Attributes:
+        integrator: One of :data:`INTEGRATORS`.
+        timestep: MuJoCo's step [s], > 0 (a hold interval takes whole steps; the last one
+            is shortened to end on the interval).
+        friction: One of :data:`FRICTION_LAWS`.
+        joint_limits: Keep the URDF's position limits as MuJoCo limit constraints.
+    """
+
+    integrator: str = "implicitfast"
+    timestep: float = 1e-4
+    friction: str = "smooth"
+    joint_limits: bool = False
+
+    def __post_init__(self) -> None:
+        if self.integrator not in INTEGRATORS:
+            raise ChoiceError("MuJoCo integrator", self.integrator, list(INTEGRATORS))
+        if self.friction not in FRICTION_LAWS:
+            raise ChoiceError("joint friction law", self.friction, list(FRICTION_LAWS))
+        if not (np.isfinite(self.timestep) and self.timestep > 0.0):
+            raise ParameterError(f"MuJoCo timestep must be > 0 s, got {self.timestep}")
+
+
+class JointMap(NamedTuple):
+    """The framework's coordinates q (n,) in MuJoCo's qpos/qvel (mimic joints coupled).
+
+    Attributes:
+        names: The driving joints, in the RobotModel's order.
+        qpos: Index in MuJoCo's qpos of each driving joint, shape (n,).
+        dof: Index in MuJoCo's qvel of each driving joint, shape (n,).
+        coupling: G, shape (nv_mj, n): v_mj = G v (1 for a driver, k for its mimics).
+        offset: c, shape (nq_mj,): q_mj = G q + c (a mimic's offset; 0 elsewhere).
+    """
+
+    names: tuple[str, ...]
+    qpos: np.ndarray
+    dof: np.ndarray
+    coupling: np.ndarray
+    offset: np.ndarray
+
+    def to_mujoco(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, qvel) of MuJoCo's robot joints from the framework's (q, v)."""
+        return self.coupling @ q + self.offset, self.coupling @ v
+
+    def from_mujoco(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+        """The framework's state x = (q, v), shape (2n,), from MuJoCo's qpos, qvel."""
+        return np.concatenate([qpos[self.qpos], qvel[self.dof]])
+
+
+def joint_map(robot: RobotModel, model: mujoco.MjModel) -> JointMap:
+    """The map of ``robot``'s driving joints (and mimic joints) onto MuJoCo's ``model``.
+
+    Raises:
+        JointNotFoundError: A joint of the robot that MuJoCo's model does not have.
+        ParameterError: A MuJoCo joint that is not a hinge or a slide (one coordinate).
+    """
+    names = [model.joint(j).name for j in range(model.njnt)]
+
+    def index(name: str) -> int:
+        if name not in names:
+            raise JointNotFoundError(name, names)
+        j = names.index(name)
+        if int(model.jnt_type[j]) not in (
+            int(mujoco.mjtJoint.mjJNT_HINGE),
+            int(mujoco.mjtJoint.mjJNT_SLIDE),
+        ):
+            raise ParameterError(f"MuJoCo joint {name!r} is not a hinge or slide joint")
+        return j
+
+    G = np.zeros((model.nv, robot.n))
+    offset = np.zeros(model.nq)
+    qpos, dof = [], []
+    for k, name in enumerate(robot.joint_names):
+        j = index(name)
+        qpos.append(int(model.jnt_qposadr[j]))
+        dof.append(int(model.jnt_dofadr[j]))
+        G[dof[-1], k] = 1.0
+    for mimic in robot.mimics:
+        j = index(mimic.name)
+        driver = robot.joint_names.index(mimic.driver) if mimic.driver in robot.joint_names else 0
+        if mimic.name in robot.joint_names:  # a stand-in coordinate (coupled_model)
+            continue
+        G[model.jnt_dofadr[j], driver] = mimic.multiplier
+        offset[model.jnt_qposadr[j]] = mimic.offset
+    return JointMap(tuple(robot.joint_names), np.array(qpos), np.array(dof), G, offset)
+
+
+def belt_solref(stiffness: float, damping: float, effective_mass: float) -> tuple[float, float]:
+    """MuJoCo's direct solref (−K, −B) of a belt k_b [N/m], b_b [N s/m] under m_eff [kg].
+
+    K = k_b / m_eff [1/s²], B = b_b / m_eff [1/s] (module docstring: with solimp d = dmin =
+    dmax the penetration obeys r̈ = −B ṙ − K r + (1 − d) a₀).
+    """
+    if not effective_mass > 0.0:
+        raise ParameterError(f"contact effective mass must be > 0 kg, got {effective_mass}")
+    return -stiffness / effective_mass, -damping / effective_mass
+
+
+def _spec(robot: RobotModel, options: MujocoOptions) -> mujoco.MjSpec:
+    """The URDF compiled by MuJoCo's parser, with the options, armature and effort limits."""
+    if robot.path is None:
+        raise ParameterError("a MuJoCo plant needs a RobotModel loaded from a URDF file")
+    spec = mujoco.MjSpec.from_file(str(robot.path))
+    spec.option.timestep = options.timestep
+    spec.option.integrator = INTEGRATORS[options.integrator]
+    joints = {j.name: j for j in spec.joints}
+    for k, name in enumerate(robot.joint_names):
+        joint = joints[name]
+        joint.armature = float(robot.armature[k])
+        limit = float(robot.effort_limit[k])
+        bounded = np.isfinite(limit) and limit > 0.0
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE if bounded else 0
+        if bounded:
+            joint.actfrcrange = [-limit, limit]
+        motor = spec.add_actuator(name=f"motor_{name}", target=name)
+        motor.trntype = mujoco.mjtTrn.mjTRN_JOINT
+    for joint in spec.joints:
+        if not options.joint_limits:
+            joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+    step = EQUALITY_SOLREF_STEPS * options.timestep
+    for eq in spec.equalities:
+        eq.solref = [step, 1.0]
+        eq.solimp = list(STIFF_SOLIMP)
+    return spec
+
+
+def _add_belt(spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact) -> None:
+    """The foot sphere at the contact frame and the belt box on its slide joint (mode b)."""
+    frame = robot.model.frames[contact.frame_id]
+    parent = robot.model.names[frame.parentJoint]
+    if frame.parentJoint == 0:
+        raise ParameterError(f"contact frame {contact.frame!r} does not move with a joint")
+    body = next(j.parent for j in spec.joints if j.name == parent)
+    friction = [contact.friction_coefficient, 0.0, 0.0]
+    pos = np.array(frame.placement.translation)
+    body.add_site(name="rbc_foot", pos=pos)
+    body.add_geom(
+        name="rbc_foot", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[FOOT_RADIUS, 0, 0], pos=pos,
+        contype=2, conaffinity=0, condim=3, friction=friction, solimp=list(STIFF_SOLIMP),
+        mass=0.0,
+    )  # fmt: skip
+    half = BELT_BOX
+    top = contact.height - FOOT_RADIUS
+    belt = spec.worldbody.add_body(name="rbc_belt", pos=[0.0, 0.0, top - half[2]])
+    d = contact.belt_direction
+    belt.add_joint(name="rbc_belt", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=list(d))
+    angle = np.arctan2(d[1], d[0])  # the box's long side along the belt
+    belt.add_geom(
+        name="rbc_belt", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
+        quat=[np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)], contype=0, conaffinity=2,
+        condim=3, friction=friction, solimp=list(STIFF_SOLIMP), mass=BELT_MASS,
+    )  # fmt: skip
+
+
+def build_model(
+    robot: RobotModel,
+    options: MujocoOptions | None = None,
+    contact: PlaneContact | None = None,
+    mode: str = "force",
+) -> mujoco.MjModel:
+    """MuJoCo's model of ``robot`` from its URDF file (module docstring).
+
+    Args:
+        robot: The robot (its ``path``, armature and effort limits are used).
+        options: Integrator, step, friction law, joint limits (default :class:`MujocoOptions`).
+        contact: The belt; it enters the MuJoCo model in mode ``"mujoco"`` only.
+        mode: One of :data:`CONTACT_MODES`.
+
+    Raises:
+        ChoiceError: For an unknown mode.
+        ParameterError: A robot without a URDF path, or a contact frame fixed to the world.
+    """
+    options = options or MujocoOptions()
+    if mode not in CONTACT_MODES:
+        raise ChoiceError("contact mode", mode, list(CONTACT_MODES))
+    spec = _spec(robot, options)
+    if contact is not None and mode == "mujoco":
+        _add_belt(spec, robot, contact)
+    return spec.compile()
+
+
+class MujocoPlant:
+    """A URDF robot integrated by MuJoCo, with an optional belt (module docstring).
+
+    Args:
+        robot: The robot (the MuJoCo model is compiled from ``robot.path``).
+        contact: The belt (a :class:`rbc.contact.PlaneContact` of ``robot``), or None.
+        mode: How the belt acts, one of :data:`CONTACT_MODES`.
+        belt_speed: Speed of the belt along its direction [m/s] (mode ``"mujoco"``).
+        belt_damping: Damping b_b of the belt [N s/m] (mode ``"mujoco"``; Table 1's has none).
+        options: Integrator, step, friction law and joint limits.
+
+    Attributes:
+        model, data: MuJoCo's ``MjModel`` and ``MjData``.
+        map: The :class:`JointMap`.
+        n: Degrees of freedom of the framework's coordinates.
+        friction: Smooth-friction coefficients f per MuJoCo dof (the URDF's), shape (nv_mj,).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        contact: PlaneContact | None = None,
+        *,
+        mode: str = "force",
+        belt_speed: float = 0.0,
+        belt_damping: float = 0.0,
+        options: MujocoOptions | None = None,
+    ) -> None:
+        self.options = options or MujocoOptions()
+        self.robot = robot
+        self.contact = contact
+        self.mode = mode
+        self.model = build_model(robot, self.options, contact, mode)
+        self.data = mujoco.MjData(self.model)
+        self.map = joint_map(robot, self.model)
+        self.n = robot.n
+        self.belt_speed = float(belt_speed)
+        self.belt_damping = float(belt_damping)
+        self.friction = np.zeros(self.model.nv)
+        if self.options.friction == "smooth":  # the plant applies f tanh(q̇) itself
+            self.friction[:] = self.model.dof_frictionloss
+            self.model.dof_frictionloss[:] = 0.0
+        self._belt = None
+        self._foot_geom = self._belt_geom = -1
+        self._contacts: dict[bytes, ContactForce] = {}
+        if contact is not None and mode == "mujoco":
+            self._belt = int(self.model.jnt_dofadr[self.model.joint("rbc_belt").id])
+            self._belt_qpos = int(self.model.jnt_qposadr[self.model.joint("rbc_belt").id])
+            self._foot_geom = self.model.geom("rbc_foot").id
+            self._belt_geom = self.model.geom("rbc_belt").id
+            self._site = self.model.site("rbc_foot").id
+
+    # ------------------------------------------------------------------ state
+    def set_state(self, x: np.ndarray) -> None:
+        """Put the framework's state x = (q, v), shape (2n,), into MuJoCo's data."""
+        n, data = self.n, self.data
+        qpos, qvel = self.map.to_mujoco(x[:n], x[n:])
+        rq, rv = self._robot_sizes()
+        data.qpos[:rq] = qpos[:rq]
+        data.qvel[:rv] = qvel[:rv]
+        if self._belt is not None:
+            data.qpos[self._belt_qpos] = 0.0
+            data.qvel[self._belt] = self.belt_speed
+
+    def _robot_sizes(self) -> tuple[int, int]:
+        """The qpos and qvel entries of the robot (the belt's joint comes after them)."""
+        if self._belt is None:
+            return self.model.nq, self.model.nv
+        return self._belt_qpos, self._belt
+
+    def state(self) -> np.ndarray:
+        """The framework's state x = (q, v), shape (2n,), from MuJoCo's data."""
+        return self.map.from_mujoco(self.data.qpos, self.data.qvel)
+
+    # ------------------------------------------------------------- the plant
+    @contextlib.contextmanager
+    def _forces(self, effort: Effort):
+        """MuJoCo's control and passive callbacks for the block (τ, friction, the spring).
+
+        τ(t, x) goes into ``ctrl``; −f tanh(q̇_mj) (and in mode ``"force"`` the spring's
+        Jᵀf) into ``qfrc_passive``. MuJoCo calls them at every evaluation of the dynamics
+        (each RK4 stage) with the stage's time and state, so these forces are integrated at
+        the integrator's order.
+        The callbacks are MuJoCo's global ones: one plant steps at a time in a process.
+        """
+        spring = self.contact if self.mode == "force" else None
+        dof, friction, state = self.map.dof, self.friction, self.map.from_mujoco
+
+        def control(m, d) -> None:
+            d.ctrl[:] = effort(d.time, state(d.qpos, d.qvel))
+
+        def passive(m, d) -> None:
+            d.qfrc_passive[:] -= friction * np.tanh(d.qvel)
+            if spring is not None:
+                d.qfrc_passive[dof] += spring.force(d.qpos[self.map.qpos]).generalized
+
+        mujoco.set_mjcb_control(control)
+        mujoco.set_mjcb_passive(passive)
+        try:
+            yield
+        finally:
+            mujoco.set_mjcb_control(None)
+            mujoco.set_mjcb_passive(None)
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """MuJoCo's q̈ of the driving joints at (q, v) under ``tau``, shape (n,) (mj_forward)."""
+        self.set_state(np.concatenate([q, v]))
+        tau = np.asarray(tau, dtype=float)
+        with self._forces(lambda t, x: tau):
+            mujoco.mj_forward(self.model, self.data)
+        return self.data.qacc[self.map.dof].copy()
+
+    def hold_interval(self, t0: float, t1: float, x: np.ndarray, effort: Effort) -> np.ndarray:
+        """The state at ``t1`` from ``x`` at ``t0`` [s]: MuJoCo steps under τ(t, x).
+
+        Whole steps of ``options.timestep``, the last one shortened to end at ``t1``; τ, the
+        smooth friction and the spring are evaluated by MuJoCo's integrator
+        (:meth:`_forces`). In mode ``"mujoco"`` the belt's solref is set from the effective
+        mass at ``t0`` and its velocity re-set to ``belt_speed`` every step.
+        """
+        model, data = self.model, self.data
+        self.set_state(x)
+        data.time = t0
+        if self._belt is not None:
+            self._set_belt_solref()
+        h = self.options.timestep
+        steps = max(int(np.ceil((t1 - t0) / h - 1e-9)), 1)
+        with self._forces(effort):
+            for k in range(steps):
+                model.opt.timestep = t1 - (t0 + k * h) if k == steps - 1 else h
+                if self._belt is not None:
+                    data.qvel[self._belt] = self.belt_speed
+                mujoco.mj_step(model, data)
+        model.opt.timestep = h
+        x1 = self.state()
+        check_finite("state", t1, x1)
+        if self._belt is not None:
+            self._remember_contact(x1)
+        return x1
+
+    def contact_force(self, q: np.ndarray) -> ContactForce | None:
+        """The contact at ``q``: the spring (mode ``"force"``), MuJoCo's (mode ``"mujoco"``).
+
+        In mode ``"mujoco"`` the force is the one MuJoCo computed at the end of the hold
+        interval that reached ``q``; at any other ``q`` (e.g. the initial state) MuJoCo's
+        contact at rest (v = 0, τ = 0) there.
+        """
+        if self.contact is None:
+            return None
+        if self.mode == "force":
+            return self.contact.force(q)
+        q = np.asarray(q, dtype=float)
+        known = self._contacts.get(q.tobytes())
+        if known is not None:
+            return known
+        x = np.concatenate([q, np.zeros(self.n)])
+        self.set_state(x)
+        with self._forces(lambda t, x: np.zeros(self.n)):
+            mujoco.mj_forward(self.model, self.data)
+        return self._mujoco_contact(q)
+
+    # ----------------------------------------------------------- MuJoCo contact
+    def effective_mass(self) -> float:
+        """m_eff = 1 / (J_z M⁻¹ J_zᵀ) of the foot site in MuJoCo's data [kg] (after forward)."""
+        model, data = self.model, self.data
+        jacp = np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, data, jacp, None, self._site)
+        Jz = jacp[2:3].copy()
+        out = np.zeros_like(Jz)
+        mujoco.mj_solveM(model, data, out, Jz)
+        return 1.0 / float(Jz @ out.T)
+
+    def _set_belt_solref(self) -> None:
+        mujoco.mj_forward(self.model, self.data)
+        solref = belt_solref(self.contact.stiffness, self.belt_damping, self.effective_mass())
+        self.model.geom_solref[self._foot_geom] = solref
+        self.model.geom_solref[self._belt_geom] = solref
+
+    def _remember_contact(self, x: np.ndarray) -> None:
+        """MuJoCo's contact at the interval's end (its data: positions, contacts, efc_force)."""
+        q = x[: self.n].copy()
+        if len(self._contacts) > 200_000:
+            self._contacts.clear()
+        self._contacts[q.tobytes()] = self._mujoco_contact(q)
+
+    def _mujoco_contact(self, q: np.ndarray) -> ContactForce:
+        """The foot–belt contact in MuJoCo's data, as the framework's ContactForce."""
+        model, data = self.model, self.data
+        f = np.zeros(3)
+        depth = 0.0
+        wrench = np.zeros(6)
+        for i in range(data.ncon):
+            con = data.contact[i]
+            if {con.geom1, con.geom2} != {self._foot_geom, self._belt_geom}:
+                continue
+            mujoco.mj_contactForce(model, data, i, wrench)
+            frame = con.frame.reshape(3, 3)  # rows: normal, tangents (world)
+            world = frame.T @ wrench[:3]  # force on geom2 from geom1... sign below
+            f += world if con.geom2 == self._foot_geom else -world
+            depth = max(depth, -float(con.dist))
+        position = data.site_xpos[self._site].copy()
+        J = self.robot.frame_jacobian(q, self.contact.frame)[:3]
+        tangential = float(np.hypot(f[0], f[1]))
+        return ContactForce(depth, float(f[2]), tangential, f, J.T @ f, position)
