@@ -131,7 +131,7 @@ class MujocoOptions:
         joint_limits: Keep the URDF's position limits as MuJoCo limit constraints.
     """
 
-    integrator: str = "implicitfast"
+    integrator: str = "RK4"
     timestep: float = 1e-4
     friction: str = "smooth"
     joint_limits: bool = False
@@ -311,7 +311,8 @@ class MujocoPlant:
         contact: The belt (a :class:`rbc.contact.PlaneContact` of ``robot``), or None.
         mode: How the belt acts, one of :data:`CONTACT_MODES`.
         belt_speed: Speed of the belt along its direction [m/s] (mode ``"mujoco"``).
-        belt_damping: Damping b_b of the belt [N s/m] (mode ``"mujoco"``; Table 1's has none).
+        damping_ratio: ζ of the belt contact (mode ``"mujoco"``): b_b = 2 ζ √(k_b m_eff)
+            [N s/m] (Table 1 gives no damping; 1 is MuJoCo's default damping ratio).
         options: Integrator, step, friction law and joint limits.
 
     Attributes:
@@ -328,7 +329,7 @@ class MujocoPlant:
         *,
         mode: str = "force",
         belt_speed: float = 0.0,
-        belt_damping: float = 0.0,
+        damping_ratio: float = 1.0,
         options: MujocoOptions | None = None,
     ) -> None:
         self.options = options or MujocoOptions()
@@ -340,7 +341,9 @@ class MujocoPlant:
         self.map = joint_map(robot, self.model)
         self.n = robot.n
         self.belt_speed = float(belt_speed)
-        self.belt_damping = float(belt_damping)
+        self.damping_ratio = float(damping_ratio)
+        if not (np.isfinite(self.damping_ratio) and self.damping_ratio >= 0.0):
+            raise ParameterError(f"damping_ratio must be >= 0, got {damping_ratio}")
         self.friction = np.zeros(self.model.nv)
         if self.options.friction == "smooth":  # the plant applies f tanh(q̇) itself
             self.friction[:] = self.model.dof_frictionloss
@@ -440,6 +443,8 @@ class MujocoPlant:
         x1 = self.state()
         check_finite("state", t1, x1)
         if self._belt is not None:
+            with self._forces(effort):  # MuJoCo's contact at (t1, x1)
+                mujoco.mj_forward(model, data)
             self._remember_contact(x1)
         return x1
 
@@ -473,16 +478,18 @@ class MujocoPlant:
         Jz = jacp[2:3].copy()
         out = np.zeros_like(Jz)
         mujoco.mj_solveM(model, data, out, Jz)
-        return 1.0 / float(Jz @ out.T)
+        return 1.0 / float((Jz @ out.T)[0, 0])
 
     def _set_belt_solref(self) -> None:
         mujoco.mj_forward(self.model, self.data)
-        solref = belt_solref(self.contact.stiffness, self.belt_damping, self.effective_mass())
+        m = self.effective_mass()
+        damping = 2.0 * self.damping_ratio * np.sqrt(self.contact.stiffness * m)
+        solref = belt_solref(self.contact.stiffness, damping, m)
         self.model.geom_solref[self._foot_geom] = solref
         self.model.geom_solref[self._belt_geom] = solref
 
     def _remember_contact(self, x: np.ndarray) -> None:
-        """MuJoCo's contact at the interval's end (its data: positions, contacts, efc_force)."""
+        """Keep MuJoCo's contact at the interval's end (forwarded at ``x``) for contact_force."""
         q = x[: self.n].copy()
         if len(self._contacts) > 200_000:
             self._contacts.clear()

@@ -1,0 +1,286 @@
+"""MuJoCo as an independent plant from the same URDF (rbc.mujoco_plant), cross-checked.
+
+(a) Without contact, the same held torques from the same x₀: MuJoCo's RK4 at 1e-4 s and the
+Pinocchio plant's scipy integration (rtol 1e-10) agree over 1 s on the leg and on every
+fixture robot MuJoCo compiles; M, the bias forces and the joint map agree per robot; the
+URDF's damping, friction, armature and effort limits reach MuJoCo's model. (b) The belt as
+the spring's force (mode ``"force"``) reproduces the Pinocchio plant's nominal leg run.
+(c) On MuJoCo's own contact (mode ``"mujoco"``) the Table 2 PD-SDRE completes and tracks.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from rbc.device import OSL
+from rbc.exceptions import ChoiceError, ParameterError
+from rbc.hold import HoldIntegrator, choose_integrator
+from rbc.model import RobotModel
+from rbc.mujoco_plant import (
+    CONTACT_MODES,
+    FOOT_RADIUS,
+    INTEGRATORS,
+    STIFF_SOLIMP,
+    MujocoOptions,
+    MujocoPlant,
+    build_model,
+)
+from rbc.plant import RigidBodyPlant
+from rbc.simulation import simulate
+from robots.prosthesis.experiment import belt, leg_controller
+from robots.prosthesis.parameters import NOMINAL, X_INITIAL
+from robots.prosthesis.playback import BELT_SPEED
+from robots.prosthesis.reference import default_reference
+from tests.utils import LEG_URDF, PUBLIC_URDF, assert_close, leg
+
+#: The fixture robots MuJoCo compiles (allegro_right_hand, finger_edu and romeo_left_arm
+#: fail MuJoCo's inertia checks; quadrotor_base has no joint, solo12 a floating base).
+#: Mimic joints: baxter, panda, pr2_right_arm; continuous joints: kinova, the continuous
+#: double pendulum, the UR arms, so101, talos, twodofs, xarm7 and pr2.
+FIXTURES = (
+    "baxter",
+    "double_pendulum_continuous",
+    "kinova_j2s6s200",
+    "panda",
+    "pr2_right_arm",
+    "so101",
+    "talos_left_arm",
+    "twodofs",
+    "ur10",
+    "ur3",
+    "ur5",
+    "xarm7",
+)
+
+#: Robots whose mimic joints MuJoCo couples by (soft) equality constraints.
+MIMIC = {"baxter", "panda", "pr2_right_arm"}
+
+#: Largest |q_MuJoCo − q_Pinocchio| over the 1 s open-loop run [rad or m]. Without mimic
+#: joints the engines integrate the same equations (the same smooth friction law), so
+#: only the integrators differ: RK4 at 1e-4 s (local error ~h⁵) against RK45 at rtol
+#: 1e-10; measured ≤ 1.5e-10 (kinova, which tumbles through 4.8 rad and amplifies it),
+#: ≤ 4e-13 elsewhere. MuJoCo's mimic coupling is a stabilised equality constraint
+#: (d = 0.9999, time constant 2 steps), which lets 1 − d of the coupling's acceleration
+#: through: measured 1.5e-8 (baxter), 2.8e-8 (pr2), 1.7e-6 (panda, through 10.7 rad at up
+#: to 16 rad/s). implicitfast at the same step is first order: up to 0.08–12 rad apart.
+TRAJECTORY_TOL = {"default": 1e-9, "mimic": 1e-5}
+
+
+def robots():
+    """(name, URDF path) of the leg and the fixtures."""
+    return [("prosthesis", LEG_URDF)] + [(name, PUBLIC_URDF / f"{name}.urdf") for name in FIXTURES]
+
+
+@pytest.fixture(scope="module", params=robots(), ids=lambda r: r[0])
+def pair(request):
+    """A robot (armature 0.01 on every joint), its MuJoCo plant and its Pinocchio plant."""
+    name, path = request.param
+    robot = RobotModel.from_urdf(path, armature=0.01)
+    return name, robot, MujocoPlant(robot), RigidBodyPlant(robot)
+
+
+def full_mass_matrix(plant: MujocoPlant) -> np.ndarray:
+    """MuJoCo's joint-space mass matrix at the data's state, shape (nv_mj, nv_mj)."""
+    M = np.zeros((plant.model.nv, plant.model.nv))
+    mujoco.mj_fullM(plant.model, plant.data, M)
+    return M
+
+
+def test_mass_matrix_bias_and_joint_map_agree(pair):
+    """Gᵀ M_mj G = M (CRBA) and Gᵀ qfrc_bias = C q̇ + G (RNEA) to 1e-12 at random states."""
+    name, robot, plant, _ = pair
+    rng = np.random.default_rng(3)
+    G = plant.map.coupling
+    assert plant.map.names == tuple(robot.joint_names)
+    for _ in range(3):
+        q = np.clip(rng.uniform(-1.5, 1.5, robot.n), robot.lower, robot.upper)
+        v = rng.normal(0.0, 1.0, robot.n)
+        plant.set_state(np.concatenate([q, v]))
+        np.testing.assert_array_equal(plant.state(), np.concatenate([q, v]))
+        mujoco.mj_forward(plant.model, plant.data)
+        assert_close(G.T @ full_mass_matrix(plant) @ G, robot.mass_matrix(q), 1e-12, name)
+        bias = G.T @ plant.data.qfrc_bias
+        assert_close(bias, robot.nonlinear_effects(q, v), 1e-12, name)
+        for mimic in robot.mimics:  # a mimic joint's angle: k q_driver + c
+            j = plant.model.joint(mimic.name).id
+            expected = mimic.multiplier * q[robot.joint_index(mimic.driver)] + mimic.offset
+            assert plant.data.qpos[plant.model.jnt_qposadr[j]] == pytest.approx(expected)
+    assert (name in MIMIC) == bool(robot.mimics)
+    assert plant.model.neq == len(robot.mimics)  # MuJoCo's parser couples every mimic joint
+
+
+def test_open_loop_trajectories_agree_over_one_second(pair):
+    """The same held τ from the same x₀: the two engines agree to TRAJECTORY_TOL over 1 s."""
+    name, robot, plant, reference = pair
+    q0 = np.clip(robot.check_pose() + 0.1, robot.lower, robot.upper)
+    x0 = np.concatenate([q0, np.zeros(robot.n)])
+    tau = 0.2 * robot.gravity(q0) + 0.05  # the arms fall and tumble
+    choice = choose_integrator(reference, x0, 1e-3)
+    hold = HoldIntegrator(reference, choice.method, max_step=1e-3, rtol=1e-10, atol=1e-12)
+    xa, xb, worst, moved = x0, x0, 0.0, 0.0
+    for k in range(1000):
+        xa = hold.advance(k * 1e-3, (k + 1) * 1e-3, xa, tau)
+        xb = plant.hold_interval(k * 1e-3, (k + 1) * 1e-3, xb, lambda t, x: tau)
+        worst = max(worst, float(np.max(np.abs(xa[: robot.n] - xb[: robot.n]))))
+        moved = max(moved, float(np.max(np.abs(xa[: robot.n] - q0))))
+    tol = TRAJECTORY_TOL["mimic" if name in MIMIC else "default"]
+    assert moved > 0.1, f"{name} hardly moved ({moved:.3g})"
+    assert worst <= tol, f"{name}: |Δq| {worst:.3e} > {tol:.0e}"
+
+
+def test_urdf_damping_friction_armature_and_limits_reach_mujoco():
+    """Damping, friction (smooth or MuJoCo's frictionloss), armature, effort limits, options."""
+    robot = RobotModel.from_urdf(LEG_URDF, armature=np.array([0.5, 0.02, 0.01]))
+    robot.set_effort_limit([1000.0, 800.0, 300.0])
+    plant = MujocoPlant(robot)
+    model, dof = plant.model, plant.map.dof
+    np.testing.assert_array_equal(model.dof_damping[dof], robot.damping)  # 9.75 on the thigh
+    np.testing.assert_array_equal(plant.friction[dof], robot.friction)  # 83.33 on the hip
+    assert not model.dof_frictionloss.any()  # the smooth law is the plant's, not MuJoCo's
+    np.testing.assert_array_equal(model.dof_armature[dof], robot.armature)
+    np.testing.assert_array_equal(model.jnt_actfrcrange[:, 1], [1000.0, 800.0, 300.0])
+    assert not model.jnt_limited.any()  # no end stops, as the Pinocchio plant
+    assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    assert model.opt.timestep == 1e-4
+    dry = MujocoPlant(robot, options=MujocoOptions("implicitfast", 2e-4, "dry", True))
+    np.testing.assert_array_equal(dry.model.dof_frictionloss[dof], robot.friction)
+    assert not dry.friction.any() and dry.model.jnt_limited.all()
+    np.testing.assert_array_equal(
+        dry.model.jnt_range[dof], np.column_stack([robot.lower, robot.upper])
+    )
+    assert dry.model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # on a mimic robot each MuJoCo joint keeps its own damping (the mimic's on its velocity)
+    panda = RobotModel.from_urdf(PUBLIC_URDF / "panda.urdf")
+    coupled = MujocoPlant(panda)
+    G = coupled.map.coupling
+    np.testing.assert_allclose((G.T**2) @ coupled.model.dof_damping, panda.damping, rtol=1e-15)
+    eq = coupled.model.eq_solref
+    np.testing.assert_array_equal(eq, [[2e-4, 1.0]] * len(panda.mimics))
+    np.testing.assert_array_equal(coupled.model.eq_solimp[0], STIFF_SOLIMP)
+
+
+def test_the_smooth_friction_and_the_spring_enter_mujocos_acceleration():
+    """mj_forward's q̈ with the belt as a force equals Pinocchio's forward dynamics (1e-12)."""
+    robot = leg()
+    contact = belt(robot)
+    plant = MujocoPlant(robot, contact)
+    reference = RigidBodyPlant(robot, contact)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        q = X_INITIAL[:3] + rng.normal(0.0, [0.01, 0.1, 0.1])
+        v, tau = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 50.0, 3)
+        assert_close(plant.acceleration(q, v, tau), reference.acceleration(q, v, tau), 1e-12)
+    assert (
+        reference.contact_force(X_INITIAL[:3] + np.array([0.01, 0.0, 0.0])).normal > 0.0
+    )  # in contact
+
+
+def test_the_actuator_lag_is_felt_at_mujocos_stages():
+    """Through HoldIntegrator with the OSL's first-order lag: the engines agree (1e-11).
+
+    τ(t) within a tick reaches MuJoCo at each RK4 stage's time (measured 2e-13). Off the
+    belt: the spring's kink at touch-down costs RK4's fixed steps their order (1e-6 apart
+    on this random-command run, which lifts the foot off and on).
+    """
+    robot = leg()
+    actuators = [OSL.with_(actuator_bandwidth=50.0).actuator(robot) for _ in range(2)]
+    holds = [
+        HoldIntegrator(RigidBodyPlant(robot), max_step=1e-3, rtol=1e-10, atol=1e-12),
+        HoldIntegrator(MujocoPlant(robot), max_step=1e-3, rtol=1e-10, atol=1e-12),
+    ]
+    states = [X_INITIAL.copy(), X_INITIAL.copy()]
+    rng = np.random.default_rng(7)
+    for k in range(100):
+        u = rng.normal(0.0, [300.0, 60.0, 20.0])
+        for i in range(2):
+            states[i] = holds[i].advance(k * 1e-3, (k + 1) * 1e-3, states[i], u, actuators[i])
+    assert holds[1].own is not None  # MuJoCo stepped itself
+    np.testing.assert_allclose(states[1], states[0], atol=1e-11, rtol=0)
+    np.testing.assert_allclose(actuators[1].tau, actuators[0].tau, rtol=1e-12)
+    assert np.max(np.abs(states[0][3:] - X_INITIAL[3:])) > 1.0  # the commands moved it
+
+
+DURATION = 0.6
+
+
+@pytest.fixture(scope="module")
+def nominal_run():
+    """The Pinocchio plant's nominal leg run: Table 2's PD-SDRE + SMC on the belt, 0.6 s."""
+    return leg_run(RigidBodyPlant(leg(), belt(leg())))
+
+
+def leg_run(plant):
+    """Table 2's PD-SDRE + SMC (no ILC) on ``plant`` from x_initial for DURATION seconds."""
+    robot = leg()
+    reference = default_reference()
+    controller = leg_controller(robot, reference, DURATION, learning=False)
+    return simulate(plant, controller, reference, X_INITIAL, DURATION)
+
+
+def rmse(result) -> np.ndarray:
+    """Tracking RMSE per joint, shape (3,) [m, rad, rad]."""
+    return np.sqrt(np.mean((result.q - result.r) ** 2, axis=0))
+
+
+def test_the_belt_as_a_force_reproduces_the_pinocchio_leg_run(nominal_run):
+    """Mode "force": states within 1e-7 of the Pinocchio run, commands within 0.1 N (m).
+
+    Both integrate the same equations; the Pinocchio run's RK45 at rtol 1e-7 (simulate's
+    default) sets the floor (measured 3.2e-9 rad, 0.033 N on the hip's 1200 N).
+    """
+    robot = leg()
+    result = leg_run(MujocoPlant(robot, belt(robot), mode="force"))
+    np.testing.assert_allclose(result.q, nominal_run.q, atol=1e-7, rtol=0)
+    np.testing.assert_allclose(result.u, nominal_run.u, atol=0.1, rtol=0)
+    np.testing.assert_allclose(result.contact_force, nominal_run.contact_force, atol=1e-2)
+    assert nominal_run.contact_force[:, 2].max() > 500.0  # the run stands on the belt
+
+
+def test_the_controller_tracks_on_mujocos_own_contact(nominal_run):
+    """Mode "mujoco": the run completes; RMSE ≤ (30 mm, 8 mrad, 15 mrad).
+
+    MuJoCo's contact is a constraint: it cancels the load, so the foot does not sink by
+    F / k_b (≈ 1.9 cm at 700 N) as on the controller's belt model, and the hip, commanded
+    for the spring's depth, presses harder (measured RMSE 15.8 mm, 3.6 mrad, 7.0 mrad
+    against 3.3 mm, 2.1 mrad, 0.22 mrad on the Pinocchio plant).
+    """
+    robot = leg()
+    contact = belt(robot)
+    plant = MujocoPlant(robot, contact, mode="mujoco", belt_speed=BELT_SPEED)
+    result = leg_run(plant)
+    assert result.t[-1] == pytest.approx(DURATION)
+    assert np.all(rmse(result) <= [0.03, 0.008, 0.015]), rmse(result)
+    assert np.all(rmse(nominal_run) <= rmse(result))  # the independent plant is harder
+    force = result.contact_force
+    stance = force[:, 2] > 0.0
+    assert stance.mean() > 0.5  # mostly standing on the belt
+    tangential = np.hypot(force[:, 0], force[:, 1])
+    assert np.all(tangential <= NOMINAL.beta * force[:, 2] * (1 + 1e-6) + 1e-9)  # the cone
+    # the belt's solref: K = k_b / m_eff, B = 2 ζ √(k_b / m_eff) with ζ = 1 (the docstring)
+    x = np.concatenate([result.q[-1], result.v[-1]])
+    plant.hold_interval(0.0, 1e-3, x, lambda t, x: np.zeros(3))
+    J = robot.frame_jacobian(x[:3], "foot")[2]
+    m = 1.0 / (J @ np.linalg.solve(robot.mass_matrix(x[:3]), J))  # Pinocchio's m_eff [kg]
+    K, B = -plant.model.geom_solref[plant.model.geom("rbc_foot").id]
+    assert K * m == pytest.approx(NOMINAL.k_b, rel=1e-12)
+    assert B == pytest.approx(2.0 * np.sqrt(K), rel=1e-12)
+    top = plant.model.geom("rbc_belt")
+    assert plant.model.geom_size[top.id][0] > 1.0 and FOOT_RADIUS > 0.0
+
+
+def test_bad_options_are_one_line_errors():
+    """Unknown integrator, friction law or contact mode list the choices; no URDF path."""
+    with pytest.raises(ChoiceError, match="'RK4'"):
+        MujocoOptions(integrator="Verlet")
+    with pytest.raises(ChoiceError, match="'smooth'"):
+        MujocoOptions(friction="coulomb")
+    with pytest.raises(ParameterError, match="timestep"):
+        MujocoOptions(timestep=0.0)
+    robot = leg()
+    with pytest.raises(ChoiceError, match="'mujoco'"):
+        build_model(robot, mode="rigid")
+    assert set(CONTACT_MODES) == {"force", "mujoco"} and "RK4" in INTEGRATORS
+    with pytest.raises(ParameterError, match="URDF"):
+        MujocoPlant(RobotModel(robot.model))
