@@ -24,36 +24,47 @@ Armature is not a URDF tag: the RobotModel's ``armature`` goes to the driver's
 
 **Friction** (:data:`FRICTION_LAWS`): ``"smooth"`` (default) is the framework's law
 f · tanh(q̇) per MuJoCo joint (a mimic joint's on its own velocity, as
-:meth:`rbc.model.RobotModel.joint_friction`), applied as a generalized force evaluated at
-each MuJoCo step's start; ``"dry"`` is MuJoCo's ``frictionloss``, a dry-friction constraint
-(stiction), which is not the framework's law.
+:meth:`rbc.model.RobotModel.joint_friction`), a generalized force MuJoCo evaluates at every
+stage of its integrator (MuJoCo's passive-force callback); ``"dry"`` is MuJoCo's
+``frictionloss``, a dry-friction constraint (stiction), which is not the framework's law.
 
 **Contact** (:data:`CONTACT_MODES`) with a :class:`rbc.contact.PlaneContact` (the belt):
 
-* ``"force"``: the framework's belt spring, F_Z = k_b d, F_X = β F_Z at the contact frame,
-  applied as the contact's generalized force Jᵀf (``qfrc_applied``) evaluated at each
-  MuJoCo step's start. Only the integrator differs from the Pinocchio plant.
+* ``"force"``: the framework's belt spring, F_Z = k_b d, F_X = β F_Z at the contact frame
+  (:meth:`rbc.contact.PlaneContact.force`), applied as the contact's generalized force Jᵀf
+  at every integrator stage. Only the integrator differs from the Pinocchio plant.
 * ``"mujoco"``: MuJoCo's own soft contact. A sphere of radius :data:`FOOT_RADIUS` at the
   contact frame (on the body of its parent joint) touches a belt box whose top is at
   ``height − FOOT_RADIUS`` (so that the sphere's penetration equals the frame's depth below
   the plane, as for the spring). The belt is a body on a slide joint along the belt
   direction, its velocity held at ``belt_speed`` (and its position reset each interval: the
-  box is translation invariant). Friction: Coulomb, μ = β (condim 3, pyramidal cone).
-  solref/solimp from the belt's stiffness k_b [N/m] and damping b_b [N s/m]: with
-  solimp d = dmin = dmax (:data:`STIFF_SOLIMP`, d = 0.9999) and MuJoCo's direct solref
-  (−K, −B), the constraint gives the penetration r the dynamics
-  r̈ = −B ṙ − K r + (1 − d) a₀ (a₀: unconstrained acceleration), a mass-normalised
-  spring-damper; with the contact's effective mass m_eff = 1 / (J_z M⁻¹ J_zᵀ) at the
-  interval's start, **K = k_b / m_eff, B = b_b / m_eff** reproduce the belt's natural
-  frequency √(k_b / m_eff) and its damping; re-set every hold interval. Unlike the spring,
-  MuJoCo's constraint also cancels the load (a₀), so a standing foot sinks by (1 − d) a₀ / K
-  rather than F / k_b: a different contact law, which is the point of this mode.
+  box is translation invariant). Friction: Coulomb, μ = β (condim 3, pyramidal cone), on
+  the slip between foot and belt. solref/solimp from the belt's stiffness k_b [N/m] and
+  damping b_b [N s/m]: with solimp d = dmin = dmax (:data:`STIFF_SOLIMP`, d = 0.9999) and
+  MuJoCo's direct solref (−K, −B), MuJoCo gives the penetration r the reference dynamics
+  r̈ = −B ṙ − K r + (1 − d) a₀ (a₀: the unconstrained acceleration; MuJoCo's
+  K = −solref₀ / dmax², B = −solref₁ / dmax, a_ref = −B ṙ − K d r, r̈ = (1 − d) a₀ + d a_ref),
+  a mass-normalised spring-damper. With the contact's effective mass
+  m_eff = 1 / (J_z M⁻¹ J_zᵀ) at the interval's start (:func:`belt_solref`),
+  **K = k_b / m_eff, B = b_b / m_eff** give the belt's natural frequency √(k_b / m_eff);
+  Table 1 gives no belt damping, and an undamped constraint bounces the foot off the belt
+  (the load cannot hold it in, see below), so b_b = 2 ζ √(k_b m_eff) with ζ = 1 (MuJoCo's
+  default damping ratio) by default; re-set every hold interval. Unlike the spring,
+  MuJoCo's constraint also cancels the load (a₀), so a standing foot sinks by
+  (1 − d) a₀ / K rather than F / k_b (≈ 1.9 cm at 700 N): a different contact law, which is
+  the point of this mode. (A small impedance d would make MuJoCo's normal force the spring
+  k_b r, but then MuJoCo's regulariser R = (1 − d)/d · diagA sets it, with diagA MuJoCo's
+  approximation of J M⁻¹ Jᵀ, 13 times off the exact value at the leg's foot.)
 
-**Integrator and step** (:class:`MujocoOptions`): ``implicitfast`` at 1e-4 s by default,
-the choice of the cross-check (tests/test_mujoco_plant.py): the joint damping is integrated
-implicitly (the stiff fixtures are stable), and 10 steps per 1 ms tick resolve the belt
-(√(k_b / m_eff) ≈ 30–90 rad/s). Forces the plant adds (τ, smooth friction, the spring) are
-held over each MuJoCo step.
+**Integrator and step** (:class:`MujocoOptions`): ``RK4`` at 1e-4 s by default, the choice
+of the cross-check (tests/test_mujoco_plant.py): over 1 s of open-loop motion it agrees
+with the Pinocchio plant to ≤ 1.5e-10 rad on every fixture without mimic joints, where
+``implicitfast`` (semi-implicit Euler, first order) at the same step is 8e-6 to 13 rad
+apart on the tumbling arms; ten steps per 1 ms tick resolve the belt
+(√(k_b / m_eff) ≈ 70 rad/s on the leg) and RK4's real-axis limit (2.8) holds for joint
+damping rates up to 2.8e4 1/s. ``implicitfast`` (damping integrated implicitly) is the
+option for stiffer robots. The forces the plant adds (τ(t, x), smooth friction, the spring)
+are MuJoCo callbacks, evaluated at each RK4 stage with its time and state.
 """
 
 from __future__ import annotations
@@ -199,12 +210,9 @@ def joint_map(robot: RobotModel, model: mujoco.MjModel) -> JointMap:
         qpos.append(int(model.jnt_qposadr[j]))
         dof.append(int(model.jnt_dofadr[j]))
         G[dof[-1], k] = 1.0
-    for mimic in robot.mimics:
+    for mimic in robot.mimics:  # the driver is a coordinate (RobotModel keeps its name)
         j = index(mimic.name)
-        driver = robot.joint_names.index(mimic.driver) if mimic.driver in robot.joint_names else 0
-        if mimic.name in robot.joint_names:  # a stand-in coordinate (coupled_model)
-            continue
-        G[model.jnt_dofadr[j], driver] = mimic.multiplier
+        G[model.jnt_dofadr[j], robot.joint_index(mimic.driver)] = mimic.multiplier
         offset[model.jnt_qposadr[j]] = mimic.offset
     return JointMap(tuple(robot.joint_names), np.array(qpos), np.array(dof), G, offset)
 
@@ -233,7 +241,9 @@ def _spec(robot: RobotModel, options: MujocoOptions) -> mujoco.MjSpec:
         joint.armature = float(robot.armature[k])
         limit = float(robot.effort_limit[k])
         bounded = np.isfinite(limit) and limit > 0.0
-        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE if bounded else 0
+        joint.actfrclimited = (
+            mujoco.mjtLimited.mjLIMITED_TRUE if bounded else mujoco.mjtLimited.mjLIMITED_FALSE
+        )
         if bounded:
             joint.actfrcrange = [-limit, limit]
         motor = spec.add_actuator(name=f"motor_{name}", target=name)
@@ -403,7 +413,7 @@ class MujocoPlant:
                 d.qfrc_passive[dof] += spring.force(d.qpos[self.map.qpos]).generalized
 
         mujoco.set_mjcb_control(control)
-        mujoco.set_mjcb_passive(passive)
+        mujoco.set_mjcb_passive(passive if spring is not None or friction.any() else None)
         try:
             yield
         finally:

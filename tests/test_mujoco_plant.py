@@ -64,7 +64,7 @@ MIMIC = {"baxter", "panda", "pr2_right_arm"}
 #: ≤ 4e-13 elsewhere. MuJoCo's mimic coupling is a stabilised equality constraint
 #: (d = 0.9999, time constant 2 steps), which lets 1 − d of the coupling's acceleration
 #: through: measured 1.5e-8 (baxter), 2.8e-8 (pr2), 1.7e-6 (panda, through 10.7 rad at up
-#: to 16 rad/s). implicitfast at the same step is first order: up to 0.08–12 rad apart.
+#: to 16 rad/s). implicitfast at the same step is first order: 8e-6 to 13 rad apart.
 TRAJECTORY_TOL = {"default": 1e-9, "mimic": 1e-5}
 
 
@@ -109,6 +109,11 @@ def test_mass_matrix_bias_and_joint_map_agree(pair):
             assert plant.data.qpos[plant.model.jnt_qposadr[j]] == pytest.approx(expected)
     assert (name in MIMIC) == bool(robot.mimics)
     assert plant.model.neq == len(robot.mimics)  # MuJoCo's parser couples every mimic joint
+    model = plant.model
+    for mimic in robot.mimics:  # MuJoCo's coupling: q_obj1 = data[0] + data[1] q_obj2
+        e = next(i for i in range(model.neq) if model.eq_obj1id[i] == model.joint(mimic.name).id)
+        assert model.eq_obj2id[e] == model.joint(mimic.driver).id
+        np.testing.assert_array_equal(model.eq_data[e, :2], [mimic.offset, mimic.multiplier])
 
 
 def test_open_loop_trajectories_agree_over_one_second(pair):
@@ -141,6 +146,9 @@ def test_urdf_damping_friction_armature_and_limits_reach_mujoco():
     assert not model.dof_frictionloss.any()  # the smooth law is the plant's, not MuJoCo's
     np.testing.assert_array_equal(model.dof_armature[dof], robot.armature)
     np.testing.assert_array_equal(model.jnt_actfrcrange[:, 1], [1000.0, 800.0, 300.0])
+    q, v = X_INITIAL[:3], np.zeros(3)  # an effort beyond the limit is clamped to it
+    at_limit = plant.acceleration(q, v, np.array([1000.0, 800.0, 300.0]))
+    np.testing.assert_array_equal(plant.acceleration(q, v, np.array([2e3, 1e3, 1e3])), at_limit)
     assert not model.jnt_limited.any()  # no end stops, as the Pinocchio plant
     assert model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     assert model.opt.timestep == 1e-4
