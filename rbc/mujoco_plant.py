@@ -78,7 +78,7 @@ import mujoco
 import numpy as np
 
 from rbc.contact import ContactForce, PlaneContact
-from rbc.exceptions import ChoiceError, JointNotFoundError, ParameterError
+from rbc.exceptions import ChoiceError, JointNotFoundError, NonFiniteError, ParameterError
 from rbc.model import RobotModel
 from rbc.tick import check_finite
 
@@ -398,20 +398,33 @@ class MujocoPlant:
         τ(t, x) goes into ``ctrl``; −f tanh(q̇_mj) (and in mode ``"force"`` the spring's
         Jᵀf) into ``qfrc_passive``. MuJoCo calls them at every evaluation of the dynamics
         (each RK4 stage) with the stage's time and state, so these forces are integrated at
-        the integrator's order.
-        The callbacks are MuJoCo's global ones: one plant steps at a time in a process.
+        the integrator's order. The callbacks are MuJoCo's global ones: one plant steps at a
+        time in a process. MuJoCo drops a callback's exception, so it is kept and raised when
+        the block ends (:meth:`_check`); so is a non-finite τ, which MuJoCo would answer by
+        resetting its state.
         """
         spring = self.contact if self.mode == "force" else None
         dof, friction, state = self.map.dof, self.friction, self.map.from_mujoco
+        self._failure = None
 
         def control(m, d) -> None:
-            d.ctrl[:] = effort(d.time, state(d.qpos, d.qvel))
+            try:
+                tau = effort(d.time, state(d.qpos, d.qvel))
+                check_finite("command", d.time, tau)
+                d.ctrl[:] = tau
+            except Exception as exc:  # re-raised by _check
+                self._failure = self._failure or exc
+                d.ctrl[:] = 0.0
 
         def passive(m, d) -> None:
-            d.qfrc_passive[:] -= friction * np.tanh(d.qvel)
-            if spring is not None:
-                d.qfrc_passive[dof] += spring.force(d.qpos[self.map.qpos]).generalized
+            try:
+                d.qfrc_passive[:] -= friction * np.tanh(d.qvel)
+                if spring is not None:
+                    d.qfrc_passive[dof] += spring.force(d.qpos[self.map.qpos]).generalized
+            except Exception as exc:  # re-raised by _check
+                self._failure = self._failure or exc
 
+        warnings = self._warnings()
         mujoco.set_mjcb_control(control)
         mujoco.set_mjcb_passive(passive if spring is not None or friction.any() else None)
         try:
@@ -419,6 +432,27 @@ class MujocoPlant:
         finally:
             mujoco.set_mjcb_control(None)
             mujoco.set_mjcb_passive(None)
+        self._check(warnings)
+
+    def _warnings(self) -> np.ndarray:
+        """MuJoCo's counts of its instability warnings (bad qpos, qvel, qacc, ctrl)."""
+        kinds = (
+            mujoco.mjtWarning.mjWARN_BADQPOS,
+            mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_BADQACC,
+            mujoco.mjtWarning.mjWARN_BADCTRL,
+        )
+        return np.array([self.data.warning[int(k)].number for k in kinds])
+
+    def _check(self, before: np.ndarray) -> None:
+        """Raise a callback's exception, or NonFiniteError when MuJoCo warned of instability."""
+        if self._failure is not None:
+            failure, self._failure = self._failure, None
+            raise failure
+        if np.any(self._warnings() > before):
+            raise NonFiniteError(
+                "MuJoCo state", f"t = {self.data.time:.6f} s (MuJoCo reset an unstable state)"
+            )
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """MuJoCo's q̈ of the driving joints at (q, v) under ``tau``, shape (n,) (mj_forward)."""
@@ -517,7 +551,7 @@ class MujocoPlant:
                 continue
             mujoco.mj_contactForce(model, data, i, wrench)
             frame = con.frame.reshape(3, 3)  # rows: normal, tangents (world)
-            world = frame.T @ wrench[:3]  # force on geom2 from geom1... sign below
+            world = frame.T @ wrench[:3]  # along the normal from geom1 to geom2: on geom2
             f += world if con.geom2 == self._foot_geom else -world
             depth = max(depth, -float(con.dist))
         position = data.site_xpos[self._site].copy()

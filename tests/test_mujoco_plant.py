@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from rbc.device import OSL
-from rbc.exceptions import ChoiceError, ParameterError
+from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
 from rbc.hold import HoldIntegrator, choose_integrator
 from rbc.model import RobotModel
 from rbc.mujoco_plant import (
@@ -292,3 +292,27 @@ def test_bad_options_are_one_line_errors():
     assert set(CONTACT_MODES) == {"force", "mujoco"} and "RK4" in INTEGRATORS
     with pytest.raises(ParameterError, match="URDF"):
         MujocoPlant(RobotModel(robot.model))
+
+
+def test_failures_inside_mujocos_callbacks_are_raised():
+    """An effort that raises, a NaN command, a blown-up state: raised, callbacks restored.
+
+    MuJoCo drops a callback's exception and resets an unstable state to its initial one; the
+    plant raises instead of returning that state.
+    """
+    plant = MujocoPlant(leg())
+
+    def broken(t, x):
+        raise ValueError("effort failed")
+
+    with pytest.raises(ValueError, match="effort failed"):
+        plant.hold_interval(0.0, 1e-3, X_INITIAL, broken)
+    with pytest.raises(NonFiniteError, match="command"):
+        plant.hold_interval(0.0, 1e-3, X_INITIAL, lambda t, x: np.array([np.nan, 0.0, 0.0]))
+    blown = X_INITIAL.copy()
+    blown[4] = 1e12  # [rad/s], beyond MuJoCo's 1e10
+    with pytest.raises(NonFiniteError, match="MuJoCo"):
+        plant.hold_interval(0.0, 1e-3, blown, lambda t, x: np.zeros(3))
+    assert mujoco.get_mjcb_control() is None and mujoco.get_mjcb_passive() is None
+    x = plant.hold_interval(0.0, 1e-3, X_INITIAL, lambda t, x: np.zeros(3))
+    assert np.all(np.isfinite(x)) and not np.array_equal(x, X_INITIAL)
