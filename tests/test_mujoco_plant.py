@@ -210,6 +210,21 @@ def test_the_actuator_lag_is_felt_at_mujocos_stages():
     assert np.max(np.abs(states[0][3:] - X_INITIAL[3:])) > 1.0  # the commands moved it
 
 
+def test_an_interval_of_no_whole_steps_ends_on_time():
+    """1.25 ms intervals: 12 steps of 1e-4 s and one of 5e-5 s, still 1e-11 from Pinocchio."""
+    robot = leg()
+    hold = HoldIntegrator(RigidBodyPlant(robot), max_step=1e-3, rtol=1e-10, atol=1e-12)
+    plant = MujocoPlant(robot)
+    xa, xb, tau = X_INITIAL, X_INITIAL, np.array([300.0, 20.0, -5.0])
+    for k in range(80):
+        t0, t1 = k * 1.25e-3, (k + 1) * 1.25e-3
+        xa = hold.advance(t0, t1, xa, tau)
+        xb = plant.hold_interval(t0, t1, xb, lambda t, x: tau)
+        assert plant.data.time == pytest.approx(t1, abs=1e-15)
+    np.testing.assert_allclose(xb, xa, atol=1e-11, rtol=0)
+    assert plant.model.opt.timestep == 1e-4  # restored after the short step
+
+
 DURATION = 0.6
 
 
