@@ -409,8 +409,9 @@ class MujocoPlant:
 
         def control(m, d) -> None:
             try:
-                tau = effort(d.time, state(d.qpos, d.qvel))
-                check_finite("command", d.time, tau)
+                tau = np.asarray(effort(d.time, state(d.qpos, d.qvel)), dtype=float)
+                if not np.isfinite(tau).all():  # (the cheap test first: each RK4 stage)
+                    check_finite("command", d.time, tau)
                 d.ctrl[:] = tau
             except Exception as exc:  # re-raised by _check
                 self._failure = self._failure or exc
