@@ -14,12 +14,12 @@ import time
 import numpy as np
 import repo_path  # noqa: F401  (this tree first on sys.path)
 
+from app.registry import SdreFamily
 from controllers.base import ReferenceSample
 from controllers.pd_sdre import PdSdre, SlowPdSdre
 from controllers.sdre import inverse_spd
 from robots.prosthesis.experiment import leg_model, leg_setup, nominal_experiment
 from robots.prosthesis.reference import blended_reference
-from robots.registry import SdreFamily
 
 
 def _controller(robot, reference, duration, cls=PdSdre, **kwargs):

@@ -27,17 +27,17 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from app.device_tuning import device_tuning  # noqa: E402
+from app.registry import build_controller  # noqa: E402
+from app.trials import run_trials  # noqa: E402
 from estimators import make_estimator  # noqa: E402
 from rbc.control import Measurement  # noqa: E402
 from rbc.device import OSL  # noqa: E402
 from rbc.simulation import RigidBodyPlant  # noqa: E402
 from rbc.trajectory import ReferenceSample  # noqa: E402
-from robots.device_tuning import device_tuning  # noqa: E402
-from robots.experiment import run_trials  # noqa: E402
 from robots.prosthesis.device_table import reference_of  # noqa: E402
 from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name  # noqa: E402
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL  # noqa: E402
-from robots.registry import build_controller  # noqa: E402
 
 
 def main() -> None:

@@ -35,10 +35,10 @@ if str(REPO) not in sys.path:
 
 import pandas as pd  # noqa: E402
 
+from app.device_tuning import device_tuning  # noqa: E402
 from estimators import make_estimator  # noqa: E402
 from rbc.device import OSL  # noqa: E402
 from realtime import clock, command  # noqa: E402
-from robots.device_tuning import device_tuning  # noqa: E402
 from robots.prosthesis import realtime as leg_realtime  # noqa: E402
 from robots.prosthesis.experiment import (  # noqa: E402
     belt,

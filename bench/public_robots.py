@@ -1,7 +1,7 @@
-"""The public robot descriptions through ``robots.track --reference auto``: the README table.
+"""The public robot descriptions through ``app.track --reference auto``: the README table.
 
 Run ``python bench/public_robots.py [--only NAME ...] [--markdown]``. Each robot of
-``tests/fixtures/urdf`` runs as ``python -m robots.track --urdf FILE --reference auto
+``tests/fixtures/urdf`` runs as ``python -m app.track --urdf FILE --reference auto
 --json --quiet`` (plus the options of :data:`ROBOTS`) in a subprocess, BLAS pinned to one
 thread. A row says either how it tracked (worst joint RMSE of the last trial, largest
 fraction of time saturated, worst share of an effort limit in the reference) or the one
@@ -63,7 +63,7 @@ def run_one(urdf: str, extra: list[str]) -> dict:
     command = [
         sys.executable,
         "-m",
-        "robots.track",
+        "app.track",
         "--urdf",
         str(FIXTURES / urdf),
         "--reference",

@@ -1,7 +1,7 @@
 """An automatic, feasible reference for any robot: a smooth motion around a held pose.
 
 :func:`auto_reference` needs nothing but the robot model, so any URDF can be tried in one
-line (``robots.track --reference auto``):
+line (``app.track --reference auto``):
 
 1. **Hold pose** (:func:`hold_pose`): the middle of each joint's range (0 for a continuous
    joint). If gravity there needs more than :data:`HOLD_FRACTION` of an effort limit, the

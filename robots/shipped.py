@@ -4,7 +4,7 @@ Each of ``double_pendulum``, ``arm6`` and ``prr_mixed`` describes itself once
 (``robots/<name>/urdf_gen.py``: a yourdfpy builder and a Fourier reference) as a
 :class:`ShippedRobot`; ``python -m robots.<name>.urdf_gen`` rewrites ``urdf/<name>.urdf``
 and ``robots/<name>/data/reference.csv`` (:meth:`ShippedRobot.generate`), and
-``python -m robots.<name>.run`` is ``robots.track`` with those files as defaults
+``python -m robots.<name>.run`` is ``app.track`` with those files as defaults
 (:meth:`ShippedRobot.track`). The tests compare the committed files with
 :meth:`ShippedRobot.urdf_text` and :meth:`ShippedRobot.reference_text`.
 """
@@ -19,8 +19,8 @@ import numpy as np
 import yourdfpy
 
 import urdf
+from app.urdf_tools import generator_main, trajectory_csv, urdf_document
 from rbc.trajectory import FourierTrajectory
-from robots.urdf_tools import generator_main, trajectory_csv, urdf_document
 
 #: The folder of the robots' packages.
 ROBOTS_DIRECTORY = Path(__file__).resolve().parent
@@ -87,16 +87,16 @@ class ShippedRobot:
         )
 
     def track(self, description: str, argv: list[str] | None = None) -> int:
-        """``python -m robots.<name>.run``: ``robots.track`` with the shipped files as defaults.
+        """``python -m robots.<name>.run``: ``app.track`` with the shipped files as defaults.
 
-        The command takes every option of ``python -m robots.track``; ``--urdf`` and
+        The command takes every option of ``python -m app.track``; ``--urdf`` and
         ``--reference`` default to :attr:`urdf_path` and :attr:`reference_path`.
 
         Args:
             description: The command's one-line description (``--help``).
             argv: Arguments (default ``sys.argv[1:]``).
         """
-        from robots.track import main
+        from app.track import main
 
         return main(
             argv,

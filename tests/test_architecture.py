@@ -1,7 +1,8 @@
 """The architecture holds: imports go one way down the layers; private names stay private.
 
 Layers, lowest first: ``rbc`` (rigid-body core) < ``controllers`` (robot-agnostic laws) <
-``robots`` (machines, experiments, commands); ``viz`` and ``estimators`` use ``rbc`` only;
+``app`` (experiments from specifications, commands, outputs; never ``robots``) <
+``robots`` (the concrete machines); ``viz`` and ``estimators`` use ``rbc`` only;
 ``realtime`` (the real-time loop, devices, safety, flight log) uses ``rbc`` and ``estimators``;
 ``urdf`` (the shipped descriptions) uses ``rbc`` only; ``tests`` and ``bench`` may use
 anything. Every import counts: at module level, inside functions, under
@@ -26,7 +27,8 @@ MAY_IMPORT = {
     "viz": {"rbc"},
     "urdf": {"rbc"},
     "realtime": {"rbc", "estimators"},
-    "robots": {"rbc", "controllers", "estimators", "viz", "urdf", "realtime"},
+    "app": {"rbc", "controllers", "estimators", "viz", "urdf", "realtime"},
+    "robots": {"app", "rbc", "controllers", "estimators", "viz", "urdf", "realtime"},
 }
 
 #: Folders whose files are checked for private imports (all Python files of the tree).
@@ -37,6 +39,7 @@ CHECKED = (
     "viz",
     "urdf",
     "realtime",
+    "app",
     "robots",
     "tests",
     "bench",
@@ -54,7 +57,7 @@ def _parse(path: Path) -> ast.Module:
 
 
 def _module_of(path: Path) -> str:
-    """Dotted module name of a file of the tree (``robots/track.py`` → ``robots.track``)."""
+    """Dotted module name of a file of the tree (``app/track.py`` → ``app.track``)."""
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
@@ -173,23 +176,23 @@ def test_the_checks_see_what_they_should(tmp_path, monkeypatch):
     """The detectors find imports in functions and under TYPE_CHECKING, and every private use."""
     text = (
         "from typing import TYPE_CHECKING\n"
-        "import robots.track as track\n"
-        "from robots import cli\n"
+        "import app.track as track\n"
+        "from app import tasks\n"
         "if TYPE_CHECKING:\n"
         "    from controllers.sdre import Sdre\n"
         "def f(monkeypatch):\n"
-        "    from robots.track import _hidden\n"
+        "    from app.track import _hidden\n"
         "    import numpy._core\n"
         "    from rbc._own import ok\n"
-        "    monkeypatch.setattr(cli, '_x', 1)\n"
-        "    return track._y, cli.__name__\n"
+        "    monkeypatch.setattr(tasks, '_x', 1)\n"
+        "    return track._y, tasks.__name__\n"
     )
     fake = ROOT / "rbc" / "_architecture_probe.py"
     monkeypatch.setattr(Path, "read_text", lambda self, encoding=None: text)
     modules = [m for _, m in imported_modules(fake)]
-    assert "controllers.sdre" in modules and "robots.track" in modules
+    assert "controllers.sdre" in modules and "app.track" in modules
     uses = private_uses(fake)
     assert len(uses) == 4, uses
     assert any("_hidden" in u for u in uses) and any("numpy._core" in u for u in uses)
     assert not any("rbc._own" in u for u in uses)  # its own package's private module
-    assert any("cli._x (by name)" in u for u in uses) and any("track._y" in u for u in uses)
+    assert any("tasks._x (by name)" in u for u in uses) and any("track._y" in u for u in uses)

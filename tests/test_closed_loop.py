@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from robots.experiment import CONTROL_PERIOD
+from app.trials import CONTROL_PERIOD
 from robots.prosthesis.experiment import nominal_experiment
 from robots.prosthesis.reference import blended_reference
 

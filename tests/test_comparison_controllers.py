@@ -7,6 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from app.cli import common as cli
+from app.registry import CONTROLLERS, ControllerSetup, build_controller, display_label
 from controllers.adaptive_impedance import (
     AdaptiveImpedance,
     nominal_parameters,
@@ -16,13 +18,11 @@ from controllers.base import ReferenceSample
 from controllers.integral_sdre import IntegralSdre
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.simulation import RigidBodyPlant
-from robots import cli
 from robots.prosthesis.experiment import LEG_CONTROLLERS, PAPER_TABLE3, run_controller
 from robots.prosthesis.gains import GAINS, GAINS_SOURCE, TABLE2
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PerturbedLegPlant, scaled_p
 from robots.prosthesis.reference import blended_reference
-from robots.registry import CONTROLLERS, ControllerSetup, build_controller, display_label
 from tests.utils import assert_close, belt, leg, random_leg_states
 
 #: RMSE bound per controller (RMSE1 [m], RMSE2 [rad], RMSE3 [rad]) on the 0.6 s run of

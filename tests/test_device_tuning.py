@@ -7,17 +7,18 @@ import json
 import numpy as np
 import pytest
 
-from estimators import FilteredDifference
-from rbc.device import IDEAL, OSL
-from rbc.feasibility import feasibility_report
-from rbc.model import RobotModel
-from rbc.trajectory import load_csv
-from robots.device_tuning import (
+from app.device_tuning import (
     PHASE_MARGIN,
     device_tuning,
     joint_margins,
     loop_margins,
 )
+from app.tuning import default_tuning
+from estimators import FilteredDifference
+from rbc.device import IDEAL, OSL
+from rbc.feasibility import feasibility_report
+from rbc.model import RobotModel
+from rbc.trajectory import load_csv
 from robots.prosthesis import run as run_cli
 from robots.prosthesis.human_gait import (
     CSV_PATH,
@@ -27,7 +28,6 @@ from robots.prosthesis.human_gait import (
     human_reference,
 )
 from robots.prosthesis.parameters import NOMINAL
-from robots.tuning import default_tuning
 from tests.utils import LEG_URDF
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.trials import CONTROL_PERIOD, run_trials
 from controllers.pd_sdre import (
     PdSdre,
     SlowPdSdre,
@@ -17,7 +18,6 @@ from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import ReferenceSample
-from robots.experiment import CONTROL_PERIOD, run_trials
 from robots.prosthesis.experiment import belt, leg_model, leg_pd_sdre, nominal_experiment
 from robots.prosthesis.gains import TABLE2
 from robots.prosthesis.parameters import HIP_NORMALISATION, NOMINAL, X_INITIAL

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.trials import CONTROL_PERIOD, run_trials
 from controllers.riccati import NewtonRun
 from rbc.exceptions import RiccatiError
 from rbc.faults import Push, SensorModel, push_disturbance
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
-from robots.experiment import CONTROL_PERIOD, run_trials
 from robots.prosthesis.experiment import belt, leg_controller, nominal_experiment
 from robots.prosthesis.fault_campaign import scaled_mass_urdf
 from robots.prosthesis.parameters import X_INITIAL

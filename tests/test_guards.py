@@ -12,11 +12,11 @@ import time
 import numpy as np
 import pytest
 
+from app.output import write_json, write_results
+from app.trials import CONTROL_PERIOD
 from controllers.pd_sdre import PdSdre
 from rbc.exceptions import DivergenceError, NonFiniteError
 from rbc.simulation import RigidBodyPlant, simulate
-from robots.experiment import CONTROL_PERIOD
-from robots.output import write_json, write_results
 from robots.prosthesis.gains import TABLE2
 from robots.prosthesis.parameters import X_INITIAL
 from tests.utils import leg
@@ -125,7 +125,7 @@ def test_ctrl_c_mid_run_keeps_the_previous_results(tmp_path):
 
 def test_json_output_is_strict():
     """NaN and infinities are written as null: every JSON file the commands write parses."""
-    from robots.output import json_text
+    from app.output import json_text
 
     text = json_text({"rmse": [float("nan"), 1.0], "peak": np.float64("inf"), "n": np.int64(3)})
     assert json.loads(text) == {"rmse": [None, 1.0], "peak": None, "n": 3}

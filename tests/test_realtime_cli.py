@@ -41,7 +41,7 @@ def test_sigint_is_a_safe_stop(tmp_path):
     argv = [
         sys.executable,
         "-m",
-        "robots.realtime",
+        "app.realtime",
         "--urdf",
         str(urdf.path("double_pendulum")),
         "--reference",

@@ -8,8 +8,8 @@ import urllib.request
 import numpy as np
 
 import urdf
+from app.live_view import start_viewer
 from realtime.tap import StateTap, TapReader
-from robots.live_view import start_viewer
 from robots.prosthesis.parameters import NOMINAL, X_INITIAL
 
 

@@ -10,6 +10,9 @@ import pytest
 import controllers
 import robots
 import urdf
+from app.registry import ControllerSetup, build_controller
+from app.track import track
+from app.tuning import default_tuning
 from controllers.ilc import IterativeLearning
 from controllers.pd_sdre import PdSdre
 from controllers.sliding_mode import SlidingMode
@@ -20,9 +23,6 @@ from robots.arm6 import urdf_gen as arm6_gen
 from robots.double_pendulum import urdf_gen as pendulum_gen
 from robots.prosthesis.experiment import leg_controller
 from robots.prr_mixed import urdf_gen as prr_gen
-from robots.registry import ControllerSetup, build_controller
-from robots.track import track
-from robots.tuning import default_tuning
 from tests.utils import leg
 
 ROBOTS_DIR = Path(robots.__file__).resolve().parent

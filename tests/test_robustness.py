@@ -6,8 +6,8 @@ import csv
 
 import pytest
 
+from app import tasks
 from rbc.exceptions import ChoiceError
-from robots import tasks
 from robots.prosthesis import robustness
 from robots.prosthesis.parameters import P_NAMES
 

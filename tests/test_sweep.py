@@ -8,8 +8,8 @@ import sys
 import numpy as np
 import pytest
 
+from app import tasks
 from rbc.exceptions import ParameterError
-from robots import tasks
 from robots.prosthesis.metrics import METRICS
 from robots.prosthesis.sweep import cli
 from robots.prosthesis.sweep.running import SweepRow, run_batch, run_sample

@@ -8,10 +8,10 @@ import math
 
 import pytest
 
+from app.registry import display_label
 from robots.prosthesis import table3
 from robots.prosthesis.experiment import LEG_CONTROLLERS
 from robots.prosthesis.gains import GAINS
-from robots.registry import display_label
 
 
 def test_table_has_every_controller_with_finite_numbers(tmp_path, capsys):

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 import urdf
+from app import registry
+from app import track as track_cli
+from app.registry import TRACK_CONTROLLERS
+from app.track import ContactSpec, check_finite_metrics, initial_state, track
 from controllers.pd_sdre import PdSdre
 from controllers.sdre import Sdre
 from rbc.exceptions import ChoiceError, NonFiniteError
-from robots import registry
-from robots import track as track_cli
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM_FILES
-from robots.registry import TRACK_CONTROLLERS
-from robots.track import ContactSpec, check_finite_metrics, initial_state, track
 from tests.utils import PUBLIC_URDF, run_module
 
 KEYS = {"rmse", "rmse1_normalized", "rmsu", "rmsu_feedback", "iterations", "recoveries", "peak_grf"}
@@ -220,9 +220,9 @@ def test_bad_tuning_file_is_one_line(tmp_path, capsys):
 
 
 def test_floating_joint_via_subprocess_has_no_traceback(tmp_path):
-    """The real command (python -m robots.track) on a floating joint: exit 2, one line."""
+    """The real command (python -m app.track) on a floating joint: exit 2, one line."""
     proc = run_module(
-        "robots.track",
+        "app.track",
         "--urdf",
         _urdf_with_joint(tmp_path, "floating"),
         "--reference",
@@ -338,7 +338,7 @@ def test_non_finite_metrics_are_refused_not_printed():
 
 def test_track_writes_the_viewer_page_for_any_robot(tmp_path):
     """--html works for another robot: a self-contained page with the arm's animation."""
-    from robots.track import main
+    from app.track import main
 
     page = tmp_path / "arm.html"
     code = main(

@@ -10,12 +10,7 @@ import pytest
 
 import robots
 import urdf
-from rbc.exceptions import MasslessJointError, ParameterError
-from rbc.model import RobotModel
-from rbc.trajectory import load_csv
-from robots.prosthesis.gains import TABLE2
-from robots.prosthesis.parameters import X_INITIAL
-from robots.tuning import (
+from app.tuning import (
     BANDWIDTH_PERIOD_PRODUCT,
     VALID_KEYS,
     closed_loop_modes,
@@ -24,6 +19,11 @@ from robots.tuning import (
     load_overrides,
     resolve_tuning,
 )
+from rbc.exceptions import MasslessJointError, ParameterError
+from rbc.model import RobotModel
+from rbc.trajectory import load_csv
+from robots.prosthesis.gains import TABLE2
+from robots.prosthesis.parameters import X_INITIAL
 from tests.utils import PUBLIC_URDF, leg
 
 ROBOTS = ("double_pendulum", "arm6", "prr_mixed", "prosthesis")

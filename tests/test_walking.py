@@ -7,12 +7,12 @@ import json
 import numpy as np
 import pytest
 
+from app.walking import stride_metrics, window
 from rbc.metrics import compute_metrics
 from rbc.simulation import SimulationResult
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM
 from robots.prosthesis import run as run_cli
 from robots.prosthesis import walking as leg_walking
-from robots.walking import stride_metrics, window
 
 
 def pendulum_main(argv: list[str]) -> int:
@@ -65,7 +65,7 @@ def test_leg_walk_learns_at_the_first_heel_strike_on_the_changed_plant(capsys):
 
 
 def test_track_walks_a_periodic_reference_with_error_learning(capsys, tmp_path):
-    """robots.track --learning error --walk N (phase fallback): the error falls stride by stride."""
+    """app.track --learning error --walk N (phase fallback): the error falls stride by stride."""
     t = np.linspace(0.0, 1.0, 101)  # a 1 s periodic swing of the double pendulum
     w = 2 * np.pi * t
     rows = np.column_stack([t, 0.35 + 0.1 * np.sin(w), 0.7 + 0.1 * np.sin(2 * w)])
@@ -114,7 +114,7 @@ def test_errors_without_a_learning_slot_or_law_name_are_refused(capsys):
 
 def test_comparison_table_puts_stride_n_beside_rule_27():
     """The walking table gives stride 1 / stride N per law and rule (27) / law at stride N."""
-    from robots.walking import WalkRun
+    from app.walking import WalkRun
 
     slow, fast = synthetic_run(2, 0.5, 3), synthetic_run(2, 0.5, 3)
     runs = {

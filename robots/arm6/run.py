@@ -1,6 +1,6 @@
 """Track the UR5-like arm's shipped reference with ILC + PD-SDRE + SMC; print the metrics.
 
-``python -m robots.arm6.run``: the options of ``python -m robots.track``; see
+``python -m robots.arm6.run``: the options of ``python -m app.track``; see
 :meth:`robots.shipped.ShippedRobot.track`.
 """
 

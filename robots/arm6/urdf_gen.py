@@ -22,13 +22,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from yourdfpy import Cylinder, Geometry, Inertial, Link, Robot, Visual
 
-from robots.shipped import ShippedRobot
-from robots.urdf_tools import (
+from app.urdf_tools import (
     cylinder_inertia,
     fixed_frame,
     moving_joint,
     transform,
 )
+from robots.shipped import ShippedRobot
 
 #: Standard DH parameters of the UR5: d [m], a [m], α [rad].
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)

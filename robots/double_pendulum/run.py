@@ -1,6 +1,6 @@
 """Track the double pendulum's shipped reference with ILC + PD-SDRE + SMC; print metrics.
 
-``python -m robots.double_pendulum.run``: the options of ``python -m robots.track``; see
+``python -m robots.double_pendulum.run``: the options of ``python -m app.track``; see
 :meth:`robots.shipped.ShippedRobot.track`.
 """
 

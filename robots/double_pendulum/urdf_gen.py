@@ -14,13 +14,13 @@ from __future__ import annotations
 import numpy as np
 from yourdfpy import Cylinder, Geometry, Inertial, Link, Robot, Visual
 
-from robots.shipped import ShippedRobot
-from robots.urdf_tools import (
+from app.urdf_tools import (
     cylinder_inertia,
     fixed_frame,
     moving_joint,
     transform,
 )
+from robots.shipped import ShippedRobot
 
 #: Rod lengths [m], masses [kg] and radii [m] (upper, lower).
 LENGTHS = (0.5, 0.5)

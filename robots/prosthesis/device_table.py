@@ -24,22 +24,22 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from app.cli import common as cli
+from app.cli.common import OneLineParser, guarded
+from app.device_tuning import added_delay, device_tuning, loop_margins
+from app.output import check_output_dir, json_text, write_json, write_results
+from app.registry import build_controller
+from app.trials import run_trials
 from estimators import make_estimator
 from rbc.device import OSL, DeviceModel, Spike, StuckEncoder
 from rbc.exceptions import RbcError
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory
-from robots import cli
-from robots.cli import OneLineParser, guarded
-from robots.device_tuning import added_delay, device_tuning, loop_margins
-from robots.experiment import run_trials
-from robots.output import check_output_dir, json_text, write_json, write_results
 from robots.prosthesis.experiment import TABLE2, belt, leg_model, leg_setup, pd_sdre_name
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
 from robots.prosthesis.reference import BLEND_TIME, default_reference
-from robots.registry import build_controller
 
 ESTIMATOR_LABELS = {
     "ideal": "perfect state",

@@ -1,7 +1,7 @@
 """The leg's experiments: Table 2's tuning (and the tuned comparison laws) on the simulated leg.
 
 :func:`run_controller` runs any of the leg's controllers (:data:`LEG_CONTROLLERS`, Table 3's,
-built through :func:`robots.registry.build_controller` from :func:`leg_setup`) from
+built through :func:`app.registry.build_controller` from :func:`leg_setup`) from
 x_initial; :func:`nominal_experiment` is section 4.1's ILC + PD-SDRE + SMC run.
 """
 
@@ -13,6 +13,15 @@ from dataclasses import replace
 import numpy as np
 
 import urdf
+from app.registry import (
+    CONTROLLERS,
+    ComparisonGains,
+    ControllerSetup,
+    build_controller,
+    run_registered,
+)
+from app.trials import CONTROL_PERIOD, LearningRun, Trial
+from app.tuning import Tuning
 from controllers.base import LearningLaw
 from controllers.pd_sdre import PdSdre
 from rbc.contact import PlaneContact
@@ -22,17 +31,8 @@ from rbc.faults import Push, push_disturbance
 from rbc.model import RobotModel
 from rbc.simulation import Plant, RigidBodyPlant
 from rbc.trajectory import Trajectory
-from robots.experiment import CONTROL_PERIOD, LearningRun, Trial
 from robots.prosthesis.gains import GAINS, TABLE2, TABLE2_ITERATIONS
 from robots.prosthesis.parameters import HIP_NORMALISATION, NOMINAL, X_INITIAL
-from robots.registry import (
-    CONTROLLERS,
-    ComparisonGains,
-    ControllerSetup,
-    build_controller,
-    run_registered,
-)
-from robots.tuning import Tuning
 
 #: Table 3 of the paper, by controller; RMSE_1 is divided by 0.02 m.
 PAPER_TABLE3: dict[str, dict[str, float]] = {
@@ -110,7 +110,7 @@ def leg_setup(
         duration: Trial length [s].
         gains: The comparison laws' gains (default: the tuned ones).
         tuning: The PD-SDRE family's tuning (default Table 2; e.g.
-            :func:`robots.device_tuning.device_tuning`'s for a device).
+            :func:`app.device_tuning.device_tuning`'s for a device).
     """
     return ControllerSetup(
         robot, reference, duration, tuning, contact=belt(robot), q0=X_INITIAL[:3], gains=gains
@@ -206,7 +206,7 @@ def leg_run(
             tick, as the real-time loop runs it (``ControllerSetup.defer_gain``).
         gain_hold: Ticks between its Riccati solves (``ControllerSetup.gain_hold``).
         **run_kwargs: ``progress`` (default False), ``on_trial``, ``control_period``
-            [s] (default :data:`~robots.experiment.CONTROL_PERIOD`; None: the controller
+            [s] (default :data:`~app.trials.CONTROL_PERIOD`; None: the controller
             inside the integrator) and the simulator's (max_step, sensor, ...).
 
     Raises:

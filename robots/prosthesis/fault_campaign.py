@@ -25,12 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.cli.common import command_parser, guarded
+from app.output import check_output_dir, write_json, write_results
+from app.trials import CONTROL_PERIOD
 from rbc.exceptions import DivergenceError, NonFiniteError
 from rbc.faults import Push, SensorModel
 from rbc.model import RobotModel
-from robots.cli import command_parser, guarded
-from robots.experiment import CONTROL_PERIOD
-from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.experiment import nominal_experiment
 from robots.prosthesis.parameters import NOMINAL
 from robots.prosthesis.reference import blended_reference

@@ -12,8 +12,8 @@ Reproduce them with::
 
 from __future__ import annotations
 
-from robots.registry import ComparisonGains
-from robots.tuning import Tuning
+from app.registry import ComparisonGains
+from app.tuning import Tuning
 
 #: Table 2 of the paper: Q (q1, q2, q3, q̇1, q̇2, q̇3), R, Γ [1/s], K_d [N, N m, N m],
 #: Φ [m/s, rad/s, rad/s] and the ILC learning rate α.

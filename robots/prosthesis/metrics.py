@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from operator import attrgetter
 
+from app.output import CsvColumn
 from rbc.metrics import TrackingMetrics
-from robots.output import CsvColumn
 
 #: Metrics of the leg's tables, with their labels and units.
 METRICS = {

@@ -19,19 +19,19 @@ import dataclasses
 import math
 
 import urdf
+from app.cli import common as cli
+from app.cli import realtime as command
+from app.cli.common import OneLineParser
+from app.device_tuning import device_tuning
+from app.live_view import start_viewer
+from app.registry import build_controller
 from estimators import make_estimator
 from rbc.simulation import RigidBodyPlant
-from realtime import command
-from robots import cli
-from robots.cli import OneLineParser
-from robots.device_tuning import device_tuning
-from robots.live_view import start_viewer
 from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
 from robots.prosthesis.gains import TABLE2
 from robots.prosthesis.parameters import NOMINAL, X_INITIAL
 from robots.prosthesis.playback import BELT_SPEED, STRIDE
 from robots.prosthesis.reference import blended_reference
-from robots.registry import build_controller
 
 
 def build_parser() -> argparse.ArgumentParser:

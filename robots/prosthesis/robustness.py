@@ -21,16 +21,16 @@ import argparse
 from dataclasses import asdict, dataclass
 from operator import attrgetter
 
-from rbc.exceptions import ParameterError
-from rbc.simulation import SimulationResult
-from robots import cli
-from robots.output import (
+from app.cli import common as cli
+from app.output import (
     CsvColumn,
     check_output_dir,
     write_columns,
     write_json,
     write_results,
 )
+from rbc.exceptions import ParameterError
+from rbc.simulation import SimulationResult
 from robots.prosthesis.gains import TABLE2_ITERATIONS
 from robots.prosthesis.metrics import METRICS, OUTCOME_COLUMNS, flat_metrics, fmt
 from robots.prosthesis.parameters import P_NAMES

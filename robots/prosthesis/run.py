@@ -15,15 +15,8 @@ import sys
 
 import numpy as np
 
-from rbc.device import IDEAL
-from rbc.exceptions import ParameterError, RbcError
-from rbc.faults import Push, SensorModel
-from rbc.feasibility import check_position_limits, feasibility_report
-from rbc.model import RobotModel
-from rbc.simulation import MAX_STEP, OUTPUT_DT
-from rbc.trajectory import BlendedTrajectory, check_duration, load_csv
-from robots import cli
-from robots.device_cli import (
+from app.cli import common as cli
+from app.cli.device import (
     add_device_options,
     build_estimator,
     check_device_args,
@@ -31,9 +24,8 @@ from robots.device_cli import (
     estimation_line,
     estimation_metrics,
 )
-from robots.device_tuning import added_delay, device_tuning, loop_margins
-from robots.experiment import CONTROL_PERIOD, LearningRun, Trial
-from robots.output import (
+from app.device_tuning import added_delay, device_tuning, loop_margins
+from app.output import (
     check_output_dir,
     check_output_file,
     json_text,
@@ -41,6 +33,20 @@ from robots.output import (
     write_results,
     write_timeseries,
 )
+from app.trials import CONTROL_PERIOD, LearningRun, Trial
+from app.walking import (
+    LearningOptions,
+    add_learning_options,
+    check_learning_args,
+    stride_curve_figure,
+)
+from rbc.device import IDEAL
+from rbc.exceptions import ParameterError, RbcError
+from rbc.faults import Push, SensorModel
+from rbc.feasibility import check_position_limits, feasibility_report
+from rbc.model import RobotModel
+from rbc.simulation import MAX_STEP, OUTPUT_DT
+from rbc.trajectory import BlendedTrajectory, check_duration, load_csv
 from robots.prosthesis import figures
 from robots.prosthesis.experiment import (
     PAPER_TABLE3,
@@ -53,12 +59,6 @@ from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import BLEND_TIME, default_reference
 from robots.prosthesis.table3 import parse_perturbation
-from robots.walking import (
-    LearningOptions,
-    add_learning_options,
-    check_learning_args,
-    stride_curve_figure,
-)
 
 #: Gaits selectable by name in ``--reference`` (a CSV path otherwise).
 REFERENCES = {"designed": default_reference, "human": human_reference}

@@ -19,22 +19,22 @@ import math
 from dataclasses import asdict, dataclass
 from operator import attrgetter
 
-from rbc.exceptions import ChoiceError, ParameterError
-from robots import cli
-from robots.output import (
+from app.cli import common as cli
+from app.output import (
     CsvColumn,
     check_output_dir,
     write_columns,
     write_json,
     write_results,
 )
+from app.registry import display_label
+from rbc.exceptions import ChoiceError, ParameterError
 from robots.prosthesis.experiment import LEG_CONTROLLERS, PAPER_TABLE3, run_controller
 from robots.prosthesis.gains import GAINS, GAINS_SOURCE, TABLE2_ITERATIONS
 from robots.prosthesis.metrics import OUTCOME_COLUMNS, flat_metrics
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PerturbedLegPlant
 from robots.prosthesis.reference import blended_reference
-from robots.registry import display_label
 
 #: Table 3's metrics: (our key, paper key, label).
 PAPER_METRICS = (

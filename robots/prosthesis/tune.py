@@ -28,13 +28,13 @@ from dataclasses import replace
 
 import numpy as np
 
+from app.registry import ComparisonGains
 from rbc.exceptions import NonFiniteError, RbcError
 from rbc.simulation import Plant
 from robots.prosthesis.experiment import run_controller
 from robots.prosthesis.gains import GAINS
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.reference import blended_reference
-from robots.registry import ComparisonGains
 
 #: Length of the tuning run [s]: the 0.2 s blend and most of one 1.2 s stride.
 TUNING_DURATION = 1.2

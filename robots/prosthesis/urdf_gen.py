@@ -28,8 +28,8 @@ from yourdfpy import (
 )
 
 import urdf
+from app.urdf_tools import generator_main, moving_joint, transform, urdf_document
 from robots.prosthesis.parameters import EFFORT_LIMITS, NOMINAL, ProsthesisParameters
-from robots.urdf_tools import generator_main, moving_joint, transform, urdf_document
 
 #: Joint position limits (q1 [m], q2 [rad], q3 [rad]) and velocity limits.
 POSITION_LIMITS = ((-0.25, 0.30), (0.0, np.pi), (-0.35, 2.2))

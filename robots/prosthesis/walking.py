@@ -22,15 +22,28 @@ import argparse
 import sys
 from dataclasses import replace
 
+from app.cli import common as cli
+from app.output import check_output_dir, write_json, write_results
+from app.registry import build_controller
+from app.trials import CONTROL_PERIOD
+from app.tuning import Tuning
+from app.walking import (
+    LEARNING_DEFAULTS,
+    LEARNING_KINDS,
+    STARTS,
+    LearningOptions,
+    WalkRun,
+    build_learning,
+    stride_curve_figure,
+    walk,
+    walking_period,
+)
 from rbc.device import DeviceModel
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.faults import Push, SensorModel, push_disturbance
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory, Trajectory
-from robots import cli
-from robots.experiment import CONTROL_PERIOD
-from robots.output import check_output_dir, write_json, write_results
 from robots.prosthesis.experiment import (
     LEG_CONTROLLERS,
     belt,
@@ -43,19 +56,6 @@ from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
 from robots.prosthesis.reference import BLEND_TIME, blended_reference, default_reference
 from robots.prosthesis.table3 import parse_perturbation
-from robots.registry import build_controller
-from robots.tuning import Tuning
-from robots.walking import (
-    LEARNING_DEFAULTS,
-    LEARNING_KINDS,
-    STARTS,
-    LearningOptions,
-    WalkRun,
-    build_learning,
-    stride_curve_figure,
-    walk,
-    walking_period,
-)
 
 #: Learning laws on the PD-SDRE + SMC stack, by name.
 LEARNING_LABELS = {
@@ -89,14 +89,14 @@ def leg_learning(
     dt: float,
     device: DeviceModel | None,
 ):
-    """The stride learning ``kind`` of :func:`robots.walking.build_learning` for the leg.
+    """The stride learning ``kind`` of :func:`app.walking.build_learning` for the leg.
 
     The law is the PD-SDRE + SMC stack on ``robot`` with ``tuning``; the error-driven
     design linearises a copy of it on its own model from the same URDF, the belt under
     the foot.
 
     Args:
-        kind: One of :data:`robots.walking.LEARNING_KINDS`.
+        kind: One of :data:`app.walking.LEARNING_KINDS`.
         robot: The controller's model of the leg.
         reference: The (blended) periodic gait.
         duration: Run length [s].

@@ -1,6 +1,6 @@
 """Track the lift-turn-pitch-extend arm's reference with ILC + PD-SDRE + SMC; print metrics.
 
-``python -m robots.prr_mixed.run``: the options of ``python -m robots.track``; see
+``python -m robots.prr_mixed.run``: the options of ``python -m app.track``; see
 :meth:`robots.shipped.ShippedRobot.track`.
 """
 

@@ -16,13 +16,13 @@ from __future__ import annotations
 import numpy as np
 from yourdfpy import Box, Geometry, Inertial, Link, Robot, Visual
 
-from robots.shipped import ShippedRobot
-from robots.urdf_tools import (
+from app.urdf_tools import (
     box_inertia,
     fixed_frame,
     moving_joint,
     transform,
 )
+from robots.shipped import ShippedRobot
 
 #: Joint names, types and axes (in the parent link's frame).
 JOINTS = ("lift", "turn", "pitch", "extend")

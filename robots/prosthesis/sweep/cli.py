@@ -14,9 +14,9 @@ import argparse
 from collections.abc import Sequence
 from dataclasses import asdict
 
+from app.cli import common as cli
+from app.output import check_output_dir, write_csv, write_json, write_results
 from rbc.exceptions import ParameterError
-from robots import cli
-from robots.output import check_output_dir, write_csv, write_json, write_results
 from robots.prosthesis.experiment import LEG_CONTROLLERS
 from robots.prosthesis.metrics import METRICS
 from robots.prosthesis.parameters import P_NAMES

@@ -2,7 +2,7 @@
 
 :func:`run_sample` is one Dask task (the leg's registry controller on
 :class:`~robots.prosthesis.plant.PerturbedLegPlant`); :func:`run_batch` runs every sample's
-plant in one process through :func:`robots.experiment.run_trials` with
+plant in one process through :func:`app.trials.run_trials` with
 :func:`rbc.batch.simulate_batch` (vectorised NumPy over the batch: one batched CARE and one
 batched RK45 per tick), giving the same rows.
 """
@@ -90,12 +90,12 @@ def batch_controller(name: str, reference: Trajectory, duration: float, batch: i
         duration: Trial length [s].
         batch: Number of plants B.
     """
+    from app.registry import build_controller
     from controllers.batch import BatchPdSdre
     from controllers.ilc import IterativeLearning
     from robots.prosthesis.batch_leg import BatchLeg
     from robots.prosthesis.experiment import leg_model, leg_setup
     from robots.prosthesis.gains import TABLE2
-    from robots.registry import build_controller
 
     robot = leg_model()
     base = build_controller(name, leg_setup(robot, reference, duration))
@@ -123,8 +123,8 @@ def run_batch(tasks: Sequence[SweepSpec], progress: bool = False) -> list[SweepR
     Raises:
         ChoiceError: The controller is not one of :data:`BATCH_CONTROLLERS`.
     """
+    from app.trials import batch_metrics, run_trials
     from rbc.batch import simulate_batch
-    from robots.experiment import batch_metrics, run_trials
     from robots.prosthesis.batch_leg import BatchLeg
     from robots.prosthesis.experiment import LEG_CONTROLLERS
     from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL

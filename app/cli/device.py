@@ -1,6 +1,6 @@
 """Command-line options for the device, the state estimator and device-aware gains.
 
-Shared by ``python -m robots.prosthesis.run``, ``python -m robots.track`` (and the robots'
+Shared by ``python -m robots.prosthesis.run``, ``python -m app.track`` (and the robots'
 ``run`` commands) and the device comparison. ``--device ideal --estimator ideal`` is the
 behaviour without these options: the law gets the true state (or today's ``--noise-q`` /
 ``--quantization`` / ``--delay`` sensor). With a non-ideal ``--device`` those sensor options
@@ -14,13 +14,13 @@ import math
 
 import numpy as np
 
+from app.trials import LearningRun
 from estimators import NAMES as ESTIMATORS
 from estimators import make_estimator
 from rbc.contact import PlaneContact
 from rbc.device import PRESETS, DeviceModel, Spike, StuckEncoder, preset
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
-from robots.experiment import LearningRun
 
 
 def _spike(text: str) -> Spike:

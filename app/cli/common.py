@@ -7,8 +7,8 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 
+from app.output import ResultsWritten
 from rbc.exceptions import ChoiceError, ParameterError, RbcError
-from robots.output import ResultsWritten
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -42,8 +42,8 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
 
 
 def run_cluster_tasks(fn: Callable, items: Sequence, args: argparse.Namespace) -> list:
-    """:func:`robots.tasks.run_tasks` as :func:`add_cluster_options` and ``--quiet`` ask."""
-    from robots.tasks import run_tasks
+    """:func:`app.tasks.run_tasks` as :func:`add_cluster_options` and ``--quiet`` ask."""
+    from app.tasks import run_tasks
 
     return run_tasks(
         fn,

@@ -1,6 +1,6 @@
 """The live viewer process of the real-time commands: the loop's tap → a Meshcat view.
 
-``python -m robots.live_view --urdf PATH --tap FILE --n N`` (started by
+``python -m app.live_view --urdf PATH --tap FILE --n N`` (started by
 :func:`start_viewer`) reads the loop's latest state from its shared slot
 (:class:`realtime.tap.TapReader`) and shows it at ~30 fps (:func:`viz.live.stream`). It is
 a process of its own: sending frames to Meshcat never runs inside the loop's process (no
@@ -37,7 +37,7 @@ def start_viewer(
     argv = [
         sys.executable,
         "-m",
-        "robots.live_view",
+        "app.live_view",
         "--urdf",
         os.fspath(urdf),
         "--tap",
@@ -63,7 +63,7 @@ def start_viewer(
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the viewer process."""
-    p = argparse.ArgumentParser(prog="python -m robots.live_view")
+    p = argparse.ArgumentParser(prog="python -m app.live_view")
     p.add_argument("--urdf", required=True)
     p.add_argument("--tap", required=True)
     p.add_argument("--q0", type=float, nargs="+", required=True)

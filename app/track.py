@@ -1,11 +1,11 @@
 """Any fixed-base URDF robot follows a joint-space reference with the paper's controller.
 
-``python -m robots.track --urdf PATH --reference CSV`` loads the robot (revolute, continuous,
+``python -m app.track --urdf PATH --reference CSV`` loads the robot (revolute, continuous,
 prismatic, fixed and mimic joints, see :mod:`rbc.model`; meshes are never loaded, so missing
 mesh files do not matter), reads the reference CSV (column ``t`` [s] and one column per
 driving joint, SI units) or builds one (``--reference auto``, :mod:`rbc.auto_reference`),
 derives the default
-tuning from the robot (:mod:`robots.tuning`, overridable with ``--tuning FILE.toml``) and
+tuning from the robot (:mod:`app.tuning`, overridable with ``--tuning FILE.toml``) and
 runs ``--iterations`` ILC trials of ILC + PD-SDRE + SMC (``--controller`` picks another
 law) with saturation at the URDF's effort limits and, optionally, a plane contact. The
 controller is sampled at 1 kHz with the command held between ticks, as for the leg.
@@ -23,6 +23,21 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from app import walking
+from app.cli import common as cli
+from app.cli import device as device_cli
+from app.cli.common import OneLineParser, guarded
+from app.device_tuning import added_delay, device_tuning
+from app.output import (
+    check_output_dir,
+    check_output_file,
+    write_json,
+    write_results,
+    write_timeseries,
+)
+from app.registry import TRACK_CONTROLLERS, ControllerSetup, build_controller, run_registered
+from app.trials import CONTROL_PERIOD, LearningRun, Trial
+from app.tuning import Tuning, effort_limit_override, resolve_tuning
 from rbc.auto_reference import DURATION as AUTO_DURATION
 from rbc.auto_reference import auto_reference
 from rbc.contact import PlaneContact
@@ -33,19 +48,6 @@ from rbc.feasibility import FeasibilityReport, check_position_limits, feasibilit
 from rbc.model import RobotModel, joint_kinds
 from rbc.simulation import INTEGRATORS, IntegratorChoice, RigidBodyPlant, choose_integrator
 from rbc.trajectory import Trajectory, check_duration, load_csv
-from robots import cli, device_cli, walking
-from robots.cli import OneLineParser, guarded
-from robots.device_tuning import added_delay, device_tuning
-from robots.experiment import CONTROL_PERIOD, LearningRun, Trial
-from robots.output import (
-    check_output_dir,
-    check_output_file,
-    write_json,
-    write_results,
-    write_timeseries,
-)
-from robots.registry import TRACK_CONTROLLERS, ControllerSetup, build_controller, run_registered
-from robots.tuning import Tuning, effort_limit_override, resolve_tuning
 
 #: Default number of ILC trials: (1 − α)³ = 2.7 % of the initial feedforward error remains.
 ITERATIONS = 3
@@ -129,7 +131,7 @@ class TrackingRun:
         robot: The controller's model.
         reference: The trajectory tracked.
         tuning: The gains used.
-        controller_name: Key of :data:`robots.registry.TRACK_CONTROLLERS`.
+        controller_name: Key of :data:`app.registry.TRACK_CONTROLLERS`.
         controller: The controller object (after the last trial).
         run: The trials, or the continuous walk (``walk=``).
         x0: Initial state, shape (2n,).
@@ -207,11 +209,11 @@ def track(
         reference: CSV path (columns ``t`` and the driving joints' names), a trajectory
             whose joint names are the robot's, in the robot's order, or ``"auto"``
             (:func:`rbc.auto_reference.auto_reference`: period 4 s, run ``duration`` or 4 s).
-        controller: Key of :data:`robots.registry.TRACK_CONTROLLERS`.
+        controller: Key of :data:`app.registry.TRACK_CONTROLLERS`.
         iterations: ILC trials, ≥ 1.
         q0: Initial state (see :func:`initial_state`).
         contact: Plane contact of a frame, or ``None``.
-        tuning: A TOML override file, a :class:`~robots.tuning.Tuning`, or ``None`` for
+        tuning: A TOML override file, a :class:`~app.tuning.Tuning`, or ``None`` for
             the default rule.
         duration: Trial length [s]; default the reference's.
         periodic: The CSV holds one period (last row = first row).
@@ -234,8 +236,8 @@ def track(
         device: The device between plant and law (encoders, delay, actuators), or None.
         estimator: Name of the state estimator (:data:`estimators.NAMES`; ``"ideal"``:
             the law gets the true state).
-        gains: ``"rule"`` (:func:`robots.tuning.default_tuning`, or ``tuning``) or
-            ``"device"`` (:func:`robots.device_tuning.device_tuning` for ``device``).
+        gains: ``"rule"`` (:func:`app.tuning.default_tuning`, or ``tuning``) or
+            ``"device"`` (:func:`app.device_tuning.device_tuning` for ``device``).
         **simulate_kwargs: Passed to the simulator (``max_step``, ...).
 
     Raises:
@@ -380,7 +382,7 @@ def track(
 
 # ---------------------------------------------------------------- command line
 def build_parser(
-    prog: str = "python -m robots.track",
+    prog: str = "python -m app.track",
     description: str | None = None,
     urdf_default: str | None = None,
     reference_default: str | None = None,
@@ -439,7 +441,7 @@ def build_parser(
         default=None,
         help="override the default tuning; keys Q, R, alpha, gamma, k_d, phi, "
         "omega, zeta, and effort_limit (the robot's, per joint; see "
-        "robots/tuning.py)",
+        "app/tuning.py)",
     )
     p.add_argument(
         "--duration",
@@ -821,7 +823,7 @@ def _show(args: argparse.Namespace, result: TrackingRun, contact) -> None:
 def main(
     argv: list[str] | None = None,
     *,
-    prog: str = "python -m robots.track",
+    prog: str = "python -m app.track",
     description: str | None = None,
     urdf_default: str | None = None,
     reference_default: str | None = None,

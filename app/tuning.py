@@ -53,9 +53,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from app.trials import CONTROL_PERIOD
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel, joint_kinds
-from robots.experiment import CONTROL_PERIOD
 
 #: Full-effort error e_i by joint kind: prismatic [m], revolute [rad].
 FULL_EFFORT_ERROR = {"prismatic": 0.01, "revolute": 0.02}

@@ -1,6 +1,6 @@
 """What every real-time command shares: its options, the device it starts, the run, the report.
 
-``python -m robots.prosthesis.realtime`` and ``python -m robots.realtime`` build their robot,
+``python -m robots.prosthesis.realtime`` and ``python -m app.realtime`` build their robot,
 plant, law, reference and estimator (a :class:`RunParts`) and hand them to :func:`run` with
 the parsed options of :func:`add_options`. :func:`run` starts the device (``--device sim``:
 the simulated device process; ``--device osl``: the Open Source Leg SDK bridge), the viewer

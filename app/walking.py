@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from app.trials import Trial
 from controllers import error_ilc
 from controllers.error_ilc import design as ilc_design
 from controllers.ilc import desired_dynamics
@@ -35,7 +36,6 @@ from rbc.exceptions import ChoiceError, ParameterError
 from rbc.metrics import TrackingMetrics, compute_metrics
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant, SimulationResult, simulate
-from robots.experiment import Trial
 
 #: Learning laws of the walking commands (``--learning``).
 LEARNING_KINDS = ("paper", "error")
@@ -367,7 +367,7 @@ class WalkRun:
 
     @property
     def trials(self) -> list[Trial]:
-        """The whole walk as one trial, for what reads a :class:`~robots.experiment.LearningRun`."""
+        """The whole walk as one trial, for what reads a :class:`~app.trials.LearningRun`."""
         return [Trial(0, self.result, compute_metrics(self.result, self.normalisation))]
 
     @property

@@ -1,17 +1,17 @@
 """The controller registry: every control law a command can run, by name, built from a setup.
 
 One registry (:data:`CONTROLLERS`) holds each law's name, display label and constructor;
-``robots.track`` (any URDF robot), the leg's Table 3, robustness run and sweeps all build
+``app.track`` (any URDF robot), the leg's Table 3, robustness run and sweeps all build
 their controllers through :func:`build_controller`. A constructor receives a
 :class:`ControllerSetup`: the controller's model, the reference and trial length (the ILC
-precomputes D_d from them), the :class:`~robots.tuning.Tuning` (Q, R, SMC, α), the modelled
+precomputes D_d from them), the :class:`~app.tuning.Tuning` (Q, R, SMC, α), the modelled
 contact (T_e in u_add), the configuration q₀ of the fixed-point laws and, for the laws whose
 gains no rule gives, :class:`ComparisonGains`.
 
 Tuned values live with their robot (the leg's Table 2 tuning and tuned comparison gains:
-:mod:`robots.prosthesis.gains`; any other robot: the rule of :mod:`robots.tuning`). A
+:mod:`robots.prosthesis.gains`; any other robot: the rule of :mod:`app.tuning`). A
 command offers the subset of names it has tuned values for (:meth:`Registry.subset`):
-:data:`TRACK_CONTROLLERS` for ``robots.track``; ``robots.prosthesis.experiment`` has the
+:data:`TRACK_CONTROLLERS` for ``app.track``; ``robots.prosthesis.experiment`` has the
 leg's. Add a law here (an entry and a constructor) to make it available to every robot.
 """
 
@@ -23,6 +23,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from app.trials import CONTROL_PERIOD, LearningRun, run_trials
+from app.tuning import Tuning
 from controllers.adaptive_impedance import AdaptiveImpedance
 from controllers.base import LearningLaw
 from controllers.computed_torque import ComputedTorque, critically_damped
@@ -39,8 +41,6 @@ from rbc.exceptions import ChoiceError, ParameterError
 from rbc.model import RobotModel
 from rbc.simulation import Plant
 from rbc.trajectory import Trajectory
-from robots.experiment import CONTROL_PERIOD, LearningRun, run_trials
-from robots.tuning import Tuning
 
 #: Projection box of the adaptive law's estimate: θ₀ ± (50 % |θ₀| + floor), wider than
 #: the ±30 % plant changes of the leg's robustness study.
@@ -333,7 +333,7 @@ CONTROLLERS = Registry(
     )
 )
 
-#: The laws the tuning rule of :mod:`robots.tuning` tunes completely: ``robots.track``'s.
+#: The laws the tuning rule of :mod:`app.tuning` tunes completely: ``app.track``'s.
 TRACK_CONTROLLERS = CONTROLLERS.subset(
     ("ilc-pd-sdre-smc", "pd-sdre-smc", "pd-sdre", "sdre", "ilc-sdre-smc")
 )
@@ -417,7 +417,7 @@ def run_registered(
         x0: Initial state (q, q̇), shape (2n,).
         trials: Number of trials, ≥ 1.
         registry: :data:`CONTROLLERS` or a command's subset of it.
-        **run_kwargs: :func:`robots.experiment.run_trials`'s (normalisation, progress,
+        **run_kwargs: :func:`app.trials.run_trials`'s (normalisation, progress,
             on_trial) and the simulator's (control_period, max_step, sensor, ...).
 
     Raises:

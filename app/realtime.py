@@ -1,8 +1,8 @@
 """Any fixed-base URDF robot in the soft real-time loop, its plant in another process.
 
-``python -m robots.realtime --urdf PATH --reference CSV [--periodic]`` tracks the CSV
-(column ``t`` and one column per joint, as ``python -m robots.track``) with a law of
-:data:`robots.registry.TRACK_CONTROLLERS` (default the paper's final law) and device-aware gains,
+``python -m app.realtime --urdf PATH --reference CSV [--periodic]`` tracks the CSV
+(column ``t`` and one column per joint, as ``python -m app.track``) with a law of
+:data:`app.registry.TRACK_CONTROLLERS` (default the paper's final law) and device-aware gains,
 through :mod:`realtime.loop` against the simulated device (``--device sim``, with the
 optional plane contact of ``--contact-frame``) or the Open Source Leg bridge
 (``--device osl``). The options of the real-time loop are those of
@@ -14,22 +14,23 @@ from __future__ import annotations
 import argparse
 import os
 
+from app import track
+from app.cli import common as cli
+from app.cli import realtime as command
+from app.cli.common import OneLineParser
+from app.device_tuning import device_tuning
+from app.live_view import start_viewer
+from app.registry import TRACK_CONTROLLERS, ControllerSetup, build_controller
+from app.track import check_effort_limits, initial_state
 from estimators import make_estimator
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import check_duration, load_csv
-from realtime import command
-from robots import cli, track
-from robots.cli import OneLineParser
-from robots.device_tuning import device_tuning
-from robots.live_view import start_viewer
-from robots.registry import TRACK_CONTROLLERS, ControllerSetup, build_controller
-from robots.track import check_effort_limits, initial_state
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = OneLineParser(prog="python -m robots.realtime", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog="python -m app.realtime", description=__doc__.splitlines()[0])
     p.add_argument("--urdf", required=True, metavar="PATH", help="fixed-base URDF")
     p.add_argument(
         "--reference",

@@ -1,6 +1,6 @@
-"""Device-aware gains: the rule of :mod:`robots.tuning` with bounds from the device.
+"""Device-aware gains: the rule of :mod:`app.tuning` with bounds from the device.
 
-The PD-SDRE + SMC + ILC structure and every step of :func:`robots.tuning.default_tuning`
+The PD-SDRE + SMC + ILC structure and every step of :func:`app.tuning.default_tuning`
 stay; only the target natural frequencies ω_i (rule step 3) are capped by what the device
 allows. Each joint is treated as the decoupled loop the rule designs (inertia m_i,
 K_SP = m ω², K_SD = 2 ζ m ω, ζ = 1) seen through the device:
@@ -34,9 +34,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import brentq
 
+from app.tuning import OMEGA_MIN, ZETA, Tuning, default_tuning
 from rbc.device import DeviceModel
 from rbc.model import RobotModel
-from robots.tuning import OMEGA_MIN, ZETA, Tuning, default_tuning
 
 #: Smallest phase margin of each joint's loop [deg].
 PHASE_MARGIN = 45.0
@@ -164,7 +164,7 @@ def device_tuning(
     zeta: float = ZETA,
     added_delay: float = 0.0,
 ) -> Tuning:
-    """The rule of :func:`robots.tuning.default_tuning` with ω capped by the device.
+    """The rule of :func:`app.tuning.default_tuning` with ω capped by the device.
 
     Args:
         robot: The controller's model.

@@ -1,0 +1,1 @@
+"""The command line: argparse options and their conversion into specifications, in one place."""
