@@ -17,12 +17,10 @@ device is given.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import math
 import os
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -109,66 +107,9 @@ class LearningOptions:
         if self.strikes not in STRIKES:
             raise ChoiceError("heel-strike source", self.strikes, STRIKES)
 
-    @classmethod
-    def from_args(cls, args: argparse.Namespace) -> LearningOptions:
-        """The options parsed by :func:`add_learning_options`."""
-        return cls(args.ilc_gain, args.forgetting, args.ilc_start, args.strikes)
-
 
 #: The learning's default settings (the gain from the convergence condition, no forgetting).
 LEARNING_DEFAULTS = LearningOptions()
-
-
-def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strikes_help: str) -> Any:
-    """Add ``--learning``, ``--walk`` and the :class:`LearningOptions` to ``parser``.
-
-    Args:
-        parser: The command's parser.
-        walk_help: What ``--walk STRIDES`` runs, for this command.
-        strikes_help: Where ``--strikes contact`` takes heel strikes from, for this command.
-
-    Returns:
-        The argparse option group (a command may add its own walking options to it).
-    """
-    w = parser.add_argument_group("learning and continuous walking")
-    w.add_argument(
-        "--learning",
-        choices=LEARNING_KINDS,
-        default="paper",
-        help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride with "
-        "--walk), 'error' = error-driven ILC across strides (controllers.error_ilc)",
-    )
-    w.add_argument("--walk", type=int, default=None, metavar="STRIDES", help=walk_help)
-    w.add_argument(
-        "--ilc-gain",
-        type=float,
-        default=None,
-        metavar="G",
-        help="error-driven learning gain (default: chosen by the convergence condition)",
-    )
-    w.add_argument(
-        "--forgetting",
-        type=float,
-        default=1.0,
-        metavar="L",
-        help="error-driven forgetting factor in (0, 1] (default: %(default)s, none)",
-    )
-    w.add_argument(
-        "--ilc-start",
-        choices=STARTS,
-        default="zero",
-        help="error-driven memory before the first stride: 'zero' (the feedback loop alone) "
-        "or 'model' (the model's D_d by phase, what rule (27) converges to) "
-        "(default: %(default)s)",
-    )
-    w.add_argument(
-        "--strikes",
-        choices=STRIKES,
-        default="contact",
-        help=f"the learning's stride clock: {strikes_help}, or the reference's own phase "
-        "(default: %(default)s)",
-    )
-    return w
 
 
 def walking_period(reference) -> float:
@@ -184,14 +125,6 @@ def walking_period(reference) -> float:
             "for a CSV whose last row repeats the first)"
         )
     return period
-
-
-def check_learning_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """``parser.error`` unless ``--ilc-gain`` is finite and > 0 and ``--forgetting`` in (0, 1]."""
-    if args.ilc_gain is not None and not (math.isfinite(args.ilc_gain) and args.ilc_gain > 0):
-        parser.error(f"--ilc-gain must be a finite number > 0, got {args.ilc_gain}")
-    if not 0 < args.forgetting <= 1:
-        parser.error(f"--forgetting must be in (0, 1], got {args.forgetting}")
 
 
 def build_learning(

@@ -1,0 +1,291 @@
+"""The options every experiment command shares, each defined once, with one meaning.
+
+* ``--device ideal|osl``: the device *model* between plant and law (encoders, delay,
+  actuators; :data:`rbc.device.PRESETS`), in every command. The real-time commands start a
+  device *process* too: that is ``--backend sim|osl`` (:mod:`app.cli.realtime`).
+* ``--estimator NAME``: the state estimator (:data:`estimators.NAMES`).
+* ``--gains nominal|device``: ``nominal`` is the robot's own tuning (Table 2 for the leg,
+  the tuning rule of :mod:`app.tuning` for any other robot); ``device`` caps the rule's
+  bandwidths by the device's delay, actuator bandwidth and resolution.
+* ``--gain-timing tick|deferred`` and ``--gain-hold K``: the Riccati gain solved inside
+  each tick's command, or after it for the next tick; and every K-th tick.
+
+The defaults are per kind of command (:data:`OFFLINE`, :data:`REALTIME`) and are stated in
+``--help``. :mod:`app.cli.spec` turns the parsed values into an
+:class:`app.spec.ExperimentSpec`; the spec checks them (:func:`app.spec.validate`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import NamedTuple
+
+from app.spec import GAIN_TIMINGS, GAINS
+from app.walking import LEARNING_KINDS, STARTS, STRIKES
+from estimators import NAMES as ESTIMATORS
+from rbc.device import PRESETS, Spike, StuckEncoder
+from rbc.exceptions import ParameterError
+
+
+class Defaults(NamedTuple):
+    """The defaults of the shared options for one kind of command.
+
+    Attributes:
+        kind: "offline" or "real-time", for ``--help``.
+        device: ``--device``.
+        estimator: ``--estimator``.
+        gains: ``--gains``.
+        gain_timing: ``--gain-timing``.
+    """
+
+    kind: str
+    device: str
+    estimator: str
+    gains: str
+    gain_timing: str
+
+
+#: The simulations (``run``, ``track``, the robots' ``run``): the true state, the
+#: robot's own gains, the gain inside the tick (the golden numbers).
+OFFLINE = Defaults("offline", "ideal", "ideal", "nominal", "tick")
+
+#: The real-time loop: the OSL-class device, the EKF, device-aware gains, the gain solved
+#: after the write (the command on the deadline's path holds no Riccati solve).
+REALTIME = Defaults("real-time", "osl", "ekf", "device", "deferred")
+
+
+def parse_spike(text: str) -> Spike:
+    """``JOINT,T,STEPS`` → :class:`rbc.device.Spike` (argparse ``type``)."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected JOINT,T,STEPS, got {text!r}")
+    try:
+        return Spike(int(parts[0]), float(parts[1]), float(parts[2]))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"bad spike {text!r}: JOINT is an index, T and STEPS numbers"
+        ) from None
+
+
+def parse_stuck(text: str) -> StuckEncoder:
+    """``JOINT,T,DUR`` → :class:`rbc.device.StuckEncoder` (argparse ``type``)."""
+    parts = text.split(",")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"expected JOINT,T,DUR, got {text!r}")
+    try:
+        return StuckEncoder(int(parts[0]), float(parts[1]), float(parts[2]))
+    except (ValueError, ParameterError) as exc:
+        raise argparse.ArgumentTypeError(f"bad stuck encoder {text!r}: {exc}") from None
+
+
+def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own tuning") -> None:
+    """``--gains``, ``--gain-timing`` and ``--gain-hold``.
+
+    Args:
+        parser: A parser or option group.
+        defaults: The command's kind.
+        nominal: What ``nominal`` is for this command's robot(s).
+    """
+    parser.add_argument(
+        "--gains",
+        default=defaults.gains,
+        choices=GAINS,
+        help=f"controller gains: 'nominal' = {nominal}; 'device' caps the tuning rule's "
+        "bandwidths by the device's delay, actuator bandwidth and resolution (default for "
+        f"{defaults.kind} commands: %(default)s)",
+    )
+    parser.add_argument(
+        "--gain-timing",
+        default=defaults.gain_timing,
+        choices=GAIN_TIMINGS,
+        help="when the PD-SDRE / SDRE laws solve their Riccati gain: 'tick' inside each "
+        "command, 'deferred' after the command, for the next tick (default for "
+        f"{defaults.kind} commands: %(default)s)",
+    )
+    parser.add_argument(
+        "--gain-hold",
+        type=int,
+        default=1,
+        metavar="K",
+        help="ticks between the Riccati solves, the gain held in between (default: "
+        "%(default)s, every tick)",
+    )
+
+
+def add_estimator_option(parser, defaults: Defaults) -> None:
+    """``--estimator NAME``."""
+    parser.add_argument(
+        "--estimator",
+        default=defaults.estimator,
+        choices=ESTIMATORS,
+        help="state estimator; 'ideal' gives the law the true state, 'measured' the "
+        f"device's reading (needs --velocity-sensor) (default for {defaults.kind} "
+        "commands: %(default)s)",
+    )
+
+
+def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFFLINE):
+    """``--device`` (the device model), its knobs and the sensor faults; returns the group."""
+    g = parser.add_argument_group("device model and sensor faults")
+    g.add_argument(
+        "--device",
+        default=defaults.device,
+        choices=sorted(PRESETS),
+        help="device model between plant and controller: 'ideal' = the true state and "
+        f"ideal actuators (default for {defaults.kind} commands: %(default)s)",
+    )
+    g.add_argument(
+        "--delay",
+        type=int,
+        default=None,
+        metavar="K",
+        help="measurement delay in controller ticks (with a device model: its delay)",
+    )
+    g.add_argument(
+        "--noise-q",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian noise on the measured positions [m or rad]",
+    )
+    g.add_argument(
+        "--noise-v",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="Gaussian noise on the measured velocities [m/s or rad/s]",
+    )
+    g.add_argument(
+        "--quantization",
+        type=float,
+        default=0.0,
+        metavar="STEP",
+        help="encoder resolution of the positions [m or rad]",
+    )
+    g.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    g.add_argument(
+        "--encoder-bits",
+        type=int,
+        default=None,
+        metavar="B",
+        help="revolute encoders of B bits per revolution",
+    )
+    g.add_argument(
+        "--linear-step", type=float, default=None, metavar="M", help="prismatic encoders' step [m]"
+    )
+    g.add_argument(
+        "--velocity-sensor",
+        action="store_true",
+        help="the device also measures velocities (noise: --noise-v)",
+    )
+    g.add_argument(
+        "--actuator-bandwidth",
+        type=float,
+        default=None,
+        metavar="HZ",
+        help="first-order torque bandwidth of the actuators [Hz] (0: ideal)",
+    )
+    g.add_argument(
+        "--drop-rate",
+        type=float,
+        default=None,
+        metavar="P",
+        help="probability that a joint's sample is lost at a tick",
+    )
+    g.add_argument(
+        "--spike",
+        action="append",
+        default=[],
+        type=parse_spike,
+        metavar="JOINT,T,STEPS",
+        help="add STEPS encoder steps to joint JOINT's sample at time T [s]; repeatable",
+    )
+    g.add_argument(
+        "--stuck",
+        action="append",
+        default=[],
+        type=parse_stuck,
+        metavar="JOINT,T,DUR",
+        help="freeze joint JOINT's encoder from T for DUR seconds; repeatable",
+    )
+    return g
+
+
+def add_experiment_options(
+    parser: argparse.ArgumentParser,
+    defaults: Defaults = OFFLINE,
+    nominal: str = "the robot's own tuning",
+) -> None:
+    """The device model, the estimator and the gains: every shared option of an experiment."""
+    g = add_device_options(parser, defaults)
+    add_estimator_option(g, defaults)
+    add_gain_options(g, defaults, nominal)
+
+
+def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strikes_help: str):
+    """Add ``--learning``, ``--walk`` and the :class:`LearningOptions` to ``parser``.
+
+    Args:
+        parser: The command's parser.
+        walk_help: What ``--walk STRIDES`` runs, for this command.
+        strikes_help: Where ``--strikes contact`` takes heel strikes from, for this command.
+
+    Returns:
+        The argparse option group (a command may add its own walking options to it).
+    """
+    w = parser.add_argument_group("learning and continuous walking")
+    w.add_argument(
+        "--learning",
+        choices=LEARNING_KINDS,
+        default="paper",
+        help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride with "
+        "--walk), 'error' = error-driven ILC across strides (controllers.error_ilc)",
+    )
+    w.add_argument("--walk", type=int, default=None, metavar="STRIDES", help=walk_help)
+    w.add_argument(
+        "--ilc-gain",
+        type=float,
+        default=None,
+        metavar="G",
+        help="error-driven learning gain (default: chosen by the convergence condition)",
+    )
+    w.add_argument(
+        "--forgetting",
+        type=float,
+        default=1.0,
+        metavar="L",
+        help="error-driven forgetting factor in (0, 1] (default: %(default)s, none)",
+    )
+    w.add_argument(
+        "--ilc-start",
+        choices=STARTS,
+        default="zero",
+        help="error-driven memory before the first stride: 'zero' (the feedback loop alone) "
+        "or 'model' (the model's D_d by phase, what rule (27) converges to) "
+        "(default: %(default)s)",
+    )
+    w.add_argument(
+        "--strikes",
+        choices=STRIKES,
+        default="contact",
+        help=f"the learning's stride clock: {strikes_help}, or the reference's own phase "
+        "(default: %(default)s)",
+    )
+    return w
+
+
+def estimation_line(metrics: dict, device: str) -> str:
+    """The printed summary of the estimator: its RMS errors and the faults it flagged.
+
+    Args:
+        metrics: The run's metrics (keys of :func:`app.result.estimation_metrics`).
+        device: The device model's name.
+    """
+    return (
+        f"estimator {metrics['estimator']} on device {device}: RMS error q = "
+        + ", ".join(f"{x:.3g}" for x in metrics["estimator_rmse_q"])
+        + "; q' = "
+        + ", ".join(f"{x:.3g}" for x in metrics["estimator_rmse_v"])
+        + f"; faults injected {metrics['faults_injected']}, flagged "
+        f"{metrics['faults_flagged']}"
+    )

@@ -1,0 +1,280 @@
+"""How a robot enters an experiment: its models, contact, reference, start and nominal gains.
+
+:class:`RobotDefinition` is the generic definition of any fixed-base URDF robot (the
+tuning rule of :mod:`app.tuning`, the reference from a CSV or built from the robot, the
+start on the reference, the laws of :data:`app.registry.TRACK_CONTROLLERS`). A robot with
+its own values subclasses it and overrides the hooks (the leg:
+``robots.prosthesis.definition.LegDefinition``: Table 2, the belt, x_initial, the blend
+into the gait, the tuned comparison laws). :func:`app.build.build` calls the hooks; the
+application layer never imports a concrete robot.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from app.registry import TRACK_CONTROLLERS, ControllerSetup, Registry
+from app.tuning import Tuning, effort_limit_override, resolve_tuning
+from app.walking import stride_curve_figure
+from rbc.auto_reference import DURATION as AUTO_DURATION
+from rbc.auto_reference import auto_reference
+from rbc.contact import PlaneContact
+from rbc.exceptions import ParameterError
+from rbc.model import RobotModel
+from rbc.simulation import Plant, RigidBodyPlant
+from rbc.trajectory import Trajectory, load_csv
+
+if TYPE_CHECKING:
+    from app.spec import ExperimentSpec
+
+#: Default number of ILC trials: (1 − α)³ = 2.7 % of the initial feedforward error remains.
+ITERATIONS = 3
+
+#: Default controller name.
+DEFAULT_CONTROLLER = "ilc-pd-sdre-smc"
+
+
+def check_effort_limits(robot: RobotModel) -> None:
+    """Refuse a robot with a moving joint whose URDF effort limit is not > 0 (and finite).
+
+    The simulated actuators saturate at the URDF's ``<limit effort=...>``; a limit of 0
+    would silently switch the joint's actuator off.
+
+    Raises:
+        ParameterError: Naming the first such joint and its URDF.
+    """
+    for name, limit in zip(robot.joint_names, robot.effort_limit, strict=True):
+        if not (math.isfinite(limit) and limit > 0.0):
+            raise ParameterError(
+                f"{robot.path}: joint {name!r} has effort limit {limit:g}; give "
+                f"<limit effort=...> > 0 (N or N m) for every moving joint, or effort_limit "
+                "in a --tuning TOML file (the actuators saturate at the effort limits)"
+            )
+
+
+def initial_state(reference: Trajectory, n: int, q0) -> np.ndarray:
+    """x₀ = (q₀, q̇₀), shape (2n,): the reference's first sample unless ``q0`` is given.
+
+    Args:
+        reference: The trajectory.
+        n: Number of joints.
+        q0: n positions (velocities then from the reference at t = 0) or 2n values
+            (positions then velocities) [m, rad, m/s, rad/s], or ``None``.
+
+    Raises:
+        ParameterError: If ``q0`` has neither n nor 2n values.
+    """
+    r, rd, _ = reference(0.0)
+    if q0 is None:
+        return np.concatenate([r, rd])
+    values = np.asarray(q0, dtype=float)
+    if values.shape == (n,):
+        return np.concatenate([values, rd])
+    if values.shape == (2 * n,):
+        return values
+    raise ParameterError(
+        f"q0 has {values.size} values; give {n} positions or {2 * n} positions and velocities"
+    )
+
+
+class RobotDefinition:
+    """The generic definition of a fixed-base URDF robot; subclass it for a robot's own values.
+
+    Attributes:
+        name: The robot's name in reports.
+        controllers: The laws it has tuned values for.
+        default_controller: The law of a spec without ``controller.name``.
+        default_iterations: Trials of a spec without ``learning.iterations``.
+        normalisation: Divisor of RMSE_1 of a spec without ``output.normalisation``.
+        nominal_label: What ``gains="nominal"`` is for this robot (``--help``, reports).
+        strict_metrics: Refuse metrics with a NaN or Inf (NonFiniteError) before a report.
+    """
+
+    name = "urdf"
+    controllers: Registry = TRACK_CONTROLLERS
+    default_controller = DEFAULT_CONTROLLER
+    default_iterations = ITERATIONS
+    normalisation = 1.0
+    nominal_label = "the tuning rule"
+    strict_metrics = True
+
+    # ------------------------------------------------------------ checks
+    def problems(self, spec: ExperimentSpec) -> list[str]:
+        """The problems of ``spec`` for this robot, one line each (before any model loads)."""
+        found = []
+        name = self.controller_name(spec)
+        if name not in self.controllers:
+            found.append(
+                f"controller.name {name!r} is not one of {', '.join(map(repr, self.controllers))}"
+            )
+        elif spec.learning.kind == "error" and not self.controllers[name].learns:
+            learners = [n for n, e in self.controllers.items() if e.learns]
+            found.append(
+                f"controller.name {name!r} has no learning slot; learning.kind 'error' needs "
+                "one of " + ", ".join(learners)
+            )
+        if spec.robot.perturbation:
+            found.append(f"robot.perturbation: the {self.name} robot has no parameter factors")
+        if spec.robot.controller_urdf is not None and spec.robot.definition is None:
+            found.append("robot.controller_urdf is for a robot definition")
+        return found
+
+    def controller_name(self, spec: ExperimentSpec) -> str:
+        """The spec's law, or the default."""
+        return spec.controller.name or self.default_controller
+
+    # ------------------------------------------------------------ models
+    def urdf_path(self, spec: ExperimentSpec) -> str | os.PathLike:
+        """The plant's URDF."""
+        return spec.robot.urdf
+
+    def load(self, spec: ExperimentSpec, path: str | os.PathLike | None = None) -> RobotModel:
+        """A model of the robot from ``path`` (default :meth:`urdf_path`), limits applied."""
+        r = spec.robot
+        armature = r.armature
+        if isinstance(armature, list | tuple) and len(armature) == 1:
+            armature = armature[0]
+        robot = RobotModel.from_urdf(path or self.urdf_path(spec), base=r.base, armature=armature)
+        tuning = spec.controller.tuning
+        limits = effort_limit_override(None if isinstance(tuning, Tuning) else tuning, robot)
+        if limits is not None:
+            robot.set_effort_limit(limits)
+        return robot
+
+    def models(self, spec: ExperimentSpec) -> tuple[RobotModel, RobotModel]:
+        """(the controller's model, the plant's model): two instances, never shared."""
+        plant_robot = self.load(spec)
+        if spec.robot.controller_urdf is None:
+            robot = self.load(spec)
+        else:
+            robot = self.load(spec, spec.robot.controller_urdf)
+            if robot.joint_names != plant_robot.joint_names:
+                raise ParameterError(
+                    f"robot.controller_urdf {spec.robot.controller_urdf}: joints "
+                    f"{robot.joint_names} do not match the plant's {plant_robot.joint_names}"
+                )
+        check_effort_limits(robot)
+        return robot, plant_robot
+
+    def contact(self, spec: ExperimentSpec, robot: RobotModel) -> PlaneContact | None:
+        """The contact on ``robot`` (the plant's and, on its own model, the controller's)."""
+        c = spec.robot.contact
+        return None if c is None else c.build(robot)
+
+    def plant(self, spec: ExperimentSpec, plant_robot: RobotModel) -> Plant:
+        """The simulated robot."""
+        return RigidBodyPlant(plant_robot, self.contact(spec, plant_robot))
+
+    # ------------------------------------------------------------ reference and start
+    def reference(self, spec: ExperimentSpec, robot: RobotModel) -> tuple[Trajectory, str]:
+        """(the trajectory, where it comes from, for messages)."""
+        source = spec.reference.source
+        if source is None:
+            raise ParameterError("reference.source: give a CSV, a trajectory or 'auto'")
+        if isinstance(source, str) and source == "auto":
+            trajectory = auto_reference(robot, AUTO_DURATION, spec.reference.duration).trajectory
+            return trajectory, "automatic reference"
+        if isinstance(source, Trajectory):
+            if list(source.joint_names) != robot.joint_names:
+                raise ParameterError(
+                    f"reference joints {source.joint_names} are not the robot's joints "
+                    f"{robot.joint_names} in order"
+                )
+            return source, "reference"
+        trajectory = load_csv(source, robot.joint_names, periodic=spec.reference.periodic)
+        return trajectory, os.fspath(source)
+
+    def describe_reference(self, spec: ExperimentSpec) -> str:
+        """The reference in the metrics (``reference`` key)."""
+        source = spec.reference.source
+        return "trajectory" if isinstance(source, Trajectory) else os.fspath(source)
+
+    def duration(self, spec: ExperimentSpec, reference: Trajectory) -> float:
+        """Trial length [s]: the spec's, or the reference's."""
+        given = spec.reference.duration
+        return reference.duration if given is None else float(given)
+
+    def initial_state(
+        self, spec: ExperimentSpec, reference: Trajectory, robot: RobotModel
+    ) -> np.ndarray:
+        """x₀, shape (2n,) (see :func:`initial_state`)."""
+        return initial_state(reference, robot.n, spec.reference.q0)
+
+    # ------------------------------------------------------------ controller
+    def nominal_tuning(self, spec: ExperimentSpec, robot: RobotModel, r0: np.ndarray) -> Tuning:
+        """``gains="nominal"``: the spec's Tuning, or the rule (with a TOML override)."""
+        tuning = spec.controller.tuning
+        if isinstance(tuning, Tuning):
+            return tuning
+        return resolve_tuning(robot, r0, control_period=spec.timing.control_period, path=tuning)
+
+    def setup(
+        self,
+        spec: ExperimentSpec,
+        robot: RobotModel,
+        reference: Trajectory,
+        duration: float,
+        tuning: Tuning,
+        contact: PlaneContact | None,
+    ) -> ControllerSetup:
+        """What the controller is built from (learning grid: the control period)."""
+        return ControllerSetup(
+            robot,
+            reference,
+            duration,
+            tuning,
+            contact=contact,
+            ilc_dt=spec.timing.control_period or 1e-3,
+            defer_gain=spec.controller.gain_timing == "deferred",
+            gain_hold=spec.controller.gain_hold,
+        )
+
+    def design_setup(
+        self, spec: ExperimentSpec, name: str, setup: ControllerSetup
+    ) -> tuple[str, ControllerSetup]:
+        """The law and its setup, on a model of its own, that the error-driven design linearises."""
+        robot = self.load(spec, setup.robot.path)
+        return name, replace(setup, robot=robot, contact=self.contact(spec, robot))
+
+    def walk_label(self, spec: ExperimentSpec, name: str) -> str:
+        """The law's name in a walk's report."""
+        return name
+
+    # ------------------------------------------------------------ outputs
+    def metrics(self, result) -> dict:
+        """The robot's entries of ``result.metrics()``: joints, law, URDF, tuning, feasibility."""
+        e = result.experiment
+        out = {
+            "joint_names": list(e.robot.joint_names),
+            "controller": e.controller_name,
+            "urdf": e.robot.path,
+            "tuning": e.tuning.as_dict(),
+            "feasibility": e.feasibility.as_dict(),
+            "integrator": result.final_result.integrator,
+        }
+        return out
+
+    def playback(self, experiment, sim):
+        """The :class:`viz.Playback` of one run ``sim`` (the plane drawn under a contact)."""
+        from viz import Playback
+
+        contact = experiment.spec.robot.contact
+        return Playback.from_result(sim, plane_height=None if contact is None else contact.height)
+
+    def figures(self, result, metrics: dict) -> dict[str, Callable[[Path], None]]:
+        """File name → writer(path) of the figures of ``result``: a walk's learning curve."""
+        if not result.walked:
+            return {}
+        joints = result.experiment.robot.joint_names
+        return {
+            "learning_curve_strides.png": lambda p: stride_curve_figure(
+                {result.experiment.controller_name: metrics["strides"]}, p, joints
+            )
+        }

@@ -1,0 +1,464 @@
+"""What an experiment is, as plain data: the specification objects, validated once.
+
+An :class:`ExperimentSpec` gathers the robot (:class:`RobotSpec`), the reference
+(:class:`ReferenceSpec`), the controller setup (:class:`ControllerSpec`), the device model
+(:class:`DeviceSpec`), the state estimator (:class:`EstimatorSpec`), the learning
+(:class:`LearningSpec`), the timing (:class:`TimingSpec`) and the outputs
+(:class:`OutputSpec`). Every field has the default the commands use; :func:`validate`
+checks them all at once and raises one :class:`~rbc.exceptions.ParameterError` naming
+every bad field and its valid choices. :func:`app.build.build` and :func:`app.build.run`
+take a spec; the command line converts its arguments into one (:mod:`app.cli.spec`).
+
+The vocabulary is the commands': ``gains`` is ``"nominal"`` (the robot's own tuning: Table 2
+for the leg, the tuning rule of :mod:`app.tuning` for any other robot) or ``"device"``
+(:func:`app.device_tuning.device_tuning`); ``gain_timing`` is ``"tick"`` (the Riccati gain
+solved inside the command, the offline default) or ``"deferred"`` (after the command, for
+the next tick: the real-time default); ``device`` is the device *model* (``ideal``,
+``osl``: :data:`rbc.device.PRESETS`), never the real-time process (``backend``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING
+
+from app.trials import CONTROL_PERIOD
+from app.walking import LEARNING_DEFAULTS, LEARNING_KINDS, LearningOptions
+from estimators import NAMES as ESTIMATORS
+from rbc.contact import PlaneContact
+from rbc.device import PRESETS, Spike, StuckEncoder
+from rbc.exceptions import ParameterError
+from rbc.faults import Push
+from rbc.model import RobotModel
+from rbc.simulation import INTEGRATORS, MAX_STEP
+from rbc.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from app.definition import RobotDefinition
+    from app.tuning import Tuning
+
+#: ``ControllerSpec.gains``: the robot's own tuning, or device-aware gains.
+GAINS = ("nominal", "device")
+
+#: ``ControllerSpec.gain_timing``: inside the command (offline default) or after it.
+GAIN_TIMINGS = ("tick", "deferred")
+
+#: ``ReferenceSpec.source`` that builds a reference from the robot (rbc.auto_reference).
+AUTO_REFERENCE = "auto"
+
+#: Longest continuous walk [strides or periods].
+MAX_STRIDES = 3000
+
+
+@dataclass(frozen=True)
+class ContactSpec:
+    """A plane contact to simulate and to model in u_add.
+
+    Attributes:
+        frame: Name of the contact frame of the URDF.
+        height: World z of the plane [m].
+        stiffness: Spring constant [N/m].
+        friction: Ratio of tangential to normal force β [-].
+    """
+
+    frame: str
+    height: float = 0.0
+    stiffness: float = 1e4
+    friction: float = 0.0
+
+    def build(self, robot: RobotModel) -> PlaneContact:
+        """The :class:`~rbc.contact.PlaneContact` on ``robot``."""
+        return PlaneContact(robot, self.frame, self.height, self.stiffness, self.friction)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The robot: a URDF file, or a robot's own definition (e.g. ``robots.prosthesis.LEG``).
+
+    Attributes:
+        urdf: A fixed-base URDF (see :mod:`rbc.model` for its joints); or None with
+            ``definition``.
+        definition: A :class:`app.definition.RobotDefinition` (its model, contact,
+            nominal tuning, default reference and initial state); None: the generic
+            definition of ``urdf``.
+        contact: A plane contact under one frame (URDF robots; a definition has its own).
+        base: ``"auto"`` refuses a floating base, ``"fixed"`` welds it to the world.
+        armature: Rotor inertia added to M's diagonal [kg m² or kg], one value or n.
+        controller_urdf: The controller's model from another URDF (a wrong model).
+        pushes: Force impulses on the plant's frames.
+        perturbation: Factors of the plant's parameters that the definition knows (the
+            leg: ``{"P1": 1.3}``); the controller keeps the nominal model.
+    """
+
+    urdf: str | os.PathLike | None = None
+    definition: RobotDefinition | None = None
+    contact: ContactSpec | None = None
+    base: str = "auto"
+    armature: float | tuple[float, ...] | None = None
+    controller_urdf: str | os.PathLike | None = None
+    pushes: tuple[Push, ...] = ()
+    perturbation: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """The trajectory to track.
+
+    Attributes:
+        source: None (the robot's default), ``"auto"`` (built from the robot), a gait
+            name the definition knows (the leg: ``designed``, ``human``), a CSV path
+            (column ``t`` [s] and one column per driving joint, SI units) or a
+            :class:`~rbc.trajectory.Trajectory`.
+        periodic: The CSV holds one period (last row = first row).
+        duration: Trial length [s]; None: the reference's.
+        strides: Strides of a definition's default gait.
+        blend: Join the reference to the initial state over this many seconds (the
+            definitions that start off the reference: the leg); None: the robot's default.
+        q0: Initial positions (n) or positions and velocities (2n) [m, rad, m/s, rad/s];
+            None: the robot's default (the reference's first sample, the leg's x_initial).
+    """
+
+    source: str | os.PathLike | Trajectory | None = None
+    periodic: bool = False
+    duration: float | None = None
+    strides: int = 4
+    blend: float | None = None
+    q0: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The control law and its gains.
+
+    Attributes:
+        name: Registry name (:data:`app.registry.CONTROLLERS`, the definition's subset);
+            None: the robot's default (ILC + PD-SDRE + SMC).
+        gains: One of :data:`GAINS`.
+        tuning: A TOML override file or a :class:`~app.tuning.Tuning` of the nominal
+            gains (URDF robots), or None.
+        gain_timing: One of :data:`GAIN_TIMINGS`.
+        gain_hold: Ticks between the Riccati solves (1: every tick).
+    """
+
+    name: str | None = None
+    gains: str = "nominal"
+    tuning: str | os.PathLike | Tuning | None = None
+    gain_timing: str = "tick"
+    gain_hold: int = 1
+
+
+@dataclass(frozen=True)
+class DeviceSpec:
+    """The device model between plant and law (sensing and actuation).
+
+    With ``model="ideal"`` the law reads the true state, or the sensor of ``noise_q``,
+    ``noise_v``, ``quantization``, ``delay`` and ``seed``; with another model those
+    change the device's own values.
+
+    Attributes:
+        model: A device model name, one of :data:`rbc.device.PRESETS`.
+        delay: Delay in controller ticks (None: the model's).
+        encoder_bits: Revolute encoders of B bits per revolution.
+        linear_step: Prismatic encoders' step [m].
+        velocity_sensor: The device also measures velocities.
+        actuator_bandwidth: First-order torque bandwidth [Hz] (0: ideal actuators).
+        drop_rate: Probability that a joint's sample is lost at a tick.
+        spikes: Encoder spikes.
+        stuck: Stuck encoders.
+        noise_q: Gaussian noise on the positions [m or rad].
+        noise_v: Gaussian noise on the velocities [m/s or rad/s].
+        quantization: Encoder resolution of the positions [m or rad].
+        seed: Seed of the noise.
+    """
+
+    model: str = "ideal"
+    delay: int | None = None
+    encoder_bits: int | None = None
+    linear_step: float | None = None
+    velocity_sensor: bool = False
+    actuator_bandwidth: float | None = None
+    drop_rate: float | None = None
+    spikes: tuple[Spike, ...] = ()
+    stuck: tuple[StuckEncoder, ...] = ()
+    noise_q: float = 0.0
+    noise_v: float = 0.0
+    quantization: float = 0.0
+    seed: int = 0
+
+    def knobs(self) -> list[str]:
+        """The fields given that only a non-ideal device model has."""
+        given = {
+            "encoder_bits": self.encoder_bits is not None,
+            "linear_step": self.linear_step is not None,
+            "velocity_sensor": self.velocity_sensor,
+            "actuator_bandwidth": self.actuator_bandwidth is not None,
+            "drop_rate": self.drop_rate is not None,
+            "spikes": bool(self.spikes),
+            "stuck": bool(self.stuck),
+        }
+        return [name for name, on in given.items() if on]
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """The state estimator between the device and the law.
+
+    Attributes:
+        name: One of :data:`estimators.NAMES`; ``"ideal"``: the law gets the true state
+            (offline default), ``"measured"``: the device's reading (needs velocity sensing).
+    """
+
+    name: str = "ideal"
+
+
+@dataclass(frozen=True)
+class LearningSpec:
+    """Trials and learning.
+
+    Attributes:
+        iterations: ILC trials (None: the robot's default: 10 for the leg, Table 2; 3
+            otherwise).
+        kind: One of :data:`app.walking.LEARNING_KINDS`: ``"paper"`` (rule (27)) or
+            ``"error"`` (error-driven ILC across strides).
+        walk: Continuous walking: one run of this many periods of a periodic reference,
+            no reset, learning at every heel strike; None: ``iterations`` trials.
+        options: The stride clock and the error-driven design's settings.
+    """
+
+    iterations: int | None = None
+    kind: str = "paper"
+    walk: int | None = None
+    options: LearningOptions = LEARNING_DEFAULTS
+
+
+@dataclass(frozen=True)
+class TimingSpec:
+    """The controller's and the integrator's time steps.
+
+    Attributes:
+        control_period: Controller period [s], command held between ticks; None: the
+            controller inside the integrator.
+        max_step: Largest integrator step [s].
+        integrator: One of :data:`rbc.simulation.INTEGRATORS` (``"auto"``: Radau for a
+            stiff plant).
+    """
+
+    control_period: float | None = CONTROL_PERIOD
+    max_step: float = MAX_STEP
+    integrator: str = "auto"
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """What a run reports.
+
+    Attributes:
+        normalisation: Divisor of RMSE_1 in the metrics [m or rad]; None: the robot's
+            (0.02 m for the leg, 1 otherwise).
+        progress: Progress bars on stderr.
+    """
+
+    normalisation: float | None = None
+    progress: bool = False
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """One experiment, every part at the commands' defaults.
+
+    Attributes:
+        robot: The robot.
+        reference: The trajectory.
+        controller: The law and its gains.
+        device: The device model.
+        estimator: The state estimator.
+        learning: Trials and learning.
+        timing: Time steps.
+        output: What the run reports.
+    """
+
+    robot: RobotSpec
+    reference: ReferenceSpec = ReferenceSpec()
+    controller: ControllerSpec = ControllerSpec()
+    device: DeviceSpec = DeviceSpec()
+    estimator: EstimatorSpec = EstimatorSpec()
+    learning: LearningSpec = LearningSpec()
+    timing: TimingSpec = TimingSpec()
+    output: OutputSpec = OutputSpec()
+
+    def as_dict(self) -> dict:
+        """The spec as JSON-ready data (objects by their ``repr``)."""
+        return {f.name: _plain(getattr(self, f.name)) for f in fields(self)}
+
+
+def _plain(value):
+    if hasattr(value, "__dataclass_fields__") and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return repr(value)
+
+
+def _finite(value: float | None, low: float | None = None, strict: bool = False) -> bool:
+    if value is None:
+        return True
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        return False
+    if low is None:
+        return True
+    return value > low if strict else value >= low
+
+
+def _choice(problems: list[str], where: str, value, valid) -> None:
+    if value not in valid:
+        problems.append(f"{where} {value!r} is not one of {', '.join(map(repr, valid))}")
+
+
+def _robot_problems(r: RobotSpec) -> list[str]:
+    problems = []
+    if (r.urdf is None) == (r.definition is None):
+        problems.append("robot: give a urdf or a definition (exactly one)")
+    _choice(problems, "robot.base", r.base, ("auto", "fixed"))
+    arm = r.armature
+    values = () if arm is None else (arm,) if isinstance(arm, int | float) else tuple(arm)
+    if not all(_finite(x, 0.0) for x in values):
+        problems.append(f"robot.armature must be finite and >= 0, got {arm}")
+    c = r.contact
+    if c is not None:
+        if r.definition is not None:
+            problems.append("robot.contact is for URDF robots (a definition has its own)")
+        for name in ("height", "stiffness", "friction"):
+            if not _finite(getattr(c, name), None if name == "height" else 0.0):
+                problems.append(
+                    f"robot.contact.{name} must be a finite number"
+                    + ("" if name == "height" else " >= 0")
+                    + f", got {getattr(c, name)}"
+                )
+    return problems
+
+
+def _reference_problems(ref: ReferenceSpec, learning: LearningSpec) -> list[str]:
+    problems = []
+    if not _finite(ref.duration, 0.0, strict=True):
+        problems.append(f"reference.duration must be a finite number > 0 s, got {ref.duration}")
+    if int(ref.strides) != ref.strides or ref.strides < 1:
+        problems.append(f"reference.strides must be a whole number >= 1, got {ref.strides}")
+    if not _finite(ref.blend, 0.0):
+        problems.append(f"reference.blend must be a finite number >= 0 s, got {ref.blend}")
+    if ref.q0 is not None and not all(_finite(x) for x in ref.q0):
+        problems.append(f"reference.q0 values must be finite numbers, got {ref.q0}")
+    if learning.walk is not None and ref.duration is not None:
+        problems.append("reference.duration: a walk sets the run's length (N periods)")
+    return problems
+
+
+def _controller_problems(c: ControllerSpec, timing: TimingSpec, learning: LearningSpec):
+    problems = []
+    _choice(problems, "controller.gains", c.gains, GAINS)
+    _choice(problems, "controller.gain_timing", c.gain_timing, GAIN_TIMINGS)
+    if int(c.gain_hold) != c.gain_hold or c.gain_hold < 1:
+        problems.append(f"controller.gain_hold must be a whole number >= 1, got {c.gain_hold}")
+    if c.gains == "device" and c.tuning is not None:
+        problems.append("controller.tuning: give either a tuning or device-aware gains")
+    timed = c.gain_timing != "tick" or c.gain_hold != 1
+    if timed and timing.control_period is None:
+        problems.append("controller.gain_timing and gain_hold need a sampled controller")
+    if timed and learning.walk is not None:
+        problems.append("controller.gain_timing and gain_hold are for trials, not a walk")
+    return problems
+
+
+def _device_problems(d: DeviceSpec, estimator: EstimatorSpec, timing: TimingSpec):
+    problems = []
+    _choice(problems, "device.model", d.model, sorted(PRESETS))
+    _choice(problems, "estimator.name", estimator.name, ESTIMATORS)
+    if d.delay is not None and (int(d.delay) != d.delay or d.delay < 0):
+        problems.append(f"device.delay must be a whole number >= 0 ticks, got {d.delay}")
+    if d.encoder_bits is not None and not 1 <= d.encoder_bits <= 32:
+        problems.append(f"device.encoder_bits must be in 1..32, got {d.encoder_bits}")
+    for name, unit in (("linear_step", "m"), ("actuator_bandwidth", "Hz")):
+        if not _finite(getattr(d, name), 0.0):
+            problems.append(f"device.{name} must be a finite number >= 0 {unit}")
+    if d.drop_rate is not None and not 0 <= d.drop_rate < 1:
+        problems.append(f"device.drop_rate must be in [0, 1), got {d.drop_rate}")
+    for name in ("noise_q", "noise_v", "quantization"):
+        if not _finite(getattr(d, name), 0.0):
+            problems.append(f"device.{name} must be a finite number >= 0, got {getattr(d, name)}")
+    if d.knobs() and d.model == "ideal":
+        knobs = ", ".join(f"device.{k}" for k in d.knobs())
+        problems.append(f"{knobs} change a device: give device.model 'osl'")
+    if estimator.name == "measured" and d.model != "ideal" and not d.velocity_sensor:
+        problems.append("estimator.name 'measured' needs device.velocity_sensor")
+    sensing = d.noise_q or d.noise_v or d.quantization or d.delay
+    if timing.control_period is None and (
+        d.model != "ideal" or estimator.name != "ideal" or sensing
+    ):
+        problems.append("device and estimator (and sensor faults) need a sampled controller")
+    return problems
+
+
+def _learning_problems(le: LearningSpec, timing: TimingSpec) -> list[str]:
+    problems = []
+    _choice(problems, "learning.kind", le.kind, LEARNING_KINDS)
+    if le.iterations is not None and (int(le.iterations) != le.iterations or le.iterations < 1):
+        problems.append(f"learning.iterations must be a whole number >= 1, got {le.iterations}")
+    if le.walk is not None:
+        if int(le.walk) != le.walk or not 1 <= le.walk <= MAX_STRIDES:
+            problems.append(f"learning.walk must be in 1..{MAX_STRIDES} strides, got {le.walk}")
+        if timing.control_period is None:
+            problems.append("learning.walk needs the sampled controller (a control period)")
+    o = le.options
+    if o.gain is not None and not _finite(o.gain, 0.0, strict=True):
+        problems.append(f"learning.options.gain must be a finite number > 0, got {o.gain}")
+    if not 0 < o.forgetting <= 1:
+        problems.append(f"learning.options.forgetting must be in (0, 1], got {o.forgetting}")
+    return problems
+
+
+def _timing_problems(t: TimingSpec, output: OutputSpec) -> list[str]:
+    problems = []
+    if not _finite(t.control_period, 0.0, strict=True):
+        problems.append(f"timing.control_period must be a finite number > 0 s, got "
+                        f"{t.control_period}")  # fmt: skip
+    if not _finite(t.max_step, 0.0, strict=True):
+        problems.append(f"timing.max_step must be a finite number > 0 s, got {t.max_step}")
+    _choice(problems, "timing.integrator", t.integrator, list(INTEGRATORS))
+    if not _finite(output.normalisation, 0.0, strict=True):
+        problems.append(f"output.normalisation must be a finite number > 0, got "
+                        f"{output.normalisation}")  # fmt: skip
+    return problems
+
+
+def problems(spec: ExperimentSpec) -> list[str]:
+    """Every problem of ``spec`` that needs no file or model, one line each (empty: valid)."""
+    return [
+        *_robot_problems(spec.robot),
+        *_reference_problems(spec.reference, spec.learning),
+        *_controller_problems(spec.controller, spec.timing, spec.learning),
+        *_device_problems(spec.device, spec.estimator, spec.timing),
+        *_learning_problems(spec.learning, spec.timing),
+        *_timing_problems(spec.timing, spec.output),
+    ]
+
+
+def validate(spec: ExperimentSpec) -> ExperimentSpec:
+    """``spec`` if it is valid.
+
+    Raises:
+        ParameterError: One message listing every problem (field, value, valid choices).
+    """
+    found = problems(spec)
+    if spec.robot.definition is not None:
+        found += spec.robot.definition.problems(spec)
+    if found:
+        raise ParameterError("invalid experiment: " + "; ".join(found))
+    return spec
