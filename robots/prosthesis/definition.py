@@ -1,0 +1,178 @@
+"""The leg as an experiment's robot: :data:`LEG`, a :class:`app.definition.RobotDefinition`.
+
+``ExperimentSpec(RobotSpec(definition=LEG))`` is section 4.1's nominal experiment: the
+shipped URDF on the treadmill belt of Table 1, Table 2's tuning (``gains="nominal"``), the
+default 4-stride gait blended from the paper's x_initial over 0.2 s, 10 ILC trials of
+ILC + PD-SDRE + SMC, RMSE_1 divided by 0.02 m; the tuned comparison laws of Table 3 by
+name; ``perturbation={"P1": 1.3}`` changes the plant only
+(:class:`~robots.prosthesis.plant.PerturbedLegPlant`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+import urdf
+from app.definition import RobotDefinition, initial_state
+from app.registry import ControllerSetup
+from app.walking import stride_curve_figure
+from rbc.model import RobotModel
+from rbc.simulation import RigidBodyPlant
+from rbc.trajectory import BlendedTrajectory, Trajectory, load_csv
+from robots.prosthesis import figures
+from robots.prosthesis.experiment import LEG_CONTROLLERS, belt
+from robots.prosthesis.gains import GAINS, TABLE2, TABLE2_ITERATIONS
+from robots.prosthesis.human_gait import human_reference
+from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
+from robots.prosthesis.plant import PerturbedLegPlant
+from robots.prosthesis.reference import BLEND_TIME, default_reference
+
+#: Gaits selectable by name in ``ReferenceSpec.source`` (a CSV path otherwise).
+REFERENCES = {"designed": default_reference, "human": human_reference}
+
+#: Learning laws on the PD-SDRE + SMC stack, by ``LearningSpec.kind`` (walk labels).
+LEARNING_LABELS = {
+    "error": "Error-driven ILC + PD-SDRE + SMC",
+    "paper": "Rule (27) per stride + PD-SDRE + SMC",
+}
+
+FEEDBACK_NOTE = (
+    "RMSU (total) is the command sent to the actuators, including u_add = G + R + T_e, "
+    "which carries the ~505 N weight of the leg on the hip; RMSU (feedback) is the "
+    "error-driven part -K_SP e - K_SD e' - K_d sat(s/Phi). The paper's RMSU1 = 31.6 N "
+    "cannot contain the weight, so compare it with the feedback column."
+)
+
+#: The joints of the leg, for figures.
+JOINTS = ("hip", "thigh", "knee")
+
+
+class LegDefinition(RobotDefinition):
+    """The leg's values for the generic experiment (see the module docstring)."""
+
+    name = "prosthesis"
+    controllers = LEG_CONTROLLERS
+    default_iterations = TABLE2_ITERATIONS
+    normalisation = HIP_NORMALISATION
+    nominal_label = "Table 2"
+    strict_metrics = False
+
+    def problems(self, spec) -> list[str]:
+        """The generic checks, minus the perturbation and controller URDF the leg has."""
+        found = super().problems(spec)
+        found = [p for p in found if not p.startswith(("robot.perturbation", "robot.controller"))]
+        source = spec.reference.source
+        if isinstance(source, str) and source == "auto":
+            found.append("reference.source 'auto' is for URDF robots; the leg has its gaits")
+        return found
+
+    def urdf_path(self, spec):
+        """The shipped URDF."""
+        return urdf.path("prosthesis")
+
+    def contact(self, spec, robot: RobotModel):
+        """The treadmill belt of Table 1 under the foot."""
+        return belt(robot)
+
+    def plant(self, spec, plant_robot: RobotModel):
+        """The URDF leg on the belt, or the plant with scaled parameters."""
+        if spec.robot.perturbation:
+            return PerturbedLegPlant.scaled(dict(spec.robot.perturbation))
+        return RigidBodyPlant(plant_robot, belt(plant_robot))
+
+    def _strides(self, spec) -> int:
+        return spec.learning.walk or spec.reference.strides
+
+    def reference(self, spec, robot: RobotModel) -> tuple[Trajectory, str]:
+        """A gait by name or a CSV, blended from x_initial (``blend``, default 0.2 s)."""
+        source = spec.reference.source
+        if source is None or (isinstance(source, str) and source in REFERENCES):
+            gait = REFERENCES[source or "designed"](strides=self._strides(spec))
+            where = "the default reference" if source is None else f"the {source} gait"
+        elif isinstance(source, Trajectory):
+            gait, where = source, "reference"
+        else:
+            gait = load_csv(source, robot.joint_names, periodic=spec.reference.periodic)
+            where = str(source)
+        blend = BLEND_TIME if spec.reference.blend is None else spec.reference.blend
+        if blend > 0:
+            gait = BlendedTrajectory(gait, X_INITIAL[:3], X_INITIAL[3:], blend)
+        return gait, where
+
+    def describe_reference(self, spec) -> str:
+        """``default (N strides)``, the gait's name or the CSV."""
+        source = spec.reference.source
+        if source is None:
+            return f"default ({self._strides(spec)} strides)"
+        return "trajectory" if isinstance(source, Trajectory) else str(source)
+
+    def initial_state(self, spec, reference: Trajectory, robot: RobotModel) -> np.ndarray:
+        """The paper's x_initial (or ``reference.q0``)."""
+        if spec.reference.q0 is None:
+            return X_INITIAL
+        return initial_state(reference, robot.n, spec.reference.q0)
+
+    def nominal_tuning(self, spec, robot, r0):
+        """Table 2 (or the spec's Tuning)."""
+        tuning = spec.controller.tuning
+        return TABLE2 if tuning is None or isinstance(tuning, str) else tuning
+
+    def setup(self, spec, robot, reference, duration, tuning, contact) -> ControllerSetup:
+        """The generic setup with x_initial's configuration and the tuned comparison gains."""
+        setup = super().setup(spec, robot, reference, duration, tuning, contact)
+        return replace(setup, q0=X_INITIAL[:3], gains=GAINS)
+
+    def design_setup(self, spec, name: str, setup: ControllerSetup):
+        """PD-SDRE + SMC (no ILC) on a model of its own, for the error-driven design."""
+        robot = RobotModel.from_urdf(setup.robot.path)
+        return "pd-sdre-smc", replace(setup, robot=robot, contact=belt(robot))
+
+    def walk_label(self, spec, name: str) -> str:
+        """The learning law's label, or the registry's."""
+        if self.controllers[name].learns:
+            return LEARNING_LABELS[spec.learning.kind]
+        return self.controllers[name].label
+
+    def metrics(self, result) -> dict:
+        """The note on the two RMSUs (and the perturbation of a walk)."""
+        out: dict = {"rmsu_note": FEEDBACK_NOTE}
+        if result.walked:
+            perturbation = result.experiment.spec.robot.perturbation
+            out["perturbation"] = (
+                ",".join(f"{k}={v:g}" for k, v in perturbation.items()) or "none"
+            )
+        return out
+
+    def figures(self, result, metrics: dict) -> dict:
+        """Figs 3–5 and the learning curve (a walk: the learning curve per stride)."""
+        if result.walked:
+            strides = metrics["strides"]
+            label = result.run.label
+            return {
+                "learning_curve_strides.png": lambda p: stride_curve_figure(
+                    {label: strides}, p, JOINTS, normalised_first=True,
+                    learning=metrics.get("learning"),
+                )
+            }  # fmt: skip
+        trials = result.run.trials
+        runs = {f"iteration {len(trials)}": trials[-1].result}
+        if len(trials) > 1:
+            runs = {"iteration 1": trials[0].result, **runs}
+        return {
+            "fig3_grf.png": lambda p: figures.grf_figure(runs, p),
+            "fig4_tracking.png": lambda p: figures.tracking_figure(runs, p),
+            "fig5_control.png": lambda p: figures.control_figure(runs, p),
+            "learning_curve.png": lambda p: figures.learning_curve_figure(metrics["iterations"], p),
+        }
+
+    def playback(self, experiment, sim):
+        """The leg's playback: the belt moving, the reference as the ghost."""
+        from robots.prosthesis.playback import playback_of
+
+        return playback_of(sim)
+
+
+#: The leg.
+LEG = LegDefinition()
