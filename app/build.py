@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from app.definition import RobotDefinition
+from app.definition import RobotDefinition, definition_of
 from app.device_tuning import LoopMargins, added_delay, device_tuning, loop_margins
 from app.registry import ControllerSetup, build_controller
 from app.result import ExperimentResult
@@ -41,9 +41,6 @@ from rbc.feasibility import FeasibilityReport, check_position_limits, feasibilit
 from rbc.model import RobotModel
 from rbc.simulation import IntegratorChoice, Plant, choose_integrator
 from rbc.trajectory import Trajectory, check_duration
-
-#: The generic definition of a URDF robot (``RobotSpec(urdf=...)``).
-URDF_ROBOT = RobotDefinition()
 
 
 def device_model(spec: DeviceSpec, period: float) -> DeviceModel | None:
@@ -216,7 +213,7 @@ def build(spec: ExperimentSpec) -> Experiment:
             reference outside the position limits or shorter than the trial, ...).
     """
     validate(spec)
-    definition = spec.robot.definition or URDF_ROBOT
+    definition = definition_of(spec)
     name = definition.controller_name(spec)
     robot, plant_robot = definition.models(spec)
     reference, source = definition.reference(spec, robot)

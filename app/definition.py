@@ -80,7 +80,8 @@ def initial_state(reference: Trajectory, n: int, q0) -> np.ndarray:
     if values.shape == (2 * n,):
         return values
     raise ParameterError(
-        f"q0 has {values.size} values; give {n} positions or {2 * n} positions and velocities"
+        f"reference.q0 has {values.size} values; give {n} positions or {2 * n} positions and "
+        "velocities"
     )
 
 
@@ -278,3 +279,12 @@ class RobotDefinition:
                 {result.experiment.controller_name: metrics["strides"]}, p, joints
             )
         }
+
+
+#: The generic definition of a URDF robot (``RobotSpec(urdf=...)``).
+URDF_ROBOT = RobotDefinition()
+
+
+def definition_of(spec: ExperimentSpec) -> RobotDefinition:
+    """The spec's robot definition, or the generic one of its URDF."""
+    return spec.robot.definition or URDF_ROBOT

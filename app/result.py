@@ -107,6 +107,11 @@ class ExperimentResult:
         return self.experiment.controller_name
 
     @property
+    def x0(self):
+        """The initial state, shape (2n,)."""
+        return self.experiment.x0
+
+    @property
     def tuning(self):
         """The gains used."""
         return self.experiment.tuning

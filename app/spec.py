@@ -371,9 +371,14 @@ def _controller_problems(c: ControllerSpec, timing: TimingSpec, learning: Learni
         problems.append("controller.tuning: give either a tuning or device-aware gains")
     timed = c.gain_timing != "tick" or c.gain_hold != 1
     if timed and timing.control_period is None:
-        problems.append("controller.gain_timing and gain_hold need a sampled controller")
+        problems.append(
+            "controller.gain_timing and controller.gain_hold need a sampled controller "
+            "(a timing.control_period)"
+        )
     if timed and learning.walk is not None:
-        problems.append("controller.gain_timing and gain_hold are for trials, not a walk")
+        problems.append(
+            "controller.gain_timing and controller.gain_hold are for trials, not a learning.walk"
+        )
     return problems
 
 
@@ -456,9 +461,10 @@ def validate(spec: ExperimentSpec) -> ExperimentSpec:
     Raises:
         ParameterError: One message listing every problem (field, value, valid choices).
     """
+    from app.definition import definition_of  # the definitions build on this module's specs
+
     found = problems(spec)
-    if spec.robot.definition is not None:
-        found += spec.robot.definition.problems(spec)
+    found += definition_of(spec).problems(spec)
     if found:
         raise ParameterError("invalid experiment: " + "; ".join(found))
     return spec

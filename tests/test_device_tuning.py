@@ -124,7 +124,6 @@ def test_run_with_device_and_estimator_reports_the_estimator(capsys):
 
 def test_device_knobs_need_a_device(capsys):
     """--encoder-bits without --device is a one-line error (exit 2)."""
-    with pytest.raises(SystemExit) as exc:
-        run_cli.main(["--encoder-bits", "12"])
-    assert exc.value.code == 2
-    assert "give --device" in capsys.readouterr().err
+    assert run_cli.main(["--encoder-bits", "12"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--encoder-bits" in err[0] and "give --device 'osl'" in err[0]

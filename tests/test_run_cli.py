@@ -78,24 +78,24 @@ def test_unreadable_reference_file(tmp_path):
     _assert_clean_error(_cli("--reference", str(tmp_path / "absent.csv")), "absent.csv")
 
 
-def test_bad_option_values_exit_non_zero():
-    """--iterations 0 is refused by the argument parser."""
-    with pytest.raises(SystemExit) as exc:
-        run_cli.main(["--iterations", "0"])
-    assert exc.value.code != 0
+def test_bad_option_values_exit_non_zero(capsys):
+    """--iterations 0 is refused by the spec's validation: one line naming the option, exit 2."""
+    assert run_cli.main(["--iterations", "0", "--gain-hold", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--iterations must be" in err[0] and "--gain-hold must be" in err[0]
 
 
 @pytest.mark.parametrize(
     ("extra", "needles"),
     [
-        (("--defer-gain", "--walk", "2"), ("--defer-gain", "drop --walk")),
-        (("--defer-gain", "--continuous"), ("--defer-gain", "drop --continuous")),
-        (("--gain-hold", "2", "--continuous"), ("--gain-hold", "drop --continuous")),
-        (("--gain-hold", "0"), ("--gain-hold", "must be >= 1")),
+        (("--gain-timing", "deferred", "--walk", "2"), ("--gain-timing", "not a --walk")),
+        (("--gain-timing", "deferred", "--continuous"), ("--gain-timing", "--control-period")),
+        (("--gain-hold", "2", "--continuous"), ("--gain-hold", "sampled controller")),
+        (("--gain-hold", "0"), ("--gain-hold", "must be a whole number >= 1")),
     ],
 )
 def test_gain_timing_outside_the_sampled_trials_is_refused(extra, needles):
-    """--defer-gain / --gain-hold with --walk or --continuous, or a hold < 1: one line."""
+    """--gain-timing / --gain-hold with --walk or --continuous, or a hold < 1: one line."""
     _assert_clean_error(_cli(*extra), *needles)
 
 

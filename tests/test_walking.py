@@ -87,7 +87,7 @@ def test_track_walks_a_periodic_reference_with_error_learning(capsys, tmp_path):
     ("main", "argv", "needle"),
     [
         (run_cli.main, ["--walk", "0"], "--walk must be in"),
-        (run_cli.main, ["--perturb", "all=1.3"], "--perturb needs --walk"),
+        (run_cli.main, ["--walk", "2", "--perturb", "P9=1.3"], "P9"),
         (run_cli.main, ["--walk", "2", "--continuous"], "sampled controller"),
         (run_cli.main, ["--walk", "2", "--forgetting", "0"], "--forgetting"),
         (run_cli.main, ["--learning", "other"], "invalid choice"),
@@ -95,10 +95,12 @@ def test_track_walks_a_periodic_reference_with_error_learning(capsys, tmp_path):
     ],
 )
 def test_bad_walking_options_are_one_line_errors(main, argv, needle, capsys):
-    """Bad walking options exit 2 with one line naming the option."""
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    assert exc.value.code == 2
+    """Bad walking options exit 2 with one line naming the option (parser or spec)."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # the parser's own errors
+        code = exc.code
+    assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
 

@@ -140,9 +140,7 @@ class LegDefinition(RobotDefinition):
         out: dict = {"rmsu_note": FEEDBACK_NOTE}
         if result.walked:
             perturbation = result.experiment.spec.robot.perturbation
-            out["perturbation"] = (
-                ",".join(f"{k}={v:g}" for k, v in perturbation.items()) or "none"
-            )
+            out["perturbation"] = ",".join(f"{k}={v:g}" for k, v in perturbation.items()) or "none"
         return out
 
     def figures(self, result, metrics: dict) -> dict:
