@@ -2,12 +2,12 @@
 
 Run ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 python
 bench/bench_realtime.py`` (``--priority 50 --cpu 1 --device-cpu 0`` for SCHED_FIFO on pinned
-CPUs). It runs ``python -m robots.prosthesis.realtime --device sim --duration 60 --estimator
+CPUs). It runs ``python -m robots.prosthesis.realtime --backend sim --duration 60 --estimator
 ekf --log F`` — the simulated device in its own process, the loop in this one, the flight
 log written by its writer process — then the offline run of the same device model,
 estimator, gains, reference, duration and gain timing (``python -m robots.prosthesis.run
---iterations 1 --device osl --estimator ekf --gains device --defer-gain``), and prints side
-by side: loop period p50 / p99 / max, missed deadlines and skipped ticks, tick compute time
+--iterations 1 --device osl --estimator ekf --gains device --gain-timing deferred``), and prints
+side by side: loop period p50 / p99 / max, missed deadlines and skipped ticks, tick compute time
 p50 / p99, the tracking RMSE of both and their ratio, the flight log's size per minute and
 that pandas reads it back, and the machine's load average before and after (other work on
 the machine changes every timing). First (``--probe S``, default 20 s) the platform's floor:
@@ -35,10 +35,12 @@ if str(REPO) not in sys.path:
 
 import pandas as pd  # noqa: E402
 
+from app.cli import realtime as command  # noqa: E402
 from app.device_tuning import device_tuning  # noqa: E402
+from app.realtime import parts, session  # noqa: E402
 from estimators import make_estimator  # noqa: E402
 from rbc.device import OSL  # noqa: E402
-from realtime import clock, command  # noqa: E402
+from realtime import clock  # noqa: E402
 from robots.prosthesis import realtime as leg_realtime  # noqa: E402
 from robots.prosthesis.experiment import (  # noqa: E402
     belt,
@@ -66,7 +68,8 @@ def platform_floor(args) -> clock.WakeLatency:
 
 
 def realtime_run(rt_args, log_path):
-    return command.session(rt_args, leg_realtime.parts(rt_args), log_path=log_path)
+    spec = leg_realtime.spec_from_args(rt_args)
+    return session(parts(spec), command.realtime_spec(rt_args), log_path=log_path)
 
 
 def offline_run(args, reference):
@@ -93,7 +96,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0],
         epilog="Every other option (--estimator, default ekf; --period; --priority, --cpu, "
-        "--device-cpu; --device-model ...) is the real-time command's: see "
+        "--device-cpu; --device ...) is the real-time command's: see "
         "python -m robots.prosthesis.realtime --help.",
     )
     parser.add_argument("--duration", type=float, default=60.0, help="run length [s]")
@@ -108,12 +111,12 @@ def main() -> None:
     )
     args, loop_options = parser.parse_known_args()
     rt_args = leg_realtime.build_parser().parse_args(
-        ["--device", "sim", "--duration", str(args.duration), *loop_options]
+        ["--backend", "sim", "--duration", str(args.duration), *loop_options]
     )
-    args.period = command.device_model(rt_args).period
+    args.period = command.loop_period(rt_args)
     args.estimator, args.priority = rt_args.estimator, rt_args.priority
     args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
-    args.defer_gain = not rt_args.gain_in_tick  # the offline run times its gain as the loop
+    args.defer_gain = rt_args.gain_timing == "deferred"  # the offline run times it as the loop
     args.gain_hold = rt_args.gain_hold
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
     load_before = os.getloadavg()

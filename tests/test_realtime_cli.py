@@ -88,14 +88,16 @@ def test_bad_input_is_one_line(capsys):
     """Bad options give one line on stderr naming the option, exit 2, no traceback."""
     for extra, words in (
         (["--duration", "-1"], "--duration"),
-        (["--stall", "0.5", "--device", "osl"], "--stall needs --device sim"),
+        (["--stall", "0.5", "--backend", "osl"], "--stall needs --backend 'sim'"),
         (["--estimator", "measured"], "velocity sensing"),
         (["--period", "1"], "--period"),
         (["--gain-hold", "0"], "--gain-hold"),
         (["--gain-hold", "2.5"], "--gain-hold"),
     ):
-        with pytest.raises(SystemExit) as exit_info:
-            realtime_command.main(extra)
-        assert exit_info.value.code == 2
+        try:  # the parser's errors exit; the spec's validation returns 2
+            code = realtime_command.main(extra)
+        except SystemExit as exit_info:
+            code = exit_info.code
+        assert code == 2
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and words in lines[0]

@@ -1,11 +1,13 @@
-"""What every real-time command shares: its options, the device it starts, the run, the report.
+"""The real-time commands' options, their conversion into specs, the run and its report.
 
-``python -m robots.prosthesis.realtime`` and ``python -m app.realtime`` build their robot,
-plant, law, reference and estimator (a :class:`RunParts`) and hand them to :func:`run` with
-the parsed options of :func:`add_options`. :func:`run` starts the device (``--device sim``:
-the simulated device process; ``--device osl``: the Open Source Leg SDK bridge), the viewer
-(``--viz``, through the callable the command passes: the viewer lives above this package),
-runs the session (:func:`session`, which ``bench/bench_realtime.py`` calls too) and prints
+``python -m robots.prosthesis.realtime`` and ``python -m app.realtime`` (any URDF robot)
+share :func:`add_options`: the experiment's options of every command (``--device`` the
+device *model*, ``--estimator``, ``--gains``, ``--gain-timing``: :mod:`app.cli.options`,
+with the real-time defaults :data:`app.cli.options.REALTIME`) and the loop's own:
+``--backend sim|osl`` (the device *process*: the simulated device in another process, or
+the Open Source Leg SDK bridge), ``--duration``, ``--period``, ``--log``, ``--cpu``,
+``--priority``, ``--stall``, ``--osl-*``, ``--viz``. :func:`run` builds the loop's parts
+from the spec (:func:`app.realtime.parts`), runs :func:`app.realtime.session` and prints
 the timing, tracking and safety summary (``--json``: that summary as JSON only).
 
 Exit status: 0 when the run reached its duration, 130 after SIGINT/SIGTERM, 1 when a fault
@@ -15,86 +17,57 @@ tripped the supervisor (the first trip is printed).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
-import math
+import os
+import re
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 
-import numpy as np
-
-from estimators import NAMES as ESTIMATORS
-from rbc.device import PRESETS, DeviceModel, preset
-from rbc.exceptions import RbcError
-from rbc.model import RobotModel
-from rbc.simulation import Plant
-from realtime.bridge import start_osl_bridge
-from realtime.loop import LoopConfig
-from realtime.session import SessionResult, run_session
-from realtime.sim_device import DeviceStall, SimulatedDeviceSpec, start_simulated_device
+from app.cli import common as cli
+from app.cli.common import OneLineParser
+from app.cli.experiment import flag_names
+from app.cli.options import REALTIME, add_experiment_options
+from app.cli.spec import experiment_spec
+from app.cli.track import add_contact_options, add_law_options, check_contact_args, contact_spec
+from app.live_view import start_viewer
+from app.output import json_safe
+from app.realtime import (
+    BACKENDS,
+    RealtimeSpec,
+    RunParts,
+    exit_status,
+    parts,
+    report,
+    session,
+)
+from app.spec import ExperimentSpec, RobotSpec
+from rbc.device import preset
+from rbc.exceptions import ParameterError, RbcError
+from realtime.sim_device import DeviceStall
 from realtime.tap import StateTap
-
-#: Devices ``--device`` can start.
-DEVICES = ("sim", "osl")
-
-#: Longest run a command accepts [s].
-MAX_DURATION = 3600.0
-
-
-@dataclasses.dataclass(frozen=True)
-class RunParts:
-    """What a command builds for its run and hands to :func:`session` / :func:`run`.
-
-    Attributes:
-        robot: The controller's model.
-        plant: The simulated plant (``--device sim``).
-        plant_robot: The plant's robot model.
-        law: The control law.
-        reference: The trajectory (at least ``--duration`` long).
-        x0: Initial state of the plant and the estimator, (2n,).
-        estimator: The estimator, or None for the true state.
-        model: The device model (its period is the loop's, s).
-    """
-
-    robot: RobotModel
-    plant: Plant
-    plant_robot: RobotModel
-    law: object
-    reference: object
-    x0: np.ndarray
-    estimator: object
-    model: DeviceModel
 
 
 def _stall(text: str) -> DeviceStall:
-    parts = text.split(",")
+    parts_ = text.split(",")
     try:
-        return DeviceStall(float(parts[0]), float(parts[1]) if len(parts) > 1 else 0.2)
+        return DeviceStall(float(parts_[0]), float(parts_[1]) if len(parts_) > 1 else 0.2)
     except (ValueError, IndexError, RbcError) as exc:
         raise argparse.ArgumentTypeError(
             f"expected T[,DUR] in seconds, got {text!r}: {exc}"
         ) from None
 
 
-def _gain_hold(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number of ticks >= 1, got {text!r}")
-    return value
-
-
-def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ekf") -> None:
-    """Add the real-time options to ``parser``."""
+def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own tuning") -> None:
+    """Add the experiment's options (real-time defaults) and the loop's to ``parser``."""
+    add_experiment_options(parser, REALTIME, nominal)
     g = parser.add_argument_group("real-time loop")
     g.add_argument(
-        "--device",
-        choices=DEVICES,
+        "--backend",
+        choices=BACKENDS,
         default="sim",
-        help="sim: the plant in another process; osl: the Open Source Leg SDK "
-        "bridge (default: %(default)s)",
+        help="the device process: 'sim' = the plant in another process; 'osl' = the Open "
+        "Source Leg SDK bridge (default: %(default)s)",
     )
     g.add_argument(
         "--duration",
@@ -102,18 +75,6 @@ def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ek
         default=10.0,
         metavar="S",
         help="length of the run [s] (default: %(default)s)",
-    )
-    g.add_argument(
-        "--estimator",
-        choices=ESTIMATORS,
-        default=default_estimator,
-        help="state estimator; 'ideal': the simulated device's true state (default: %(default)s)",
-    )
-    g.add_argument(
-        "--device-model",
-        choices=sorted(PRESETS),
-        default="osl",
-        help="encoders, delay and actuators of the device (default: %(default)s)",
     )
     g.add_argument(
         "--period",
@@ -133,20 +94,6 @@ def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ek
         action="store_true",
         help="print the timing and tracking summary as JSON and nothing else",
     )
-    g.add_argument(
-        "--gain-in-tick",
-        action="store_true",
-        help="solve the Riccati gain inside each tick's command (the offline law's timing); "
-        "default: after the command is written, for the next tick",
-    )
-    g.add_argument(
-        "--gain-hold",
-        type=_gain_hold,
-        default=1,
-        metavar="K",
-        help="ticks between the law's Riccati solves, the gain held in between (default: "
-        "%(default)s, every tick)",
-    )
     g.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
     g.add_argument("--device-cpu", type=int, default=None, help="pin the device to this CPU")
     g.add_argument(
@@ -164,7 +111,7 @@ def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ek
         metavar="T[,DUR]",
         help="the simulated device hangs at time T for DUR seconds (default 0.2)",
     )
-    o = parser.add_argument_group("Open Source Leg bridge (--device osl)")
+    o = parser.add_argument_group("Open Source Leg bridge (--backend osl)")
     o.add_argument(
         "--osl-python",
         metavar="PATH",
@@ -198,171 +145,95 @@ def add_options(parser: argparse.ArgumentParser, *, default_estimator: str = "ek
     v.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
 
 
+#: RealtimeSpec field → option, for messages.
+RT_FLAGS = {
+    "backend": "--backend",
+    "duration": "--duration",
+    "priority": "--priority",
+    "stall": "--stall",
+    "osl_ports, osl_gears and osl_offline": "--osl-port, --osl-gear and --osl-offline",
+    "estimator": "--estimator",
+}
+
+
+def realtime_spec(args: argparse.Namespace) -> RealtimeSpec:
+    """The device process and scheduling of the parsed options."""
+    return RealtimeSpec(
+        backend=args.backend,
+        duration=args.duration,
+        cpu=args.cpu,
+        device_cpu=args.device_cpu,
+        priority=args.priority,
+        stall=args.stall,
+        osl_python=args.osl_python,
+        osl_ports=tuple(args.osl_port),
+        osl_gears=tuple(args.osl_gear),
+        osl_offline=args.osl_offline,
+    )
+
+
 def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """One-line errors for options that make no sense."""
-    if not (math.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION):
-        parser.error(f"--duration must be in (0, {MAX_DURATION:g}] s, got {args.duration}")
-    if args.period is not None and not (math.isfinite(args.period) and 1e-4 <= args.period <= 0.1):
+    """One-line errors for the loop's options (the loop period, the port, the backend)."""
+    if args.period is not None and not 1e-4 <= args.period <= 0.1:
         parser.error(f"--period must be in [0.0001, 0.1] s, got {args.period}")
-    if args.priority is not None and not 1 <= args.priority <= 99:
-        parser.error(f"--priority must be in 1..99, got {args.priority}")
     if args.port is not None and not 0 < args.port < 65536:
         parser.error(f"--port must be in 1..65535, got {args.port}")
-    if args.stall is not None and args.device != "sim":
-        parser.error("--stall needs --device sim")
-    if args.device != "osl" and (args.osl_port or args.osl_gear or args.osl_offline):
-        parser.error("--osl-port, --osl-gear and --osl-offline need --device osl")
-    if args.device == "osl" and args.estimator == "ideal":
-        parser.error("--estimator ideal needs the true state: only --device sim has it")
-    if args.estimator == "measured":
-        parser.error("--estimator measured needs velocity sensing; the devices send positions")
+    found = realtime_spec(args).problems(args.estimator)
+    for name, flag in RT_FLAGS.items():
+        found = [re.sub(rf"\b{name}\b", flag, f) for f in found]
+    if found:
+        parser.error("; ".join(found))
 
 
-def device_model(args: argparse.Namespace) -> DeviceModel:
-    """The device model ``--device-model`` names (at ``--period`` if given)."""
-    model = preset(args.device_model)
-    return model if args.period is None else model.with_(period=args.period)
+def loop_period(args: argparse.Namespace) -> float:
+    """``--period``, or the device model's [s]."""
+    return args.period if args.period is not None else preset(args.device).period
 
 
-def _start_device(args, parts: RunParts):
-    if args.device == "osl":
-        return start_osl_bridge(
-            parts.robot,
-            parts.model,
-            args.osl_port,
-            args.osl_gear or [1.0] * len(args.osl_port),
-            offline=args.osl_offline,
-            python=args.osl_python,
-            cpu=args.device_cpu,
-            priority=args.priority,
-        )
-    spec = SimulatedDeviceSpec(
-        parts.plant,
-        parts.plant_robot,
-        parts.model,
-        parts.x0,
-        stall=args.stall,
-        cpu=args.device_cpu,
-        priority=args.priority,
-    )
-    return start_simulated_device(spec)
-
-
-def session(
-    args: argparse.Namespace,
-    parts: RunParts,
-    *,
-    log_path: str | None = None,
-    tap: StateTap | None = None,
-    metadata: dict | None = None,
-    on_start: Callable[[object], None] | None = None,
-) -> SessionResult:
-    """Start the device of ``args``, run the loop on it for ``--duration``, close it.
-
-    Args:
-        args: Parsed options of :func:`add_options` (``--device``, ``--duration``,
-            ``--cpu``, ``--device-cpu``, ``--priority``, ``--stall``, ``--osl-*``).
-        parts: The robot, plant, law, reference, initial state, estimator and device model.
-        log_path: The flight log (Parquet), or None for none.
-        tap: The viewer's state tap, or None.
-        metadata: Footer entries of the flight log.
-        on_start: Called with the started device before the loop runs.
-
-    Returns:
-        The session's result (summary, log path and rows).
-    """
-    config = LoopConfig(
-        period=parts.model.period, duration=args.duration, cpu=args.cpu, priority=args.priority
-    )
-    device = _start_device(args, parts)
-    try:
-        if on_start is not None:
-            on_start(device)
-        return run_session(
-            device,
-            parts.law,
-            parts.reference,
-            parts.robot,
-            parts.model,
-            config,
-            estimator=parts.estimator,
-            initial_state=parts.x0,
-            log_path=log_path,
-            tap=tap,
-            metadata=metadata,
-        )
-    finally:
-        device.close()
-
-
-def _finite(value):
-    """``value`` with every NaN or Inf float replaced by None (strict JSON)."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def report(result: SessionResult) -> str:
-    """The human-readable summary of a run."""
-    s = result.summary
-    lines = [
-        f"ticks run: {s.ticks}; late (held the last command): {s.late}; missed deadlines: "
-        f"{s.missed} (device held {s.device_late}); skipped: {s.skipped} "
-        f"({100 * s.missed_fraction:.3f} % missed or skipped)",
-        "loop period [us]: p50 {p50:.1f}, p99 {p99:.1f}, max {max:.1f}".format(**s.period_us),
-        "tick compute [us]: p50 {p50:.1f}, p99 {p99:.1f}, max {max:.1f}".format(**s.compute_us),
-        "tracking RMSE (true state): "
-        + ", ".join(
-            f"{name} {value:.4g}" for name, value in zip(s.joint_names, s.rmse, strict=True)
-        ),
-        f"supervisor: {s.state}; device disabled: {'yes' if s.disabled else 'not confirmed'}",
-    ]
-    for trip in s.trips:
-        lines.append(
-            f"trip at tick {trip['tick']} (t = {trip['t']:.3f} s): {trip['rule']}: {trip['detail']}"
-        )
-    if result.log_path is not None:
-        lines.append(f"flight log: {result.log_path} ({result.log_rows} rows)")
-    return "\n".join(lines)
+def spec_from_args(args: argparse.Namespace, robot: RobotSpec, **fixed) -> ExperimentSpec:
+    """The experiment of a real-time command: its options at the loop period."""
+    spec = experiment_spec(args, robot, **fixed)
+    return replace(spec, timing=replace(spec.timing, control_period=loop_period(args)))
 
 
 def run(
     args: argparse.Namespace,
-    parts: RunParts,
+    spec: ExperimentSpec,
     *,
-    viewer: Callable[[str], tuple[object, str]] | None = None,
+    viewer: Callable[[str, RunParts], tuple[object, str]] | None = None,
     metadata: dict | None = None,
 ) -> int:
-    """Start the device (and viewer), run the session, print the summary; the exit status.
+    """Build the parts, start the device (and viewer), run, print the summary; the exit status.
 
     Args:
         args: Parsed options of :func:`add_options`.
-        parts: The robot, plant, law, reference, initial state, estimator and device model.
-        viewer: Starts the viewer on a tap file; returns (process, URL line).
+        spec: The experiment (:func:`spec_from_args`).
+        viewer: Starts the viewer on a tap file for the parts; returns (process, URL line).
         metadata: Extra footer entries of the flight log.
     """
+    try:
+        run_parts = parts(spec)
+    except ParameterError as exc:
+        raise ParameterError(flag_names(str(exc))) from None
+    rt = realtime_spec(args)
     say = (lambda *a: None) if args.json else print
     tap = viewer_process = None
     try:
         if args.viz and viewer is not None:
-            tap = StateTap(parts.robot.n)
-            viewer_process, url = viewer(tap.path)
+            tap = StateTap(run_parts.robot.n)
+            viewer_process, url = viewer(tap.path, run_parts)
 
         def ready(device) -> None:
             if tap is not None:
                 print(url, file=sys.stderr if args.json else sys.stdout, flush=True)
             say(
-                f"{args.device} device ready (pid {device.pid}); running {args.duration:g} s at "
-                f"{1 / parts.model.period:g} Hz ..."
+                f"{args.backend} device ready (pid {device.pid}); running {args.duration:g} s "
+                f"at {1 / run_parts.model.period:g} Hz ..."
             )
 
         result = session(
-            args,
-            parts,
+            run_parts,
+            rt,
             log_path=args.log,
             tap=tap,
             metadata={"command": " ".join(sys.argv), **(metadata or {})},
@@ -378,8 +249,62 @@ def run(
         out = result.summary.as_dict()
         out["log"] = result.log_path
         out["log_rows"] = result.log_rows
-        print(json.dumps(_finite(out), indent=2, allow_nan=False))
+        print(json.dumps(json_safe(out), indent=2, allow_nan=False))
     else:
         print(report(result))
-    first = result.summary.trips[0]["rule"] if result.summary.trips else "end"
-    return {"end": 0, "signal": 130}.get(first, 1)
+    return exit_status(result)
+
+
+# ------------------------------------------------------------ python -m app.realtime
+def build_parser() -> argparse.ArgumentParser:
+    """The options of ``python -m app.realtime``: any URDF robot in the real-time loop."""
+    p = OneLineParser(
+        prog="python -m app.realtime",
+        description="Any fixed-base URDF robot in the soft real-time loop, its plant in "
+        "another process.",
+    )
+    p.add_argument("--urdf", required=True, metavar="PATH", help="fixed-base URDF")
+    p.add_argument(
+        "--reference",
+        required=True,
+        metavar="CSV",
+        help="reference CSV: column t [s] and one column per URDF joint",
+    )
+    p.add_argument(
+        "--periodic",
+        action="store_true",
+        help="the CSV holds one period to repeat (last row = first row)",
+    )
+    add_law_options(p)
+    add_contact_options(p)
+    add_options(p, "the tuning rule of app/tuning.py")
+    return p
+
+
+def check_urdf_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """One-line errors for the robot's options and the real-time loop's."""
+    check_contact_args(parser, args)
+    check_args(parser, args)
+
+
+def run_urdf(args: argparse.Namespace) -> int:
+    """Run the URDF robot of ``args`` in the real-time loop."""
+    contact = contact_spec(args)
+    spec = spec_from_args(args, RobotSpec(urdf=args.urdf, contact=contact))
+    return run(
+        args,
+        spec,
+        viewer=lambda tap, run_parts: start_viewer(
+            args.urdf,
+            tap,
+            run_parts.x0[: run_parts.robot.n],
+            port=args.port,
+            plane_height=None if contact is None else contact.height,
+        ),
+        metadata={"urdf": os.fspath(args.urdf), "controller": args.controller},
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: parse, run, and turn framework errors into one line on stderr."""
+    return cli.command_main(build_parser(), run_urdf, argv, check=check_urdf_args)
