@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 
@@ -140,3 +141,18 @@ def test_viz_on_a_busy_port_is_a_one_line_error():
             "--iterations", "1", "--duration", "0.1", "--quiet", "--viz", "--port", str(port)
         )
     _assert_clean_error(proc, str(port), "in use")
+
+
+def test_rbc_console_script_runs_every_subcommand(capsys):
+    """``rbc`` lists its subcommands; each names a module with a main; bad input exits 2."""
+    from robots import commands
+
+    assert commands.main([]) == 0
+    listing = capsys.readouterr().out
+    for name, (module, _) in commands.COMMANDS.items():
+        assert name in listing
+        assert callable(importlib.import_module(module).main), module
+    assert commands.main(["nope"]) == 2
+    assert "unknown command 'nope'" in capsys.readouterr().err
+    assert commands.main(["run", "--iterations", "0"]) == 2
+    assert "--iterations must be" in capsys.readouterr().err

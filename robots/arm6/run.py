@@ -4,7 +4,15 @@
 :meth:`robots.shipped.ShippedRobot.track`.
 """
 
+from __future__ import annotations
+
 from robots.arm6.urdf_gen import SHIPPED
 
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: ``python -m app.track`` with the shipped URDF and reference as defaults."""
+    return SHIPPED.track(__doc__.splitlines()[0], argv)
+
+
 if __name__ == "__main__":
-    raise SystemExit(SHIPPED.track(__doc__.splitlines()[0]))
+    raise SystemExit(main())
