@@ -232,7 +232,12 @@ def exit_status(result: SessionResult) -> int:
     return {"end": 0, "signal": 130}.get(first, 1)
 
 
-if __name__ == "__main__":
-    from app.cli.realtime import main
+def main(argv: list[str] | None = None) -> int:
+    """``python -m app.realtime``: :func:`app.cli.realtime.main` (the command's options)."""
+    from app.cli.realtime import main as command_main  # the command is built on this module
 
+    return command_main(argv)
+
+
+if __name__ == "__main__":
     raise SystemExit(main())
