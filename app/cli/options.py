@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 from typing import NamedTuple
 
+from app.cli.common import add_noise_options
 from app.spec import GAIN_TIMINGS, GAINS
 from app.walking import LEARNING_KINDS, STARTS, STRIKES
 from estimators import NAMES as ESTIMATORS
@@ -141,20 +142,7 @@ def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFF
         metavar="K",
         help="measurement delay in controller ticks (with a device model: its delay)",
     )
-    g.add_argument(
-        "--noise-q",
-        type=float,
-        default=0.0,
-        metavar="STD",
-        help="Gaussian noise on the measured positions [m or rad]",
-    )
-    g.add_argument(
-        "--noise-v",
-        type=float,
-        default=0.0,
-        metavar="STD",
-        help="Gaussian noise on the measured velocities [m/s or rad/s]",
-    )
+    add_noise_options(g)
     g.add_argument(
         "--quantization",
         type=float,
@@ -162,7 +150,6 @@ def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFF
         metavar="STEP",
         help="encoder resolution of the positions [m or rad]",
     )
-    g.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     g.add_argument(
         "--encoder-bits",
         type=int,
@@ -209,6 +196,38 @@ def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFF
         help="freeze joint JOINT's encoder from T for DUR seconds; repeatable",
     )
     return g
+
+
+def add_viewer_options(parser: argparse.ArgumentParser) -> None:
+    """The viewer of an offline run: ``--html``, ``--viz``, ``--viz-iteration``, ``--loop``, ..."""
+    v = parser.add_argument_group("viewer")
+    v.add_argument(
+        "--html",
+        metavar="FILE",
+        default=None,
+        help="write a self-contained animated HTML page of the run",
+    )
+    v.add_argument(
+        "--viz", action="store_true", help="serve a Meshcat view on 127.0.0.1 and play the run"
+    )
+    v.add_argument(
+        "--viz-iteration",
+        type=int,
+        default=None,
+        metavar="K",
+        help="which ILC iteration to show, 1-based (default: the last)",
+    )
+    v.add_argument("--loop", action="store_true", help="loop the live playback")
+    v.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
+    v.add_argument(
+        "--package-dir",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="folder searched for package:// meshes (repeatable; default: the "
+        "URDF's folder, its parent and ROS_PACKAGE_PATH); missing meshes are drawn "
+        "as capsules",
+    )
 
 
 def add_experiment_options(

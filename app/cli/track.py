@@ -19,7 +19,13 @@ import os
 from app.cli import common as cli
 from app.cli.common import OneLineParser
 from app.cli.experiment import Presenter, run_command
-from app.cli.options import OFFLINE, add_experiment_options, add_learning_options, estimation_line
+from app.cli.options import (
+    OFFLINE,
+    add_experiment_options,
+    add_learning_options,
+    add_viewer_options,
+    estimation_line,
+)
 from app.cli.spec import experiment_spec
 from app.definition import DEFAULT_CONTROLLER, ITERATIONS
 from app.registry import TRACK_CONTROLLERS
@@ -38,44 +44,7 @@ def build_parser(
 ) -> argparse.ArgumentParser:
     """The command's options; a robot's ``run`` module passes its shipped files as defaults."""
     p = OneLineParser(prog=prog, description=description or __doc__.splitlines()[0])
-    p.add_argument(
-        "--urdf",
-        metavar="PATH",
-        default=urdf_default,
-        required=urdf_default is None,
-        help="fixed-base URDF (revolute, continuous, prismatic, fixed and mimic "
-        "joints)" + (" (default: the shipped one)" if urdf_default else ""),
-    )
-    p.add_argument(
-        "--reference",
-        metavar="CSV",
-        default=reference_default,
-        required=reference_default is None,
-        help="reference CSV: column t [s] and one column per driving URDF joint (m or "
-        "rad), or 'auto': a smooth motion around a pose the effort limits hold"
-        + (" (default: the shipped one)" if reference_default else ""),
-    )
-    p.add_argument(
-        "--fixed-base",
-        action="store_true",
-        help="weld a floating base (floating joint, or legs) to the world",
-    )
-    p.add_argument(
-        "--armature",
-        type=float,
-        nargs="+",
-        default=None,
-        metavar="X",
-        help="rotor inertia added to M's diagonal [kg m² or kg], one value or n",
-    )
-    p.add_argument(
-        "--integrator",
-        default="auto",
-        metavar="NAME",
-        help="plant integrator, one of: "
-        + ", ".join(INTEGRATORS)
-        + " (default: %(default)s: Radau for a stiff plant, else RK45)",
-    )
+    add_robot_options(p, urdf_default, reference_default)
     add_law_options(p)
     p.add_argument(
         "--iterations",
@@ -127,30 +96,53 @@ def build_parser(
         "heel strikes from the contact force with --contact-frame (else the reference's phase)",
     )
     add_experiment_options(p, OFFLINE, "the tuning rule of app/tuning.py (or --tuning)")
-    v = p.add_argument_group("viewer")
-    v.add_argument(
-        "--html",
-        metavar="FILE",
-        default=None,
-        help="write a self-contained animated HTML page of the last trial",
-    )
-    v.add_argument(
-        "--viz",
-        action="store_true",
-        help="serve a Meshcat view on 127.0.0.1 and play the last trial",
-    )
-    v.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
-    v.add_argument(
-        "--package-dir",
-        action="append",
-        default=None,
-        metavar="DIR",
-        help="folder searched for package:// meshes (repeatable; default: the "
-        "URDF's folder, its parent and ROS_PACKAGE_PATH); missing meshes are drawn "
-        "as capsules",
-    )
+    add_viewer_options(p)
     add_contact_options(p)
     return p
+
+
+def add_robot_options(
+    p: argparse.ArgumentParser, urdf_default: str | None, reference_default: str | None
+) -> None:
+    """``--urdf``, ``--reference``, ``--fixed-base``, ``--armature``, ``--integrator``."""
+    p.add_argument(
+        "--urdf",
+        metavar="PATH",
+        default=urdf_default,
+        required=urdf_default is None,
+        help="fixed-base URDF (revolute, continuous, prismatic, fixed and mimic "
+        "joints)" + (" (default: the shipped one)" if urdf_default else ""),
+    )
+    p.add_argument(
+        "--reference",
+        metavar="CSV",
+        default=reference_default,
+        required=reference_default is None,
+        help="reference CSV: column t [s] and one column per driving URDF joint (m or "
+        "rad), or 'auto': a smooth motion around a pose the effort limits hold"
+        + (" (default: the shipped one)" if reference_default else ""),
+    )
+    p.add_argument(
+        "--fixed-base",
+        action="store_true",
+        help="weld a floating base (floating joint, or legs) to the world",
+    )
+    p.add_argument(
+        "--armature",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="X",
+        help="rotor inertia added to M's diagonal [kg m² or kg], one value or n",
+    )
+    p.add_argument(
+        "--integrator",
+        default="auto",
+        metavar="NAME",
+        help="plant integrator, one of: "
+        + ", ".join(INTEGRATORS)
+        + " (default: %(default)s: Radau for a stiff plant, else RK45)",
+    )
 
 
 def add_law_options(p: argparse.ArgumentParser) -> None:

@@ -15,7 +15,13 @@ import argparse
 
 from app.cli import common as cli
 from app.cli.experiment import Presenter, run_command
-from app.cli.options import OFFLINE, add_experiment_options, add_learning_options, estimation_line
+from app.cli.options import (
+    OFFLINE,
+    add_experiment_options,
+    add_learning_options,
+    add_viewer_options,
+    estimation_line,
+)
 from app.cli.spec import experiment_spec
 from app.result import ExperimentResult
 from app.spec import ExperimentSpec, RobotSpec
@@ -115,25 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="the controller's model from another URDF than the plant's (a wrong model)",
     )
     add_experiment_options(p, OFFLINE, "Table 2")
-    viz = p.add_argument_group("viewer")
-    viz.add_argument(
-        "--viz", action="store_true", help="serve a Meshcat view on 127.0.0.1 and play the run"
-    )
-    viz.add_argument(
-        "--html",
-        metavar="FILE",
-        default=None,
-        help="write a self-contained animated HTML page of the run",
-    )
-    viz.add_argument(
-        "--viz-iteration",
-        type=int,
-        default=None,
-        metavar="K",
-        help="which ILC iteration to show, 1-based (default: the last)",
-    )
-    viz.add_argument("--loop", action="store_true", help="loop the live playback")
-    viz.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
+    add_viewer_options(p)
     return p
 
 
