@@ -26,12 +26,13 @@ import numpy as np
 
 from app.definition import RobotDefinition, definition_of
 from app.device_tuning import LoopMargins, added_delay, device_tuning, loop_margins
+from app.learning import LearningDesign, build_learning
 from app.registry import ControllerSetup, build_controller
 from app.result import ExperimentResult
 from app.spec import DeviceSpec, ExperimentSpec, validate
 from app.trials import CONTROL_PERIOD, Trial, run_trials
 from app.tuning import Tuning
-from app.walking import LearningDesign, build_learning, walk
+from app.walking import walk
 from estimators import make_estimator
 from rbc.contact import PlaneContact
 from rbc.control import ControlLaw

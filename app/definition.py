@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from app.figures import stride_curve_figure
 from app.registry import TRACK_CONTROLLERS, ControllerSetup, Registry
 from app.tuning import Tuning, effort_limit_override, resolve_tuning
-from app.walking import stride_curve_figure
 from rbc.auto_reference import DURATION as AUTO_DURATION
 from rbc.auto_reference import auto_reference
 from rbc.contact import PlaneContact

@@ -25,8 +25,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING
 
+from app.learning import LEARNING_DEFAULTS, LEARNING_KINDS, LearningOptions
 from app.trials import CONTROL_PERIOD
-from app.walking import LEARNING_DEFAULTS, LEARNING_KINDS, LearningOptions
 from estimators import NAMES as ESTIMATORS
 from rbc.contact import PlaneContact
 from rbc.device import PRESETS, Spike, StuckEncoder
@@ -221,7 +221,7 @@ class LearningSpec:
     Attributes:
         iterations: ILC trials (None: the robot's default: 10 for the leg, Table 2; 3
             otherwise).
-        kind: One of :data:`app.walking.LEARNING_KINDS`: ``"paper"`` (rule (27)) or
+        kind: One of :data:`app.learning.LEARNING_KINDS`: ``"paper"`` (rule (27)) or
             ``"error"`` (error-driven ILC across strides).
         walk: Continuous walking: one run of this many periods of a periodic reference,
             no reset, learning at every heel strike; None: ``iterations`` trials.

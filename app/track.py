@@ -13,6 +13,7 @@ from collections.abc import Callable
 from app.build import build
 from app.cli.track import main
 from app.definition import DEFAULT_CONTROLLER, ITERATIONS, check_effort_limits, initial_state
+from app.learning import LEARNING_DEFAULTS, LearningOptions
 from app.result import ExperimentResult, check_finite_metrics
 from app.spec import (
     ContactSpec,
@@ -28,7 +29,6 @@ from app.spec import (
 )
 from app.trials import CONTROL_PERIOD, Trial
 from app.tuning import Tuning
-from app.walking import LEARNING_DEFAULTS, LearningOptions
 from rbc.feasibility import FeasibilityReport
 from rbc.simulation import MAX_STEP, IntegratorChoice
 from rbc.trajectory import Trajectory

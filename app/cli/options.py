@@ -21,8 +21,8 @@ import argparse
 from typing import NamedTuple
 
 from app.cli.common import add_noise_options
+from app.learning import LEARNING_KINDS, STARTS, STRIKES
 from app.spec import GAIN_TIMINGS, GAINS
-from app.walking import LEARNING_KINDS, STARTS, STRIKES
 from estimators import NAMES as ESTIMATORS
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 
+from app.learning import LearningOptions
 from app.spec import (
     ControllerSpec,
     DeviceSpec,
@@ -21,7 +22,6 @@ from app.spec import (
     RobotSpec,
     TimingSpec,
 )
-from app.walking import LearningOptions
 
 
 def _get(args: argparse.Namespace, name: str, default=None):

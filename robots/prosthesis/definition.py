@@ -16,8 +16,8 @@ import numpy as np
 
 import urdf
 from app.definition import RobotDefinition, initial_state
+from app.figures import stride_curve_figure
 from app.registry import ControllerSetup
-from app.walking import stride_curve_figure
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory, Trajectory, load_csv

@@ -23,21 +23,20 @@ import sys
 from dataclasses import replace
 
 from app.cli import common as cli
-from app.output import check_output_dir, write_json, write_results
-from app.registry import build_controller
-from app.trials import CONTROL_PERIOD
-from app.tuning import Tuning
-from app.walking import (
+from app.figures import stride_curve_figure
+from app.learning import (
     LEARNING_DEFAULTS,
     LEARNING_KINDS,
     STARTS,
     LearningOptions,
-    WalkRun,
     build_learning,
-    stride_curve_figure,
-    walk,
     walking_period,
 )
+from app.output import check_output_dir, write_json, write_results
+from app.registry import build_controller
+from app.trials import CONTROL_PERIOD
+from app.tuning import Tuning
+from app.walking import WalkRun, walk
 from rbc.device import DeviceModel
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.faults import Push, SensorModel, push_disturbance
@@ -89,14 +88,14 @@ def leg_learning(
     dt: float,
     device: DeviceModel | None,
 ):
-    """The stride learning ``kind`` of :func:`app.walking.build_learning` for the leg.
+    """The stride learning ``kind`` of :func:`app.learning.build_learning` for the leg.
 
     The law is the PD-SDRE + SMC stack on ``robot`` with ``tuning``; the error-driven
     design linearises a copy of it on its own model from the same URDF, the belt under
     the foot.
 
     Args:
-        kind: One of :data:`app.walking.LEARNING_KINDS`.
+        kind: One of :data:`app.learning.LEARNING_KINDS`.
         robot: The controller's model of the leg.
         reference: The (blended) periodic gait.
         duration: Run length [s].
