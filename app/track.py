@@ -14,6 +14,7 @@ from app.build import build
 from app.cli.track import main
 from app.definition import DEFAULT_CONTROLLER, ITERATIONS, check_effort_limits, initial_state
 from app.learning import LEARNING_DEFAULTS, LearningOptions
+from app.registry import TRACK_CONTROLLERS
 from app.result import ExperimentResult, check_finite_metrics
 from app.spec import (
     ContactSpec,
@@ -108,8 +109,10 @@ def track(
         gains: ``"nominal"`` (the tuning rule, or ``tuning``) or ``"device"``.
 
     Raises:
+        ChoiceError: An unknown ``controller`` (the message lists the names).
         RbcError: Any framework error (see :func:`app.build.build`).
     """
+    TRACK_CONTROLLERS.entry(controller)
     spec = ExperimentSpec(
         robot=RobotSpec(
             urdf=urdf_path,
