@@ -10,24 +10,14 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
+from app import spec as specs
 from app.build import build
 from app.cli.track import main
 from app.definition import DEFAULT_CONTROLLER, ITERATIONS, check_effort_limits, initial_state
 from app.learning import LEARNING_DEFAULTS, LearningOptions
 from app.registry import TRACK_CONTROLLERS
 from app.result import ExperimentResult, check_finite_metrics
-from app.spec import (
-    ContactSpec,
-    ControllerSpec,
-    DeviceSpec,
-    EstimatorSpec,
-    ExperimentSpec,
-    LearningSpec,
-    OutputSpec,
-    ReferenceSpec,
-    RobotSpec,
-    TimingSpec,
-)
+from app.spec import ContactSpec
 from app.trials import CONTROL_PERIOD, Trial
 from app.tuning import Tuning
 from rbc.feasibility import FeasibilityReport
@@ -35,7 +25,7 @@ from rbc.simulation import MAX_STEP, IntegratorChoice
 from rbc.trajectory import Trajectory
 
 #: The ideal device model (the law gets the true state).
-NO_DEVICE = DeviceSpec()
+NO_DEVICE = specs.DeviceSpec()
 
 __all__ = [
     "ContactSpec",
@@ -71,7 +61,7 @@ def track(
     learning: str = "paper",
     walk: int | None = None,
     learning_options: LearningOptions = LEARNING_DEFAULTS,
-    device: DeviceSpec = NO_DEVICE,
+    device: specs.DeviceSpec = NO_DEVICE,
     estimator: str = "ideal",
     gains: str = "nominal",
 ) -> ExperimentResult:
@@ -113,22 +103,22 @@ def track(
         RbcError: Any framework error (see :func:`app.build.build`).
     """
     TRACK_CONTROLLERS.entry(controller)
-    spec = ExperimentSpec(
-        robot=RobotSpec(
+    spec = specs.ExperimentSpec(
+        robot=specs.RobotSpec(
             urdf=urdf_path,
             contact=contact,
             base=base,
             armature=tuple(armature) if isinstance(armature, list) else armature,
         ),
-        reference=ReferenceSpec(
+        reference=specs.ReferenceSpec(
             reference, periodic, duration, q0=None if q0 is None else tuple(q0)
         ),
-        controller=ControllerSpec(controller, gains, tuning),
+        controller=specs.ControllerSpec(controller, gains, tuning),
         device=device,
-        estimator=EstimatorSpec(estimator),
-        learning=LearningSpec(iterations, learning, walk, learning_options),
-        timing=TimingSpec(control_period, max_step, method),
-        output=OutputSpec(normalisation, progress),
+        estimator=specs.EstimatorSpec(estimator),
+        learning=specs.LearningSpec(iterations, learning, walk, learning_options),
+        timing=specs.TimingSpec(control_period, max_step, method),
+        output=specs.OutputSpec(normalisation, progress),
     )
     experiment = build(spec)
     if on_report is not None:

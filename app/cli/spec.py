@@ -10,18 +10,8 @@ from __future__ import annotations
 
 import argparse
 
+from app import spec as specs
 from app.learning import LearningOptions
-from app.spec import (
-    ControllerSpec,
-    DeviceSpec,
-    EstimatorSpec,
-    ExperimentSpec,
-    LearningSpec,
-    OutputSpec,
-    ReferenceSpec,
-    RobotSpec,
-    TimingSpec,
-)
 
 
 def _get(args: argparse.Namespace, name: str, default=None):
@@ -39,10 +29,10 @@ def learning_options(args: argparse.Namespace) -> LearningOptions:
     )
 
 
-def device_spec(args: argparse.Namespace) -> DeviceSpec:
+def device_spec(args: argparse.Namespace) -> specs.DeviceSpec:
     """The device model and sensor faults of the device options."""
-    base = DeviceSpec()
-    return DeviceSpec(
+    base = specs.DeviceSpec()
+    return specs.DeviceSpec(
         model=_get(args, "device", base.model),
         delay=_get(args, "delay"),
         encoder_bits=_get(args, "encoder_bits"),
@@ -61,12 +51,12 @@ def device_spec(args: argparse.Namespace) -> DeviceSpec:
 
 def experiment_spec(
     args: argparse.Namespace,
-    robot: RobotSpec,
+    robot: specs.RobotSpec,
     *,
     controller: str | None = None,
     source=None,
     strides: int | None = None,
-) -> ExperimentSpec:
+) -> specs.ExperimentSpec:
     """The spec of parsed ``args`` for ``robot``.
 
     Args:
@@ -77,10 +67,10 @@ def experiment_spec(
         strides: Strides of the robot's default gait (else ``--strides``).
     """
     continuous = bool(_get(args, "continuous", False))
-    timing = TimingSpec()
-    return ExperimentSpec(
+    timing = specs.TimingSpec()
+    return specs.ExperimentSpec(
         robot=robot,
-        reference=ReferenceSpec(
+        reference=specs.ReferenceSpec(
             source=source if source is not None else _get(args, "reference"),
             periodic=bool(_get(args, "periodic", False)),
             duration=_get(args, "duration"),
@@ -88,7 +78,7 @@ def experiment_spec(
             blend=_get(args, "blend"),
             q0=None if _get(args, "q0") is None else tuple(args.q0),
         ),
-        controller=ControllerSpec(
+        controller=specs.ControllerSpec(
             name=controller or _get(args, "controller"),
             gains=_get(args, "gains", "nominal"),
             tuning=_get(args, "tuning"),
@@ -96,19 +86,19 @@ def experiment_spec(
             gain_hold=_get(args, "gain_hold", 1),
         ),
         device=device_spec(args),
-        estimator=EstimatorSpec(_get(args, "estimator", "ideal")),
-        learning=LearningSpec(
+        estimator=specs.EstimatorSpec(_get(args, "estimator", "ideal")),
+        learning=specs.LearningSpec(
             iterations=_get(args, "iterations"),
             kind=_get(args, "learning", "paper"),
             walk=_get(args, "walk"),
             options=learning_options(args),
         ),
-        timing=TimingSpec(
+        timing=specs.TimingSpec(
             control_period=None if continuous else _get(args, "control_period", 1e-3),
             max_step=_get(args, "max_step", timing.max_step),
             integrator=_get(args, "integrator", timing.integrator),
         ),
-        output=OutputSpec(
+        output=specs.OutputSpec(
             normalisation=_get(args, "normalisation"),
             progress=not (_get(args, "quiet", False) or _get(args, "json", False)),
         ),

@@ -34,6 +34,7 @@ from robots.prosthesis.experiment import PAPER_TABLE3
 from robots.prosthesis.gains import TABLE2_ITERATIONS
 from robots.prosthesis.reference import BLEND_TIME
 from robots.prosthesis.table3 import parse_perturbation
+from robots.prosthesis.walking import stride_line
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -224,15 +225,6 @@ def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
         perturbation=parse_perturbation(args.perturb),
     )
     return experiment_spec(args, robot, controller="pd-sdre-smc" if args.no_learning else None)
-
-
-def stride_line(k: int, m) -> str:
-    """One stride's metrics on one line."""
-    return (
-        f"stride {k:3d}: RMSE1/0.02m={m.rmse1_normalized:.3g} RMSE2={m.rmse[1]:.3g} rad "
-        f"RMSE3={m.rmse[2]:.3g} rad | RMSU feedback="
-        + "/".join(f"{x:.3g}" for x in m.rmsu_feedback)
-    )
 
 
 def summary(result: ExperimentResult, metrics: dict) -> str:
