@@ -10,6 +10,7 @@ name; ``perturbation={"P1": 1.3}`` changes the plant only
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -66,6 +67,8 @@ class LegDefinition(RobotDefinition):
         source = spec.reference.source
         if isinstance(source, str) and source == "auto":
             found.append("reference.source 'auto' is for URDF robots; the leg has its gaits")
+        if isinstance(spec.controller.tuning, str | os.PathLike):
+            found.append("controller.tuning files are for URDF robots; give the leg a Tuning")
         return found
 
     def urdf_path(self, spec):
