@@ -23,8 +23,8 @@ from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory, Trajectory, load_csv
 from robots.prosthesis import figures
-from robots.prosthesis.experiment import LEG_CONTROLLERS, belt
-from robots.prosthesis.gains import GAINS, TABLE2, TABLE2_ITERATIONS
+from robots.prosthesis.experiment import LEG_CONTROLLERS, belt, leg_setup
+from robots.prosthesis.gains import TABLE2, TABLE2_ITERATIONS
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
@@ -123,9 +123,15 @@ class LegDefinition(RobotDefinition):
         return TABLE2 if tuning is None or isinstance(tuning, str) else tuning
 
     def setup(self, spec, robot, reference, duration, tuning, contact) -> ControllerSetup:
-        """The generic setup with x_initial's configuration and the tuned comparison gains."""
-        setup = super().setup(spec, robot, reference, duration, tuning, contact)
-        return replace(setup, q0=X_INITIAL[:3], gains=GAINS)
+        """:func:`~robots.prosthesis.experiment.leg_setup` with the spec's grid and gain timing."""
+        generic = super().setup(spec, robot, reference, duration, tuning, contact)
+        return replace(
+            leg_setup(robot, reference, duration, tuning=tuning),
+            contact=contact,
+            ilc_dt=generic.ilc_dt,
+            defer_gain=generic.defer_gain,
+            gain_hold=generic.gain_hold,
+        )
 
     def design_setup(self, spec, name: str, setup: ControllerSetup):
         """PD-SDRE + SMC (no ILC) on a model of its own, for the error-driven design."""
