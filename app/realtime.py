@@ -122,7 +122,17 @@ def parts(spec: ExperimentSpec) -> RunParts:
 
     The loop period is ``spec.timing.control_period``; ``spec.device.model="ideal"`` is the
     ideal device model at that period.
+
+    Raises:
+        ParameterError: An invalid spec, or sensor faults on the ideal device model (the
+            device process takes them from a device model).
     """
+    d = spec.device
+    if d.model == "ideal" and (d.noise_q or d.noise_v or d.quantization or d.delay):
+        raise ParameterError(
+            "device.noise_q, device.noise_v, device.quantization and device.delay with "
+            "device.model 'ideal' make an offline sensor; in real time give device.model 'osl'"
+        )
     e = build(spec)
     model = e.device if e.device is not None else IDEAL.with_(period=e.period)
     return RunParts(e.robot, e.plant, e.plant_robot, e.law, e.reference, e.x0, e.estimator, model)
