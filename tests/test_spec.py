@@ -7,22 +7,19 @@ import json
 import numpy as np
 import pytest
 
-from app import (
+from app import ExperimentSpec, build, run, validate
+from app.cli import realtime as realtime_cli
+from app.cli import track as track_cli
+from app.realtime import parts
+from app.spec import (
     ControllerSpec,
     DeviceSpec,
-    ExperimentSpec,
     LearningSpec,
     OutputSpec,
     ReferenceSpec,
     RobotSpec,
     TimingSpec,
-    build,
-    run,
-    validate,
 )
-from app.cli import realtime as realtime_cli
-from app.cli import track as track_cli
-from app.realtime import parts
 from estimators.ekf import RigidBodyEkf
 from rbc.exceptions import ParameterError
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM

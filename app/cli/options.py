@@ -198,17 +198,28 @@ def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFF
     return g
 
 
-def add_viewer_options(parser: argparse.ArgumentParser) -> None:
-    """The viewer of an offline run: ``--html``, ``--viz``, ``--viz-iteration``, ``--loop``, ..."""
+def add_viewer_options(
+    parser: argparse.ArgumentParser,
+    viz: str = "serve a Meshcat view on 127.0.0.1 and play the run",
+    playback: bool = True,
+) -> None:
+    """The viewer: ``--viz`` and ``--port``; with ``playback`` ``--html``, ``--viz-iteration``, ...
+
+    Args:
+        parser: The command's parser.
+        viz: What ``--viz`` shows, for its help.
+        playback: The options of a finished run's playback too (offline commands).
+    """
     v = parser.add_argument_group("viewer")
+    v.add_argument("--viz", action="store_true", help=viz)
+    v.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
+    if not playback:
+        return
     v.add_argument(
         "--html",
         metavar="FILE",
         default=None,
         help="write a self-contained animated HTML page of the run",
-    )
-    v.add_argument(
-        "--viz", action="store_true", help="serve a Meshcat view on 127.0.0.1 and play the run"
     )
     v.add_argument(
         "--viz-iteration",
@@ -218,7 +229,6 @@ def add_viewer_options(parser: argparse.ArgumentParser) -> None:
         help="which ILC iteration to show, 1-based (default: the last)",
     )
     v.add_argument("--loop", action="store_true", help="loop the live playback")
-    v.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
     v.add_argument(
         "--package-dir",
         action="append",

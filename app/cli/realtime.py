@@ -27,7 +27,7 @@ from dataclasses import replace
 from app.cli import common as cli
 from app.cli.common import OneLineParser
 from app.cli.experiment import flag_names
-from app.cli.options import REALTIME, add_experiment_options
+from app.cli.options import REALTIME, add_experiment_options, add_viewer_options
 from app.cli.spec import experiment_spec
 from app.cli.track import add_contact_options, add_law_options, check_contact_args, contact_spec
 from app.live_view import start_viewer
@@ -136,13 +136,9 @@ def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own
     o.add_argument(
         "--osl-offline", action="store_true", help="the SDK's offline mode (no hardware)"
     )
-    v = parser.add_argument_group("viewer")
-    v.add_argument(
-        "--viz",
-        action="store_true",
-        help="a live Meshcat view on 127.0.0.1, fed from the loop at ~30 fps",
+    add_viewer_options(
+        parser, "a live Meshcat view on 127.0.0.1, fed from the loop at ~30 fps", playback=False
     )
-    v.add_argument("--port", type=int, default=None, help="port of the Meshcat server")
 
 
 #: RealtimeSpec field → option, for messages.
