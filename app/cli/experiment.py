@@ -79,11 +79,15 @@ def build_checked(spec: ExperimentSpec) -> Experiment:
 
 
 def check_output_options(args: argparse.Namespace) -> None:
-    """Refuse, before any work, an ``--out``, ``--html`` or ``--port`` that cannot be used."""
+    """Refuse, before any work, bad ``--out``, ``--html``, ``--viz-iteration``, ``--port``."""
     if getattr(args, "out", None) is not None:
         check_output_dir(args.out)
     if getattr(args, "html", None) is not None:
         check_output_file(args.html, "--html")
+    shown = getattr(args, "viz_iteration", None)
+    trials = getattr(args, "iterations", None) or 1
+    if shown is not None and (getattr(args, "walk", None) is not None or not 1 <= shown <= trials):
+        raise ParameterError(f"--viz-iteration must be in 1..{trials} (and no --walk), got {shown}")
     port = getattr(args, "port", None)
     if getattr(args, "viz", False) and port is not None:
         if not 0 < port < 65536:

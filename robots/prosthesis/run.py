@@ -210,8 +210,6 @@ def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Non
             )
     if args.duration is not None and args.duration > 3600:
         parser.error(f"--duration must be at most 3600 s, got {args.duration}")
-    if args.viz_iteration is not None and not 1 <= args.viz_iteration <= args.iterations:
-        parser.error(f"--viz-iteration must be in 1..{args.iterations}, got {args.viz_iteration}")
     if args.no_learning and args.learning != "paper":
         parser.error("--no-learning and --learning error contradict each other")
 
