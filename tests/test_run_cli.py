@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 
@@ -78,24 +79,24 @@ def test_unreadable_reference_file(tmp_path):
     _assert_clean_error(_cli("--reference", str(tmp_path / "absent.csv")), "absent.csv")
 
 
-def test_bad_option_values_exit_non_zero():
-    """--iterations 0 is refused by the argument parser."""
-    with pytest.raises(SystemExit) as exc:
-        run_cli.main(["--iterations", "0"])
-    assert exc.value.code != 0
+def test_bad_option_values_exit_non_zero(capsys):
+    """--iterations 0 is refused by the spec's validation: one line naming the option, exit 2."""
+    assert run_cli.main(["--iterations", "0", "--gain-hold", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--iterations must be" in err[0] and "--gain-hold must be" in err[0]
 
 
 @pytest.mark.parametrize(
     ("extra", "needles"),
     [
-        (("--defer-gain", "--walk", "2"), ("--defer-gain", "drop --walk")),
-        (("--defer-gain", "--continuous"), ("--defer-gain", "drop --continuous")),
-        (("--gain-hold", "2", "--continuous"), ("--gain-hold", "drop --continuous")),
-        (("--gain-hold", "0"), ("--gain-hold", "must be >= 1")),
+        (("--gain-timing", "deferred", "--walk", "2"), ("--gain-timing", "not a --walk")),
+        (("--gain-timing", "deferred", "--continuous"), ("--gain-timing", "--control-period")),
+        (("--gain-hold", "2", "--continuous"), ("--gain-hold", "sampled controller")),
+        (("--gain-hold", "0"), ("--gain-hold", "must be a whole number >= 1")),
     ],
 )
 def test_gain_timing_outside_the_sampled_trials_is_refused(extra, needles):
-    """--defer-gain / --gain-hold with --walk or --continuous, or a hold < 1: one line."""
+    """--gain-timing / --gain-hold with --walk or --continuous, or a hold < 1: one line."""
     _assert_clean_error(_cli(*extra), *needles)
 
 
@@ -140,3 +141,18 @@ def test_viz_on_a_busy_port_is_a_one_line_error():
             "--iterations", "1", "--duration", "0.1", "--quiet", "--viz", "--port", str(port)
         )
     _assert_clean_error(proc, str(port), "in use")
+
+
+def test_rbc_console_script_runs_every_subcommand(capsys):
+    """``rbc`` lists its subcommands; each names a module with a main; bad input exits 2."""
+    from robots import commands
+
+    assert commands.main([]) == 0
+    listing = capsys.readouterr().out
+    for name, (module, _) in commands.COMMANDS.items():
+        assert name in listing
+        assert callable(importlib.import_module(module).main), module
+    assert commands.main(["nope"]) == 2
+    assert "unknown command 'nope'" in capsys.readouterr().err
+    assert commands.main(["run", "--iterations", "0"]) == 2
+    assert "--iterations must be" in capsys.readouterr().err

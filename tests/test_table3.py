@@ -8,11 +8,11 @@ import math
 
 import pytest
 
+from app.registry import display_label
 from robots.prosthesis import table3
 from robots.prosthesis.experiment import LEG_CONTROLLERS, PAPER_TABLE3, run_controller
 from robots.prosthesis.gains import GAINS
 from robots.prosthesis.metrics import flat_metrics
-from robots.registry import display_label
 
 #: Table 3's metrics of the leg (ours), in the table's column order.
 METRIC_KEYS = [key for key, _, _ in table3.PAPER_METRICS]

@@ -15,6 +15,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from app.device_tuning import device_tuning
+from app.registry import build_controller
 from estimators import make_estimator
 from rbc import tick as tick_module
 from rbc.batch import BatchTerms, simulate_batch
@@ -27,11 +29,9 @@ from realtime.inprocess import VirtualClock, VirtualDevice
 from realtime.loop import LoopConfig, run_loop
 from realtime.safety import SafetyConfig, SafetySupervisor
 from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
-from robots.device_tuning import device_tuning
 from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import blended_reference
-from robots.registry import build_controller
 from tests.test_simulation import STIFF_URDF, HeldEffort
 
 #: The leg's comparison: 300 ticks at the OSL's 1 kHz.
