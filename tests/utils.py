@@ -10,6 +10,7 @@ import numpy as np
 
 import urdf
 from rbc.contact import PlaneContact
+from rbc.control import ControlOutput
 from rbc.model import RobotModel
 from robots.prosthesis.parameters import NOMINAL
 
@@ -94,3 +95,46 @@ def independent_residual(A, B, Q, R, X) -> float:
     xsx = X @ S @ X
     scale = max(np.linalg.norm(Q), np.linalg.norm(lyap), np.linalg.norm(xsx))
     return float(np.linalg.norm(lyap - xsx + Q) / scale)
+
+
+#: Inertia [kg m²] and damping [N m s] of the stiff test joint: relaxation in 0.1 µs.
+INERTIA, DAMPING = 1e-6, 10.0
+
+#: A one-joint rotor whose velocity relaxes in INERTIA / DAMPING = 0.1 µs (a stiff plant).
+STIFF_URDF = f"""<robot name="stiff">
+  <link name="base"><inertial><mass value="1"/>
+    <inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="rotor"><inertial><mass value="0.001"/>
+    <inertia ixx="{INERTIA}" iyy="{INERTIA}" izz="{INERTIA}" ixy="0" ixz="0" iyz="0"/>
+  </inertial></link>
+  <joint name="spin" type="continuous"><parent link="base"/><child link="rotor"/>
+    <axis xyz="0 0 1"/><limit effort="1" velocity="10"/><dynamics damping="{DAMPING}"/>
+  </joint>
+</robot>
+"""
+
+
+class HeldEffort:
+    """A law that always commands the same effort (for an exact solution)."""
+
+    def __init__(self, tau: float) -> None:
+        self.tau = np.array([tau])
+        self.effort_limit = np.array([np.inf])
+        self.recoveries = 0
+
+    def reset(self) -> None:
+        """Nothing to reset."""
+
+    def start_trial(self, trial: int) -> None:
+        """Nothing per trial."""
+
+    def end_trial(self, trial: int) -> None:
+        """Nothing per trial."""
+
+    def command(self, t, q, v, ref) -> ControlOutput:
+        """The held effort, all of it 'feedback'."""
+        zero = np.zeros(1)
+        return ControlOutput(self.tau, self.tau, self.tau, zero, zero, zero)
+
+    def update(self, t, q, v, ref, out) -> None:
+        """No state."""

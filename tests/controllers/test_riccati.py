@@ -23,7 +23,7 @@ from tests.utils import independent_residual, leg, load_carex
 #: Table 2's SDRE weights.
 Q_LEG = np.diag([1e13, 1e11, 1e11, 1e6, 1e5, 5e5])
 R_LEG = 0.1 * np.eye(3)
-FIXTURE = Path(__file__).parent / "fixtures" / "care_states.npz"
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "care_states.npz"
 RESIDUAL_TOL = 1e-9
 RTOL = 1e-9
 #: The direct methods in the order solve_care tries them.

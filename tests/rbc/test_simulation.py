@@ -5,53 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rbc.control import ControlOutput
 from rbc.exceptions import ChoiceError
 from rbc.model import RobotModel
 from rbc.simulation import STIFF_RATIO, RigidBodyPlant, choose_integrator, simulate
 from rbc.trajectory import FourierTrajectory
-from tests.utils import PUBLIC_URDF, leg
-
-#: Inertia [kg m²] and damping [N m s] of the stiff test joint: relaxation in 0.1 µs.
-INERTIA, DAMPING = 1e-6, 10.0
-
-STIFF_URDF = f"""<robot name="stiff">
-  <link name="base"><inertial><mass value="1"/>
-    <inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial></link>
-  <link name="rotor"><inertial><mass value="0.001"/>
-    <inertia ixx="{INERTIA}" iyy="{INERTIA}" izz="{INERTIA}" ixy="0" ixz="0" iyz="0"/>
-  </inertial></link>
-  <joint name="spin" type="continuous"><parent link="base"/><child link="rotor"/>
-    <axis xyz="0 0 1"/><limit effort="1" velocity="10"/><dynamics damping="{DAMPING}"/>
-  </joint>
-</robot>
-"""
-
-
-class HeldEffort:
-    """A law that always commands the same effort (for an exact solution)."""
-
-    def __init__(self, tau: float) -> None:
-        self.tau = np.array([tau])
-        self.effort_limit = np.array([np.inf])
-        self.recoveries = 0
-
-    def reset(self) -> None:
-        """Nothing to reset."""
-
-    def start_trial(self, trial: int) -> None:
-        """Nothing per trial."""
-
-    def end_trial(self, trial: int) -> None:
-        """Nothing per trial."""
-
-    def command(self, t, q, v, ref) -> ControlOutput:
-        """The held effort, all of it 'feedback'."""
-        zero = np.zeros(1)
-        return ControlOutput(self.tau, self.tau, self.tau, zero, zero, zero)
-
-    def update(self, t, q, v, ref, out) -> None:
-        """No state."""
+from tests.utils import DAMPING, INERTIA, PUBLIC_URDF, STIFF_URDF, HeldEffort, leg
 
 
 @pytest.fixture(scope="module")

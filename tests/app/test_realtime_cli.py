@@ -27,7 +27,7 @@ pytestmark = pytest.mark.flaky(reruns=2)
 
 REFERENCE_PATH = SHIPPED.reference_path
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 ENV = {**os.environ, "PYTHONPATH": ROOT, "OMP_NUM_THREADS": "1"}
 
 

@@ -32,7 +32,7 @@ from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
 from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import blended_reference
-from tests.test_simulation import STIFF_URDF, HeldEffort
+from tests.utils import STIFF_URDF, HeldEffort
 
 #: The leg's comparison: 300 ticks at the OSL's 1 kHz.
 PERIOD, TICKS = OSL.period, 300
