@@ -1,5 +1,8 @@
 """Rigid-body core: URDF model, contact, trajectories, simulation, metrics."""
 
+#: The framework's version, its one source (pyproject.toml reads it).
+__version__ = "0.1.0"
+
 from rbc.auto_reference import AutoReference, auto_reference
 from rbc.contact import ContactForce, PlaneContact
 from rbc.exceptions import RbcError
@@ -36,6 +39,7 @@ __all__ = [
     "SplineTrajectory",
     "TrackingMetrics",
     "Trajectory",
+    "__version__",
     "auto_reference",
     "compute_metrics",
     "feasibility_report",

@@ -1,0 +1,106 @@
+"""Sphinx configuration of the rbc-prosthesis documentation.
+
+Why this stack: Sphinx + MyST + sphinx-gallery is scientific Python's convention — pages in
+Markdown, the API reference from the docstrings, and example scripts that run at build time
+so that every figure comes from a real run.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+# One BLAS thread, as the benchmarks and tests run (the examples time nothing, but a 2-core
+# machine shared with other jobs is faster this way).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import rbc  # noqa: E402
+
+#: The packages of the API reference, in order: the one list to extend (``docs/api.md``
+#: is generated from it at build time).
+API_PACKAGES = [
+    ("rbc", "rigid-body core: model, contact, trajectories, simulation, device, metrics"),
+    ("controllers", "the control laws, the CARE solver, the error-driven ILC"),
+    ("estimators", "state estimators: pass-through, filtered difference, EKF, SDRE filter"),
+    ("realtime", "the soft real-time loop, device interface, safety supervisor, flight log"),
+    ("viz", "Meshcat views of any URDF robot"),
+]
+
+project = "rbc-prosthesis"
+author = "rbc-prosthesis authors"
+copyright = "2026, rbc-prosthesis authors"  # noqa: A001
+release = rbc.__version__
+version = release
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+    "sphinx_gallery.gen_gallery",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "auto_examples/*.ipynb", "auto_examples/*.py", "**.zip"]
+myst_enable_extensions = ["dollarmath", "colon_fence"]
+myst_heading_anchors = 3
+
+html_theme = "furo"
+html_title = f"rbc-prosthesis {release}"
+
+# API reference: autosummary writes one page per module from the docstrings (Google style,
+# read by napoleon).
+autosummary_generate = True
+autosummary_imported_members = False
+autodoc_default_options = {"members": True, "show-inheritance": True}
+autodoc_member_order = "bysource"
+autodoc_typehints = "description"
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+napoleon_use_rtype = False
+
+sphinx_gallery_conf = {
+    "examples_dirs": str(ROOT / "examples"),
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",
+    "within_subsection_order": "FileNameSortKey",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "matplotlib_animations": False,
+    "image_scrapers": ("matplotlib",),
+    "abort_on_example_error": True,
+    "show_memory": False,
+}
+
+
+def _write_api_page(app) -> None:
+    """Write ``api.md`` from :data:`API_PACKAGES` (one autosummary table, recursive)."""
+    lines = [
+        "# API reference",
+        "",
+        "Generated from the docstrings of the public packages (Google style). Each package",
+        "lists its modules; each module page lists its classes and functions.",
+        "",
+        "| package | what |",
+        "| --- | --- |",
+    ]
+    lines += [f"| {{mod}}`{name}` | {what} |" for name, what in API_PACKAGES]
+    lines += ["", "```{eval-rst}", ".. autosummary::", "   :toctree: api", "   :recursive:", ""]
+    lines += [f"   {name}" for name, _ in API_PACKAGES]
+    lines += ["```", ""]
+    text = "\n".join(lines)
+    page = Path(app.srcdir) / "api.md"
+    if not page.is_file() or page.read_text() != text:
+        page.write_text(text)
+
+
+def setup(app) -> None:
+    """Generate the API page before the sources are read."""
+    app.connect("builder-inited", _write_api_page)
