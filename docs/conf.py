@@ -19,6 +19,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+import re  # noqa: E402
+
 import rbc  # noqa: E402
 
 #: The packages of the API reference, in order: the one list to extend (``docs/api.md``
@@ -59,12 +61,21 @@ html_title = f"rbc-prosthesis {release}"
 # read by napoleon).
 autosummary_generate = True
 autosummary_imported_members = False
-autodoc_default_options = {"members": True, "show-inheritance": True}
+# A package's page documents what it defines; what it re-exports is documented where it is
+# defined (one target per name).
+autosummary_ignore_module_all = True
+templates_path = ["_templates"]
+# The Open Source Leg SDK lives in its own environment (NumPy < 2); its bridge's page is
+# generated with the SDK mocked.
+autodoc_mock_imports = ["opensourceleg"]
+autodoc_default_options = {"members": True, "show-inheritance": True, "ignore-module-all": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False
 napoleon_use_rtype = False
+# "Attributes:" as field lists: a NamedTuple's fields are then documented once, by autodoc.
+napoleon_use_ivar = True
 
 sphinx_gallery_conf = {
     "examples_dirs": str(ROOT / "examples"),
@@ -80,7 +91,7 @@ sphinx_gallery_conf = {
 }
 
 
-def _write_api_page(app) -> None:
+def _write_api_page(srcdir: Path) -> None:
     """Write ``api.md`` from :data:`API_PACKAGES` (one autosummary table, recursive)."""
     lines = [
         "# API reference",
@@ -96,11 +107,42 @@ def _write_api_page(app) -> None:
     lines += [f"   {name}" for name, _ in API_PACKAGES]
     lines += ["```", ""]
     text = "\n".join(lines)
-    page = Path(app.srcdir) / "api.md"
+    page = srcdir / "api.md"
     if not page.is_file() or page.read_text() != text:
         page.write_text(text)
 
 
+#: ``literal`` text in a docstring line.
+_LITERAL = re.compile(r"(``.+?``)")
+
+#: A field list entry naming several attributes or arguments at once (``q, v: ...``).
+_SHARED_FIELD = re.compile(r"^(\s*:(?:ivar|param|var) )([^:]+,[^:]+)(:.*)$")
+
+
+def _escape_bars(app, what, name, obj, options, lines: list[str]) -> None:
+    """Docstrings as RST: ``|`` escaped (the project writes |x| for norms, never
+    substitutions), and ``q, v:`` fields kept as one entry naming both.
+
+    Table rows (a line that starts and ends with ``|``) and ````literal```` spans are kept.
+    """
+    for i, line in enumerate(lines):
+        shared = _SHARED_FIELD.match(line)
+        if shared:  # "q, v" would read as the type "q," of "v"
+            head, names, rest = shared.groups()
+            lines[i] = line = head + names.replace(", ", ",") + rest
+        text = line.strip()
+        if "|" not in line or (text.startswith("|") and text.endswith("|")):
+            continue
+        parts = _LITERAL.split(line)
+        lines[i] = "".join(
+            part if k % 2 else part.replace("|", "\\|") for k, part in enumerate(parts)
+        )
+
+
 def setup(app) -> None:
-    """Generate the API page before the sources are read."""
-    app.connect("builder-inited", _write_api_page)
+    """Connect the docstring filter."""
+    app.connect("autodoc-process-docstring", _escape_bars, priority=600)  # after napoleon
+
+
+# Before Sphinx looks for the sources (autosummary reads this page when the builder starts).
+_write_api_page(Path(__file__).resolve().parent)

@@ -1,0 +1,93 @@
+"""
+The real-time loop against the simulated device
+===============================================
+
+Runs the leg at 1 kHz in the soft real-time loop (:mod:`realtime`) against the simulated
+OSL-class device in another process — what ``python -m robots.prosthesis.realtime --device
+sim --log FILE`` does — then reads the flight log back and draws the timing histograms.
+
+This script is not run when the documentation is built: a real-time run measures the machine
+it runs on, and a docs build shares its machine with other jobs (a stall of 20 ms trips the
+loop's watchdog, as it must). Run it yourself, on a quiet machine, from the project root::
+
+    python examples/realtime_loop.py --duration 10 --out rt_example
+
+On Linux, ``--priority 50 --cpu 1 --device-cpu 0`` (``SCHED_FIFO``, needs the privilege)
+keeps other jobs off the loop. A run that a supervisor rule stops early still leaves a
+complete log; the figure then shows the ticks that ran, and the summary names the rule.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from robots.prosthesis import realtime as leg_realtime  # noqa: E402
+
+
+def timing_figure(log: Path, png: Path) -> dict:
+    """Histograms of the loop period and the tick compute time from flight log ``log``.
+
+    Returns:
+        ``ticks`` (rows with a command sent) and the medians ``period_us``, ``compute_us``.
+    """
+    rows = pd.read_parquet(log)
+    rows = rows[rows["tick"] > 0]  # tick 0 is computed before the start, off the clock
+    period = np.diff(rows["wake_ns"].to_numpy()) / 1e3  # [µs]
+    compute = (rows["sent_ns"] - rows["sample_ns"]).to_numpy() / 1e3  # [µs]
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.2))
+    ax1.hist(period, bins=60, color="C0")
+    ax1.set_xlabel("loop period [µs]")
+    ax1.set_yscale("log")
+    ax2.hist(compute, bins=60, color="C1")
+    ax2.axvline(1000.0, color="k", ls="--", lw=1, label="1 ms period")
+    ax2.set_xlabel("tick compute: sample in hand → command sent [µs]")
+    ax2.set_yscale("log")
+    ax2.legend()
+    fig.suptitle(f"{len(rows)} ticks at 1 kHz, EKF, simulated OSL-class device")
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+    return {
+        "ticks": len(rows),
+        "period_us": float(np.median(period)) if len(period) else float("nan"),
+        "compute_us": float(np.median(compute)) if len(compute) else float("nan"),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the loop for ``--duration`` s, write ``flight_log.parquet`` and ``timing.png``."""
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
+    parser.add_argument("--duration", type=float, default=5.0, help="run length [s]")
+    parser.add_argument("--out", type=Path, default=Path("rt_example"), help="output folder")
+    parser.add_argument("--priority", help="SCHED_FIFO priority of the loop")
+    parser.add_argument("--cpu", help="the loop's CPU")
+    parser.add_argument("--device-cpu", help="the simulated device's CPU")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    log = args.out / "flight_log.parquet"
+    command = ["--device", "sim", "--duration", str(args.duration), "--log", str(log)]
+    for option in ("priority", "cpu", "device_cpu"):
+        value = getattr(args, option)
+        if value is not None:
+            command += [f"--{option.replace('_', '-')}", value]
+    status = leg_realtime.main(command)  # 0: the end; 1: a supervisor rule stopped it
+    summary = timing_figure(log, args.out / "timing.png")
+    print(
+        f"exit status {status}; {summary['ticks']} ticks, median period "
+        f"{summary['period_us']:.1f} µs, median tick compute {summary['compute_us']:.0f} µs; "
+        f"figure {args.out / 'timing.png'}"
+    )
+    return 0 if status in (0, 1) else status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
