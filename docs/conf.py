@@ -35,7 +35,7 @@ API_PACKAGES = [
 
 project = "rbc-prosthesis"
 author = "rbc-prosthesis authors"
-copyright = "2026, rbc-prosthesis authors"  # noqa: A001
+copyright = "2026, rbc-prosthesis authors"
 release = rbc.__version__
 version = release
 
@@ -120,8 +120,10 @@ _SHARED_FIELD = re.compile(r"^(\s*:(?:ivar|param|var) )([^:]+,[^:]+)(:.*)$")
 
 
 def _escape_bars(app, what, name, obj, options, lines: list[str]) -> None:
-    """Docstrings as RST: ``|`` escaped (the project writes |x| for norms, never
-    substitutions), and ``q, v:`` fields kept as one entry naming both.
+    """Docstrings as reST: ``|`` escaped and ``q, v:`` fields kept as one entry.
+
+    The project writes |x| for norms, never substitutions, and ``q, v: ...`` for attributes
+    described together (which reST would read as the type ``q,`` of ``v``).
 
     Table rows (a line that starts and ends with ``|``) and ````literal```` spans are kept.
     """

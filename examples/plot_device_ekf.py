@@ -59,8 +59,10 @@ run = run_trials(
 )
 final = run.final.result
 m = run.final.metrics
-print(f"RMSE hip {m.rmse[0] * 1e3:.3f} mm, thigh {m.rmse[1] * 1e3:.3f} mrad, "
-      f"knee {m.rmse[2] * 1e3:.3f} mrad; RMSE1/0.02 m = {m.rmse1_normalized:.4f}")
+print(
+    f"RMSE hip {m.rmse[0] * 1e3:.3f} mm, thigh {m.rmse[1] * 1e3:.3f} mrad, "
+    f"knee {m.rmse[2] * 1e3:.3f} mrad; RMSE1/0.02 m = {m.rmse1_normalized:.4f}"
+)
 print("time saturated:", [f"{s:.1%}" for s in m.saturation_fraction])
 err_v = np.sqrt(np.mean((final.estimate_v - final.v) ** 2, axis=0))
 print("EKF velocity RMS error [m/s, rad/s, rad/s]:", np.round(err_v, 4))

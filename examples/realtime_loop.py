@@ -26,11 +26,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-from robots.prosthesis import realtime as leg_realtime  # noqa: E402
+from robots.prosthesis import realtime as leg_realtime
 
 
 def timing_figure(log: Path, png: Path) -> dict:

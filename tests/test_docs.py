@@ -1,0 +1,280 @@
+"""The documentation: the README is short and current, every code block runs, the site builds.
+
+The site is built with the command the README gives (``python -m sphinx -W --keep-going -b
+html docs docs/_build/html``: warnings are errors); the build is incremental, so after
+``.ci/run`` has built it this test only re-checks it. Its home page, an API page, an example
+page and the search page are then opened in headless Chromium and their rendered DOM is read.
+The build needs the ``docs`` extra; without it the site tests skip, saying why, except under
+CI, where a missing extra is a failure.
+"""
+
+from __future__ import annotations
+
+import ast
+import contextlib
+import importlib.util
+import io
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rbc
+from tests.browser_utils import CHROMIUM, CHROMIUM_FLAGS
+from tests.test_architecture import MAY_IMPORT
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / "README.md"
+DOCS = REPO / "docs"
+SITE = DOCS / "_build" / "html"
+PAGES = sorted(DOCS.glob("*.md"))
+PACKAGES = ("rbc", "controllers", "estimators", "realtime", "viz", "robots", "urdf")
+
+#: Largest README [bytes].
+README_LIMIT = 12 * 1024
+
+#: Languages of the fenced blocks that hold commands, not Python.
+COMMAND_LANGUAGES = {"bash", "console"}
+
+FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```", flags=re.S | re.M)
+
+
+def fenced_blocks(path: Path) -> list[tuple[str, str]]:
+    """(language, text) of every fenced code block of a Markdown file."""
+    return [(lang.strip(), body) for lang, body in FENCE.findall(path.read_text())]
+
+
+def commands(text: str) -> list[list[str]]:
+    """The command lines of a bash/console block, split into words (chained with &&)."""
+    out = []
+    for line in text.splitlines():
+        line = line.split("  #", 1)[0].strip()
+        line = line.removeprefix("$ ").strip()
+        for part in line.split("&&"):
+            if part.strip():
+                out.append(shlex.split(part))
+    return out
+
+
+def test_readme_is_short_and_has_no_history():
+    """≤ 12 KB, and no log of the work: no commit hashes, sessions, re-measurements, issues."""
+    text = README.read_text()
+    assert len(text.encode()) <= README_LIMIT
+    for pattern in (
+        r"\bsession",
+        r"re-measured",
+        r"\bissue \d",
+        r"\b(?=[0-9a-f]*\d)[0-9a-f]{7,40}\b",
+    ):
+        assert not re.search(pattern, text, flags=re.I), pattern
+
+
+def test_readme_keeps_the_two_quick_start_commands():
+    """The Quick start's commands, exactly (CI runs the second as written)."""
+    blocks = [body.strip() for lang, body in fenced_blocks(README)]
+    assert "pip install -e . && python -m robots.prosthesis.run" in blocks
+    assert 'pip install -e ".[test]" && python -m pytest -q' in blocks
+
+
+@pytest.mark.parametrize("path", [README, *PAGES], ids=lambda p: p.name)
+def test_code_blocks_are_commands_or_executed_python(path):
+    """Every block is a bash/console command block, a text sample, or the README's Python."""
+    for lang, _body in fenced_blocks(path):
+        if path == README and lang == "python":
+            continue  # executed: the first by tests/test_readme.py, the others below
+        assert lang in COMMAND_LANGUAGES | {"text", "{include}", "{toctree}", "{eval-rst}"}, (
+            f"{path.name}: a ```{lang} block is neither a command nor executed"
+        )
+
+
+@pytest.mark.parametrize("path", [README, *PAGES], ids=lambda p: p.name)
+def test_commands_name_modules_and_files_that_exist(path):
+    """``python -m X`` names an importable module; ``python FILE`` a file of the project."""
+    for lang, body in fenced_blocks(path):
+        if lang not in COMMAND_LANGUAGES:
+            continue
+        for words in commands(body):
+            while words and "=" in words[0]:  # environment assignments
+                words = words[1:]
+            if not words or words[0] != "python":
+                continue
+            if words[1] == "-m":
+                assert importlib.util.find_spec(words[2]) is not None, words
+            else:
+                assert (REPO / words[1]).is_file(), words
+
+
+def test_readme_urdf_example_runs_and_learns(monkeypatch):
+    """The README's other Python blocks execute from the project root; RMSE falls per trial."""
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)[1:]
+    assert blocks, "the README has no URDF example"
+    monkeypatch.chdir(REPO)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        for block in blocks:
+            exec(compile(block, "README.md", "exec"), {"__name__": "readme"})
+    rows = [line.split(None, 1) for line in out.getvalue().splitlines()]
+    assert [int(k) for k, _ in rows] == [1, 2, 3]
+    rmse = np.array([[float(x) for x in re.findall(r"[-+0-9.e]+", r)] for _, r in rows])
+    assert np.all(np.diff(rmse, axis=0) < 0)
+
+
+def test_one_version():
+    """``rbc.__version__`` is the version pyproject reads, and the one CITATION.cff cites."""
+    pyproject = tomllib.loads((REPO / "pyproject.toml").read_text())
+    assert "version" not in pyproject["project"]
+    assert pyproject["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "rbc.__version__"}
+    assert re.fullmatch(r"\d+\.\d+\.\d+", rbc.__version__)
+    cff = (REPO / "CITATION.cff").read_text()
+    assert re.search(r"^version: (\S+)$", cff, flags=re.M).group(1) == rbc.__version__
+    assert f"## [{rbc.__version__}]" in (REPO / "CHANGELOG.md").read_text()
+
+
+def test_packages_ship_py_typed():
+    """Each package has a ``py.typed`` marker and the wheel's package-data includes it."""
+    data = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    for package in PACKAGES:
+        assert (REPO / package / "py.typed").is_file(), package
+        assert "py.typed" in data["package-data"][package], package
+
+
+def test_architecture_page_states_the_layers_the_test_enforces():
+    """The Architecture page's "may import" column is tests/test_architecture.py's table."""
+    text = (DOCS / "architecture.md").read_text()
+    stated = {}
+    for row in re.findall(r"^\| `(\w+)` \|.*\| (.+) \|$", text, flags=re.M):
+        package, may = row
+        stated[package] = set(re.findall(r"`(\w+)`", may))
+    assert stated == MAY_IMPORT
+
+
+def test_api_reference_lists_the_public_packages():
+    """conf.py's one package list covers the documented layers."""
+    tree = ast.parse((DOCS / "conf.py").read_text())
+    listed = next(
+        ast.literal_eval(node.value)
+        for node in tree.body
+        if isinstance(node, ast.Assign) and node.targets[0].id == "API_PACKAGES"
+    )
+    assert {"rbc", "controllers", "estimators", "realtime", "viz"} <= {n for n, _ in listed}
+
+
+# --- the site -------------------------------------------------------------------------
+
+
+def _need(module: str) -> None:
+    if importlib.util.find_spec(module) is None:
+        if os.environ.get("CI"):
+            raise RuntimeError(f"CI must install the docs extra ({module}); see .ci/run")
+        pytest.skip(f"{module} is not installed (pip install -e '.[docs]')")
+
+
+@pytest.fixture(scope="module")
+def site() -> Path:
+    """The built site: the README's docs command, warnings as errors (incremental)."""
+    for module in ("sphinx", "myst_parser", "sphinx_gallery", "furo"):
+        _need(module)
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    command = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-b", "html", "docs"]
+    result = subprocess.run(
+        [*command, str(SITE.relative_to(REPO))],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return SITE
+
+
+def dom(page: Path, profile: Path, query: str = "") -> str:
+    """The DOM of ``page`` after headless Chromium ran its scripts."""
+    if not os.path.exists(CHROMIUM):
+        if os.environ.get("CI"):
+            raise RuntimeError(f"CI must provide {CHROMIUM}; see .ci/run")
+        pytest.skip(f"{CHROMIUM} is absent (apt-get install chromium)")
+    command = [
+        CHROMIUM,
+        *CHROMIUM_FLAGS,
+        f"--user-data-dir={profile}",
+        "--virtual-time-budget=5000",
+        "--dump-dom",
+        page.resolve().as_uri() + query,
+    ]
+    result = subprocess.run(
+        command,
+        capture_output=True,
+        text=True,
+        timeout=90,
+        env={**os.environ, "HOME": str(profile)},
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout
+
+
+def test_home_page_renders_with_title_and_navigation(site, tmp_path):
+    html = dom(site / "index.html", tmp_path)
+    assert re.search(r"<title>rbc-prosthesis.*</title>", html)
+    assert "What matters for hardware" in html
+    navigation = re.search(r'<div class="sidebar-tree">(.*?)</div>', html, flags=re.S).group(1)
+    for page in ("getting-started.html", "paper.html", "device.html", "walking.html"):
+        assert f'href="{page}"' in navigation, page
+    for page in ("realtime.html", "robots.html", "architecture.html", "benchmarks.html"):
+        assert f'href="{page}"' in navigation, page
+    assert 'href="api.html"' in navigation
+    assert 'href="auto_examples/index.html"' in navigation
+
+
+def test_api_page_renders_the_docstrings(site, tmp_path):
+    html = dom(site / "api" / "rbc.model.html", tmp_path)
+    assert re.search(r"<title>rbc\.model.*</title>", html)
+    assert 'id="rbc.model.RobotModel"' in html
+    assert 'id="rbc.model.RobotModel.from_urdf"' in html
+    assert "Args" in html or "Parameters" in html
+
+
+def test_example_page_shows_the_figure_its_run_made(site, tmp_path):
+    from PIL import Image
+
+    html = dom(site / "auto_examples" / "plot_device_ekf.html", tmp_path)
+    images = re.findall(r'<img[^>]+src="(\.\./_images/sphx_glr_plot_device_ekf_\d+\.png)"', html)
+    assert images, "no figure on the example page"
+    png = (site / "auto_examples" / images[0]).resolve()
+    with Image.open(png) as image:
+        pixels = np.asarray(image.convert("L"), dtype=float)
+    assert pixels.shape[0] > 200 and pixels.shape[1] > 300
+    assert pixels.std() > 10.0  # a drawn figure, not a blank image
+    assert "EKF velocity RMS error" in html  # the run's printed output is on the page
+
+
+def test_search_index_is_present_and_searches(site, tmp_path):
+    index = (site / "searchindex.js").read_text()
+    assert "RobotModel" in index and "device_tuning" in index
+    html = dom(site / "search.html", tmp_path, "?q=RobotModel")
+    assert re.search(r'<ul class="search">.*rbc\.model', html, flags=re.S)
+
+
+def test_realtime_example_script_runs_and_draws(tmp_path):
+    """The linked (not built) real-time example runs the loop briefly and draws its timing."""
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    result = subprocess.run(
+        [sys.executable, "examples/realtime_loop.py", "--duration", "0.5", "--out", tmp_path],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert re.search(r"exit status [01]; \d+ ticks", result.stdout)
+    assert (tmp_path / "timing.png").stat().st_size > 10_000
+    assert (tmp_path / "flight_log.parquet").is_file()
