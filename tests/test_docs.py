@@ -47,7 +47,10 @@ FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```", flags=re.S | re.M)
 
 def fenced_blocks(path: Path) -> list[tuple[str, str]]:
     """(language, text) of every fenced code block of a Markdown file."""
-    return [(lang.strip(), body) for lang, body in FENCE.findall(path.read_text())]
+    return [
+        (lang.split()[0] if lang.strip() else "", body)
+        for lang, body in FENCE.findall(path.read_text())
+    ]
 
 
 def commands(text: str) -> list[list[str]]:
@@ -205,7 +208,7 @@ def dom(page: Path, profile: Path, query: str = "") -> str:
         CHROMIUM,
         *CHROMIUM_FLAGS,
         f"--user-data-dir={profile}",
-        "--virtual-time-budget=5000",
+        "--virtual-time-budget=10000",  # [virtual ms]: the search runs in timeouts
         "--dump-dom",
         page.resolve().as_uri() + query,
     ]
@@ -257,9 +260,11 @@ def test_example_page_shows_the_figure_its_run_made(site, tmp_path):
 
 def test_search_index_is_present_and_searches(site, tmp_path):
     index = (site / "searchindex.js").read_text()
-    assert "RobotModel" in index and "device_tuning" in index
+    assert "RobotModel" in index and "RiccatiGain" in index and "RigidBodyEkf" in index
     html = dom(site / "search.html", tmp_path, "?q=RobotModel")
-    assert re.search(r'<ul class="search">.*rbc\.model', html, flags=re.S)
+    results = re.search(r'<ul[^>]*class="search">(.*?)</ul>', html, flags=re.S)
+    assert results, "the search page shows no results"
+    assert 'href="api/rbc.model.html#rbc.model.RobotModel"' in results.group(1)
 
 
 def test_realtime_example_script_runs_and_draws(tmp_path):
