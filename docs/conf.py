@@ -88,6 +88,7 @@ sphinx_gallery_conf = {
     "image_scrapers": ("matplotlib",),
     "abort_on_example_error": True,
     "show_memory": False,
+    "write_computation_times": False,  # its page loads scripts from CDNs; the site is offline
 }
 
 

@@ -30,7 +30,7 @@ for label, walk in runs.items():
     rmse = np.array([m.rmse for m in walk.strides])  # (strides, 3)
     print(f"{label}: stride 1 → {strides}, thigh RMSE {rmse[0, 1]:.3g} → {rmse[-1, 1]:.3g} rad")
 design = runs["error-driven ILC"].design
-print(design)
+print(f"design: Q-filter {design.q_cutoff:g} Hz, γ = {design.gain:g}, ρ = {design.factor:.3f}")
 
 # %%
 # RMSE per stride
