@@ -113,6 +113,49 @@ def test_commands_name_modules_and_files_that_exist(path):
                 assert (REPO / words[1]).is_file(), words
 
 
+#: Modules whose command lines the blocks may show without being the project's.
+TOOLS = {"pytest", "sphinx", "pip"}
+
+
+def help_text(module: str) -> str:
+    """``python -m module --help``: its ``main(["--help"])`` in-process, else a subprocess."""
+    target = importlib.import_module(module)
+    if not hasattr(target, "main") and importlib.util.find_spec(module + ".__main__"):
+        target = importlib.import_module(module + ".__main__")
+    if hasattr(target, "main"):
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+            with pytest.raises(SystemExit) as exit_:
+                target.main(["--help"])
+        assert exit_.value.code in (0, None), module
+        return out.getvalue()
+    result = subprocess.run(
+        [sys.executable, "-m", module, "--help"], capture_output=True, text=True, cwd=REPO
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout
+
+
+def test_command_options_exist():
+    """Every ``--option`` a block gives a project command is one its ``--help`` lists."""
+    helps: dict[str, str] = {}
+    for path in [README, *PAGES]:
+        for lang, body in fenced_blocks(path):
+            if lang not in COMMAND_LANGUAGES:
+                continue
+            for words in commands(body):
+                if len(words) < 3 or words[:2] != ["python", "-m"] or words[2] in TOOLS:
+                    continue
+                module = words[2]
+                if module not in helps:
+                    helps[module] = help_text(module)
+                for word in words[3:]:
+                    if word.startswith("--"):
+                        option = word.split("=", 1)[0]
+                        assert re.search(rf"{option}\b", helps[module]), (path.name, module, option)
+    assert {"robots.prosthesis.run", "robots.track", "robots.prosthesis.realtime"} <= set(helps)
+
+
 def test_readme_urdf_example_runs_and_learns(monkeypatch):
     """The README's other Python blocks execute from the project root; RMSE falls per trial."""
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)[1:]
