@@ -1,14 +1,14 @@
-"""The README's headline numbers are pinned by a committed fingerprint, re-run here.
+"""The headline numbers of the docs are pinned by a committed fingerprint, re-run here.
 
-``tests/golden/headline.json`` holds, per ILC iteration, the metrics of the README's table
-"Results: the nominal experiment (section 4.1)", as printed by the command it names
+``tests/golden/headline.json`` holds, per ILC iteration, the metrics of the docs' table
+"The nominal experiment (section 4.1)" (``docs/paper.md``), as printed by the command it names
 (``python -m robots.prosthesis.run --json --quiet``: 10 trials of 4.8 s, 1 kHz). Three
-checks: the README's table prints the fingerprint's numbers (at its 4 significant digits);
+checks: the docs' table prints the fingerprint's numbers (at its 4 significant digits);
 a re-run of the command's first two trials gives the fingerprint's iterations 1 and 2 to
 1e-9 relative (≈ 12 s: a 2-trial run's trials are the 10-trial run's first two, bit for
 bit); and, with ``--run-slow``, the whole 10-trial command (≈ 55 s) gives all of it.
 
-Regenerate (after a change that is meant to move the results, with the README updated):
+Regenerate (after a change that is meant to move the results, with the docs updated):
 ``OPENBLAS_NUM_THREADS=1 python -m tests.test_golden --write``.
 """
 
@@ -28,7 +28,7 @@ from tests.utils import run_module
 
 ROOT = Path(__file__).resolve().parents[1]
 FINGERPRINT = Path(__file__).resolve().parent / "golden" / "headline.json"
-README = ROOT / "README.md"
+PAGE = ROOT / "docs" / "paper.md"
 COMMAND = "python -m robots.prosthesis.run --json --quiet"
 #: Relative tolerance of the true-state numbers (the refactoring contract).
 RTOL = 1e-9
@@ -42,7 +42,7 @@ KEYS = (
     "saturation_fraction",
     "recoveries",
 )
-#: README row label → (metric key, joint index or None).
+#: Table row label → (metric key, joint index or None).
 ROWS = {
     "RMSE1 / 0.02 m": ("rmse1_normalized", None),
     "RMSE2 [rad]": ("rmse", 1),
@@ -82,9 +82,9 @@ def fingerprint() -> dict:
 
 
 def _readme_table() -> dict[str, list[str]]:
-    """The cells of the README's nominal-results table, by row label."""
-    text = README.read_text(encoding="utf-8")
-    section = text.split("## Results: the nominal experiment (section 4.1)", 1)[1]
+    """The cells of the docs' nominal-results table, by row label."""
+    text = PAGE.read_text(encoding="utf-8")
+    section = text.split("## The nominal experiment (section 4.1)", 1)[1]
     assert f"`{COMMAND.split(' --json')[0]}`" in section.split("\n\n", 2)[1]
     rows = {}
     for line in section.split("\n\n", 3)[2].splitlines():
@@ -105,7 +105,7 @@ def _assert_close(actual: dict, expected: dict, what: str) -> None:
 
 
 def test_readme_table_prints_the_fingerprint(fingerprint):
-    """Each number of the README's table is the fingerprint's, as the command prints it.
+    """Each number of the docs' table is the fingerprint's, as the command prints it.
 
     Columns "ours, ILC iteration 10" and "ours, iteration 1" at 4 significant digits
     (``robots.prosthesis.run.results_table``), the saturation row in per cent with one
@@ -157,7 +157,7 @@ def write() -> None:
         "command": COMMAND,
         "environment": "OPENBLAS_NUM_THREADS=1",
         "tree": f"{commit} (regenerate with python -m tests.test_golden --write)",
-        "note": "README 'Results: the nominal experiment (section 4.1)': iteration 1 and the "
+        "note": "docs/paper.md 'The nominal experiment (section 4.1)': iteration 1 and the "
         "last; numbers as the command's --json prints them (true state, no device model)",
         **headline(run_command()),
     }
