@@ -326,3 +326,13 @@ def test_realtime_example_script_runs_and_draws(tmp_path):
     assert re.search(r"exit status [01]; \d+ ticks", result.stdout)
     assert (tmp_path / "timing.png").stat().st_size > 10_000
     assert (tmp_path / "flight_log.parquet").is_file()
+
+
+def test_home_page_and_readme_show_the_same_headline_table():
+    """The results table is written twice (README, docs home page): the two agree."""
+
+    def table(text: str) -> str:
+        start = text.index("| setting | RMSE₁")
+        return text[start : text.index("\n\n", start)]
+
+    assert table(README.read_text()) == table((DOCS / "index.md").read_text())
