@@ -27,7 +27,6 @@ import pytest
 
 import rbc
 from tests.browser_utils import CHROMIUM, CHROMIUM_FLAGS
-from tests.test_architecture import MAY_IMPORT
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
@@ -35,6 +34,9 @@ DOCS = REPO / "docs"
 SITE = DOCS / "_build" / "html"
 PAGES = sorted(DOCS.glob("*.md"))
 PACKAGES = ("rbc", "controllers", "estimators", "realtime", "viz", "robots", "urdf")
+
+#: The README's Python blocks that tests/test_readme.py executes (the first ones).
+README_BLOCKS_ELSEWHERE = 2
 
 #: Largest README [bytes].
 README_LIMIT = 12 * 1024
@@ -90,7 +92,7 @@ def test_code_blocks_are_commands_or_executed_python(path):
     """Every block is a bash/console command block, a text sample, or the README's Python."""
     for lang, _body in fenced_blocks(path):
         if path == README and lang == "python":
-            continue  # executed: the first by tests/test_readme.py, the others below
+            continue  # executed: the first ones by tests/test_readme.py, the others below
         assert lang in COMMAND_LANGUAGES | {"text", "{include}", "{toctree}", "{eval-rst}"}, (
             f"{path.name}: a ```{lang} block is neither a command nor executed"
         )
@@ -158,7 +160,8 @@ def test_command_options_exist():
 
 def test_readme_urdf_example_runs_and_learns(monkeypatch):
     """The README's other Python blocks execute from the project root; RMSE falls per trial."""
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)[1:]
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    blocks = blocks[README_BLOCKS_ELSEWHERE:]
     assert blocks, "the README has no URDF example"
     monkeypatch.chdir(REPO)
     out = io.StringIO()
@@ -190,6 +193,16 @@ def test_packages_ship_py_typed():
         assert "py.typed" in data["package-data"][package], package
 
 
+def layer_table() -> dict[str, set[str]]:
+    """``MAY_IMPORT`` of tests/test_architecture.py, read from its source (not imported)."""
+    tree = ast.parse((REPO / "tests" / "test_architecture.py").read_text())
+    for node in tree.body:
+        target = getattr(node, "target", None) or (getattr(node, "targets", None) or [None])[0]
+        if isinstance(target, ast.Name) and target.id == "MAY_IMPORT":
+            return ast.literal_eval(node.value)
+    raise AssertionError("tests/test_architecture.py has no MAY_IMPORT")
+
+
 def test_architecture_page_states_the_layers_the_test_enforces():
     """The Architecture page's "may import" column is tests/test_architecture.py's table."""
     text = (DOCS / "architecture.md").read_text()
@@ -197,7 +210,7 @@ def test_architecture_page_states_the_layers_the_test_enforces():
     for row in re.findall(r"^\| `(\w+)` \|.*\| (.+) \|$", text, flags=re.M):
         package, may = row
         stated[package] = set(re.findall(r"`(\w+)`", may))
-    assert stated == MAY_IMPORT
+    assert stated == {package: set(may) for package, may in layer_table().items()}
 
 
 def test_api_reference_lists_the_public_packages():
