@@ -5,7 +5,7 @@ The leg on an OSL-class device, with the EKF
 The paper's law assumes the exact state, instantly. A real leg reads 14-bit encoders
 (5 µm steps on the hip slide) one tick late and drives actuators with a 50 Hz torque
 bandwidth (:data:`rbc.device.OSL`). Table 2's stiff gains have no phase margin through such
-a device; the device-aware gains (:func:`robots.device_tuning.device_tuning`) keep 45° of it,
+a device; the device-aware gains (:func:`app.device_tuning.device_tuning`) keep 45° of it,
 and an extended Kalman filter (:class:`estimators.ekf.RigidBodyEkf`) turns the readings back
 into a state. ``python -m robots.prosthesis.device_table`` runs every estimator and gain
 set; this script runs one row: EKF, device-aware gains, nominal leg, two ILC trials of one
@@ -18,15 +18,15 @@ stride.
 import matplotlib.pyplot as plt
 import numpy as np
 
+from app.device_tuning import added_delay, device_tuning
+from app.registry import build_controller
+from app.trials import run_trials
 from estimators import make_estimator
 from rbc import BlendedTrajectory, RigidBodyPlant
 from rbc.device import OSL
-from robots.device_tuning import added_delay, device_tuning
-from robots.experiment import run_trials
 from robots.prosthesis.experiment import belt, leg_model, leg_setup
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.reference import BLEND_TIME, default_reference
-from robots.registry import build_controller
 
 robot = leg_model()  # the controller's and the estimator's model
 reference = BlendedTrajectory(

@@ -3,10 +3,10 @@ Your URDF robot from Python
 ===========================
 
 The controllers are robot-agnostic: any fixed-base URDF with revolute, continuous,
-prismatic, fixed and mimic joints runs under the same stack. :func:`robots.track.track`
+prismatic, fixed and mimic joints runs under the same stack. :func:`app.track.track`
 loads the robot, reads a reference CSV (column ``t`` [s] and one column per joint), derives
-the gains from the robot with the default tuning rule (:func:`robots.tuning.default_tuning`)
-and runs ILC trials — what ``python -m robots.track --urdf PATH --reference CSV`` does.
+the gains from the robot with the default tuning rule (:func:`app.tuning.default_tuning`)
+and runs ILC trials — what ``python -m app.track --urdf PATH --reference CSV`` does.
 Here: the shipped two-joint double pendulum.
 """
 
@@ -17,10 +17,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import urdf
+from app.track import track
+from app.tuning import default_tuning
 from rbc import RobotModel, load_csv
 from robots.shipped import ROBOTS_DIRECTORY
-from robots.track import track
-from robots.tuning import default_tuning
 
 urdf_path = urdf.path("double_pendulum")
 csv = ROBOTS_DIRECTORY / "double_pendulum" / "data" / "reference.csv"

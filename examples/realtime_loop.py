@@ -3,8 +3,8 @@ The real-time loop against the simulated device
 ===============================================
 
 Runs the leg at 1 kHz in the soft real-time loop (:mod:`realtime`) against the simulated
-OSL-class device in another process — what ``python -m robots.prosthesis.realtime --device
-sim --log FILE`` does — then reads the flight log back and draws the timing histograms.
+OSL-class device in another process — what ``python -m robots.prosthesis.realtime --log FILE``
+does — then reads the flight log back and draws the timing histograms.
 
 This script is not run when the documentation is built: a real-time run measures the machine
 it runs on, and a docs build shares its machine with other jobs (a stall of 20 ms trips the
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "flight_log.parquet"
-    command = ["--device", "sim", "--duration", str(args.duration), "--log", str(log)]
+    command = ["--backend", "sim", "--duration", str(args.duration), "--log", str(log)]
     for option in ("priority", "cpu", "device_cpu"):
         value = getattr(args, option)
         if value is not None:
