@@ -155,7 +155,7 @@ def test_command_options_exist():
                     if word.startswith("--"):
                         option = word.split("=", 1)[0]
                         assert re.search(rf"{option}\b", helps[module]), (path.name, module, option)
-    assert {"robots.prosthesis.run", "robots.track", "robots.prosthesis.realtime"} <= set(helps)
+    assert {"robots.prosthesis.run", "app.track", "robots.prosthesis.realtime"} <= set(helps)
 
 
 def test_readme_urdf_example_runs_and_learns(monkeypatch):
