@@ -31,6 +31,7 @@ API_PACKAGES = [
     ("estimators", "state estimators: pass-through, filtered difference, EKF, SDRE filter"),
     ("realtime", "the soft real-time loop, device interface, safety supervisor, flight log"),
     ("viz", "Meshcat views of any URDF robot"),
+    ("app", "the application layer: experiment specs, build and run, results, the commands"),
 ]
 
 project = "rbc-prosthesis"
