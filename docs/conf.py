@@ -19,7 +19,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+import importlib.util  # noqa: E402
 import re  # noqa: E402
+
+import sphinx.ext.autosummary as autosummary  # noqa: E402
 
 import rbc  # noqa: E402
 
@@ -141,6 +144,27 @@ def _escape_bars(app, what, name, obj, options, lines: list[str]) -> None:
         lines[i] = "".join(
             part if k % 2 else part.replace("|", "\\|") for k, part in enumerate(parts)
         )
+
+
+_import_by_name = autosummary._import_by_name
+
+
+def _modules_first(name: str, grouped_exception: bool = True):
+    """Autosummary's import, a module's name taken as the module.
+
+    A package that re-exports a function under its module's name (``rbc.auto_reference``,
+    ``app.build``) would otherwise be read as that function, and the module's page lost.
+    """
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None:
+        return importlib.import_module(name), None, name
+    return _import_by_name(name, grouped_exception)
+
+
+autosummary._import_by_name = _modules_first
 
 
 def setup(app) -> None:
