@@ -91,8 +91,8 @@ def test_readme_keeps_the_two_quick_start_commands():
 def test_code_blocks_are_commands_or_executed_python(path):
     """Every block is a bash/console command block, a text sample, or the README's Python."""
     for lang, _body in fenced_blocks(path):
-        if path == README and lang == "python":
-            continue  # executed: the first ones by tests/test_readme.py, the others below
+        if lang == "python":
+            continue  # executed: the README's by tests/test_readme.py and below, the pages' below
         assert lang in COMMAND_LANGUAGES | {"text", "{include}", "{toctree}", "{eval-rst}"}, (
             f"{path.name}: a ```{lang} block is neither a command nor executed"
         )
@@ -113,6 +113,20 @@ def test_commands_name_modules_and_files_that_exist(path):
                 assert importlib.util.find_spec(words[2]) is not None, words
             else:
                 assert (REPO / words[1]).is_file(), words
+
+
+@pytest.mark.parametrize(
+    "path",
+    [page for page in PAGES if any(lang == "python" for lang, _ in fenced_blocks(page))],
+    ids=lambda p: p.name,
+)
+def test_python_blocks_of_the_pages_run(path, monkeypatch, capsys):
+    """Every ```python block of a page runs as written, from the repository root."""
+    monkeypatch.chdir(REPO)
+    for lang, body in fenced_blocks(path):
+        if lang == "python":
+            exec(compile(body, f"{path.name} block", "exec"), {"__name__": "__docs__"})
+    assert capsys.readouterr().out.strip(), f"{path.name}: the blocks print nothing"
 
 
 #: Modules whose command lines the blocks may show without being the project's.
