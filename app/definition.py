@@ -32,7 +32,7 @@ from rbc.simulation import Plant, RigidBodyPlant
 from rbc.trajectory import Trajectory, load_csv
 
 if TYPE_CHECKING:
-    from app.spec import ExperimentSpec
+    from app.spec import ExperimentSpec, PlantSpec
 
 #: Default number of ILC trials: (1 − α)³ = 2.7 % of the initial feedforward error remains.
 ITERATIONS = 3
@@ -85,6 +85,34 @@ def initial_state(reference: Trajectory, n: int, q0) -> np.ndarray:
     )
 
 
+def mujoco_plant(
+    spec: PlantSpec,
+    robot: RobotModel,
+    contact: PlaneContact | None,
+    belt_speed: float = 0.0,
+) -> Plant:
+    """The :class:`rbc.mujoco_plant.MujocoPlant` of ``spec`` for ``robot`` and its contact.
+
+    Args:
+        spec: The plant's MuJoCo options (contact mode, integrator, step, friction, ζ).
+        robot: The plant's model (MuJoCo compiles its URDF file).
+        contact: The contact plane, or None.
+        belt_speed: Speed of the plane along its belt direction [m/s] (MuJoCo's own
+            contact; 0: a ground at rest).
+    """
+    from rbc.mujoco_plant import MujocoOptions, MujocoPlant  # MuJoCo only when asked for
+
+    options = MujocoOptions(spec.integrator, spec.timestep, spec.friction)
+    return MujocoPlant(
+        robot,
+        contact,
+        mode=spec.contact_mode,
+        belt_speed=belt_speed,
+        damping_ratio=spec.damping_ratio,
+        options=options,
+    )
+
+
 class RobotDefinition:
     """The generic definition of a fixed-base URDF robot; subclass it for a robot's own values.
 
@@ -96,6 +124,8 @@ class RobotDefinition:
         normalisation: Divisor of RMSE_1 of a spec without ``output.normalisation``.
         nominal_label: What ``gains="nominal"`` is for this robot (``--help``, reports).
         strict_metrics: Refuse metrics with a NaN or Inf (NonFiniteError) before a report.
+        belt_speed: Speed of the contact plane along its belt direction in MuJoCo's own
+            contact [m/s] (0: a ground at rest).
     """
 
     name = "urdf"
@@ -105,6 +135,7 @@ class RobotDefinition:
     normalisation = 1.0
     nominal_label = "the tuning rule"
     strict_metrics = True
+    belt_speed = 0.0
 
     # ------------------------------------------------------------ checks
     def problems(self, spec: ExperimentSpec) -> list[str]:
@@ -170,8 +201,11 @@ class RobotDefinition:
         return None if c is None else c.build(robot)
 
     def plant(self, spec: ExperimentSpec, plant_robot: RobotModel) -> Plant:
-        """The simulated robot."""
-        return RigidBodyPlant(plant_robot, self.contact(spec, plant_robot))
+        """The simulated robot on the spec's engine (``spec.plant``), with its contact."""
+        contact = self.contact(spec, plant_robot)
+        if spec.plant.engine == "mujoco":
+            return mujoco_plant(spec.plant, plant_robot, contact, self.belt_speed)
+        return RigidBodyPlant(plant_robot, contact)
 
     # ------------------------------------------------------------ reference and start
     def reference(self, spec: ExperimentSpec, robot: RobotModel) -> tuple[Trajectory, str]:

@@ -3,8 +3,8 @@
 An :class:`ExperimentSpec` gathers the robot (:class:`RobotSpec`), the reference
 (:class:`ReferenceSpec`), the controller setup (:class:`ControllerSpec`), the device model
 (:class:`DeviceSpec`), the state estimator (:class:`EstimatorSpec`), the learning
-(:class:`LearningSpec`), the timing (:class:`TimingSpec`) and the outputs
-(:class:`OutputSpec`). Every field has the default the commands use; :func:`validate`
+(:class:`LearningSpec`), the timing (:class:`TimingSpec`), the simulated plant
+(:class:`PlantSpec`: the Pinocchio plant or MuJoCo) and the outputs (:class:`OutputSpec`). Every field has the default the commands use; :func:`validate`
 checks them all at once and raises one :class:`~rbc.exceptions.ParameterError` naming
 every bad field and its valid choices. :func:`app.build.build` and :func:`app.build.run`
 take a spec; the command line converts its arguments into one (:mod:`app.cli.spec`).
@@ -51,6 +51,14 @@ AUTO_REFERENCE = "auto"
 
 #: Longest continuous walk [strides or periods].
 MAX_STRIDES = 3000
+
+#: ``PlantSpec.engine``: the controller's own rigid-body equations (Pinocchio, or the
+#: definition's analytic plant under ``robot.perturbation``) or MuJoCo (rbc.mujoco_plant).
+ENGINES = ("pinocchio", "mujoco")
+
+#: ``PlantSpec.contact`` of the MuJoCo plant (:data:`rbc.mujoco_plant.CONTACT_MODES`):
+#: the framework's contact spring as an external force, or MuJoCo's own contact.
+MUJOCO_CONTACTS = ("force", "mujoco")
 
 
 @dataclass(frozen=True)
@@ -252,6 +260,49 @@ class TimingSpec:
 
 
 @dataclass(frozen=True)
+class PlantSpec:
+    """The simulated robot: which engine integrates it (the controller keeps its own model).
+
+    The MuJoCo plant (:class:`rbc.mujoco_plant.MujocoPlant`) is compiled by MuJoCo from
+    the plant's URDF; its fields other than ``engine`` are MuJoCo's and are refused with
+    the Pinocchio plant.
+
+    Attributes:
+        engine: One of :data:`ENGINES`; ``"pinocchio"`` (default) integrates the
+            controller's equations (:class:`rbc.plant.RigidBodyPlant`, or the
+            definition's perturbed plant under ``robot.perturbation``).
+        contact: How the robot's contact acts in MuJoCo, one of :data:`MUJOCO_CONTACTS`;
+            None: MuJoCo's own contact (``"mujoco"``), the honest model mismatch. Robots
+            without a contact have nothing to choose.
+        integrator: MuJoCo's integrator (:data:`rbc.mujoco_plant.INTEGRATORS`).
+        timestep: MuJoCo's step [s], > 0.
+        friction: MuJoCo's joint friction law (:data:`rbc.mujoco_plant.FRICTION_LAWS`).
+        damping_ratio: ζ of MuJoCo's own contact (b = 2 ζ √(k m_eff)), >= 0.
+    """
+
+    engine: str = "pinocchio"
+    contact: str | None = None
+    integrator: str = "RK4"
+    timestep: float = 1e-4
+    friction: str = "smooth"
+    damping_ratio: float = 1.0
+
+    @property
+    def contact_mode(self) -> str:
+        """The MuJoCo contact mode: ``contact`` or MuJoCo's own."""
+        return self.contact or "mujoco"
+
+    def mujoco_fields(self) -> list[str]:
+        """The MuJoCo fields given away from their defaults."""
+        base = PlantSpec()
+        return [
+            f.name
+            for f in fields(self)
+            if f.name != "engine" and getattr(self, f.name) != getattr(base, f.name)
+        ]
+
+
+@dataclass(frozen=True)
 class OutputSpec:
     """What a run reports.
 
@@ -278,6 +329,7 @@ class ExperimentSpec:
         learning: Trials and learning.
         timing: Time steps.
         output: What the run reports.
+        plant: The simulated robot's engine.
     """
 
     robot: RobotSpec
@@ -288,6 +340,7 @@ class ExperimentSpec:
     learning: LearningSpec = LearningSpec()
     timing: TimingSpec = TimingSpec()
     output: OutputSpec = OutputSpec()
+    plant: PlantSpec = PlantSpec()
 
     def as_dict(self) -> dict:
         """The spec as JSON-ready data (objects by their ``repr``)."""
@@ -443,6 +496,33 @@ def _timing_problems(t: TimingSpec, output: OutputSpec) -> list[str]:
     return problems
 
 
+def _plant_problems(p: PlantSpec, robot: RobotSpec) -> list[str]:
+    problems = []
+    _choice(problems, "plant.engine", p.engine, ENGINES)
+    if p.engine != "mujoco":
+        given = p.mujoco_fields()
+        if given and p.engine in ENGINES:
+            names = ", ".join(f"plant.{name}" for name in given)
+            problems.append(f"{names} are options of the MuJoCo plant: give plant.engine 'mujoco'")
+        return problems
+    from rbc import mujoco_plant  # MuJoCo is imported only for a MuJoCo plant
+
+    if p.contact is not None:
+        _choice(problems, "plant.contact", p.contact, MUJOCO_CONTACTS)
+    _choice(problems, "plant.integrator", p.integrator, list(mujoco_plant.INTEGRATORS))
+    _choice(problems, "plant.friction", p.friction, mujoco_plant.FRICTION_LAWS)
+    if not _finite(p.timestep, 0.0, strict=True):
+        problems.append(f"plant.timestep must be a finite number > 0 s, got {p.timestep}")
+    if not _finite(p.damping_ratio, 0.0):
+        problems.append(f"plant.damping_ratio must be a finite number >= 0, got {p.damping_ratio}")
+    if robot.perturbation:
+        problems.append(
+            "robot.perturbation changes the definition's own plant equations; MuJoCo "
+            "compiles the URDF: give plant.engine 'pinocchio'"
+        )
+    return problems
+
+
 def problems(spec: ExperimentSpec) -> list[str]:
     """Every problem of ``spec`` that needs no file or model, one line each (empty: valid)."""
     return [
@@ -452,6 +532,7 @@ def problems(spec: ExperimentSpec) -> list[str]:
         *_device_problems(spec.device, spec.estimator, spec.timing),
         *_learning_problems(spec.learning, spec.timing),
         *_timing_problems(spec.timing, spec.output),
+        *_plant_problems(spec.plant, spec.robot),
     ]
 
 

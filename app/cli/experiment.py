@@ -56,6 +56,8 @@ FLAGS = {
     "learning.walk": "--walk",
     "learning.options.gain": "--ilc-gain",
     "learning.options.forgetting": "--forgetting",
+    "plant.engine": "--plant",
+    "plant.contact": "--mujoco-contact",
     "timing.control_period": "--control-period",
     "timing.max_step": "--max-step",
     "timing.integrator": "--integrator",

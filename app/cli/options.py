@@ -9,6 +9,8 @@
   bandwidths by the device's delay, actuator bandwidth and resolution.
 * ``--gain-timing tick|deferred`` and ``--gain-hold K``: the Riccati gain solved inside
   each tick's command, or after it for the next tick; and every K-th tick.
+* ``--plant pinocchio|mujoco`` and ``--mujoco-contact force|mujoco`` (offline commands):
+  the engine of the simulated robot (:class:`app.spec.PlantSpec`).
 
 The defaults are per kind of command (:data:`OFFLINE`, :data:`REALTIME`) and are stated in
 ``--help``. :mod:`app.cli.spec` turns the parsed values into an
@@ -22,7 +24,7 @@ from typing import NamedTuple
 
 from app.cli.common import add_noise_options
 from app.learning import LEARNING_KINDS, STARTS, STRIKES
-from app.spec import GAIN_TIMINGS, GAINS
+from app.spec import ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
 from estimators import NAMES as ESTIMATORS
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError
@@ -249,6 +251,31 @@ def add_experiment_options(
     g = add_device_options(parser, defaults)
     add_estimator_option(g, defaults)
     add_gain_options(g, defaults, nominal)
+
+
+def add_plant_options(parser, contact: bool = True) -> None:
+    """``--plant`` (the simulated robot's engine) and, for robots with a contact, ``--mujoco-contact``.
+
+    Args:
+        parser: A parser or option group.
+        contact: The command's robot(s) can have a contact (offer ``--mujoco-contact``).
+    """
+    parser.add_argument(
+        "--plant",
+        default="pinocchio",
+        choices=ENGINES,
+        help="engine of the simulated robot: 'pinocchio' integrates the controller's own "
+        "equations, 'mujoco' compiles the same URDF in MuJoCo (an independent plant; the "
+        "controller keeps its Pinocchio model) (default: %(default)s)",
+    )
+    if contact:
+        parser.add_argument(
+            "--mujoco-contact",
+            default=None,
+            choices=MUJOCO_CONTACTS,
+            help="with --plant mujoco: 'mujoco' = MuJoCo's own contact (default: the honest "
+            "model mismatch), 'force' = the controller's contact spring as an external force",
+        )
 
 
 def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strikes_help: str):

@@ -49,6 +49,13 @@ def device_spec(args: argparse.Namespace) -> specs.DeviceSpec:
     )
 
 
+def plant_spec(args: argparse.Namespace) -> specs.PlantSpec:
+    """The simulated robot's engine of ``--plant`` and ``--mujoco-contact``."""
+    return specs.PlantSpec(
+        engine=_get(args, "plant", "pinocchio"), contact=_get(args, "mujoco_contact")
+    )
+
+
 def experiment_spec(
     args: argparse.Namespace,
     robot: specs.RobotSpec,
@@ -102,4 +109,5 @@ def experiment_spec(
             normalisation=_get(args, "normalisation"),
             progress=not (_get(args, "quiet", False) or _get(args, "json", False)),
         ),
+        plant=plant_spec(args),
     )

@@ -20,13 +20,12 @@ from app.definition import RobotDefinition, initial_state
 from app.figures import stride_curve_figure
 from app.registry import ControllerSetup
 from rbc.model import RobotModel
-from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory, Trajectory, load_csv
 from robots.prosthesis import figures
 from robots.prosthesis.experiment import LEG_CONTROLLERS, belt, leg_setup
 from robots.prosthesis.gains import TABLE2, TABLE2_ITERATIONS
 from robots.prosthesis.human_gait import human_reference
-from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
+from robots.prosthesis.parameters import BELT_SPEED, HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
 from robots.prosthesis.reference import BLEND_TIME, default_reference
 
@@ -59,6 +58,7 @@ class LegDefinition(RobotDefinition):
     normalisation = HIP_NORMALISATION
     nominal_label = "Table 2"
     strict_metrics = False
+    belt_speed = BELT_SPEED
 
     def problems(self, spec) -> list[str]:
         """The generic checks, minus the perturbation and controller URDF the leg has."""
@@ -80,10 +80,10 @@ class LegDefinition(RobotDefinition):
         return belt(robot)
 
     def plant(self, spec, plant_robot: RobotModel):
-        """The URDF leg on the belt, or the plant with scaled parameters."""
+        """The URDF leg on the belt (Pinocchio or MuJoCo), or the plant with scaled parameters."""
         if spec.robot.perturbation:
             return PerturbedLegPlant.scaled(dict(spec.robot.perturbation))
-        return RigidBodyPlant(plant_robot, belt(plant_robot))
+        return super().plant(spec, plant_robot)
 
     def _strides(self, spec) -> int:
         return spec.learning.walk or spec.reference.strides

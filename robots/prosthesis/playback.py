@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from rbc.simulation import SimulationResult
-from robots.prosthesis.parameters import NOMINAL
+from robots.prosthesis.parameters import BELT_SPEED, NOMINAL
 from viz import Playback
 
-#: Treadmill belt speed drawn by the viewer [m/s] (typical walking speed).
-BELT_SPEED = 1.1
+__all__ = ["BELT_SPEED", "STRIDE", "playback_of"]
 
 #: Stride period of the default reference [s].
 STRIDE = 1.2
