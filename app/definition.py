@@ -269,6 +269,7 @@ class RobotDefinition:
             ilc_dt=spec.timing.control_period or 1e-3,
             defer_gain=spec.controller.gain_timing == "deferred",
             gain_hold=spec.controller.gain_hold,
+            gains=spec.controller.law_gains,
         )
 
     def design_setup(

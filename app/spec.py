@@ -4,7 +4,8 @@ An :class:`ExperimentSpec` gathers the robot (:class:`RobotSpec`), the reference
 (:class:`ReferenceSpec`), the controller setup (:class:`ControllerSpec`), the device model
 (:class:`DeviceSpec`), the state estimator (:class:`EstimatorSpec`), the learning
 (:class:`LearningSpec`), the timing (:class:`TimingSpec`), the simulated plant
-(:class:`PlantSpec`: the Pinocchio plant or MuJoCo) and the outputs (:class:`OutputSpec`). Every field has the default the commands use; :func:`validate`
+(:class:`PlantSpec`: the Pinocchio plant or MuJoCo) and the outputs (:class:`OutputSpec`).
+Every field has the default the commands use; :func:`validate`
 checks them all at once and raises one :class:`~rbc.exceptions.ParameterError` naming
 every bad field and its valid choices. :func:`app.build.build` and :func:`app.build.run`
 take a spec; the command line converts its arguments into one (:mod:`app.cli.spec`).
@@ -38,6 +39,7 @@ from rbc.trajectory import Trajectory
 
 if TYPE_CHECKING:
     from app.definition import RobotDefinition
+    from app.registry import ComparisonGains
     from app.tuning import Tuning
 
 #: ``ControllerSpec.gains``: the robot's own tuning, or device-aware gains.
@@ -149,6 +151,9 @@ class ControllerSpec:
             gains (URDF robots), or None.
         gain_timing: One of :data:`GAIN_TIMINGS`.
         gain_hold: Ticks between the Riccati solves (1: every tick).
+        law_gains: The comparison laws' gains (PD + gravity, computed torque, the
+            adaptive and integral laws, LQR); None: the robot's tuned ones (the leg's
+            ``robots.prosthesis.gains.GAINS``; a URDF robot's from the tuning rule).
     """
 
     name: str | None = None
@@ -156,6 +161,7 @@ class ControllerSpec:
     tuning: str | os.PathLike | Tuning | None = None
     gain_timing: str = "tick"
     gain_hold: int = 1
+    law_gains: ComparisonGains | None = None
 
 
 @dataclass(frozen=True)
@@ -302,6 +308,10 @@ class PlantSpec:
         ]
 
 
+#: The default plant: the controller's own equations (Pinocchio).
+PINOCCHIO = PlantSpec()
+
+
 @dataclass(frozen=True)
 class OutputSpec:
     """What a run reports.
@@ -340,7 +350,7 @@ class ExperimentSpec:
     learning: LearningSpec = LearningSpec()
     timing: TimingSpec = TimingSpec()
     output: OutputSpec = OutputSpec()
-    plant: PlantSpec = PlantSpec()
+    plant: PlantSpec = PINOCCHIO
 
     def as_dict(self) -> dict:
         """The spec as JSON-ready data (objects by their ``repr``)."""

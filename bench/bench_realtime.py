@@ -81,12 +81,14 @@ def offline_run(args, reference):
         args.duration,
         1,
         progress=False,
-        device=model.device(leg_model()),
-        estimator=make_estimator(args.estimator, robot, model, belt(robot)),
+        simulator={
+            "device": model.device(leg_model()),
+            "estimator": make_estimator(args.estimator, robot, model, belt(robot)),
+            "output_dt": args.period,
+        },
         tuning=tuning,
         control_period=args.period,
-        output_dt=args.period,
-        defer_gain=args.defer_gain,
+        gain_timing="deferred" if args.defer_gain else "tick",
         gain_hold=args.gain_hold,
     )
     return run.final.result

@@ -63,7 +63,6 @@ def flat(data, prefix: str = "") -> dict[str, list[float]]:
 def golden() -> dict[str, list[float]]:
     """Run everything the module docstring lists; the numbers by key."""
     from robots.prosthesis.experiment import LEG_CONTROLLERS, nominal_experiment, run_controller
-    from robots.prosthesis.plant import PerturbedLegPlant
     from robots.prosthesis.reference import blended_reference
 
     ref = blended_reference(1)
@@ -73,10 +72,10 @@ def golden() -> dict[str, list[float]]:
         r = run.final.result
         last = np.concatenate([r.q[-1], r.u[-1], r.parts["feedback"][-1]])
         out[f"nominal-cp{cp}"] = [*map(float, last), *map(float, run.final.metrics.rmse)]
-    p13 = PerturbedLegPlant.scaled({f"P{i}": 1.3 for i in range(1, 9)})
+    p13 = {f"P{i}": 1.3 for i in range(1, 9)}
     for name in LEG_CONTROLLERS:
-        for tag, plant in (("nom", None), ("p13", p13)):
-            run = run_controller(name, ref, 0.6, 2, plant=plant)
+        for tag, perturbation in (("nom", None), ("p13", p13)):
+            run = run_controller(name, ref, 0.6, 2, perturbation=perturbation)
             rmse, u = run.final.metrics.rmse, run.final.result.u[-1]
             out[f"{name}-{tag}"] = [*map(float, rmse), *map(float, u)]
     for est in ESTIMATORS:

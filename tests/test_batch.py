@@ -152,7 +152,12 @@ def test_batched_closed_loop_equals_the_serial_runs(reference, defer_gain):
     assert batch.recoveries == 0
     for i in range(2):
         serial = nominal_experiment(
-            reference, duration, trials, progress=False, x0=x0[i], defer_gain=defer_gain
+            reference,
+            duration,
+            trials,
+            progress=False,
+            x0=x0[i],
+            gain_timing="deferred" if defer_gain else "tick",
         )
         want = serial.final.metrics
         got = compute_metrics(batch.member(i), HIP_NORMALISATION)

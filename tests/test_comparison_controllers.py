@@ -201,14 +201,14 @@ def test_integral_state_is_the_time_integral_of_the_error():
 
 def test_adaptation_cuts_the_error_on_a_heavier_plant():
     """On the all-P +30 % plant the tuned adaptation (γ > 0) at least halves the hip RMSE."""
-    from robots.prosthesis.plant import PerturbedLegPlant
-
     reference = blended_reference(strides=1)
     rmse = {}
     for gamma in (0.0, GAINS.ai_gamma):
         gains = dataclasses.replace(GAINS, ai_gamma=gamma)
-        plant = PerturbedLegPlant.scaled({name: 1.3 for name in P_NAMES})
-        run = run_controller("adaptive-impedance", reference, 1.2, 1, plant=plant, gains=gains)
+        heavy = {name: 1.3 for name in P_NAMES}
+        run = run_controller(
+            "adaptive-impedance", reference, 1.2, 1, perturbation=heavy, gains=gains
+        )
         rmse[gamma] = np.array(run.final.metrics.rmse)
     adaptive, fixed = rmse[GAINS.ai_gamma], rmse[0.0]
     assert adaptive[0] < 0.5 * fixed[0], (adaptive, fixed)

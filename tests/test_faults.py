@@ -9,7 +9,6 @@ from app.trials import CONTROL_PERIOD, run_trials
 from controllers.riccati import NewtonRun
 from rbc.exceptions import RiccatiError
 from rbc.faults import Push, SensorModel, push_disturbance
-from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from robots.prosthesis.experiment import belt, leg_controller, nominal_experiment
 from robots.prosthesis.fault_campaign import scaled_mass_urdf
@@ -108,9 +107,9 @@ def test_sensor_delay_makes_the_leg_lag_by_the_delay(gait_reference):
 
 def test_wrong_controller_model_is_tolerated(gait_reference, nominal, tmp_path):
     """Controller masses 20 % high: the run completes, thigh/knee RMSE within 3x nominal."""
-    robot = RobotModel.from_urdf(scaled_mass_urdf(1.2, str(tmp_path)))
+    path = scaled_mass_urdf(1.2, str(tmp_path))
     m = nominal_experiment(
-        gait_reference, DURATION, 2, progress=False, controller_robot=robot
+        gait_reference, DURATION, 2, progress=False, controller_urdf=path
     ).final.metrics
     assert np.all(np.array(m.rmse[1:]) < 3.0 * np.array(nominal.rmse[1:]))
 

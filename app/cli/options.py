@@ -254,7 +254,7 @@ def add_experiment_options(
 
 
 def add_plant_options(parser, contact: bool = True) -> None:
-    """``--plant`` (the simulated robot's engine) and, for robots with a contact, ``--mujoco-contact``.
+    """``--plant`` (the simulated robot's engine) and, with a contact, ``--mujoco-contact``.
 
     Args:
         parser: A parser or option group.
@@ -276,6 +276,17 @@ def add_plant_options(parser, contact: bool = True) -> None:
             help="with --plant mujoco: 'mujoco' = MuJoCo's own contact (default: the honest "
             "model mismatch), 'force' = the controller's contact spring as an external force",
         )
+
+
+def refuse_plant(args: argparse.Namespace, why: str) -> None:
+    """Refuse ``--plant`` other than pinocchio in one line where it has no meaning.
+
+    Raises:
+        ParameterError: ``--plant X: why; use --plant pinocchio``.
+    """
+    engine = getattr(args, "plant", "pinocchio")
+    if engine != "pinocchio":
+        raise ParameterError(f"--plant {engine}: {why}; use --plant pinocchio")
 
 
 def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strikes_help: str):

@@ -22,8 +22,8 @@ from app.cli.experiment import Presenter, run_command
 from app.cli.options import (
     OFFLINE,
     add_experiment_options,
-    add_plant_options,
     add_learning_options,
+    add_plant_options,
     add_viewer_options,
     estimation_line,
 )

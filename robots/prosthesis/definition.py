@@ -23,7 +23,7 @@ from rbc.model import RobotModel
 from rbc.trajectory import BlendedTrajectory, Trajectory, load_csv
 from robots.prosthesis import figures
 from robots.prosthesis.experiment import LEG_CONTROLLERS, belt, leg_setup
-from robots.prosthesis.gains import TABLE2, TABLE2_ITERATIONS
+from robots.prosthesis.gains import GAINS, TABLE2, TABLE2_ITERATIONS
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import BELT_SPEED, HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
@@ -126,7 +126,7 @@ class LegDefinition(RobotDefinition):
         """:func:`~robots.prosthesis.experiment.leg_setup` with the spec's grid and gain timing."""
         generic = super().setup(spec, robot, reference, duration, tuning, contact)
         return replace(
-            leg_setup(robot, reference, duration, tuning=tuning),
+            leg_setup(robot, reference, duration, spec.controller.law_gains or GAINS, tuning),
             contact=contact,
             ilc_dt=generic.ilc_dt,
             defer_gain=generic.defer_gain,

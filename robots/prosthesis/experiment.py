@@ -2,37 +2,45 @@
 
 :func:`run_controller` runs any of the leg's controllers (:data:`LEG_CONTROLLERS`, Table 3's,
 built through :func:`app.registry.build_controller` from :func:`leg_setup`) from
-x_initial; :func:`nominal_experiment` is section 4.1's ILC + PD-SDRE + SMC run.
+x_initial; :func:`nominal_experiment` is section 4.1's ILC + PD-SDRE + SMC run. Both are
+:func:`leg_spec` (an :class:`app.spec.ExperimentSpec` of :data:`robots.prosthesis.LEG`) built
+by :func:`app.build.build`: one way to build an experiment.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 
 import numpy as np
 
 import urdf
-from app.registry import (
-    CONTROLLERS,
-    ComparisonGains,
-    ControllerSetup,
-    build_controller,
-    run_registered,
+from app.build import build
+from app.registry import CONTROLLERS, ComparisonGains, ControllerSetup, build_controller
+from app.spec import (
+    PINOCCHIO,
+    ControllerSpec,
+    DeviceSpec,
+    ExperimentSpec,
+    LearningSpec,
+    OutputSpec,
+    PlantSpec,
+    ReferenceSpec,
+    RobotSpec,
+    TimingSpec,
 )
 from app.trials import CONTROL_PERIOD, LearningRun, Trial
 from app.tuning import Tuning
-from controllers.base import LearningLaw
 from controllers.pd_sdre import PdSdre
 from rbc.contact import PlaneContact
 from rbc.control import ControlLaw
-from rbc.exceptions import ParameterError
-from rbc.faults import Push, push_disturbance
+from rbc.faults import Push, SensorModel
 from rbc.model import RobotModel
-from rbc.simulation import Plant, RigidBodyPlant
+from rbc.simulation import MAX_STEP
 from rbc.trajectory import Trajectory
 from robots.prosthesis.gains import GAINS, TABLE2, TABLE2_ITERATIONS
-from robots.prosthesis.parameters import HIP_NORMALISATION, NOMINAL, X_INITIAL
+from robots.prosthesis.parameters import NOMINAL, X_INITIAL
 
 #: Table 3 of the paper, by controller; RMSE_1 is divided by 0.02 m.
 PAPER_TABLE3: dict[str, dict[str, float]] = {
@@ -167,79 +175,111 @@ def leg_pd_sdre(
     )
 
 
+def leg_spec(
+    name: str,
+    reference: Trajectory,
+    duration: float,
+    trials: int,
+    *,
+    plant: PlantSpec = PINOCCHIO,
+    perturbation: Mapping[str, float] | None = None,
+    gains: ComparisonGains | None = None,
+    tuning: Tuning = TABLE2,
+    controller_urdf: str | os.PathLike | None = None,
+    pushes: tuple[Push, ...] = (),
+    x0: np.ndarray | None = None,
+    sensor: SensorModel | None = None,
+    gain_timing: str = "tick",
+    gain_hold: int = 1,
+    control_period: float | None = CONTROL_PERIOD,
+    max_step: float = MAX_STEP,
+    progress: bool = False,
+) -> ExperimentSpec:
+    """The :class:`app.spec.ExperimentSpec` of ``trials`` trials of the leg law ``name``.
+
+    Args:
+        name: Key of :data:`LEG_CONTROLLERS`.
+        reference: Trajectory to track (taken as it is: no blend added).
+        duration: Trial length [s].
+        trials: Number of trials, ≥ 1.
+        plant: The simulated leg's engine (default: the URDF leg in Pinocchio).
+        perturbation: Factors of the plant's P1 … P8 (the analytic plant of equation (2),
+            :class:`~robots.prosthesis.plant.PerturbedLegPlant`); the controller keeps
+            the nominal model.
+        gains: The comparison laws' gains (default: the tuned ones).
+        tuning: The PD-SDRE family's tuning (default Table 2).
+        controller_urdf: The controller's model from another URDF (a wrong model).
+        pushes: Force impulses on the URDF plant's frames.
+        x0: Initial state, shape (6,) (default x_initial).
+        sensor: Sensor faults of the ideal device (noise, quantisation, delay, seed).
+        gain_timing: One of :data:`app.spec.GAIN_TIMINGS`.
+        gain_hold: Ticks between the Riccati solves.
+        control_period: Controller period [s]; None: the controller inside the integrator.
+        max_step: Largest integrator step [s].
+        progress: Progress bars on stderr.
+    """
+    from robots.prosthesis.definition import LEG  # the definition builds on this module
+
+    sensor = sensor or SensorModel()
+    return ExperimentSpec(
+        RobotSpec(
+            definition=LEG,
+            controller_urdf=controller_urdf,
+            pushes=tuple(pushes),
+            perturbation=dict(perturbation or {}),
+        ),
+        ReferenceSpec(
+            reference, duration=duration, blend=0.0, q0=None if x0 is None else tuple(x0)
+        ),
+        ControllerSpec(
+            name, tuning=tuning, gain_timing=gain_timing, gain_hold=gain_hold, law_gains=gains
+        ),
+        DeviceSpec(
+            noise_q=sensor.noise_q,
+            noise_v=sensor.noise_v,
+            quantization=sensor.quantization,
+            delay=sensor.delay_ticks or None,
+            seed=sensor.seed,
+        ),
+        learning=LearningSpec(iterations=trials),
+        timing=TimingSpec(control_period=control_period, max_step=max_step),
+        output=OutputSpec(progress=progress),
+        plant=plant,
+    )
+
+
 def leg_run(
     name: str,
     reference: Trajectory,
     duration: float,
     trials: int,
     *,
-    plant: Plant | None = None,
-    gains: ComparisonGains = GAINS,
-    tuning: Tuning = TABLE2,
-    controller_robot: RobotModel | None = None,
-    pushes: tuple[Push, ...] = (),
-    x0: np.ndarray = X_INITIAL,
-    learning_law: LearningLaw | None = None,
-    defer_gain: bool = False,
-    gain_hold: int = 1,
-    **run_kwargs,
+    on_trial: Callable[[Trial], None] | None = None,
+    simulator: Mapping | None = None,
+    **kwargs,
 ) -> LearningRun:
-    """``trials`` trials of the leg controller ``name`` from ``x0``.
+    """``trials`` trials of the leg controller ``name``: :func:`leg_spec` built and run.
 
     Args:
         name: Key of :data:`LEG_CONTROLLERS`.
         reference: Trajectory to track.
         duration: Trial length [s].
         trials: Number of trials, ≥ 1.
-        plant: The simulated leg; default the nominal URDF leg on the belt (then a run
-            leaving the URDF's position limits by more than half their range stops with
-            a DivergenceError).
-        gains: The comparison laws' gains.
-        tuning: The PD-SDRE family's tuning (default Table 2).
-        controller_robot: The controller's model when it differs from the plant's (a
-            wrong model); default the shipped URDF.
-        pushes: Force impulses on the URDF plant's frames.
-        x0: Initial state, shape (6,).
-        learning_law: Another learning law for a learning controller's slot instead of
-            rule (27), built on ``controller_robot`` (``ControllerSetup.learning_law``).
-        defer_gain: The PD-SDRE family solves its gain after each command, for the next
-            tick, as the real-time loop runs it (``ControllerSetup.defer_gain``).
-        gain_hold: Ticks between its Riccati solves (``ControllerSetup.gain_hold``).
-        **run_kwargs: ``progress`` (default False), ``on_trial``, ``control_period``
-            [s] (default :data:`~app.trials.CONTROL_PERIOD`; None: the controller
-            inside the integrator) and the simulator's (max_step, sensor, ...).
+        on_trial: Callback per finished trial.
+        simulator: Simulator keywords the spec has no field for, laid over the built
+            experiment's (a benchmark's own device or estimator object, ``output_dt``).
+        **kwargs: :func:`leg_spec`'s (plant, perturbation, gains, tuning, x0, sensor, ...).
 
     Raises:
         ChoiceError: ``name`` is not one of the leg's controllers.
-        ParameterError: ``pushes`` with a ``plant`` other than the URDF leg.
+        ParameterError: An invalid spec (every problem in one message) or plant.
     """
     LEG_CONTROLLERS.entry(name)  # the leg's names, before any model is loaded
-    robot = controller_robot if controller_robot is not None else leg_model()
-    if plant is None:
-        plant_robot = leg_model()
-        plant = RigidBodyPlant(plant_robot, belt(plant_robot))
-        run_kwargs.setdefault("disturbance", push_disturbance(plant_robot, pushes))
-        run_kwargs.setdefault("position_limits", (plant_robot.lower, plant_robot.upper))
-    elif pushes:
-        raise ParameterError("pushes act on the URDF leg; leave plant=None to use them")
-    run_kwargs.setdefault("progress", False)
-    run_kwargs.setdefault("control_period", CONTROL_PERIOD)
-    setup = replace(
-        leg_setup(robot, reference, duration, gains, tuning),
-        learning_law=learning_law,
-        defer_gain=defer_gain,
-        gain_hold=gain_hold,
-    )
-    return run_registered(
-        name,
-        setup,
-        plant,
-        x0,
-        trials,
-        registry=LEG_CONTROLLERS,
-        normalisation=HIP_NORMALISATION,
-        **run_kwargs,
-    ).run
+    experiment = build(leg_spec(name, reference, duration, trials, **kwargs))
+    if simulator:
+        kwargs = {**experiment.simulate_kwargs, **simulator}
+        experiment = replace(experiment, simulate_kwargs=kwargs)
+    return experiment.run(on_trial).run
 
 
 def run_controller(
@@ -256,7 +296,7 @@ def run_controller(
         reference: Trajectory to track.
         duration: Trial length [s].
         iterations: Trials of a learning controller.
-        **kwargs: As :func:`leg_run` (plant, gains, x0, control_period, progress, ...).
+        **kwargs: As :func:`leg_spec` (plant, perturbation, gains, x0, control_period, ...).
     """
     learns = LEG_CONTROLLERS.entry(name).learns
     return leg_run(name, reference, duration, iterations if learns else 1, **kwargs)
@@ -281,8 +321,8 @@ def nominal_experiment(
         learning: With ILC (False: PD-SDRE + SMC, Table 3's second row).
         progress: Progress bar on stderr.
         on_trial: Callback per finished trial.
-        **kwargs: As :func:`leg_run` (x0, control_period, controller_robot, pushes,
-            tuning, max_step, sensor, device, estimator, ...).
+        **kwargs: As :func:`leg_run` (x0, control_period, controller_urdf, pushes,
+            tuning, max_step, sensor, plant, perturbation, simulator, ...).
     """
     return leg_run(
         pd_sdre_name(learning),

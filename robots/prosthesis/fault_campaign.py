@@ -26,11 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.cli.common import command_parser, guarded
+from app.cli.options import add_plant_options
+from app.cli.spec import plant_spec
 from app.output import check_output_dir, write_json, write_results
+from app.spec import PINOCCHIO, PlantSpec
 from app.trials import CONTROL_PERIOD
 from rbc.exceptions import DivergenceError, NonFiniteError
 from rbc.faults import Push, SensorModel
-from rbc.model import RobotModel
 from robots.prosthesis.experiment import nominal_experiment
 from robots.prosthesis.parameters import NOMINAL
 from robots.prosthesis.reference import blended_reference
@@ -115,13 +117,15 @@ def faults(directory: str) -> list[Fault]:
             )
         )
     for scale in (0.8, 1.2):
-        robot = RobotModel.from_urdf(scaled_mass_urdf(scale, directory))
-        out.append(Fault("wrong model (masses)", f"x{scale:g}", {"controller_robot": robot}))
+        path = scaled_mass_urdf(scale, directory)
+        out.append(Fault("wrong model (masses)", f"x{scale:g}", {"controller_urdf": path}))
     return out
 
 
-def run_fault(fault: Fault, reference, duration: float, iterations: int) -> FaultOutcome:
-    """Run one faulty experiment; a divergence or NaN is an outcome, not an error.
+def run_fault(
+    fault: Fault, reference, duration: float, iterations: int, plant: PlantSpec = PINOCCHIO
+) -> FaultOutcome:
+    """Run one faulty experiment on ``plant``; a divergence or NaN is an outcome, not an error.
 
     A fault that cannot act within ``duration`` (a push starting at or after the run's
     end) is not run: its outcome is ``skipped`` with the reason.
@@ -135,7 +139,9 @@ def run_fault(fault: Fault, reference, duration: float, iterations: int) -> Faul
         )
         return FaultOutcome(fault.name, fault.level, False, reason, nan, nan, nan, 0, True)
     try:
-        run = nominal_experiment(reference, duration, iterations, progress=False, **fault.kwargs)
+        run = nominal_experiment(
+            reference, duration, iterations, progress=False, plant=plant, **fault.kwargs
+        )
     except (DivergenceError, NonFiniteError) as exc:
         nan = [float("nan")] * 3
         return FaultOutcome(fault.name, fault.level, False, str(exc), nan, nan, nan, 0)
@@ -153,14 +159,17 @@ def run_fault(fault: Fault, reference, duration: float, iterations: int) -> Faul
 
 
 def campaign(
-    duration: float = 2.4, iterations: int = 3, on_outcome: Callable | None = None
+    duration: float = 2.4,
+    iterations: int = 3,
+    on_outcome: Callable | None = None,
+    plant: PlantSpec = PINOCCHIO,
 ) -> list[FaultOutcome]:
-    """Every fault of :func:`faults` on the blended default reference."""
+    """Every fault of :func:`faults` on the blended default reference, on ``plant``."""
     reference = blended_reference()
     outcomes = []
     with tempfile.TemporaryDirectory() as tmp:
         for fault in faults(tmp):
-            outcome = run_fault(fault, reference, duration, iterations)
+            outcome = run_fault(fault, reference, duration, iterations, plant)
             outcomes.append(outcome)
             if on_outcome is not None:
                 on_outcome(outcome)
@@ -202,6 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--out", metavar="DIR", default=None, help="write faults.json and faults.md here"
     )
+    add_plant_options(parser)
     args = parser.parse_args(argv)
     if not (math.isfinite(args.duration) and args.duration > 0):
         parser.error(f"--duration must be a finite number > 0 s, got {args.duration}")
@@ -217,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
             on_outcome=lambda o: print(
                 f"{o.fault} {o.level}: {'completed' if o.completed else 'stopped'}"
             ),
+            plant=plant_spec(args),
         )
         text = table(outcomes)
         print(text)

@@ -98,6 +98,7 @@ def p_vector(params: ProsthesisParameters = NOMINAL, printed: bool = False) -> n
         ]
     )
 
+
 #: Treadmill belt speed [m/s] (typical walking speed): drawn by the viewer, and the belt
 #: body's speed under MuJoCo's own contact.
 BELT_SPEED = 1.1

@@ -33,6 +33,12 @@ KNEE_RANGE = (-0.35, 2.2)
 #: Grid points per joint of the definiteness check.
 CHECK_POINTS = 41
 
+#: Why a command that changes P1 … P8 runs on this plant only (``--plant mujoco`` refused).
+PLANT_REFUSAL = (
+    "the changed P1…P8 are equation (2)'s analytic plant, which MuJoCo (compiled from the "
+    "URDF) does not have"
+)
+
 
 def scaled_p(scales: Mapping[str, float], params: ProsthesisParameters = NOMINAL) -> np.ndarray:
     """The nominal P vector with some entries multiplied by factors, shape (8,).

@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass
 from operator import attrgetter
 
 from app.cli import common as cli
+from app.cli.options import add_plant_options, refuse_plant
 from app.output import (
     CsvColumn,
     check_output_dir,
@@ -34,6 +35,7 @@ from rbc.simulation import SimulationResult
 from robots.prosthesis.gains import TABLE2_ITERATIONS
 from robots.prosthesis.metrics import METRICS, OUTCOME_COLUMNS, flat_metrics, fmt
 from robots.prosthesis.parameters import P_NAMES
+from robots.prosthesis.plant import PLANT_REFUSAL
 
 #: Controller of section 4.2.
 CONTROLLER = "ilc-pd-sdre-smc"
@@ -88,12 +90,14 @@ class RobustnessRow:
 def run_one(spec: RobustnessSpec) -> RobustnessRow:
     """Run one perturbed plant under ILC + PD-SDRE + SMC (a Dask task)."""
     from robots.prosthesis.experiment import run_controller
-    from robots.prosthesis.plant import PerturbedLegPlant
     from robots.prosthesis.reference import blended_reference
 
-    plant = PerturbedLegPlant.scaled(dict(spec.scales))
     run = run_controller(
-        CONTROLLER, blended_reference(spec.strides), spec.duration, spec.iterations, plant=plant
+        CONTROLLER,
+        blended_reference(spec.strides),
+        spec.duration,
+        spec.iterations,
+        perturbation=dict(spec.scales),
     )
     m = run.final.metrics
     return RobustnessRow(
@@ -238,6 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=",".join(P_NAMES),
         help="comma-separated parameters to change one at a time (default: all of P1…P8)",
     )
+    add_plant_options(p, contact=False)
     cli.add_cluster_options(p)
     cli.add_output_options(p, "robustness.csv, robustness.json and fig3–5 PNGs")
     return p
@@ -248,6 +253,7 @@ def run(args: argparse.Namespace) -> int:
     from robots.prosthesis import figures
 
     cli.check_duration_option(args.duration)
+    refuse_plant(args, PLANT_REFUSAL)
     if args.iterations < 1 or args.single_iterations < 1:
         raise ParameterError("--iterations and --single-iterations must be >= 1")
     if args.out is not None:  # before any run

@@ -20,6 +20,8 @@ from dataclasses import asdict, dataclass
 from operator import attrgetter
 
 from app.cli import common as cli
+from app.cli.options import add_plant_options, refuse_plant
+from app.cli.spec import plant_spec
 from app.output import (
     CsvColumn,
     check_output_dir,
@@ -28,12 +30,13 @@ from app.output import (
     write_results,
 )
 from app.registry import display_label
+from app.spec import PINOCCHIO, PlantSpec
 from rbc.exceptions import ChoiceError, ParameterError
 from robots.prosthesis.experiment import LEG_CONTROLLERS, PAPER_TABLE3, run_controller
 from robots.prosthesis.gains import GAINS, GAINS_SOURCE, TABLE2_ITERATIONS
 from robots.prosthesis.metrics import OUTCOME_COLUMNS, flat_metrics
 from robots.prosthesis.parameters import P_NAMES
-from robots.prosthesis.plant import PerturbedLegPlant
+from robots.prosthesis.plant import PLANT_REFUSAL
 from robots.prosthesis.reference import blended_reference
 
 #: Table 3's metrics: (our key, paper key, label).
@@ -120,6 +123,7 @@ def run_table(
     progress: bool = False,
     log=None,
     perturbation: dict[str, float] | None = None,
+    plant: PlantSpec = PINOCCHIO,
 ) -> list[Table3Row]:
     """Run every controller in ``names`` and collect the rows (in order).
 
@@ -133,15 +137,22 @@ def run_table(
         perturbation: Plant parameter factors, e.g. ``{"P1": 1.3}``: every controller
             then runs on :class:`~robots.prosthesis.plant.PerturbedLegPlant` (equation (2)
             with the perturbed P) while keeping the nominal model. None: nominal URDF plant.
+        plant: The simulated leg's engine (Pinocchio or MuJoCo).
     """
     reference = blended_reference(strides)
     duration = reference.duration if duration is None else duration
     rows = []
     for name in names:
         e = LEG_CONTROLLERS.entry(name)
-        plant = None if not perturbation else PerturbedLegPlant.scaled(perturbation)
         run = run_controller(
-            name, reference, duration, iterations, gains=GAINS, progress=progress, plant=plant
+            name,
+            reference,
+            duration,
+            iterations,
+            gains=GAINS,
+            progress=progress,
+            perturbation=perturbation,
+            plant=plant,
         )
         m = run.final.metrics
         rows.append(
@@ -237,6 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run every controller on a plant whose P_i are scaled by these factors "
         "('all=1.3' scales P1…P8); the controllers keep the nominal model",
     )
+    add_plant_options(p)
     cli.add_output_options(
         p, "table3.csv, table3.json and table3.md", quiet="no progress lines on stderr"
     )
@@ -255,8 +267,16 @@ def run(args: argparse.Namespace) -> int:
         check_output_dir(args.out)
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     perturbation = parse_perturbation(args.perturb)
+    if perturbation:
+        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
     rows = run_table(
-        names, args.duration, args.iterations, args.strides, log=log, perturbation=perturbation
+        names,
+        args.duration,
+        args.iterations,
+        args.strides,
+        log=log,
+        perturbation=perturbation,
+        plant=plant_spec(args),
     )
     text = markdown(rows)
     print(text)

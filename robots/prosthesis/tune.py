@@ -30,7 +30,6 @@ import numpy as np
 
 from app.registry import ComparisonGains
 from rbc.exceptions import NonFiniteError, RbcError
-from rbc.simulation import Plant
 from robots.prosthesis.experiment import run_controller
 from robots.prosthesis.gains import GAINS
 from robots.prosthesis.parameters import P_NAMES
@@ -76,10 +75,12 @@ def tuning_cost(metrics) -> float:
     return tracking + EFFORT_WEIGHT * effort + SATURATION_WEIGHT * max(metrics.saturation_fraction)
 
 
-def _cost(name: str, gains: ComparisonGains, plant: Plant | None = None) -> float:
+def _cost(name: str, gains: ComparisonGains, perturbation: dict | None = None) -> float:
     reference = blended_reference(strides=1)
     try:
-        run = run_controller(name, reference, TUNING_DURATION, 1, plant=plant, gains=gains)
+        run = run_controller(
+            name, reference, TUNING_DURATION, 1, perturbation=perturbation, gains=gains
+        )
     except (NonFiniteError, RbcError):
         return float("inf")
     return tuning_cost(run.final.metrics)
@@ -105,10 +106,10 @@ def _search_bandwidth(name: str, field: str, base: ComparisonGains, log) -> tupl
     return best_w
 
 
-def _search_scalar(name: str, field: str, grid, base: ComparisonGains, log, plant=None) -> float:
+def _search_scalar(name: str, field: str, grid, base: ComparisonGains, log) -> float:
     best_v, best_j = grid[0], np.inf
     for value in grid:
-        j = _cost(name, replace(base, **{field: value}), plant)
+        j = _cost(name, replace(base, **{field: value}))
         log(f"{name} {field}={value} J={j:.5g}")
         if j < best_j:
             best_v, best_j = value, j
@@ -121,9 +122,7 @@ def tune_adaptation(g: ComparisonGains, log: Callable[[str], None] = print) -> C
     Minimises J(nominal) + J(+30 %) over :data:`PHI_GRID` × :data:`DEADZONE_GRID` ×
     :data:`GAMMA_GRID` with the bandwidth of ``g``; ties keep the earlier grid value.
     """
-    from robots.prosthesis.plant import PerturbedLegPlant
-
-    heavy = PerturbedLegPlant.scaled({name: 1.3 for name in P_NAMES})
+    heavy = {name: 1.3 for name in P_NAMES}
     best = (np.inf, g)
     for phi in PHI_GRID:
         for deadzone in DEADZONE_GRID:

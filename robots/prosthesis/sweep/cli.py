@@ -15,11 +15,13 @@ from collections.abc import Sequence
 from dataclasses import asdict
 
 from app.cli import common as cli
+from app.cli.options import add_plant_options, refuse_plant
 from app.output import check_output_dir, write_csv, write_json, write_results
 from rbc.exceptions import ParameterError
 from robots.prosthesis.experiment import LEG_CONTROLLERS
 from robots.prosthesis.metrics import METRICS
 from robots.prosthesis.parameters import P_NAMES
+from robots.prosthesis.plant import PLANT_REFUSAL
 from robots.prosthesis.sweep.plots import histogram_figure
 from robots.prosthesis.sweep.running import SweepRow, run_batch, run_sample
 from robots.prosthesis.sweep.sampling import specs
@@ -77,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="step all plants together in this process (vectorised; PD-SDRE controllers)",
     )
+    add_plant_options(p, contact=False)
     cli.add_cluster_options(p)
     cli.add_output_options(p, "sweep.csv, sweep.json and sweep_histogram.png")
     return p
@@ -86,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the sweep described by parsed ``args``; returns the exit status."""
     LEG_CONTROLLERS.entry(args.controller)
     cli.check_duration_option(args.duration)
+    refuse_plant(args, PLANT_REFUSAL)
     if args.iterations < 1:
         raise ParameterError(f"--iterations must be >= 1, got {args.iterations}")
     if args.samples < 1:

@@ -53,11 +53,12 @@ def refused_row(spec: SweepSpec, reason: str) -> SweepRow:
 def run_sample(spec: SweepSpec) -> SweepRow:
     """Run one random plant (a Dask task; also called serially)."""
     from robots.prosthesis.experiment import run_controller
+    from robots.prosthesis.parameters import P_NAMES
     from robots.prosthesis.plant import PerturbedLegPlant
     from robots.prosthesis.reference import blended_reference
 
     try:
-        plant = PerturbedLegPlant(spec.plant_p())
+        PerturbedLegPlant(spec.plant_p())  # refused before any run: an indefinite M_P
     except ParameterError as exc:
         return refused_row(spec, str(exc))
     run = run_controller(
@@ -65,7 +66,7 @@ def run_sample(spec: SweepSpec) -> SweepRow:
         blended_reference(spec.strides),
         spec.duration,
         spec.iterations,
-        plant=plant,
+        perturbation=dict(zip(P_NAMES, spec.factors(), strict=True)),
     )
     m = run.final.metrics
     return SweepRow(
