@@ -26,6 +26,7 @@ import numpy as np
 
 from app.cli import common as cli
 from app.cli.common import OneLineParser, guarded
+from app.cli.options import add_plant_options, refuse_plant
 from app.device_tuning import added_delay, device_tuning, loop_margins
 from app.output import check_output_dir, json_text, write_json, write_results
 from app.registry import build_controller
@@ -38,7 +39,7 @@ from rbc.trajectory import BlendedTrajectory
 from robots.prosthesis.experiment import TABLE2, belt, leg_model, leg_setup, pd_sdre_name
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
-from robots.prosthesis.plant import PerturbedLegPlant
+from robots.prosthesis.plant import PLANT_REFUSAL, PerturbedLegPlant
 from robots.prosthesis.reference import BLEND_TIME, default_reference
 
 ESTIMATOR_LABELS = {
@@ -328,6 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="processes running rows side by side (default: %(default)s; tick "
         "times are measured under that load, see bench/ for clean ones)",
     )
+    add_plant_options(p, contact=False)
     cli.add_output_options(p, "table.md, rows.json and estimates.png", None, "the rows as JSON")
     return p
 
@@ -338,6 +340,7 @@ def _run_row(args: tuple[Case, bool]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Run every row and print the table."""
+    refuse_plant(args, "half the rows are the all-P +30 % plant: " + PLANT_REFUSAL)
     if args.out is not None:
         check_output_dir(args.out)
     todo = cases(args.iterations, args.strides, args.fault_iterations)

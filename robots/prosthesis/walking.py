@@ -23,6 +23,9 @@ import sys
 from dataclasses import replace
 
 from app.cli import common as cli
+from app.cli.options import add_plant_options, refuse_plant
+from app.cli.spec import plant_spec
+from app.definition import mujoco_plant
 from app.figures import stride_curve_figure
 from app.learning import (
     LEARNING_DEFAULTS,
@@ -34,6 +37,7 @@ from app.learning import (
 )
 from app.output import check_output_dir, write_json, write_results
 from app.registry import build_controller
+from app.spec import PINOCCHIO, PlantSpec
 from app.trials import CONTROL_PERIOD
 from app.tuning import Tuning
 from app.walking import WalkRun, walk
@@ -51,8 +55,8 @@ from robots.prosthesis.experiment import (
     pd_sdre_name,
 )
 from robots.prosthesis.gains import TABLE2
-from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
-from robots.prosthesis.plant import PerturbedLegPlant
+from robots.prosthesis.parameters import BELT_SPEED, HIP_NORMALISATION, X_INITIAL
+from robots.prosthesis.plant import PLANT_REFUSAL, PerturbedLegPlant
 from robots.prosthesis.reference import BLEND_TIME, blended_reference, default_reference
 from robots.prosthesis.table3 import parse_perturbation
 
@@ -140,6 +144,7 @@ def leg_walk(
     controller_urdf: str | None = None,
     tuning: Tuning = TABLE2,
     device: DeviceModel | None = None,
+    plant: PlantSpec = PINOCCHIO,
     **simulate_kwargs,
 ) -> WalkRun:
     """Walk the leg ``strides`` strides under ``law`` in one run from x_initial.
@@ -159,6 +164,7 @@ def leg_walk(
         tuning: The PD-SDRE family's tuning (default Table 2; e.g. device-aware gains).
         device: The device between plant and law (its lag and delay also enter the
             error-driven design), or None for ideal sensing and actuation.
+        plant: The simulated leg's engine (MuJoCo: the URDF leg on its moving belt).
         **simulate_kwargs: Passed to the simulator (``estimator``, ``sensor``, ...).
 
     Raises:
@@ -166,6 +172,8 @@ def leg_walk(
     """
     if law not in LAWS:
         raise ChoiceError("walking law", law, LAWS)
+    if perturbation and plant.engine != "pinocchio":
+        raise ParameterError(f"perturbation with plant.engine {plant.engine!r}: {PLANT_REFUSAL}")
     if int(strides) != strides or strides < 1:
         raise ParameterError(f"strides must be a whole number >= 1, got {strides!r}")
     if base is None and blend > 0:
@@ -195,11 +203,13 @@ def leg_walk(
         controller = build_controller(law, setup, LEG_CONTROLLERS)
     plant_robot = leg_model()
     if perturbation:
-        plant = PerturbedLegPlant.scaled(perturbation)
+        simulated = PerturbedLegPlant.scaled(perturbation)
+    elif plant.engine == "mujoco":
+        simulated = mujoco_plant(plant, plant_robot, belt(plant_robot), BELT_SPEED)
     else:
-        plant = RigidBodyPlant(plant_robot, belt(plant_robot))
+        simulated = RigidBodyPlant(plant_robot, belt(plant_robot))
     return walk(
-        plant,
+        simulated,
         controller,
         reference,
         X_INITIAL,
@@ -281,6 +291,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ilc-start", choices=STARTS, default="zero",
                    help="error-driven memory before stride 1: zero, or the model's D_d "
                    "(default: %(default)s)")  # fmt: skip
+    add_plant_options(p)
     cli.add_output_options(p, "walking.json and learning_curve_strides.png", "no progress lines")
     return p
 
@@ -293,6 +304,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_dir(args.out)
     perturbation = parse_perturbation(args.perturb)
+    if perturbation:
+        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
     sensor = SensorModel(args.noise_q, args.noise_v, seed=args.seed)
     runs: dict[str, WalkRun] = {}
     for name in names:
@@ -302,6 +315,7 @@ def run(args: argparse.Namespace) -> int:
             perturbation=perturbation,
             sensor=sensor,
             learning_options=LearningOptions(start=args.ilc_start),
+            plant=plant_spec(args),
         )
         if not args.quiet:
             print(f"{law_label(name)}: {args.strides} strides walked", file=sys.stderr, flush=True)
