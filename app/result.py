@@ -73,6 +73,20 @@ def estimation_metrics(run: LearningRun | WalkRun, device, estimator: str) -> di
     }
 
 
+#: Parts of the experiment a result gives by name (result name → Experiment field):
+#: ``robot`` the controller's model, ``reference`` the trajectory, ``controller`` the law
+#: after its last trial, ``controller_name`` its registry name, ``x0`` the initial state
+#: (2n,), ``tuning`` the gains used.
+FROM_EXPERIMENT = {
+    "robot": "robot",
+    "reference": "reference",
+    "controller": "law",
+    "controller_name": "controller_name",
+    "x0": "x0",
+    "tuning": "tuning",
+}
+
+
 @dataclass(frozen=True)
 class ExperimentResult:
     """What :func:`app.build.run` returns.
@@ -81,40 +95,18 @@ class ExperimentResult:
         experiment: The experiment that ran (spec, models, law after its last trial, ...).
         run: The trials (:class:`~app.trials.LearningRun`) or the walk
             (:class:`~app.walking.WalkRun`).
+        robot, reference, controller, controller_name, x0, tuning: The experiment's
+            (:data:`FROM_EXPERIMENT`).
     """
 
     experiment: Experiment
     run: LearningRun | WalkRun
 
-    @property
-    def robot(self):
-        """The controller's model."""
-        return self.experiment.robot
-
-    @property
-    def reference(self):
-        """The trajectory tracked."""
-        return self.experiment.reference
-
-    @property
-    def controller(self):
-        """The control law (after its last trial)."""
-        return self.experiment.law
-
-    @property
-    def controller_name(self) -> str:
-        """Registry name of the law."""
-        return self.experiment.controller_name
-
-    @property
-    def x0(self):
-        """The initial state, shape (2n,)."""
-        return self.experiment.x0
-
-    @property
-    def tuning(self):
-        """The gains used."""
-        return self.experiment.tuning
+    def __getattr__(self, name: str):
+        """The experiment's parts by the names of :data:`FROM_EXPERIMENT`."""
+        if name in FROM_EXPERIMENT:
+            return getattr(self.experiment, FROM_EXPERIMENT[name])
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     @property
     def walked(self) -> bool:

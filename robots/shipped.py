@@ -11,6 +11,7 @@ and ``robots/<name>/data/reference.csv`` (:meth:`ShippedRobot.generate`), and
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +86,14 @@ class ShippedRobot:
             },
             argv,
         )
+
+    def track_main(self, description: str):
+        """The ``main(argv=None) -> int`` of ``python -m robots.<name>.run`` (:meth:`track`).
+
+        Args:
+            description: The command's module docstring; its first line is the description.
+        """
+        return functools.partial(self.track, description.splitlines()[0])
 
     def track(self, description: str, argv: list[str] | None = None) -> int:
         """``python -m robots.<name>.run``: ``app.track`` with the shipped files as defaults.

@@ -22,7 +22,7 @@ from __future__ import annotations
 import argparse
 from typing import NamedTuple
 
-from app.cli.common import add_noise_options
+from app.cli.common import add_cluster_options, add_noise_options, add_output_options
 from app.learning import LEARNING_KINDS, STARTS, STRIKES
 from app.spec import ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
 from estimators import NAMES as ESTIMATORS
@@ -57,28 +57,27 @@ OFFLINE = Defaults("offline", "ideal", "ideal", "nominal", "tick")
 REALTIME = Defaults("real-time", "osl", "ekf", "device", "deferred")
 
 
-def parse_spike(text: str) -> Spike:
-    """``JOINT,T,STEPS`` → :class:`rbc.device.Spike` (argparse ``type``)."""
+def _triple(text: str, make, fields: str, what: str):
+    """``JOINT,A,B`` → ``make(int(JOINT), float(A), float(B))`` (argparse's error otherwise)."""
     parts = text.split(",")
     if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected JOINT,T,STEPS, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {fields}, got {text!r}")
     try:
-        return Spike(int(parts[0]), float(parts[1]), float(parts[2]))
-    except ValueError:
+        return make(int(parts[0]), float(parts[1]), float(parts[2]))
+    except (ValueError, ParameterError) as exc:
         raise argparse.ArgumentTypeError(
-            f"bad spike {text!r}: JOINT is an index, T and STEPS numbers"
+            f"bad {what} {text!r}: JOINT is an index, the others numbers ({exc})"
         ) from None
+
+
+def parse_spike(text: str) -> Spike:
+    """``JOINT,T,STEPS`` → :class:`rbc.device.Spike` (argparse ``type``)."""
+    return _triple(text, Spike, "JOINT,T,STEPS", "spike")
 
 
 def parse_stuck(text: str) -> StuckEncoder:
     """``JOINT,T,DUR`` → :class:`rbc.device.StuckEncoder` (argparse ``type``)."""
-    parts = text.split(",")
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected JOINT,T,DUR, got {text!r}")
-    try:
-        return StuckEncoder(int(parts[0]), float(parts[1]), float(parts[2]))
-    except (ValueError, ParameterError) as exc:
-        raise argparse.ArgumentTypeError(f"bad stuck encoder {text!r}: {exc}") from None
+    return _triple(text, StuckEncoder, "JOINT,T,DUR", "stuck encoder")
 
 
 def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own tuning") -> None:
@@ -246,11 +245,21 @@ def add_experiment_options(
     parser: argparse.ArgumentParser,
     defaults: Defaults = OFFLINE,
     nominal: str = "the robot's own tuning",
+    plant: bool = False,
 ) -> None:
-    """The device model, the estimator and the gains: every shared option of an experiment."""
+    """The device model, the estimator and the gains: every shared option of an experiment.
+
+    Args:
+        parser: The command's parser.
+        defaults: The command's kind.
+        nominal: What ``--gains nominal`` is for this command's robot(s).
+        plant: Add ``--plant`` and ``--mujoco-contact`` (:func:`add_plant_options`).
+    """
     g = add_device_options(parser, defaults)
     add_estimator_option(g, defaults)
     add_gain_options(g, defaults, nominal)
+    if plant:
+        add_plant_options(parser)
 
 
 def add_plant_options(parser, contact: bool = True) -> None:
@@ -278,6 +287,18 @@ def add_plant_options(parser, contact: bool = True) -> None:
         )
 
 
+def add_sweep_options(parser: argparse.ArgumentParser, files: str) -> None:
+    """A command running many plants: ``--plant``, the Dask options and the outputs.
+
+    Args:
+        parser: The command's parser.
+        files: What ``--out`` writes, for its help.
+    """
+    add_plant_options(parser, contact=False)
+    add_cluster_options(parser)
+    add_output_options(parser, files)
+
+
 def refuse_plant(args: argparse.Namespace, why: str) -> None:
     """Refuse ``--plant`` other than pinocchio in one line where it has no meaning.
 
@@ -301,13 +322,10 @@ def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strike
         The argparse option group (a command may add its own walking options to it).
     """
     w = parser.add_argument_group("learning and continuous walking")
-    w.add_argument(
-        "--learning",
-        choices=LEARNING_KINDS,
-        default="paper",
-        help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride with "
-        "--walk), 'error' = error-driven ILC across strides (controllers.error_ilc)",
-    )
+    w.add_argument("--learning", choices=LEARNING_KINDS, default="paper",
+                   help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride "
+                   "with --walk), 'error' = error-driven ILC across strides "
+                   "(controllers.error_ilc)")  # fmt: skip
     w.add_argument("--walk", type=int, default=None, metavar="STRIDES", help=walk_help)
     w.add_argument(
         "--ilc-gain",

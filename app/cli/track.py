@@ -23,7 +23,6 @@ from app.cli.options import (
     OFFLINE,
     add_experiment_options,
     add_learning_options,
-    add_plant_options,
     add_viewer_options,
     estimation_line,
 )
@@ -96,8 +95,7 @@ def build_parser(
         "(--iterations does not apply)",
         "heel strikes from the contact force with --contact-frame (else the reference's phase)",
     )
-    add_experiment_options(p, OFFLINE, "the tuning rule of app/tuning.py (or --tuning)")
-    add_plant_options(p)
+    add_experiment_options(p, OFFLINE, "the tuning rule of app/tuning.py (or --tuning)", plant=True)
     add_viewer_options(p)
     add_contact_options(p)
     return p

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 from operator import attrgetter
 
 from app.cli import common as cli
-from app.cli.options import add_plant_options, refuse_plant
+from app.cli.options import add_sweep_options, refuse_plant
 from app.output import (
     CsvColumn,
     check_output_dir,
@@ -242,9 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=",".join(P_NAMES),
         help="comma-separated parameters to change one at a time (default: all of P1…P8)",
     )
-    add_plant_options(p, contact=False)
-    cli.add_cluster_options(p)
-    cli.add_output_options(p, "robustness.csv, robustness.json and fig3–5 PNGs")
+    add_sweep_options(p, "robustness.csv, robustness.json and fig3–5 PNGs")
     return p
 
 

@@ -19,7 +19,6 @@ from app.cli.options import (
     OFFLINE,
     add_experiment_options,
     add_learning_options,
-    add_plant_options,
     add_viewer_options,
     estimation_line,
 )
@@ -122,8 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the controller's model from another URDF than the plant's (a wrong model)",
     )
-    add_experiment_options(p, OFFLINE, "Table 2")
-    add_plant_options(p)
+    add_experiment_options(p, OFFLINE, "Table 2", plant=True)
     add_viewer_options(p)
     return p
 

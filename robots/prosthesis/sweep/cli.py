@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 
 from app.cli import common as cli
-from app.cli.options import add_plant_options, refuse_plant
+from app.cli.options import add_sweep_options, refuse_plant
 from app.output import check_output_dir, write_csv, write_json, write_results
 from rbc.exceptions import ParameterError
 from robots.prosthesis.experiment import LEG_CONTROLLERS
@@ -50,14 +50,8 @@ CSV_HEADER = ("index", *P_NAMES, *METRICS, "saturated", "recoveries", "refused")
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
     p = cli.command_parser("robots.prosthesis.sweep", __doc__.splitlines()[0])
-    p.add_argument(
-        "--samples",
-        "-n",
-        type=int,
-        default=16,
-        metavar="N",
-        help="random plants (default: %(default)s)",
-    )
+    p.add_argument("--samples", "-n", type=int, default=16, metavar="N",
+                   help="random plants (default: %(default)s)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="base seed, >= 0 (default: %(default)s)")
     p.add_argument(
         "--spread",
@@ -79,9 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="step all plants together in this process (vectorised; PD-SDRE controllers)",
     )
-    add_plant_options(p, contact=False)
-    cli.add_cluster_options(p)
-    cli.add_output_options(p, "sweep.csv, sweep.json and sweep_histogram.png")
+    add_sweep_options(p, "sweep.csv, sweep.json and sweep_histogram.png")
     return p
 
 
