@@ -94,6 +94,47 @@ def offline_run(args, reference):
     return run.final.result
 
 
+def print_text(args, out: dict, s, floor, frame) -> None:
+    """The report of :func:`main` as text (``out``: its numbers, ``s``: the loop's summary)."""
+    load_before, load_after = out["load_average_before"], out["load_average_after"]
+    cpu, wall = out["loop_process_cpu_s"], out["wall_s"]
+    print(
+        f"load average before {load_before}, after {load_after} on {os.cpu_count()} CPUs; "
+        f"SCHED_FIFO {args.priority}; CPUs loop/device {args.cpu}/{args.device_cpu}"
+    )
+    print(
+        f"{s.ticks} ticks run of {round(args.duration / args.period)}; trips: "
+        + "; ".join(f"{t['rule']} at {t['t']:.3f} s ({t['detail']})" for t in s.trips)
+    )
+    print("loop period [us]  p50 {p50:8.1f}  p99 {p99:8.1f}  max {max:8.1f}".format(**s.period_us))
+    print("tick compute [us] p50 {p50:8.1f}  p99 {p99:8.1f}  max {max:8.1f}".format(**s.compute_us))
+    print(
+        f"missed deadlines {s.missed} (device held {s.device_late}), late {s.late}, skipped "
+        f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks"
+    )
+    if floor is not None:
+        print(
+            f"platform floor ({args.probe:g} s of a do-nothing sleeper, same CPU and priority, "
+            f"just before): late p50 {floor.p50_us:.1f}  p99 {floor.p99_us:.1f}  p99.9 "
+            f"{floor.p999_us:.1f}  max {floor.max_us:.1f} us; {floor.over_period} wake-ups "
+            f"more than a period late ({100 * floor.over_period_fraction:.3f} %) in "
+            f"{floor.stalls} stalls"
+        )
+    print("RMSE real time     " + "  ".join(f"{x:.4g}" for x in s.rmse))
+    if "rmse_offline" in out:
+        print(
+            "RMSE offline       "
+            + "  ".join(f"{x:.4g}" for x in out["rmse_offline"])
+            + f"   (over its first {out['offline_span_s']:.3f} s)"
+        )
+        print("ratio              " + "  ".join(f"{x:.3f}" for x in out["rmse_ratio"]))
+    print(f"loop process CPU {cpu:.1f} s over {wall:.1f} s of wall time (start-up included)")
+    print(
+        f"flight log: {len(frame)} rows x {frame.shape[1]} columns read back with pandas, "
+        f"{out['log_mb_per_minute']:.2f} MB per minute"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0],
@@ -171,41 +212,7 @@ def main() -> None:
     if args.json:
         print(json.dumps(out, indent=2, default=float))
         return
-    print(
-        f"load average before {load_before}, after {load_after} on {os.cpu_count()} CPUs; "
-        f"SCHED_FIFO {args.priority}; CPUs loop/device {args.cpu}/{args.device_cpu}"
-    )
-    print(
-        f"{s.ticks} ticks run of {round(args.duration / args.period)}; trips: "
-        + "; ".join(f"{t['rule']} at {t['t']:.3f} s ({t['detail']})" for t in s.trips)
-    )
-    print("loop period [us]  p50 {p50:8.1f}  p99 {p99:8.1f}  max {max:8.1f}".format(**s.period_us))
-    print("tick compute [us] p50 {p50:8.1f}  p99 {p99:8.1f}  max {max:8.1f}".format(**s.compute_us))
-    print(
-        f"missed deadlines {s.missed} (device held {s.device_late}), late {s.late}, skipped "
-        f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks"
-    )
-    if floor is not None:
-        print(
-            f"platform floor ({args.probe:g} s of a do-nothing sleeper, same CPU and priority, "
-            f"just before): late p50 {floor.p50_us:.1f}  p99 {floor.p99_us:.1f}  p99.9 "
-            f"{floor.p999_us:.1f}  max {floor.max_us:.1f} us; {floor.over_period} wake-ups "
-            f"more than a period late ({100 * floor.over_period_fraction:.3f} %) in "
-            f"{floor.stalls} stalls"
-        )
-    print("RMSE real time     " + "  ".join(f"{x:.4g}" for x in s.rmse))
-    if "rmse_offline" in out:
-        print(
-            "RMSE offline       "
-            + "  ".join(f"{x:.4g}" for x in out["rmse_offline"])
-            + f"   (over its first {out['offline_span_s']:.3f} s)"
-        )
-        print("ratio              " + "  ".join(f"{x:.3f}" for x in out["rmse_ratio"]))
-    print(f"loop process CPU {cpu:.1f} s over {wall:.1f} s of wall time (start-up included)")
-    print(
-        f"flight log: {len(frame)} rows x {frame.shape[1]} columns read back with pandas, "
-        f"{out['log_mb_per_minute']:.2f} MB per minute"
-    )
+    print_text(args, out, s, floor, frame)
 
 
 if __name__ == "__main__":

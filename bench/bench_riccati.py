@@ -98,6 +98,37 @@ def _time_calls(
     return times, out
 
 
+def _print_gait_table(best, outputs, pairs, refs, dt: float, repeats: int) -> None:
+    """The gait table's lines: time, speed-up, error against the reference, failures."""
+    count = len(pairs)
+    scipy_raised = [i for i, X in enumerate(outputs["scipy"]) if X is None]
+
+    print(
+        f"CARE along the gait: {count} states of a default nominal trial, {dt * 1e3:g} ms "
+        f"apart; one BLAS thread; best of {repeats} interleaved replays"
+    )
+    print("Q = diag(1e13, 1e11, 1e11, 1e6, 1e5, 5e5), R = 0.1 I; reference = scaled scipy + 2 NK")
+    print(f"scipy raised at {len(scipy_raised)} of {count} states")
+    scipy_med = float(np.median(best["scipy"]))
+    print(
+        f"{'solver':22s} {'median µs':>10s} {'p90 µs':>8s} {'scipy/this':>10s} "
+        f"{'max rel err':>12s} {'max resid':>10s} {'failures':>8s}"
+    )
+    for name, times in best.items():
+        errs, resids, fails = [], [], 0
+        for (A, B), X, ref in zip(pairs, outputs[name], refs, strict=True):
+            if X is None:
+                fails += 1
+                continue
+            errs.append(np.linalg.norm(X - ref) / np.linalg.norm(ref))
+            resids.append(care_residual(A, B, Q_LEG, R_LEG, X))
+        med = float(np.median(times))
+        print(
+            f"{name:22s} {med:10.1f} {np.percentile(times, 90):8.1f} {scipy_med / med:10.1f} "
+            f"{max(errs, default=np.nan):12.2e} {max(resids, default=np.nan):10.2e} {fails:8d}"
+        )
+
+
 def run_gait(duration: float | None, repeats: int) -> None:
     """The gait table: every solver on the same states, interleaved, best of ``repeats``."""
     robot = RobotModel.from_urdf(str(REPO / "urdf" / "prosthesis.urdf"))
@@ -108,7 +139,6 @@ def run_gait(duration: float | None, repeats: int) -> None:
     count = len(pairs)
     refs = [reference_care(A, B, Q_LEG, R_LEG) for A, B in pairs]
     first = solve_care(*pairs[0], Q_LEG, R_LEG).X  # tick 0 is a cold solve for everyone
-    scipy_raised: list[int] = []
 
     def scipy_solve(i: int) -> np.ndarray | None:
         A, B = pairs[i]
@@ -170,32 +200,7 @@ def run_gait(duration: float | None, repeats: int) -> None:
             if name not in best or np.median(times) < np.median(best[name]):
                 best[name] = times
             outputs[name] = out
-    scipy_raised = [i for i, X in enumerate(outputs["scipy"]) if X is None]
-
-    print(
-        f"CARE along the gait: {count} states of a default nominal trial, {dt * 1e3:g} ms "
-        f"apart; one BLAS thread; best of {repeats} interleaved replays"
-    )
-    print("Q = diag(1e13, 1e11, 1e11, 1e6, 1e5, 5e5), R = 0.1 I; reference = scaled scipy + 2 NK")
-    print(f"scipy raised at {len(scipy_raised)} of {count} states")
-    scipy_med = float(np.median(best["scipy"]))
-    print(
-        f"{'solver':22s} {'median µs':>10s} {'p90 µs':>8s} {'scipy/this':>10s} "
-        f"{'max rel err':>12s} {'max resid':>10s} {'failures':>8s}"
-    )
-    for name, times in best.items():
-        errs, resids, fails = [], [], 0
-        for (A, B), X, ref in zip(pairs, outputs[name], refs, strict=True):
-            if X is None:
-                fails += 1
-                continue
-            errs.append(np.linalg.norm(X - ref) / np.linalg.norm(ref))
-            resids.append(care_residual(A, B, Q_LEG, R_LEG, X))
-        med = float(np.median(times))
-        print(
-            f"{name:22s} {med:10.1f} {np.percentile(times, 90):8.1f} {scipy_med / med:10.1f} "
-            f"{max(errs, default=np.nan):12.2e} {max(resids, default=np.nan):10.2e} {fails:8d}"
-        )
+    _print_gait_table(best, outputs, pairs, refs, dt, repeats)
     gain.reset()
     for i in range(count):
         gain.solve(M_inv[i], terms[i].C)
