@@ -20,51 +20,37 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 
+from app.build import run as run_spec
 from app.cli import common as cli
 from app.cli.options import add_plant_options, refuse_plant
 from app.cli.spec import plant_spec
-from app.definition import mujoco_plant
 from app.figures import stride_curve_figure
-from app.learning import (
-    LEARNING_DEFAULTS,
-    LEARNING_KINDS,
-    STARTS,
-    LearningOptions,
-    build_learning,
-    walking_period,
-)
+from app.learning import LEARNING_DEFAULTS, LEARNING_KINDS, STARTS, LearningOptions
 from app.output import check_output_dir, write_json, write_results
-from app.registry import build_controller
-from app.spec import PINOCCHIO, PlantSpec
+from app.spec import (
+    PINOCCHIO,
+    ControllerSpec,
+    DeviceSpec,
+    ExperimentSpec,
+    LearningSpec,
+    PlantSpec,
+    ReferenceSpec,
+    RobotSpec,
+    TimingSpec,
+)
 from app.trials import CONTROL_PERIOD
 from app.tuning import Tuning
-from app.walking import WalkRun, walk
-from rbc.device import DeviceModel
+from app.walking import WalkRun
 from rbc.exceptions import ChoiceError, ParameterError
-from rbc.faults import Push, SensorModel, push_disturbance
-from rbc.model import RobotModel
-from rbc.simulation import RigidBodyPlant
-from rbc.trajectory import BlendedTrajectory, Trajectory
-from robots.prosthesis.experiment import (
-    LEG_CONTROLLERS,
-    belt,
-    leg_model,
-    leg_setup,
-    pd_sdre_name,
-)
+from rbc.faults import Push, SensorModel
+from rbc.trajectory import Trajectory
+from robots.prosthesis.definition import JOINTS, LEARNING_LABELS, LEG
+from robots.prosthesis.experiment import LEG_CONTROLLERS, pd_sdre_name
 from robots.prosthesis.gains import TABLE2
-from robots.prosthesis.parameters import BELT_SPEED, HIP_NORMALISATION, X_INITIAL
-from robots.prosthesis.plant import PLANT_REFUSAL, PerturbedLegPlant
-from robots.prosthesis.reference import BLEND_TIME, blended_reference, default_reference
+from robots.prosthesis.plant import PLANT_REFUSAL
+from robots.prosthesis.reference import BLEND_TIME
 from robots.prosthesis.table3 import parse_perturbation
-
-#: Learning laws on the PD-SDRE + SMC stack, by name.
-LEARNING_LABELS = {
-    "error": "Error-driven ILC + PD-SDRE + SMC",
-    "paper": "Rule (27) per stride + PD-SDRE + SMC",
-}
 
 #: Laws that can walk: the learning ones and the registry's non-learning ones.
 LAWS = (*LEARNING_KINDS, *(name for name, e in LEG_CONTROLLERS.items() if not e.learns))
@@ -72,65 +58,13 @@ LAWS = (*LEARNING_KINDS, *(name for name, e in LEG_CONTROLLERS.items() if not e.
 #: What ``python -m robots.prosthesis.walking`` compares by default.
 DEFAULT_LAWS = ("error", "paper", "computed-torque", "adaptive-impedance")
 
-#: Joint names for the figure.
-JOINTS = ("hip", "thigh", "knee")
-
 
 def law_label(name: str) -> str:
     """Display name of a walking law."""
     return LEARNING_LABELS[name] if name in LEARNING_LABELS else LEG_CONTROLLERS[name].label
 
 
-def leg_learning(
-    kind: str,
-    robot: RobotModel,
-    reference: Trajectory,
-    duration: float,
-    tuning: Tuning,
-    options: LearningOptions,
-    *,
-    dt: float,
-    device: DeviceModel | None,
-):
-    """The stride learning ``kind`` of :func:`app.learning.build_learning` for the leg.
-
-    The law is the PD-SDRE + SMC stack on ``robot`` with ``tuning``; the error-driven
-    design linearises a copy of it on its own model from the same URDF, the belt under
-    the foot.
-
-    Args:
-        kind: One of :data:`app.learning.LEARNING_KINDS`.
-        robot: The controller's model of the leg.
-        reference: The (blended) periodic gait.
-        duration: Run length [s].
-        tuning: The PD-SDRE family's tuning.
-        options: The stride clock and the error-driven design's settings.
-        dt: Controller period [s].
-        device: The device between plant and law, or None.
-
-    Returns:
-        (the learning law, the design for ``"error"`` or None).
-    """
-    design_law = None
-    if kind == "error":  # only the error-driven design linearises a copy of the law
-        design_law = build_controller(
-            pd_sdre_name(False),
-            leg_setup(RobotModel.from_urdf(robot.path), reference, duration, tuning=tuning),
-            LEG_CONTROLLERS,
-        )
-    return build_learning(
-        kind,
-        robot,
-        reference,
-        options,
-        design_law=design_law,
-        contact=belt(robot),
-        dt=dt,
-        device=device,
-    )
-
-
-def leg_walk(
+def walk_spec(
     law: str,
     strides: int,
     *,
@@ -143,11 +77,9 @@ def leg_walk(
     base: Trajectory | None = None,
     controller_urdf: str | None = None,
     tuning: Tuning = TABLE2,
-    device: DeviceModel | None = None,
     plant: PlantSpec = PINOCCHIO,
-    **simulate_kwargs,
-) -> WalkRun:
-    """Walk the leg ``strides`` strides under ``law`` in one run from x_initial.
+) -> ExperimentSpec:
+    """The :class:`app.spec.ExperimentSpec` of the leg walking ``strides`` strides under ``law``.
 
     Args:
         law: One of :data:`LAWS`.
@@ -162,70 +94,52 @@ def leg_walk(
         base: The periodic gait to walk (one stride); default the designed gait.
         controller_urdf: The controller's model from another URDF (a wrong model).
         tuning: The PD-SDRE family's tuning (default Table 2; e.g. device-aware gains).
-        device: The device between plant and law (its lag and delay also enter the
-            error-driven design), or None for ideal sensing and actuation.
-        plant: The simulated leg's engine (MuJoCo: the URDF leg on its moving belt).
-        **simulate_kwargs: Passed to the simulator (``estimator``, ``sensor``, ...).
+        plant: The simulated leg's engine.
 
     Raises:
         ChoiceError: An unknown law (the message lists :data:`LAWS`).
     """
     if law not in LAWS:
         raise ChoiceError("walking law", law, LAWS)
-    if perturbation and plant.engine != "pinocchio":
-        raise ParameterError(f"perturbation with plant.engine {plant.engine!r}: {PLANT_REFUSAL}")
-    if int(strides) != strides or strides < 1:
-        raise ParameterError(f"strides must be a whole number >= 1, got {strides!r}")
-    if base is None and blend > 0:
-        reference = blended_reference(strides, blend)
-    else:
-        base = default_reference(strides) if base is None else base
-        reference = BlendedTrajectory(base, X_INITIAL[:3], X_INITIAL[3:], blend) if blend else base
-    duration = strides * walking_period(reference)
-
-    robot = leg_model() if controller_urdf is None else RobotModel.from_urdf(controller_urdf)
-    learning = design = None
-    if law in LEARNING_KINDS:
-        learning, design = leg_learning(
-            law,
-            robot,
-            reference,
-            duration,
-            tuning,
-            learning_options,
-            dt=control_period,
-            device=device,
-        )
-        setup = replace(leg_setup(robot, reference, duration, tuning=tuning), learning_law=learning)
-        controller = build_controller(pd_sdre_name(True), setup, LEG_CONTROLLERS)
-    else:
-        setup = leg_setup(robot, reference, duration, tuning=tuning)
-        controller = build_controller(law, setup, LEG_CONTROLLERS)
-    plant_robot = leg_model()
-    if perturbation:
-        simulated = PerturbedLegPlant.scaled(perturbation)
-    elif plant.engine == "mujoco":
-        simulated = mujoco_plant(plant, plant_robot, belt(plant_robot), BELT_SPEED)
-    else:
-        simulated = RigidBodyPlant(plant_robot, belt(plant_robot))
-    return walk(
-        simulated,
-        controller,
-        reference,
-        X_INITIAL,
-        strides,
-        label=law_label(law),
-        normalisation=HIP_NORMALISATION,
-        learning=learning,
-        design=design,
-        device=None if device is None else device.device(plant_robot),
-        control_period=control_period,
-        sensor=sensor,
-        disturbance=push_disturbance(plant_robot, pushes),
-        position_limits=(plant_robot.lower, plant_robot.upper),
-        joint_names=robot.joint_names,
-        **simulate_kwargs,
+    sensor = sensor or SensorModel()
+    learns = law in LEARNING_KINDS
+    return ExperimentSpec(
+        RobotSpec(
+            definition=LEG,
+            controller_urdf=controller_urdf,
+            pushes=tuple(pushes),
+            perturbation=dict(perturbation or {}),
+        ),
+        ReferenceSpec(base, strides=strides, blend=blend),
+        ControllerSpec(pd_sdre_name(True) if learns else law, tuning=tuning),
+        DeviceSpec(
+            noise_q=sensor.noise_q,
+            noise_v=sensor.noise_v,
+            quantization=sensor.quantization,
+            delay=sensor.delay_ticks or None,
+            seed=sensor.seed,
+        ),
+        learning=LearningSpec(
+            kind=law if learns else "paper", walk=strides, options=learning_options
+        ),
+        timing=TimingSpec(control_period=control_period),
+        plant=plant,
     )
+
+
+def leg_walk(law: str, strides: int, **kwargs) -> WalkRun:
+    """Walk the leg ``strides`` strides under ``law`` in one run from x_initial.
+
+    Args:
+        law: One of :data:`LAWS`.
+        strides: Number of strides N ≥ 1 (1.2 s each).
+        **kwargs: :func:`walk_spec`'s (perturbation, sensor, blend, plant, ...).
+
+    Raises:
+        ChoiceError: An unknown law (the message lists :data:`LAWS`).
+        ParameterError: An invalid spec (every problem in one message).
+    """
+    return run_spec(walk_spec(law, strides, **kwargs)).run
 
 
 def stride_line(k: int, m) -> str:
