@@ -20,26 +20,34 @@ import argparse
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from app.build import build
 from app.cli import common as cli
 from app.cli.common import OneLineParser, guarded
 from app.cli.options import add_plant_options, refuse_plant
 from app.device_tuning import added_delay, device_tuning, loop_margins
 from app.output import check_output_dir, json_text, write_json, write_results
-from app.registry import build_controller
-from app.trials import run_trials
+from app.spec import (
+    ControllerSpec,
+    DeviceSpec,
+    EstimatorSpec,
+    ExperimentSpec,
+    LearningSpec,
+    ReferenceSpec,
+    RobotSpec,
+)
 from estimators import make_estimator
-from rbc.device import OSL, DeviceModel, Spike, StuckEncoder
+from rbc.device import OSL, Spike, StuckEncoder
 from rbc.exceptions import RbcError
-from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import BlendedTrajectory
-from robots.prosthesis.experiment import TABLE2, belt, leg_model, leg_setup, pd_sdre_name
+from robots.prosthesis.definition import LEG
+from robots.prosthesis.experiment import belt, leg_model, pd_sdre_name
 from robots.prosthesis.human_gait import human_reference
-from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
-from robots.prosthesis.plant import PLANT_REFUSAL, PerturbedLegPlant
+from robots.prosthesis.parameters import X_INITIAL
+from robots.prosthesis.plant import PLANT_REFUSAL
 from robots.prosthesis.reference import BLEND_TIME, default_reference
 
 ESTIMATOR_LABELS = {
@@ -48,6 +56,12 @@ ESTIMATOR_LABELS = {
     "ekf": "EKF",
     "sdre": "SDRE filter",
 }
+
+#: The rows' plants: ``plant`` → the spec's perturbation.
+PERTURBATIONS = {"nominal": {}, "all P +30 %": {f"P{i}": 1.3 for i in range(1, 9)}}
+
+#: The rows' gains: ``gains`` → :data:`app.spec.GAINS`.
+GAINS_OF = {"table2": "nominal", "device": "device"}
 
 #: The sensor faults of the campaign, as device changes.
 FAULTS: dict[str, dict] = {
@@ -117,44 +131,29 @@ def reference_of(gait: str, strides: int) -> BlendedTrajectory:
     return BlendedTrajectory(base, X_INITIAL[:3], X_INITIAL[3:], BLEND_TIME)
 
 
+def case_spec(case: Case) -> ExperimentSpec:
+    """The :class:`app.spec.ExperimentSpec` of one row (the OSL device with its fault)."""
+    fault = FAULTS[case.fault]
+    return ExperimentSpec(
+        RobotSpec(definition=LEG, perturbation=PERTURBATIONS[case.plant]),
+        ReferenceSpec(case.gait, strides=case.strides),
+        ControllerSpec(pd_sdre_name(True), gains=GAINS_OF[case.gains]),
+        DeviceSpec(model="osl", seed=1, **fault),
+        EstimatorSpec(case.estimator),
+        LearningSpec(iterations=case.iterations),
+    )
+
+
 def run_case(case: Case, keep_series: bool = False) -> dict:
     """Run one row; a diverged run is a row with ``completed`` False and the reason."""
-    robot = leg_model()
-    reference = reference_of(case.gait, case.strides)
-    duration = reference.base.duration
-    device: DeviceModel = OSL.with_(**FAULTS[case.fault], seed=1)
-    estimator = make_estimator(case.estimator, robot, device, belt(robot))
-    tuning = (
-        TABLE2
-        if case.gains == "table2"
-        else device_tuning(robot, reference(0.0)[0], OSL, added_delay=added_delay(estimator))
-    )
-    law = _TimedLaw(
-        build_controller(pd_sdre_name(True), leg_setup(robot, reference, duration, tuning=tuning))
-    )
-    timed = None if estimator is None else _TimedEstimator(estimator)
-    plant_robot = leg_model()
-    if case.plant == "nominal":
-        plant = RigidBodyPlant(plant_robot, belt(plant_robot))
-    else:
-        plant = PerturbedLegPlant.scaled({f"P{i}": 1.3 for i in range(1, 9)})
+    experiment = build(case_spec(case))
+    law = _TimedLaw(experiment.law)
+    timed = None if experiment.estimator is None else _TimedEstimator(experiment.estimator)
+    kwargs = {**experiment.simulate_kwargs, "estimator": timed}
+    experiment = replace(experiment, law=law, simulate_kwargs=kwargs)
     row = {**asdict(case), "completed": True, "reason": ""}
     try:
-        run = run_trials(
-            plant,
-            law,
-            reference,
-            X_INITIAL,
-            duration,
-            case.iterations,
-            normalisation=HIP_NORMALISATION,
-            progress=False,
-            joint_names=robot.joint_names,
-            control_period=device.period,
-            device=device.device(plant_robot),
-            estimator=timed,
-            position_limits=(plant_robot.lower, plant_robot.upper),
-        )
+        run = experiment.run().run
     except RbcError as exc:
         row.update(completed=False, reason=str(exc).split(":")[0][:80])
         return row
