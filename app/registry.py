@@ -19,11 +19,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
-from app.trials import CONTROL_PERIOD, LearningRun, run_trials
+from app.trials import CONTROL_PERIOD
 from app.tuning import Tuning
 from controllers.adaptive_impedance import AdaptiveImpedance
 from controllers.base import LearningLaw
@@ -39,7 +38,6 @@ from rbc.contact import PlaneContact
 from rbc.control import ControlLaw
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.model import RobotModel
-from rbc.simulation import Plant
 from rbc.trajectory import Trajectory
 
 #: Projection box of the adaptive law's estimate: θ₀ ± (50 % |θ₀| + floor), wider than
@@ -389,49 +387,3 @@ def display_label(name: str, gains: ComparisonGains | None = None) -> str:
     if name == "adaptive-impedance" and gains is not None and gains.ai_gamma == 0.0:
         return f"{e.label} (γ = 0: adaptation off)"
     return e.label
-
-
-class ControllerRun(NamedTuple):
-    """A registry controller (after its last trial) and its trials."""
-
-    controller: ControlLaw
-    run: LearningRun
-
-
-def run_registered(
-    name: str,
-    setup: ControllerSetup,
-    plant: Plant,
-    x0: np.ndarray,
-    trials: int,
-    *,
-    registry: Registry = CONTROLLERS,
-    **run_kwargs,
-) -> ControllerRun:
-    """Build controller ``name`` from ``setup`` and run ``trials`` trials of it on ``plant``.
-
-    Args:
-        name: Key of ``registry``.
-        setup: The controller's model, reference, trial length, tuning, ...
-        plant: The simulated robot.
-        x0: Initial state (q, q̇), shape (2n,).
-        trials: Number of trials, ≥ 1.
-        registry: :data:`CONTROLLERS` or a command's subset of it.
-        **run_kwargs: :func:`app.trials.run_trials`'s (normalisation, progress,
-            on_trial) and the simulator's (control_period, max_step, sensor, ...).
-
-    Raises:
-        ChoiceError: ``name`` is not in ``registry``.
-    """
-    law = build_controller(name, setup, registry)
-    run = run_trials(
-        plant,
-        law,
-        setup.reference,
-        x0,
-        setup.duration,
-        trials,
-        joint_names=setup.robot.joint_names,
-        **run_kwargs,
-    )
-    return ControllerRun(law, run)

@@ -16,20 +16,10 @@ from dataclasses import replace
 import numpy as np
 
 import urdf
+from app import spec as specs
 from app.build import build
 from app.registry import CONTROLLERS, ComparisonGains, ControllerSetup, build_controller
-from app.spec import (
-    PINOCCHIO,
-    ControllerSpec,
-    DeviceSpec,
-    ExperimentSpec,
-    LearningSpec,
-    OutputSpec,
-    PlantSpec,
-    ReferenceSpec,
-    RobotSpec,
-    TimingSpec,
-)
+from app.spec import PINOCCHIO, PlantSpec
 from app.trials import CONTROL_PERIOD, LearningRun, Trial
 from app.tuning import Tuning
 from controllers.pd_sdre import PdSdre
@@ -177,10 +167,13 @@ def leg_pd_sdre(
 
 def leg_spec(
     name: str,
-    reference: Trajectory,
-    duration: float,
-    trials: int,
+    reference: Trajectory | str | None,
+    duration: float | None,
+    trials: int | None,
     *,
+    blend: float = 0.0,
+    strides: int = 4,
+    learning: specs.LearningSpec | None = None,
     plant: PlantSpec = PINOCCHIO,
     perturbation: Mapping[str, float] | None = None,
     gains: ComparisonGains | None = None,
@@ -194,14 +187,19 @@ def leg_spec(
     control_period: float | None = CONTROL_PERIOD,
     max_step: float = MAX_STEP,
     progress: bool = False,
-) -> ExperimentSpec:
+) -> specs.ExperimentSpec:
     """The :class:`app.spec.ExperimentSpec` of ``trials`` trials of the leg law ``name``.
 
     Args:
         name: Key of :data:`LEG_CONTROLLERS`.
-        reference: Trajectory to track (taken as it is: no blend added).
-        duration: Trial length [s].
-        trials: Number of trials, ≥ 1.
+        reference: Trajectory to track, a gait's name (``designed``, ``human``) or None
+            (the designed gait of ``strides`` strides).
+        duration: Trial length [s]; None: the reference's.
+        trials: Number of trials, ≥ 1 (None: the leg's 10).
+        blend: Blend from x_initial into the reference [s] (0: the reference as it is).
+        strides: Strides of a gait by name.
+        learning: The learning instead of ``trials`` trials of rule (27) (a walk, the
+            error-driven ILC).
         plant: The simulated leg's engine (default: the URDF leg in Pinocchio).
         perturbation: Factors of the plant's P1 … P8 (the analytic plant of equation (2),
             :class:`~robots.prosthesis.plant.PerturbedLegPlant`); the controller keeps
@@ -221,29 +219,33 @@ def leg_spec(
     from robots.prosthesis.definition import LEG  # the definition builds on this module
 
     sensor = sensor or SensorModel()
-    return ExperimentSpec(
-        RobotSpec(
+    return specs.ExperimentSpec(
+        specs.RobotSpec(
             definition=LEG,
             controller_urdf=controller_urdf,
             pushes=tuple(pushes),
             perturbation=dict(perturbation or {}),
         ),
-        ReferenceSpec(
-            reference, duration=duration, blend=0.0, q0=None if x0 is None else tuple(x0)
+        specs.ReferenceSpec(
+            reference,
+            duration=duration,
+            strides=strides,
+            blend=blend,
+            q0=None if x0 is None else tuple(x0),
         ),
-        ControllerSpec(
+        specs.ControllerSpec(
             name, tuning=tuning, gain_timing=gain_timing, gain_hold=gain_hold, law_gains=gains
         ),
-        DeviceSpec(
+        specs.DeviceSpec(
             noise_q=sensor.noise_q,
             noise_v=sensor.noise_v,
             quantization=sensor.quantization,
             delay=sensor.delay_ticks or None,
             seed=sensor.seed,
         ),
-        learning=LearningSpec(iterations=trials),
-        timing=TimingSpec(control_period=control_period, max_step=max_step),
-        output=OutputSpec(progress=progress),
+        learning=learning or specs.LearningSpec(iterations=trials),
+        timing=specs.TimingSpec(control_period=control_period, max_step=max_step),
+        output=specs.OutputSpec(progress=progress),
         plant=plant,
     )
 

@@ -28,25 +28,15 @@ from app.cli.spec import plant_spec
 from app.figures import stride_curve_figure
 from app.learning import LEARNING_DEFAULTS, LEARNING_KINDS, STARTS, LearningOptions
 from app.output import check_output_dir, write_json, write_results
-from app.spec import (
-    PINOCCHIO,
-    ControllerSpec,
-    DeviceSpec,
-    ExperimentSpec,
-    LearningSpec,
-    PlantSpec,
-    ReferenceSpec,
-    RobotSpec,
-    TimingSpec,
-)
+from app.spec import PINOCCHIO, ExperimentSpec, LearningSpec, PlantSpec
 from app.trials import CONTROL_PERIOD
 from app.tuning import Tuning
 from app.walking import WalkRun
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.faults import Push, SensorModel
 from rbc.trajectory import Trajectory
-from robots.prosthesis.definition import JOINTS, LEARNING_LABELS, LEG
-from robots.prosthesis.experiment import LEG_CONTROLLERS, pd_sdre_name
+from robots.prosthesis.definition import JOINTS, LEARNING_LABELS
+from robots.prosthesis.experiment import LEG_CONTROLLERS, leg_spec, pd_sdre_name
 from robots.prosthesis.gains import TABLE2
 from robots.prosthesis.plant import PLANT_REFUSAL
 from robots.prosthesis.reference import BLEND_TIME
@@ -101,28 +91,22 @@ def walk_spec(
     """
     if law not in LAWS:
         raise ChoiceError("walking law", law, LAWS)
-    sensor = sensor or SensorModel()
     learns = law in LEARNING_KINDS
-    return ExperimentSpec(
-        RobotSpec(
-            definition=LEG,
-            controller_urdf=controller_urdf,
-            pushes=tuple(pushes),
-            perturbation=dict(perturbation or {}),
-        ),
-        ReferenceSpec(base, strides=strides, blend=blend),
-        ControllerSpec(pd_sdre_name(True) if learns else law, tuning=tuning),
-        DeviceSpec(
-            noise_q=sensor.noise_q,
-            noise_v=sensor.noise_v,
-            quantization=sensor.quantization,
-            delay=sensor.delay_ticks or None,
-            seed=sensor.seed,
-        ),
-        learning=LearningSpec(
-            kind=law if learns else "paper", walk=strides, options=learning_options
-        ),
-        timing=TimingSpec(control_period=control_period),
+    learning = LearningSpec(kind=law if learns else "paper", walk=strides, options=learning_options)
+    return leg_spec(
+        pd_sdre_name(True) if learns else law,
+        base,
+        None,
+        None,
+        blend=blend,
+        strides=strides,
+        learning=learning,
+        perturbation=perturbation,
+        sensor=sensor,
+        control_period=control_period,
+        pushes=pushes,
+        controller_urdf=controller_urdf,
+        tuning=tuning,
         plant=plant,
     )
 
