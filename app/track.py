@@ -64,6 +64,7 @@ def track(
     device: specs.DeviceSpec = NO_DEVICE,
     estimator: str = "ideal",
     gains: str = "nominal",
+    plant: specs.PlantSpec = specs.PINOCCHIO,
 ) -> ExperimentResult:
     """Load a robot and a reference and run the tracking experiment.
 
@@ -97,6 +98,8 @@ def track(
         device: The device model between plant and law (:class:`app.spec.DeviceSpec`).
         estimator: Name of the state estimator (:data:`estimators.NAMES`).
         gains: ``"nominal"`` (the tuning rule, or ``tuning``) or ``"device"``.
+        plant: The simulated robot's engine (:class:`app.spec.PlantSpec`: Pinocchio, or
+            MuJoCo with its own contact under ``contact`` or the spring as a force).
 
     Raises:
         ChoiceError: An unknown ``controller`` (the message lists the names).
@@ -119,6 +122,7 @@ def track(
         learning=specs.LearningSpec(iterations, learning, walk, learning_options),
         timing=specs.TimingSpec(control_period, max_step, method),
         output=specs.OutputSpec(normalisation, progress),
+        plant=plant,
     )
     experiment = build(spec)
     if on_report is not None:
