@@ -136,6 +136,7 @@ class ExperimentResult:
         out["reference"] = e.definition.describe_reference(spec)
         out.update(estimation_metrics(self.run, e.device, spec.estimator.name))
         out["gains"] = spec.controller.gains
+        out["plant"] = spec.plant.describe()
         out["gain_timing"] = {
             "gain_timing": spec.controller.gain_timing,
             "gain_hold": spec.controller.gain_hold,

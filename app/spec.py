@@ -298,6 +298,15 @@ class PlantSpec:
         """The MuJoCo contact mode: ``contact`` or MuJoCo's own."""
         return self.contact or "mujoco"
 
+    def describe(self) -> str:
+        """One line for reports: ``pinocchio``, or MuJoCo's contact, integrator and step."""
+        if self.engine != "mujoco":
+            return self.engine
+        return (
+            f"mujoco ({self.contact_mode} contact, {self.integrator} at {self.timestep:g} s, "
+            f"{self.friction} friction)"
+        )
+
     def mujoco_fields(self) -> list[str]:
         """The MuJoCo fields given away from their defaults."""
         base = PlantSpec()

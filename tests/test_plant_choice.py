@@ -147,6 +147,7 @@ def test_the_leg_run_and_its_walk_complete_on_mujoco():
             run_module("robots.prosthesis.run", "--plant", "mujoco", "--json", "--quiet", *extra,
                        timeout=300)
         )  # fmt: skip
+        assert metrics["plant"] == "mujoco (mujoco contact, RK4 at 0.0001 s, smooth friction)"
         rmse = metrics["final"]["rmse"] if "final" in metrics else metrics["rmse"]  # a walk
         assert np.all(np.isfinite(rmse)) and max(rmse) < 0.05, metrics
     help_text = " ".join(run_module("robots.prosthesis.run", "--help").stdout.split())
