@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import urdf
+from app import build as app_build
 from app import registry
 from app import track as track_cli
 from app.registry import TRACK_CONTROLLERS
@@ -333,7 +334,7 @@ def test_out_is_checked_before_the_run(tmp_path, capsys, monkeypatch):
     """--out naming a file: one line naming --out, and no trial is run."""
     file = tmp_path / "results.txt"
     file.write_text("keep\n")
-    monkeypatch.setattr(registry, "run_trials", _must_not_run)
+    monkeypatch.setattr(app_build, "run_trials", _must_not_run)  # where the trials run
     code, _, err = _main([*BASE, "--out", str(file), "--quiet"], capsys)
     _assert_one_line_error(code, err, "--out", "is a file")
     assert file.read_text() == "keep\n"
