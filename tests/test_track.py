@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 
 import numpy as np
 import pytest
 
 import urdf
-from app import build as app_build
-from app import registry
 from app import track as track_cli
 from app.registry import TRACK_CONTROLLERS
 from app.track import ContactSpec, check_finite_metrics, initial_state, track
@@ -334,7 +333,8 @@ def test_out_is_checked_before_the_run(tmp_path, capsys, monkeypatch):
     """--out naming a file: one line naming --out, and no trial is run."""
     file = tmp_path / "results.txt"
     file.write_text("keep\n")
-    monkeypatch.setattr(app_build, "run_trials", _must_not_run)  # where the trials run
+    building = importlib.import_module("app.build")  # the module (app.build is also a function)
+    monkeypatch.setattr(building, "run_trials", _must_not_run)  # where the trials run
     code, _, err = _main([*BASE, "--out", str(file), "--quiet"], capsys)
     _assert_one_line_error(code, err, "--out", "is a file")
     assert file.read_text() == "keep\n"
