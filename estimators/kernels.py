@@ -18,29 +18,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from rbc.jit import F8, IN_MATRIX, IN_VECTOR, MATRIX, STACK, VECTOR, jit
-
-
-@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, F8))
-def add_symmetrised_into(
-    out: np.ndarray, base: np.ndarray, X: np.ndarray, Y: np.ndarray, sign: float
-) -> None:
-    """Write base + sign · ½ (X Y + (X Y)ᵀ) into ``out``, exactly symmetric; X (m, p), Y (p, m).
-
-    Each pair (i, j), (j, i) is written once from the same two sums; ``out`` may be ``base``
-    only if X and Y do not read it.
-    """
-    m, p = X.shape
-    for i in range(m):
-        for j in range(i, m):
-            s = 0.0
-            t = 0.0
-            for k in range(p):
-                s += X[i, k] * Y[k, j]
-                t += X[j, k] * Y[k, i]
-            value = base[i, j] + sign * (0.5 * (s + t))
-            out[i, j] = value
-            out[j, i] = value
+from rbc.dense import add_symmetrised_into
+from rbc.jit import F8, IN_INDEX, IN_MATRIX, IN_VECTOR, MATRIX, STACK, VECTOR, jit
 
 
 @jit(numba.void(MATRIX, IN_MATRIX, F8, IN_VECTOR, IN_VECTOR))
@@ -115,28 +94,86 @@ def propagate_into(
     add_symmetrised_into(P, q, tmp, phi.T, 1.0)  # P = Q + sym(Φ P Φᵀ)
 
 
-@jit(numba.boolean(IN_MATRIX, VECTOR, IN_VECTOR, IN_VECTOR, F8, MATRIX, MATRIX))
+@jit(numba.void(IN_MATRIX, VECTOR, IN_INDEX, IN_VECTOR, IN_VECTOR, MATRIX, MATRIX))
+def kalman_update(
+    P: np.ndarray,
+    z: np.ndarray,
+    index: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    K: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """The Kalman update on the measured components ``index`` of z: the gain and the state.
+
+    H selects ``index`` (m,); with ν = y − z[index], S = P[index][:, index] + diag(r),
+    K = P Hᵀ S⁻¹ (``K``, (3n, m)) and z ← z + K ν. P must be symmetric (every filter keeps
+    it exactly so): K Sᵀ = P Hᵀ is solved as S Kᵀ = P[index, :]. A non-finite P[index, :]
+    gives a non-finite K and z (as LAPACK would).
+
+    Args:
+        P: Prior covariance (3n, 3n) (read only).
+        z: State (3n,), updated.
+        index: Measured state components (m,).
+        y: Their measured values (m,).
+        r: Their variances (m,).
+        K: Output gain, (3n, m).
+        work: Scratch, at least (m, m).
+
+    Raises:
+        numpy.linalg.LinAlgError: S is singular.
+    """
+    m = index.shape[0]
+    nz = z.shape[0]
+    rows = np.empty((m, nz))
+    finite = True
+    for a in range(m):
+        for j in range(nz):
+            rows[a, j] = P[index[a], j]
+            if not np.isfinite(rows[a, j]):
+                finite = False
+    if not finite:
+        K[:, :] = np.nan
+        z[:] = np.nan
+        return
+    S = work[:m, :m]
+    for a in range(m):
+        for b in range(m):
+            S[a, b] = rows[a, index[b]]
+        S[a, a] += r[a]
+    Kt = np.linalg.solve(S, rows)  # (m, 3n)
+    nu = np.empty(m)
+    for a in range(m):
+        nu[a] = y[a] - z[index[a]]
+    for i in range(nz):
+        s = 0.0
+        for a in range(m):
+            K[i, a] = Kt[a, i]
+            s += Kt[a, i] * nu[a]
+        z[i] += s
+
+
+@jit(numba.boolean(IN_MATRIX, VECTOR, IN_INDEX, IN_VECTOR, IN_VECTOR, F8, MATRIX, MATRIX))
 def position_update(
     P: np.ndarray,
     z: np.ndarray,
+    joints: np.ndarray,
     y: np.ndarray,
     r: np.ndarray,
     gate2: float,
     K: np.ndarray,
     work: np.ndarray,
 ) -> bool:
-    """The Kalman update on a sample of every position, if every innovation passes the gate.
+    """:func:`kalman_update` on a sample of every position, if every innovation passes the gate.
 
-    P must be symmetric (every filter keeps it exactly so): K Sᵀ = P[:, :n] is solved as
-    S Kᵀ = P[:n, :]. With H = [I 0 0]: ν = y − z[:n]; accepted when
-    ν_j² ≤ gate2 (P_jj + r_j) for every j.
-    Then S = P[:n, :n] + diag(r), K = P[:, :n] S⁻¹ (``K``, (3n, n)) and z ← z + K ν. Nothing
-    is written when some innovation fails the gate or P[:n, :] is not finite (the caller's
-    general path decides).
+    With H = [I 0 0] (``joints`` = 0 … n−1): accepted when ν_j² ≤ gate2 (P_jj + r_j) for
+    every j. Nothing is written when some innovation fails the gate or P[:n, :] is not
+    finite (the caller's general path decides).
 
     Args:
         P: Prior covariance (3n, 3n) (read only).
         z: State (3n,), updated.
+        joints: 0 … n−1, (n,).
         y: Measured positions (n,).
         r: Their variances (n,).
         gate2: The gate in standard deviations, squared.
@@ -154,59 +191,53 @@ def position_update(
             return False
     for i in range(n):
         for j in range(m):
-            if not np.isfinite(P[i, j]):  # the general path's LAPACK call decides
+            if not np.isfinite(P[i, j]):  # the general path decides
                 return False
-    S = work
-    for i in range(n):
-        for j in range(n):
-            S[i, j] = P[i, j]
-        S[i, i] += r[i]
-    # K Sᵀ = P[:, :n] with S symmetric: solve S Kᵀ = P[:n, :]
-    Kt = np.linalg.solve(S, np.ascontiguousarray(P[:n, :]))  # (n, 3n)
-    nu = y - z[:n]
-    for i in range(m):
-        s = 0.0
-        for j in range(n):
-            K[i, j] = Kt[j, i]
-            s += Kt[j, i] * nu[j]
-        z[i] += s
+    kalman_update(P, z, joints, y, r, K, work)
     return True
 
 
-@jit(numba.void(MATRIX, IN_MATRIX))
-def subtract_gain_into(P: np.ndarray, K: np.ndarray) -> None:
-    """P ← P − K P[:n, :] (H = [I 0 0]), symmetrised, in place; K is (3n, n)."""
-    n = K.shape[1]
+@jit(numba.void(MATRIX, IN_MATRIX, IN_INDEX))
+def subtract_gain_into(P: np.ndarray, K: np.ndarray, index: np.ndarray) -> None:
+    """P ← P − K P[index, :] (H selects ``index``), symmetrised, in place; K is (3n, m)."""
     old = P.copy()
-    add_symmetrised_into(P, old, K, old[:n, :], -1.0)
+    rows = np.empty((index.shape[0], P.shape[1]))
+    for a in range(index.shape[0]):
+        rows[a] = old[index[a]]
+    add_symmetrised_into(P, old, K, rows, -1.0)
 
 
-@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, IN_VECTOR, IN_VECTOR, IN_VECTOR))
+@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX))
 def transition_into(
     F: np.ndarray,
     M_inv: np.ndarray,
     ddq_dq: np.ndarray,
-    ddq_dv: np.ndarray,
-    v: np.ndarray,
-    friction: np.ndarray,
-    damping: np.ndarray,
+    ddq_dv_rigid: np.ndarray,
+    friction_slope: np.ndarray,
 ) -> None:
-    """F = ∂ż/∂z (3n, 3n) from ABA's derivatives, written into ``F`` (see the model).
+    """F = ∂ż/∂z (3n, 3n) from the forward-dynamics derivatives, written into ``F``.
 
-    Rows [0, n): [0 I 0]; rows [n, 2n): [∂q̈/∂q, ∂q̈/∂q̇ − M⁻¹ ∂R/∂q̇, M⁻¹] with
-    ∂R/∂q̇ = diag(friction / cosh²(q̇) + damping); rows [2n, 3n): 0. M_inv may hold only
-    its upper triangle (as Pinocchio fills it); it is used symmetric.
+    Rows [0, n): [0 I 0]; rows [n, 2n): [∂q̈/∂q, ∂q̈/∂q̇|_R − M⁻¹ ∂R/∂q̇, M⁻¹]; rows
+    [2n, 3n): 0 (:class:`rbc.dynamics.ForwardDerivatives`' fields). ``friction_slope`` is
+    ∂R/∂q̇ (n, n), or its diagonal as one row (1, n). M_inv may hold only its upper
+    triangle (as Pinocchio fills it); it is used symmetric.
     """
-    n = v.shape[0]
+    n = ddq_dq.shape[0]
+    diagonal = friction_slope.shape[0] == 1 and n > 1
     F[:, :] = 0.0
     for i in range(n):
         F[i, n + i] = 1.0
         for j in range(n):
             a = M_inv[i, j] if j >= i else M_inv[j, i]
             F[n + i, 2 * n + j] = a
-            c = np.cosh(v[j])
+            if diagonal:
+                s = a * friction_slope[0, j]
+            else:
+                s = 0.0
+                for k in range(n):
+                    s += (M_inv[i, k] if k >= i else M_inv[k, i]) * friction_slope[k, j]
             F[n + i, j] = ddq_dq[i, j]
-            F[n + i, n + j] = ddq_dv[i, j] - a * (friction[j] / (c * c) + damping[j])
+            F[n + i, n + j] = ddq_dv_rigid[i, j] - s
 
 
 @jit(numba.void(MATRIX, IN_MATRIX, IN_VECTOR, F8))

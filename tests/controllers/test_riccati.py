@@ -23,7 +23,7 @@ from tests.utils import independent_residual, leg, load_carex
 #: Table 2's SDRE weights.
 Q_LEG = np.diag([1e13, 1e11, 1e11, 1e6, 1e5, 5e5])
 R_LEG = 0.1 * np.eye(3)
-FIXTURE = Path(__file__).parent / "fixtures" / "care_states.npz"
+FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "care_states.npz"
 RESIDUAL_TOL = 1e-9
 RTOL = 1e-9
 #: The direct methods in the order solve_care tries them.
@@ -376,10 +376,10 @@ def test_noisy_warm_start_takes_one_factorisation_with_carried_factors(
     (a chord step, then one Newton step) where without them it factorises twice, and the
     answer is the stabilising solution either way.
     """
-    import controllers.riccati as riccati
+    import controllers.care.lyapunov as lyapunov
 
     calls = {"dgesv": 0}
-    real = riccati.lapack
+    real = lyapunov.lapack
 
     class Counting:
         def __getattr__(self, name):
@@ -389,7 +389,7 @@ def test_noisy_warm_start_takes_one_factorisation_with_carried_factors(
             calls["dgesv"] += 1
             return real.dgesv(*args)
 
-    monkeypatch.setattr(riccati, "lapack", Counting())
+    monkeypatch.setattr(lyapunov, "lapack", Counting())
     solver = CareSolver(Q_LEG, R_LEG)
     rng = np.random.default_rng(11)
     t = 1e-3 * np.arange(30)
