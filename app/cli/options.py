@@ -262,20 +262,23 @@ def add_experiment_options(
         add_plant_options(parser)
 
 
-def add_plant_options(parser, contact: bool = True) -> None:
+def add_plant_options(parser, contact: bool = True, refused: str | None = None) -> None:
     """``--plant`` (the simulated robot's engine) and, with a contact, ``--mujoco-contact``.
 
     Args:
         parser: A parser or option group.
         contact: The command's robot(s) can have a contact (offer ``--mujoco-contact``).
+        refused: Why this command refuses ``--plant mujoco`` (:func:`refuse_plant`), for
+            ``--help``; None: it runs on either.
     """
+    note = "" if refused is None else "; 'mujoco' is refused here: " + refused.replace("%", "%%")
     parser.add_argument(
         "--plant",
         default="pinocchio",
         choices=ENGINES,
         help="engine of the simulated robot: 'pinocchio' integrates the controller's own "
         "equations, 'mujoco' compiles the same URDF in MuJoCo (an independent plant; the "
-        "controller keeps its Pinocchio model) (default: %(default)s)",
+        f"controller keeps its Pinocchio model){note} (default: %(default)s)",
     )
     if contact:
         parser.add_argument(
@@ -287,14 +290,15 @@ def add_plant_options(parser, contact: bool = True) -> None:
         )
 
 
-def add_sweep_options(parser: argparse.ArgumentParser, files: str) -> None:
-    """A command running many plants: ``--plant``, the Dask options and the outputs.
+def add_sweep_options(parser: argparse.ArgumentParser, files: str, refused: str) -> None:
+    """A command running many changed plants: ``--plant``, the Dask options and the outputs.
 
     Args:
         parser: The command's parser.
         files: What ``--out`` writes, for its help.
+        refused: Why it refuses ``--plant mujoco``.
     """
-    add_plant_options(parser, contact=False)
+    add_plant_options(parser, contact=False, refused=refused)
     add_cluster_options(parser)
     add_output_options(parser, files)
 

@@ -57,6 +57,9 @@ ESTIMATOR_LABELS = {
     "sdre": "SDRE filter",
 }
 
+#: Why the table refuses ``--plant mujoco``.
+DEVICE_TABLE_REFUSAL = "half the rows are the all-P +30 % plant: " + PLANT_REFUSAL
+
 #: The rows' plants: ``plant`` → the spec's perturbation.
 PERTURBATIONS = {"nominal": {}, "all P +30 %": {f"P{i}": 1.3 for i in range(1, 9)}}
 
@@ -328,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="processes running rows side by side (default: %(default)s; tick "
         "times are measured under that load, see bench/ for clean ones)",
     )
-    add_plant_options(p, contact=False)
+    add_plant_options(p, contact=False, refused=DEVICE_TABLE_REFUSAL)
     cli.add_output_options(p, "table.md, rows.json and estimates.png", None, "the rows as JSON")
     return p
 
@@ -339,7 +342,7 @@ def _run_row(args: tuple[Case, bool]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Run every row and print the table."""
-    refuse_plant(args, "half the rows are the all-P +30 % plant: " + PLANT_REFUSAL)
+    refuse_plant(args, DEVICE_TABLE_REFUSAL)
     if args.out is not None:
         check_output_dir(args.out)
     todo = cases(args.iterations, args.strides, args.fault_iterations)

@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=",".join(P_NAMES),
         help="comma-separated parameters to change one at a time (default: all of P1…P8)",
     )
-    add_sweep_options(p, "robustness.csv, robustness.json and fig3–5 PNGs")
+    add_sweep_options(p, "robustness.csv, robustness.json and fig3–5 PNGs", PLANT_REFUSAL)
     return p
 
 

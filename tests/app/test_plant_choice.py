@@ -181,3 +181,25 @@ def test_leg_commands_complete_on_mujoco(module, args):
     proc = run_module(module, *args, "--plant", "mujoco", timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "|" in proc.stdout and "nan" not in proc.stdout.split("|", 1)[1].lower()
+
+
+@pytest.mark.parametrize(
+    ("module", "refused"),
+    [
+        ("robots.prosthesis.run", False),
+        ("robots.prosthesis.table3", False),
+        ("robots.prosthesis.walking", False),
+        ("robots.prosthesis.fault_campaign", False),
+        ("app.track", False),
+        ("robots.prosthesis.robustness", True),
+        ("robots.prosthesis.sweep", True),
+        ("robots.prosthesis.device_table", True),
+    ],
+)
+def test_every_offline_command_states_the_plant_option(module, refused):
+    """``--help``: --plant's choices and default, and whether the command refuses MuJoCo."""
+    proc = run_module(module, "--help")
+    assert proc.returncode == 0, proc.stderr
+    text = " ".join(proc.stdout.split())
+    assert "--plant {pinocchio,mujoco}" in text and "(default: pinocchio)" in text
+    assert ("'mujoco' is refused here" in text) == refused

@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="step all plants together in this process (vectorised; PD-SDRE controllers)",
     )
-    add_sweep_options(p, "sweep.csv, sweep.json and sweep_histogram.png")
+    add_sweep_options(p, "sweep.csv, sweep.json and sweep_histogram.png", PLANT_REFUSAL)
     return p
 
 
