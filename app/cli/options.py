@@ -9,6 +9,8 @@
   bandwidths by the device's delay, actuator bandwidth and resolution.
 * ``--gain-timing tick|deferred`` and ``--gain-hold K``: the Riccati gain solved inside
   each tick's command, or after it for the next tick; and every K-th tick.
+* ``--plant pinocchio|mujoco`` and ``--mujoco-contact force|mujoco`` (offline commands):
+  the engine of the simulated robot (:class:`app.spec.PlantSpec`).
 
 The defaults are per kind of command (:data:`OFFLINE`, :data:`REALTIME`) and are stated in
 ``--help``. :mod:`app.cli.spec` turns the parsed values into an
@@ -20,9 +22,9 @@ from __future__ import annotations
 import argparse
 from typing import NamedTuple
 
-from app.cli.common import add_noise_options
+from app.cli.common import add_cluster_options, add_noise_options, add_output_options
 from app.learning import LEARNING_KINDS, STARTS, STRIKES
-from app.spec import GAIN_TIMINGS, GAINS
+from app.spec import ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
 from estimators import NAMES as ESTIMATORS
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError
@@ -55,28 +57,27 @@ OFFLINE = Defaults("offline", "ideal", "ideal", "nominal", "tick")
 REALTIME = Defaults("real-time", "osl", "ekf", "device", "deferred")
 
 
-def parse_spike(text: str) -> Spike:
-    """``JOINT,T,STEPS`` → :class:`rbc.device.Spike` (argparse ``type``)."""
+def _triple(text: str, make, fields: str, what: str):
+    """``JOINT,A,B`` → ``make(int(JOINT), float(A), float(B))`` (argparse's error otherwise)."""
     parts = text.split(",")
     if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected JOINT,T,STEPS, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {fields}, got {text!r}")
     try:
-        return Spike(int(parts[0]), float(parts[1]), float(parts[2]))
-    except ValueError:
+        return make(int(parts[0]), float(parts[1]), float(parts[2]))
+    except (ValueError, ParameterError) as exc:
         raise argparse.ArgumentTypeError(
-            f"bad spike {text!r}: JOINT is an index, T and STEPS numbers"
+            f"bad {what} {text!r}: JOINT is an index, the others numbers ({exc})"
         ) from None
+
+
+def parse_spike(text: str) -> Spike:
+    """``JOINT,T,STEPS`` → :class:`rbc.device.Spike` (argparse ``type``)."""
+    return _triple(text, Spike, "JOINT,T,STEPS", "spike")
 
 
 def parse_stuck(text: str) -> StuckEncoder:
     """``JOINT,T,DUR`` → :class:`rbc.device.StuckEncoder` (argparse ``type``)."""
-    parts = text.split(",")
-    if len(parts) != 3:
-        raise argparse.ArgumentTypeError(f"expected JOINT,T,DUR, got {text!r}")
-    try:
-        return StuckEncoder(int(parts[0]), float(parts[1]), float(parts[2]))
-    except (ValueError, ParameterError) as exc:
-        raise argparse.ArgumentTypeError(f"bad stuck encoder {text!r}: {exc}") from None
+    return _triple(text, StuckEncoder, "JOINT,T,DUR", "stuck encoder")
 
 
 def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own tuning") -> None:
@@ -244,11 +245,73 @@ def add_experiment_options(
     parser: argparse.ArgumentParser,
     defaults: Defaults = OFFLINE,
     nominal: str = "the robot's own tuning",
+    plant: bool = False,
 ) -> None:
-    """The device model, the estimator and the gains: every shared option of an experiment."""
+    """The device model, the estimator and the gains: every shared option of an experiment.
+
+    Args:
+        parser: The command's parser.
+        defaults: The command's kind.
+        nominal: What ``--gains nominal`` is for this command's robot(s).
+        plant: Add ``--plant`` and ``--mujoco-contact`` (:func:`add_plant_options`).
+    """
     g = add_device_options(parser, defaults)
     add_estimator_option(g, defaults)
     add_gain_options(g, defaults, nominal)
+    if plant:
+        add_plant_options(parser)
+
+
+def add_plant_options(parser, contact: bool = True, refused: str | None = None) -> None:
+    """``--plant`` (the simulated robot's engine) and, with a contact, ``--mujoco-contact``.
+
+    Args:
+        parser: A parser or option group.
+        contact: The command's robot(s) can have a contact (offer ``--mujoco-contact``).
+        refused: Why this command refuses ``--plant mujoco`` (:func:`refuse_plant`), for
+            ``--help``; None: it runs on either.
+    """
+    note = "" if refused is None else "; 'mujoco' is refused here: " + refused.replace("%", "%%")
+    parser.add_argument(
+        "--plant",
+        default="pinocchio",
+        choices=ENGINES,
+        help="engine of the simulated robot: 'pinocchio' integrates the controller's own "
+        "equations, 'mujoco' compiles the same URDF in MuJoCo (an independent plant; the "
+        f"controller keeps its Pinocchio model){note} (default: %(default)s)",
+    )
+    if contact:
+        parser.add_argument(
+            "--mujoco-contact",
+            default=None,
+            choices=MUJOCO_CONTACTS,
+            help="with --plant mujoco: 'mujoco' = MuJoCo's own contact (default: the honest "
+            "model mismatch), 'force' = the controller's contact spring as an external force",
+        )
+
+
+def add_sweep_options(parser: argparse.ArgumentParser, files: str, refused: str) -> None:
+    """A command running many changed plants: ``--plant``, the Dask options and the outputs.
+
+    Args:
+        parser: The command's parser.
+        files: What ``--out`` writes, for its help.
+        refused: Why it refuses ``--plant mujoco``.
+    """
+    add_plant_options(parser, contact=False, refused=refused)
+    add_cluster_options(parser)
+    add_output_options(parser, files)
+
+
+def refuse_plant(args: argparse.Namespace, why: str) -> None:
+    """Refuse ``--plant`` other than pinocchio in one line where it has no meaning.
+
+    Raises:
+        ParameterError: ``--plant X: why; use --plant pinocchio``.
+    """
+    engine = getattr(args, "plant", "pinocchio")
+    if engine != "pinocchio":
+        raise ParameterError(f"--plant {engine}: {why}; use --plant pinocchio")
 
 
 def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strikes_help: str):
@@ -263,13 +326,10 @@ def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strike
         The argparse option group (a command may add its own walking options to it).
     """
     w = parser.add_argument_group("learning and continuous walking")
-    w.add_argument(
-        "--learning",
-        choices=LEARNING_KINDS,
-        default="paper",
-        help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride with "
-        "--walk), 'error' = error-driven ILC across strides (controllers.error_ilc)",
-    )
+    w.add_argument("--learning", choices=LEARNING_KINDS, default="paper",
+                   help="learning law: 'paper' = rule (27) (default; trial-wise, or per stride "
+                   "with --walk), 'error' = error-driven ILC across strides "
+                   "(controllers.error_ilc)")  # fmt: skip
     w.add_argument("--walk", type=int, default=None, metavar="STRIDES", help=walk_help)
     w.add_argument(
         "--ilc-gain",

@@ -121,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the controller's model from another URDF than the plant's (a wrong model)",
     )
-    add_experiment_options(p, OFFLINE, "Table 2")
+    add_experiment_options(p, OFFLINE, "Table 2", plant=True)
     add_viewer_options(p)
     return p
 

@@ -20,47 +20,27 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 
+from app.build import run as run_spec
 from app.cli import common as cli
+from app.cli.options import add_plant_options, refuse_plant
+from app.cli.spec import plant_spec
 from app.figures import stride_curve_figure
-from app.learning import (
-    LEARNING_DEFAULTS,
-    LEARNING_KINDS,
-    STARTS,
-    LearningOptions,
-    build_learning,
-    walking_period,
-)
+from app.learning import LEARNING_DEFAULTS, LEARNING_KINDS, STARTS, LearningOptions
 from app.output import check_output_dir, write_json, write_results
-from app.registry import build_controller
+from app.spec import PINOCCHIO, ExperimentSpec, LearningSpec, PlantSpec
 from app.trials import CONTROL_PERIOD
 from app.tuning import Tuning
-from app.walking import WalkRun, walk
-from rbc.device import DeviceModel
+from app.walking import WalkRun
 from rbc.exceptions import ChoiceError, ParameterError
-from rbc.faults import Push, SensorModel, push_disturbance
-from rbc.model import RobotModel
-from rbc.simulation import RigidBodyPlant
-from rbc.trajectory import BlendedTrajectory, Trajectory
-from robots.prosthesis.experiment import (
-    LEG_CONTROLLERS,
-    belt,
-    leg_model,
-    leg_setup,
-    pd_sdre_name,
-)
+from rbc.faults import Push, SensorModel
+from rbc.trajectory import Trajectory
+from robots.prosthesis.definition import JOINTS, LEARNING_LABELS
+from robots.prosthesis.experiment import LEG_CONTROLLERS, leg_spec, pd_sdre_name
 from robots.prosthesis.gains import TABLE2
-from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
-from robots.prosthesis.plant import PerturbedLegPlant
-from robots.prosthesis.reference import BLEND_TIME, blended_reference, default_reference
+from robots.prosthesis.plant import PLANT_REFUSAL
+from robots.prosthesis.reference import BLEND_TIME
 from robots.prosthesis.table3 import parse_perturbation
-
-#: Learning laws on the PD-SDRE + SMC stack, by name.
-LEARNING_LABELS = {
-    "error": "Error-driven ILC + PD-SDRE + SMC",
-    "paper": "Rule (27) per stride + PD-SDRE + SMC",
-}
 
 #: Laws that can walk: the learning ones and the registry's non-learning ones.
 LAWS = (*LEARNING_KINDS, *(name for name, e in LEG_CONTROLLERS.items() if not e.learns))
@@ -68,65 +48,13 @@ LAWS = (*LEARNING_KINDS, *(name for name, e in LEG_CONTROLLERS.items() if not e.
 #: What ``python -m robots.prosthesis.walking`` compares by default.
 DEFAULT_LAWS = ("error", "paper", "computed-torque", "adaptive-impedance")
 
-#: Joint names for the figure.
-JOINTS = ("hip", "thigh", "knee")
-
 
 def law_label(name: str) -> str:
     """Display name of a walking law."""
     return LEARNING_LABELS[name] if name in LEARNING_LABELS else LEG_CONTROLLERS[name].label
 
 
-def leg_learning(
-    kind: str,
-    robot: RobotModel,
-    reference: Trajectory,
-    duration: float,
-    tuning: Tuning,
-    options: LearningOptions,
-    *,
-    dt: float,
-    device: DeviceModel | None,
-):
-    """The stride learning ``kind`` of :func:`app.learning.build_learning` for the leg.
-
-    The law is the PD-SDRE + SMC stack on ``robot`` with ``tuning``; the error-driven
-    design linearises a copy of it on its own model from the same URDF, the belt under
-    the foot.
-
-    Args:
-        kind: One of :data:`app.learning.LEARNING_KINDS`.
-        robot: The controller's model of the leg.
-        reference: The (blended) periodic gait.
-        duration: Run length [s].
-        tuning: The PD-SDRE family's tuning.
-        options: The stride clock and the error-driven design's settings.
-        dt: Controller period [s].
-        device: The device between plant and law, or None.
-
-    Returns:
-        (the learning law, the design for ``"error"`` or None).
-    """
-    design_law = None
-    if kind == "error":  # only the error-driven design linearises a copy of the law
-        design_law = build_controller(
-            pd_sdre_name(False),
-            leg_setup(RobotModel.from_urdf(robot.path), reference, duration, tuning=tuning),
-            LEG_CONTROLLERS,
-        )
-    return build_learning(
-        kind,
-        robot,
-        reference,
-        options,
-        design_law=design_law,
-        contact=belt(robot),
-        dt=dt,
-        device=device,
-    )
-
-
-def leg_walk(
+def walk_spec(
     law: str,
     strides: int,
     *,
@@ -139,10 +67,9 @@ def leg_walk(
     base: Trajectory | None = None,
     controller_urdf: str | None = None,
     tuning: Tuning = TABLE2,
-    device: DeviceModel | None = None,
-    **simulate_kwargs,
-) -> WalkRun:
-    """Walk the leg ``strides`` strides under ``law`` in one run from x_initial.
+    plant: PlantSpec = PINOCCHIO,
+) -> ExperimentSpec:
+    """The :class:`app.spec.ExperimentSpec` of the leg walking ``strides`` strides under ``law``.
 
     Args:
         law: One of :data:`LAWS`.
@@ -157,65 +84,46 @@ def leg_walk(
         base: The periodic gait to walk (one stride); default the designed gait.
         controller_urdf: The controller's model from another URDF (a wrong model).
         tuning: The PD-SDRE family's tuning (default Table 2; e.g. device-aware gains).
-        device: The device between plant and law (its lag and delay also enter the
-            error-driven design), or None for ideal sensing and actuation.
-        **simulate_kwargs: Passed to the simulator (``estimator``, ``sensor``, ...).
+        plant: The simulated leg's engine.
 
     Raises:
         ChoiceError: An unknown law (the message lists :data:`LAWS`).
     """
     if law not in LAWS:
         raise ChoiceError("walking law", law, LAWS)
-    if int(strides) != strides or strides < 1:
-        raise ParameterError(f"strides must be a whole number >= 1, got {strides!r}")
-    if base is None and blend > 0:
-        reference = blended_reference(strides, blend)
-    else:
-        base = default_reference(strides) if base is None else base
-        reference = BlendedTrajectory(base, X_INITIAL[:3], X_INITIAL[3:], blend) if blend else base
-    duration = strides * walking_period(reference)
-
-    robot = leg_model() if controller_urdf is None else RobotModel.from_urdf(controller_urdf)
-    learning = design = None
-    if law in LEARNING_KINDS:
-        learning, design = leg_learning(
-            law,
-            robot,
-            reference,
-            duration,
-            tuning,
-            learning_options,
-            dt=control_period,
-            device=device,
-        )
-        setup = replace(leg_setup(robot, reference, duration, tuning=tuning), learning_law=learning)
-        controller = build_controller(pd_sdre_name(True), setup, LEG_CONTROLLERS)
-    else:
-        setup = leg_setup(robot, reference, duration, tuning=tuning)
-        controller = build_controller(law, setup, LEG_CONTROLLERS)
-    plant_robot = leg_model()
-    if perturbation:
-        plant = PerturbedLegPlant.scaled(perturbation)
-    else:
-        plant = RigidBodyPlant(plant_robot, belt(plant_robot))
-    return walk(
-        plant,
-        controller,
-        reference,
-        X_INITIAL,
-        strides,
-        label=law_label(law),
-        normalisation=HIP_NORMALISATION,
+    learns = law in LEARNING_KINDS
+    learning = LearningSpec(kind=law if learns else "paper", walk=strides, options=learning_options)
+    return leg_spec(
+        pd_sdre_name(True) if learns else law,
+        base,
+        None,
+        None,
+        blend=blend,
+        strides=strides,
         learning=learning,
-        design=design,
-        device=None if device is None else device.device(plant_robot),
-        control_period=control_period,
+        perturbation=perturbation,
         sensor=sensor,
-        disturbance=push_disturbance(plant_robot, pushes),
-        position_limits=(plant_robot.lower, plant_robot.upper),
-        joint_names=robot.joint_names,
-        **simulate_kwargs,
+        control_period=control_period,
+        pushes=pushes,
+        controller_urdf=controller_urdf,
+        tuning=tuning,
+        plant=plant,
     )
+
+
+def leg_walk(law: str, strides: int, **kwargs) -> WalkRun:
+    """Walk the leg ``strides`` strides under ``law`` in one run from x_initial.
+
+    Args:
+        law: One of :data:`LAWS`.
+        strides: Number of strides N ≥ 1 (1.2 s each).
+        **kwargs: :func:`walk_spec`'s (perturbation, sensor, blend, plant, ...).
+
+    Raises:
+        ChoiceError: An unknown law (the message lists :data:`LAWS`).
+        ParameterError: An invalid spec (every problem in one message).
+    """
+    return run_spec(walk_spec(law, strides, **kwargs)).run
 
 
 def stride_line(k: int, m) -> str:
@@ -281,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ilc-start", choices=STARTS, default="zero",
                    help="error-driven memory before stride 1: zero, or the model's D_d "
                    "(default: %(default)s)")  # fmt: skip
+    add_plant_options(p)
     cli.add_output_options(p, "walking.json and learning_curve_strides.png", "no progress lines")
     return p
 
@@ -293,6 +202,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_dir(args.out)
     perturbation = parse_perturbation(args.perturb)
+    if perturbation:
+        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
     sensor = SensorModel(args.noise_q, args.noise_v, seed=args.seed)
     runs: dict[str, WalkRun] = {}
     for name in names:
@@ -302,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
             perturbation=perturbation,
             sensor=sensor,
             learning_options=LearningOptions(start=args.ilc_start),
+            plant=plant_spec(args),
         )
         if not args.quiet:
             print(f"{law_label(name)}: {args.strides} strides walked", file=sys.stderr, flush=True)
