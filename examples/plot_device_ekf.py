@@ -13,52 +13,32 @@ stride.
 """
 
 # %%
-# Device, estimator, gains, law
-# -----------------------------
+# The experiment as a specification
+# ---------------------------------
+# The same fields as ``python -m robots.prosthesis.run --strides 1 --device osl --estimator
+# ekf --gains device --iterations 2``.
 import matplotlib.pyplot as plt
 import numpy as np
 
-from app.device_tuning import added_delay, device_tuning
-from app.registry import build_controller
-from app.trials import run_trials
-from estimators import make_estimator
-from rbc import BlendedTrajectory, RigidBodyPlant
-from rbc.device import OSL
-from robots.prosthesis.experiment import belt, leg_model, leg_setup
-from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
-from robots.prosthesis.reference import BLEND_TIME, default_reference
+import app
+from robots.prosthesis.definition import LEG
 
-robot = leg_model()  # the controller's and the estimator's model
-reference = BlendedTrajectory(
-    default_reference(strides=1), X_INITIAL[:3], X_INITIAL[3:], BLEND_TIME
+spec = app.ExperimentSpec(
+    robot=app.RobotSpec(definition=LEG),  # Table 1's leg on the belt, from x_initial
+    reference=app.ReferenceSpec(strides=1),
+    controller=app.ControllerSpec(gains="device"),  # device-aware gains (default: Table 2)
+    device=app.DeviceSpec(model="osl", seed=1),  # encoders, one tick of delay, 50 Hz actuators
+    estimator=app.EstimatorSpec(name="ekf"),
+    learning=app.LearningSpec(iterations=2),
 )
-duration = reference.base.duration  # [s]
-device = OSL.with_(seed=1)
-estimator = make_estimator("ekf", robot, device, belt(robot))
-tuning = device_tuning(robot, reference(0.0)[0], device, added_delay=added_delay(estimator))
-print("device-aware natural frequencies ω [rad/s]:", np.round(tuning.omega, 1))
-law = build_controller("ilc-pd-sdre-smc", leg_setup(robot, reference, duration, tuning=tuning))
+result = app.run(spec)
+print("device-aware natural frequencies ω [rad/s]:", np.round(result.tuning.omega, 1))
 
 # %%
 # Two trials through the device
 # -----------------------------
-plant_robot = leg_model()
-plant = RigidBodyPlant(plant_robot, belt(plant_robot))
-run = run_trials(
-    plant,
-    law,
-    reference,
-    X_INITIAL,
-    duration,
-    2,
-    normalisation=HIP_NORMALISATION,
-    progress=False,
-    control_period=device.period,
-    device=device.device(plant_robot),
-    estimator=estimator,
-)
-final = run.final.result
-m = run.final.metrics
+final = result.final_result
+m = result.final_metrics
 print(
     f"RMSE hip {m.rmse[0] * 1e3:.3f} mm, thigh {m.rmse[1] * 1e3:.3f} mrad, "
     f"knee {m.rmse[2] * 1e3:.3f} mrad; RMSE1/0.02 m = {m.rmse1_normalized:.4f}"

@@ -8,6 +8,7 @@ Layers, lowest first: ``rbc`` (rigid-body core) < ``controllers`` (robot-agnosti
 anything. Every import counts: at module level, inside functions, under
 ``TYPE_CHECKING``. A private name (``_x``) is never taken from another module: not
 imported, not read as ``module._x``, not patched by name.
+And sizes: no module over 700 lines and no function over 100 lines outside ``tests``.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ CHECKED = (
     "robots",
     "tests",
     "bench",
+    "examples",
 )
 
 PROJECT = set(MAY_IMPORT) | {"tests", "bench"}
@@ -196,3 +198,35 @@ def test_the_checks_see_what_they_should(tmp_path, monkeypatch):
     assert any("_hidden" in u for u in uses) and any("numpy._core" in u for u in uses)
     assert not any("rbc._own" in u for u in uses)  # its own package's private module
     assert any("tasks._x (by name)" in u for u in uses) and any("track._y" in u for u in uses)
+
+
+#: Largest module outside the tests [lines] and largest function or method [lines].
+MODULE_LINES = 700
+FUNCTION_LINES = 100
+
+#: Folders whose modules and functions are held to the sizes above (all but the tests).
+SIZED = tuple(folder for folder in CHECKED if folder != "tests")
+
+
+def oversized(path: Path) -> list[str]:
+    """The module (if over :data:`MODULE_LINES`) and functions over :data:`FUNCTION_LINES`."""
+    text = path.read_text(encoding="utf-8")
+    found = []
+    lines = text.count("\n")
+    if lines > MODULE_LINES:
+        found.append(f"module: {lines} lines")
+    for node in ast.walk(ast.parse(text, filename=str(path))):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            length = node.end_lineno - node.lineno + 1
+            if length > FUNCTION_LINES:
+                found.append(f"{node.name} (line {node.lineno}): {length} lines")
+    return found
+
+
+@pytest.mark.parametrize("folder", SIZED)
+def test_modules_and_functions_stay_small(folder):
+    """No module over 700 lines and no function over 100 lines (decorators excluded)."""
+    offenders = [
+        f"{path.relative_to(ROOT)}: {what}" for path in _files(folder) for what in oversized(path)
+    ]
+    assert not offenders, "\n".join(offenders)

@@ -47,6 +47,22 @@ COMMAND_LANGUAGES = {"bash", "console"}
 FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```", flags=re.S | re.M)
 
 
+def run_in_repo(arguments: list[str], timeout: float) -> subprocess.CompletedProcess:
+    """``python ARGUMENTS`` from the repository root, one BLAS thread, no display; exit 0."""
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    result = subprocess.run(
+        [sys.executable, *arguments],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+    )
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return result
+
+
 def fenced_blocks(path: Path) -> list[tuple[str, str]]:
     """(language, text) of every fenced code block of a Markdown file."""
     return [
@@ -253,18 +269,8 @@ def site() -> Path:
     """The built site: the README's docs command, warnings as errors (incremental)."""
     for module in ("sphinx", "myst_parser", "sphinx_gallery", "furo"):
         _need(module)
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    command = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-b", "html", "docs"]
-    result = subprocess.run(
-        [*command, str(SITE.relative_to(REPO))],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=900,
-    )
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    command = ["-m", "sphinx", "-W", "--keep-going", "-b", "html", "docs"]
+    run_in_repo([*command, str(SITE.relative_to(REPO))], timeout=900)
     return SITE
 
 
@@ -339,17 +345,8 @@ def test_search_index_is_present_and_searches(site, tmp_path):
 
 def test_realtime_example_script_runs_and_draws(tmp_path):
     """The linked (not built) real-time example runs the loop briefly and draws its timing."""
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    result = subprocess.run(
-        [sys.executable, "examples/realtime_loop.py", "--duration", "0.5", "--out", tmp_path],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-    )
-    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    script = ["examples/realtime_loop.py", "--duration", "0.5", "--out", str(tmp_path)]
+    result = run_in_repo(script, timeout=300)
     assert re.search(r"exit status [01]; \d+ ticks", result.stdout)
     assert (tmp_path / "timing.png").stat().st_size > 10_000
     assert (tmp_path / "flight_log.parquet").is_file()
