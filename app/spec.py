@@ -89,8 +89,9 @@ class RobotSpec:
     """The robot: a URDF file, or a robot's own definition (e.g. ``robots.prosthesis.LEG``).
 
     Attributes:
-        urdf: A fixed-base URDF (see :mod:`rbc.model` for its joints); or None with
-            ``definition``.
+        urdf: A fixed-base URDF (see :mod:`rbc.model` for its joints); with a
+            ``definition``, that robot's description from this file (its joints as the
+            definition's: e.g. the leg with other masses); None: the definition's own.
         definition: A :class:`app.definition.RobotDefinition` (its model, contact,
             nominal tuning, default reference and initial state); None: the generic
             definition of ``urdf``.
@@ -397,8 +398,10 @@ def _choice(problems: list[str], where: str, value, valid) -> None:
 
 def _robot_problems(r: RobotSpec) -> list[str]:
     problems = []
-    if (r.urdf is None) == (r.definition is None):
-        problems.append("robot: give a urdf or a definition (exactly one)")
+    if r.urdf is None and r.definition is None:
+        problems.append(
+            "robot: give a urdf, a definition, or both (the definition's robot from the urdf)"
+        )
     _choice(problems, "robot.base", r.base, ("auto", "fixed"))
     arm = r.armature
     values = () if arm is None else (arm,) if isinstance(arm, int | float) else tuple(arm)

@@ -19,6 +19,7 @@ import urdf
 from app.definition import RobotDefinition, initial_state
 from app.figures import stride_curve_figure
 from app.registry import ControllerSetup
+from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
 from rbc.trajectory import BlendedTrajectory, Trajectory, load_csv
 from robots.prosthesis import figures
@@ -27,7 +28,7 @@ from robots.prosthesis.gains import GAINS, TABLE2, TABLE2_ITERATIONS
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import BELT_SPEED, HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
-from robots.prosthesis.reference import BLEND_TIME, default_reference
+from robots.prosthesis.reference import BLEND_TIME, JOINT_NAMES, default_reference
 
 #: Gaits selectable by name in ``ReferenceSpec.source`` (a CSV path otherwise).
 REFERENCES = {"designed": default_reference, "human": human_reference}
@@ -72,8 +73,18 @@ class LegDefinition(RobotDefinition):
         return found
 
     def urdf_path(self, spec):
-        """The shipped URDF."""
-        return urdf.path("prosthesis")
+        """The spec's URDF of the leg (e.g. other masses, :func:`urdf_text`), or the shipped one."""
+        return urdf.path("prosthesis") if spec.robot.urdf is None else spec.robot.urdf
+
+    def models(self, spec):
+        """The generic models, refused in one line unless their joints are the leg's."""
+        robot, plant_robot = super().models(spec)
+        if tuple(plant_robot.joint_names) != JOINT_NAMES:
+            raise ParameterError(
+                f"robot.urdf {spec.robot.urdf}: the leg's joints are {list(JOINT_NAMES)}, the "
+                f"file has {plant_robot.joint_names}"
+            )
+        return robot, plant_robot
 
     def contact(self, spec, robot: RobotModel):
         """The treadmill belt of Table 1 under the foot."""
