@@ -114,6 +114,7 @@ class PredictionModel:
         self.n = robot.n
         self.T = float(device.period)
         if contact is not None:  # e = β t̂ + ẑ, the contact force's direction, and −k
+            self.frame_id = robot.frame_id(contact.frame)
             self.force_direction = contact.friction_coefficient * contact.belt_direction
             self.force_direction[2] += 1.0
             self.neg_stiffness = -contact.stiffness
@@ -131,7 +132,7 @@ class PredictionModel:
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ under generalized force ``tau`` (actuators + d), with contact and friction, (n,)."""
-        return self.robot.forward_dynamics(q, v, tau, self.external(q)[0])
+        return self.robot.forward_dynamics_unchecked(q, v, tau, self.external(q)[0])
 
     def advance(self, q: np.ndarray, v: np.ndarray, d: np.ndarray, hold: ActuatorHold):
         """The state one tick later under the effort profile ``hold`` and constant d.
@@ -199,7 +200,7 @@ class PredictionModel:
 
     def frame_jacobian(self, q: np.ndarray) -> np.ndarray:
         """The contact frame's linear Jacobian at q, world axes, (3, n)."""
-        return self.robot.frame_jacobian(q, self.contact.frame)[:3]
+        return self.robot.frame_jacobian_unchecked(q, self.frame_id)[:3]
 
     def transition(
         self,
@@ -219,12 +220,9 @@ class PredictionModel:
         Returns:
             F and q̈ at the state, (n,).
         """
-        d = self.robot.forward_derivatives(q, v, tau, external)
+        d = self.robot.forward_derivatives_unchecked(q, v, tau, external)
         F = np.empty((3 * self.n, 3 * self.n))
-        slope = d.friction_slope  # (n, n), or its diagonal (n,): one row for the kernel
-        kernels.transition_into(
-            F, d.M_inv, d.ddq_dq, d.ddq_dv_rigid, slope if slope.ndim == 2 else slope[None, :]
-        )
+        kernels.transition_into(F, d.M_inv, d.ddq_dq, d.ddq_dv_rigid, d.friction_slope)
         if J is not None:
             kernels.add_contact_stiffness_into(F, J, self.force_direction, self.neg_stiffness)
         return F, d.ddq
@@ -266,7 +264,7 @@ class PredictionModel:
         tau = mean + d
         ext, force = self.external(q)
         if not linearise:
-            v1 = v + T * self.robot.forward_dynamics(q, v, tau, ext)
+            v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, tau, ext)
             return Lookahead(q + T * v1, v1, end, None, None, None, None)
         J = contact_at = None
         if defer_contact:

@@ -10,18 +10,25 @@ the robot's own coordinates — the driving joints; mimic joints follow them
 the joints, limits, checks and kinematics.
 
 The friction formula is written once (:func:`friction_terms`, summed as R by
-:func:`friction_force` and subtracted from an effort by :func:`net_effort`; its slope once
-in :func:`friction_slope`); every other method and package uses them through the model.
+:func:`friction_force` and subtracted from an effort by :func:`net_effort`; its slope once,
+compiled, in :func:`friction_slope_into`); every other method and package uses them
+through the model.
+
+Per tick, a caller that builds its own float arrays of shape (n,) (an estimator) uses the
+``*_unchecked`` methods: the same computation as the checked method of the same name,
+without re-validating the arguments (the checked methods call them after their checks).
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 import pinocchio as pin
 
 from rbc.exceptions import StateShapeError
+from rbc.jit import IN_VECTOR, VECTOR, jit
 from rbc.urdf_ingest import MimicJoint
 
 _FLOAT = np.dtype(float)
@@ -58,8 +65,9 @@ class ForwardDerivatives(NamedTuple):
         ddq_dv_rigid: ∂q̈/∂q̇ of the rigid body (R held fixed), shape (n, n) [1/s].
         M_inv: M⁻¹, shape (n, n); its upper triangle is M⁻¹'s, the strict lower triangle
             may be unset (read it symmetric).
-        friction_slope: ∂R/∂q̇ [N s/m or N m s/rad]: shape (n, n), or its diagonal (n,)
-            when R acts joint by joint (a robot without mimic joints).
+        friction_slope: ∂R/∂q̇ [N s/m or N m s/rad]: shape (n, n), or its diagonal as one
+            row, shape (1, n), when R acts joint by joint (a robot without mimic joints;
+            for n = 1 both read the same).
     """
 
     ddq: np.ndarray
@@ -109,12 +117,27 @@ def net_effort(tau, v: np.ndarray, friction: np.ndarray, damping: np.ndarray) ->
     return total
 
 
+@jit(numba.void(VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
+def friction_slope_into(
+    out: np.ndarray, v: np.ndarray, friction: np.ndarray, damping: np.ndarray
+) -> None:
+    """dR/dq̇ per joint, f / cosh²(q̇) + b, written into ``out`` (n,) (compiled; the one place).
+
+    Args:
+        out: Output, shape (n,) [N s/m or N m s/rad].
+        v: Velocities, shape (n,) [m/s or rad/s].
+        friction: f, shape (n,).
+        damping: b, shape (n,).
+    """
+    for j in range(v.shape[0]):
+        c = np.cosh(v[j])
+        out[j] = friction[j] / (c * c) + damping[j]
+
+
 def friction_slope(v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
-    """dR/dq̇ per joint, f / cosh²(q̇) + b, shape (n,) (the diagonal of ∂R/∂q̇)."""
-    slope = np.cosh(v)
-    slope *= slope
-    np.divide(friction, slope, out=slope)
-    slope += damping
+    """dR/dq̇ per joint (:func:`friction_slope_into`), a new array of shape (n,)."""
+    slope = np.empty(v.shape[0])
+    friction_slope_into(slope, v, friction, damping)
     return slope
 
 
@@ -191,6 +214,8 @@ class JointSpaceDynamics:
         self.coupling = coupling
         self._lower = np.tril_indices(self.n, -1)
         self._shape = (self.n,)
+        self._slope_row = np.empty((1, self.n))  # forward_derivatives' ∂R/∂q̇ (diagonal)
+        self._slope = self._slope_row[0]
         if coupling is None:
             self.friction = np.array(model.friction, dtype=float)
             self.damping = np.array(model.damping, dtype=float)
@@ -300,12 +325,22 @@ class JointSpaceDynamics:
         self, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
     ) -> np.ndarray:
         """τ + τ_ext − R(q̇), the generalized force besides C q̇ + G, shape (n,)."""
+        v = self.check_vector(v, "v")
+        tau = self.check_vector(tau, "tau")
+        if tau_ext is not None:
+            tau_ext = self.check_vector(tau_ext, "tau_ext")
+        return self.applied_unchecked(v, tau, tau_ext)
+
+    def applied_unchecked(
+        self, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:meth:`applied` of float arrays of shape (n,), not checked: a new array."""
         if self.coupling is None:
             total = net_effort(tau, v, self.friction, self.damping)
         else:
             total = tau - self.joint_friction(v)
         if tau_ext is not None:
-            total += self.check_vector(tau_ext, "tau_ext")
+            total += tau_ext
         return total
 
     def forward_dynamics(
@@ -323,9 +358,21 @@ class JointSpaceDynamics:
         """
         q = self.check_vector(q)
         v = self.check_vector(v, "v")
-        total = self.applied(v, self.check_vector(tau, "tau"), tau_ext)
-        if self.coupling is None:
-            return np.array(pin.aba(self.model, self.data, q, v, total))
+        tau = self.check_vector(tau, "tau")
+        if tau_ext is not None:
+            tau_ext = self.check_vector(tau_ext, "tau_ext")
+        return self.forward_dynamics_unchecked(q, v, tau, tau_ext)
+
+    def forward_dynamics_unchecked(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:meth:`forward_dynamics` of float arrays of shape (n,), not checked (per tick)."""
+        if self.coupling is None:  # (applied_unchecked's sum, inline: once per tick)
+            total = net_effort(tau, v, self.friction, self.damping)
+            if tau_ext is not None:
+                total += tau_ext
+            return pin.aba(self.model, self.data, q, v, total)  # a new array
+        total = self.applied_unchecked(v, tau, tau_ext)
         total -= pin.nonLinearEffects(self.model, self.data, q, v)
         return np.linalg.solve(self.mass_matrix(q), total)
 
@@ -348,16 +395,25 @@ class JointSpaceDynamics:
         q = self.check_vector(q)
         v = self.check_vector(v, "v")
         tau = self.check_vector(tau, "tau")
+        if tau_ext is not None:
+            tau_ext = self.check_vector(tau_ext, "tau_ext")
+        return self.forward_derivatives_unchecked(q, v, tau, tau_ext)
+
+    def forward_derivatives_unchecked(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
+    ) -> ForwardDerivatives:
+        """:meth:`forward_derivatives` of float arrays of shape (n,), not checked (per tick)."""
         coupling = self.coupling
-        if coupling is None:  # (applied's sum, inline: once per estimator tick)
-            total = net_effort(tau, v, self.friction, self.damping)
+        if coupling is None:  # (applied_unchecked's sum, inline: once per estimator tick)
+            friction, damping = self.friction, self.damping
+            total = net_effort(tau, v, friction, damping)
             if tau_ext is not None:
-                total += self.check_vector(tau_ext, "tau_ext")
-            slope = friction_slope(v, self.friction, self.damping)  # ∂R/∂q̇ is diagonal
+                total += tau_ext
+            friction_slope_into(self._slope, v, friction, damping)  # ∂R/∂q̇ is diagonal
             data = self.data
             dq, dv, M_inv = pin.computeABADerivatives(self.model, data, q, v, total)
-            return _new(ForwardDerivatives, (data.ddq, dq, dv, M_inv, slope))
-        total = self.applied(v, tau, tau_ext)
+            return _new(ForwardDerivatives, (data.ddq, dq, dv, M_inv, self._slope_row))
+        total = self.applied_unchecked(v, tau, tau_ext)
         slope = self.friction_derivative(v)
         total -= pin.nonLinearEffects(self.model, self.data, q, v)
         M_inv = np.linalg.inv(self.mass_matrix(q))
@@ -383,5 +439,7 @@ class JointSpaceDynamics:
         """
         d = self.forward_derivatives(q, v, tau)
         M_inv = np.triu(d.M_inv) + np.triu(d.M_inv, 1).T
-        slope = np.diag(d.friction_slope) if d.friction_slope.ndim == 1 else d.friction_slope
+        slope = d.friction_slope
+        if slope.shape[0] != self.n:  # the diagonal as one row
+            slope = np.diag(slope[0])
         return np.array(d.ddq_dq), np.array(d.ddq_dv_rigid) - M_inv @ slope

@@ -104,6 +104,8 @@ LEG_DROP_FRACTION = 0.3
 #: A diagonal entry of M below this fraction of the largest one moves "no inertia".
 MASSLESS_FRACTION = 1e-10
 
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
 
 class RobotModel(JointSpaceDynamics):
     """A fixed-base robot: Pinocchio model and data plus the URDF's joint limits.
@@ -373,10 +375,15 @@ class RobotModel(JointSpaceDynamics):
 
     def frame_jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
         """Jacobian of ``frame`` in LOCAL_WORLD_ALIGNED axes, shape (6, n): [linear; angular]."""
-        q = self.check_vector(q)
-        fid = self.frame_id(frame)
+        return self.frame_jacobian_unchecked(self.check_vector(q), self.frame_id(frame))
+
+    def frame_jacobian_unchecked(self, q: np.ndarray, frame_id: int) -> np.ndarray:
+        """:meth:`frame_jacobian` of a float array q (n,) and a :meth:`frame_id`, not checked.
+
+        For a per-tick caller that looked the frame up once; a new array (6, n).
+        """
         return pin.computeFrameJacobian(  # a new array (Pinocchio returns it by value)
-            self.model, self.data, q, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            self.model, self.data, q, frame_id, _WORLD_ALIGNED
         )
 
     # ---------------------------------------------------------------- SDC form

@@ -54,6 +54,13 @@ class SlowPdSdre(PdSdre):
         return pd_gains_reference(K, M_inv, self.gain.R_inv)
 
 
+def friction_slope_reference(
+    v: np.ndarray, friction: np.ndarray, damping: np.ndarray
+) -> np.ndarray:
+    """dR/dq̇ = f / cosh²(q̇) + b per joint, shape (n,): :func:`rbc.dynamics.friction_slope_into`."""
+    return np.asarray(friction) / np.cosh(v) ** 2 + np.asarray(damping)
+
+
 def kalman_update_reference(
     P: np.ndarray, z: np.ndarray, index: np.ndarray, y: np.ndarray, r: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

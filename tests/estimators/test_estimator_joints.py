@@ -208,7 +208,8 @@ def test_forward_derivatives_equal_finite_differences(which, tmp_path_factory):
         v, tau, ext = rng.normal(size=n), rng.normal(size=n) * 5.0, rng.normal(size=n)
         d = robot.forward_derivatives(q, v, tau, ext)
         M_inv = np.triu(d.M_inv) + np.triu(d.M_inv, 1).T
-        slope = np.diag(d.friction_slope) if d.friction_slope.ndim == 1 else d.friction_slope
+        slope = d.friction_slope  # (n, n), or its diagonal as one row (1, n)
+        slope = np.diag(slope[0]) if slope.shape[0] != n else slope.copy()
         ddq_dv = d.ddq_dv_rigid - M_inv @ slope
         np.testing.assert_allclose(d.ddq, robot.forward_dynamics(q, v, tau, ext), rtol=1e-9)
         eps = 1e-6

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from rbc.dynamics import friction_force, friction_slope_into
 from rbc.exceptions import (
     FloatingBaseError,
     FrameNotFoundError,
@@ -20,6 +21,7 @@ from rbc.exceptions import (
 from rbc.model import RobotModel, check_urdf, mimic_joints, prepare_urdf
 from robots.prosthesis import analytic
 from robots.prosthesis.parameters import NOMINAL, p_vector
+from tests.oracles import friction_slope_reference
 from tests.utils import LEG_URDF, PUBLIC_URDF, assert_close, belt, leg, random_leg_states
 
 N_STATES = 1000
@@ -179,6 +181,37 @@ def test_unsupported_joint_types_are_refused(tmp_path, joint_type):
     choices = r"'thigh'.*\['revolute', 'continuous', 'prismatic', 'fixed'\]"
     with pytest.raises(UnsupportedJointError, match=choices):
         RobotModel.from_urdf(path)
+
+
+def test_friction_slope_kernel_equals_oracle():
+    """The compiled dR/dq̇ = f / cosh²(q̇) + b equals numpy's, and is R's derivative."""
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=50) * 3.0
+    f, b = rng.uniform(0.0, 5.0, 50), rng.uniform(0.0, 2.0, 50)
+    out = np.empty(50)
+    friction_slope_into(out, v, f, b)
+    np.testing.assert_allclose(out, friction_slope_reference(v, f, b), rtol=1e-14)
+    h = 1e-6
+    numeric = (friction_force(v + h, f, b) - friction_force(v - h, f, b)) / (2 * h)
+    np.testing.assert_allclose(out, numeric, rtol=1e-7)
+
+
+def test_unchecked_methods_equal_checked(robot):
+    """The per-tick ``*_unchecked`` entry points give the checked methods' numbers exactly."""
+    rng = np.random.default_rng(4)
+    q, v, tau, ext = (rng.normal(size=robot.n) for _ in range(4))
+    np.testing.assert_array_equal(
+        robot.forward_dynamics_unchecked(q, v, tau, ext), robot.forward_dynamics(q, v, tau, ext)
+    )
+    fast = [np.array(x) for x in robot.forward_derivatives_unchecked(q, v, tau, ext)]
+    for got, want in zip(fast, robot.forward_derivatives(q, v, tau, ext), strict=True):
+        np.testing.assert_array_equal(got, want)
+    frame = robot.frame_names[-1]
+    np.testing.assert_array_equal(
+        robot.frame_jacobian_unchecked(q, robot.frame_id(frame)), robot.frame_jacobian(q, frame)
+    )
+    with pytest.raises(StateShapeError):
+        robot.forward_derivatives(q[:-1], v, tau)
 
 
 def test_pinocchio_does_not_apply_urdf_friction_itself(robot):
