@@ -175,8 +175,8 @@ class ModelFilter(abc.ABC):
         if self.linearise and step.F is None:  # kept without F (not the Euler integrator)
             step = self.lookahead(u, defer_contact=False)
             self.ahead = None
-        if step.contact_at is not None:  # at the time linearised_step would evaluate it
-            self.dynamics.add_contact_stiffness(step.F, step.contact_at)
+        if step.stiffness_jacobian is not None:  # due in F (lookahead deferred it)
+            self.dynamics.add_contact_stiffness(step.F, step.stiffness_jacobian)
         if self.linearise:
             self.z[:n], self.z[n : 2 * n] = step.q_lin, step.v_lin
         else:

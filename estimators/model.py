@@ -192,11 +192,11 @@ class PredictionModel:
     def contact_jacobian(self, q: np.ndarray, force) -> np.ndarray | None:
         """The contact frame's linear Jacobian (3, n) at q, world axes; None out of contact.
 
-        ``force`` is :meth:`external`'s contact state.
+        ``force`` is :meth:`external`'s contact state at q (its Jacobian, when it has one).
         """
         if force is None or not force.normal > 0.0:
             return None
-        return self.frame_jacobian(q)
+        return self.frame_jacobian(q) if force.jacobian is None else force.jacobian
 
     def frame_jacobian(self, q: np.ndarray) -> np.ndarray:
         """The contact frame's linear Jacobian at q, world axes, (3, n)."""
@@ -244,7 +244,7 @@ class PredictionModel:
         dynamics' to rounding; ``q``/``v`` are then the very arrays ``q_lin``/``v_lin``) — on
         ``ActuatorHold(u, tau0, ω)``, from one contact
         evaluation, with the lag's constants computed once. With ``defer_contact`` the
-        contact's stiffness is left out of F (``contact_at`` says where it is due) for
+        contact's stiffness is left out of F (``stiffness_jacobian`` holds the J it is due at) for
         :meth:`add_contact_stiffness` to add when F is used; with an integrator other than
         ``"euler"`` F is then not computed at all (None: :meth:`linearised_step` later).
         """
@@ -266,23 +266,19 @@ class PredictionModel:
         if not linearise:
             v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, tau, ext)
             return Lookahead(q + T * v1, v1, end, None, None, None, None)
-        J = contact_at = None
-        if defer_contact:
-            contact_at = q.copy() if force is not None and force.normal > 0.0 else None
-        else:
-            J = self.contact_jacobian(q, force)
-        F, ddq = self.transition(q, v, tau, ext, J)
+        J = self.contact_jacobian(q, force)
+        F, ddq = self.transition(q, v, tau, ext, None if defer_contact else J)
         v1 = v + T * ddq  # the derivative call's q̈: the step's and F's
         q1 = q + T * v1
-        return Lookahead(q1, v1, end, q1, v1, F, contact_at)
+        return Lookahead(q1, v1, end, q1, v1, F, J if defer_contact else None)
 
-    def add_contact_stiffness(self, F: np.ndarray, q: np.ndarray) -> None:
-        """Add the contact's M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z at q (in contact) to F in place.
+    def add_contact_stiffness(self, F: np.ndarray, J: np.ndarray) -> None:
+        """Add the contact's M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z to F in place.
 
-        F (3n, 3n) as :meth:`lookahead` left it with ``defer_contact``; J is the contact
-        frame's Jacobian at q (:meth:`contact_jacobian`).
+        F (3n, 3n) as :meth:`lookahead` left it with ``defer_contact``; J (3, n) is the
+        contact frame's Jacobian at F's state (:meth:`contact_jacobian`, the lookahead's
+        ``stiffness_jacobian``).
         """
-        J = self.frame_jacobian(q)
         kernels.add_contact_stiffness_into(F, J, self.force_direction, self.neg_stiffness)
 
 
@@ -298,8 +294,8 @@ class Lookahead(NamedTuple):
         q_lin: Positions of :meth:`PredictionModel.linearised_step`, (n,), or None.
         v_lin: Its velocities, (n,), or None.
         F: Its ∂ż/∂z at the start, (3n, 3n), or None.
-        contact_at: The start positions (n,) when F still lacks the contact's stiffness
-            (see :meth:`PredictionModel.add_contact_stiffness`), else None.
+        stiffness_jacobian: The contact Jacobian (3, n) at the start when F still lacks the
+            contact's stiffness (see :meth:`PredictionModel.add_contact_stiffness`), else None.
     """
 
     q: np.ndarray
@@ -308,7 +304,7 @@ class Lookahead(NamedTuple):
     q_lin: np.ndarray | None
     v_lin: np.ndarray | None
     F: np.ndarray | None
-    contact_at: np.ndarray | None
+    stiffness_jacobian: np.ndarray | None
 
 
 def process_noise(

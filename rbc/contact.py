@@ -31,6 +31,8 @@ class ContactForce(NamedTuple):
         force_world: World force on the robot at the frame, shape (3,) [N].
         generalized: Jᵀ f, shape (n,) [N or N m].
         position: World position of the frame, shape (3,) [m].
+        jacobian: The frame's linear Jacobian in world axes, shape (3, n), in contact;
+            None out of contact (or where the contact model does not give it).
     """
 
     penetration: float
@@ -39,6 +41,7 @@ class ContactForce(NamedTuple):
     force_world: np.ndarray
     generalized: np.ndarray
     position: np.ndarray
+    jacobian: np.ndarray | None = None
 
 
 @dataclass
@@ -92,11 +95,11 @@ class PlaneContact:
         if normal > 0.0:
             J = pin.computeFrameJacobian(
                 model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )  # (6, n), world axes; rows 0–2 linear
-            generalized = J[:3].T @ f
+            )[:3]  # (3, n), world axes: the linear rows
+            generalized = J.T @ f
         else:
-            generalized = np.zeros(robot.n)
-        return ContactForce(penetration, normal, tangential, f, generalized, position)
+            J, generalized = None, np.zeros(robot.n)
+        return ContactForce(penetration, normal, tangential, f, generalized, position, J)
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
         """Jᵀf of the contact at ``q``, shape (n,) [N or N m] (see :meth:`force`)."""

@@ -277,14 +277,14 @@ def test_lookahead_equals_advance_and_linearised_step(leg, belt, nominal_run, in
         want_all = (*stepped, hold.torque(T), q_lin, v_lin, F)
         for got, want in zip(ahead, want_all, strict=False):
             np.testing.assert_array_equal(got, want)
-        assert ahead.contact_at is None
+        assert ahead.stiffness_jacobian is None
         deferred = dyn.lookahead(q, v, d, u, tau0, True, defer_contact=True)
         np.testing.assert_array_equal(deferred.q, stepped[0])
         if integrator != "euler":  # F is left to linearised_step
             assert deferred.F is None
             continue
-        if deferred.contact_at is not None:
-            dyn.add_contact_stiffness(deferred.F, deferred.contact_at)
+        if deferred.stiffness_jacobian is not None:
+            dyn.add_contact_stiffness(deferred.F, deferred.stiffness_jacobian)
         np.testing.assert_array_equal(deferred.F, F)
     assert 0 < contacts < 25  # both cases drawn
 
