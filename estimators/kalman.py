@@ -86,6 +86,7 @@ class ModelFilter(abc.ABC):
         self.bias_var = bias_variance(self.bias, self.T, uncertainty.bias_time, self.n)
         self.K = np.empty((3 * self.n, self.n))  # the compiled update's gain
         self.work = np.empty((3, 3 * self.n, 3 * self.n))  # the kernels' scratch
+        self.work_nn = self.work[0, : self.n, : self.n]
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
     # ----------------------------------------------------------------- protocol
@@ -97,6 +98,7 @@ class ModelFilter(abc.ABC):
         self.filter_tick = 0  # the tick the state z refers to
         self.pending: list[np.ndarray] = []  # commands of the ticks after filter_tick
         self.z = np.concatenate([q0, v0, np.zeros(n)]).astype(float)
+        self.z_parts = (self.z[:n], self.z[n : 2 * n], self.z[2 * n :])  # views: q, q̇, d
         self.P = np.diag(
             np.concatenate([self.R_q, np.full(n, self.uncertainty.initial_speed**2), self.bias**2])
         )
@@ -132,14 +134,15 @@ class ModelFilter(abc.ABC):
     # ---------------------------------------------------------------- machinery
     def carried(self) -> tuple[np.ndarray, np.ndarray]:
         """The filter's state carried over the pending ticks to the present, each (n,)."""
-        n = self.n
-        if not self.pending:
-            return self.z[:n].copy(), self.z[n : 2 * n].copy()
-        first = self.lookahead(self.pending[0])
-        q, v, tau = first.q, first.v, first.tau
-        d, limit = self.z[2 * n :], self.actuator.limit
-        for u in self.pending[1:]:
-            q, v, tau = self.dynamics.lookahead(q, v, d, saturate(u, limit), tau, False)[:3]
+        pending = self.pending
+        if not pending:
+            return self.z_parts[0].copy(), self.z_parts[1].copy()
+        first = self.lookahead(pending[0])
+        q, v = first.q, first.v
+        if len(pending) > 1:
+            tau, d, limit = first.tau, self.z_parts[2], self.actuator.limit
+            for u in pending[1:]:
+                q, v, tau = self.dynamics.lookahead(q, v, d, saturate(u, limit), tau, False)[:3]
         return q.copy(), v.copy()
 
     def lookahead(self, u: np.ndarray, defer_contact: bool = True) -> Lookahead:
@@ -154,13 +157,11 @@ class ModelFilter(abc.ABC):
         """
         if self.ahead is not None and self.ahead[0] is u:
             return self.ahead[1]
-        n, act = self.n, self.actuator
+        act = self.actuator
         u_lim = saturate(u, act.limit)
         tau0 = u_lim if act.fresh else act.tau
-        z = self.z
-        result = self.dynamics.lookahead(
-            z[:n], z[n : 2 * n], z[2 * n :], u_lim, tau0, self.linearise, defer_contact
-        )
+        q, v, d = self.z_parts
+        result = self.dynamics.lookahead(q, v, d, u_lim, tau0, self.linearise, defer_contact)
         self.ahead = (u, result)
         return result
 
@@ -169,7 +170,6 @@ class ModelFilter(abc.ABC):
 
         The actuator ends as after ``hold(u)`` and ``advance(hold, T)``.
         """
-        n = self.n
         step = self.lookahead(u, defer_contact=False)
         self.ahead = None
         if self.linearise and step.F is None:  # kept without F (not the Euler integrator)
@@ -177,10 +177,11 @@ class ModelFilter(abc.ABC):
             self.ahead = None
         if step.stiffness_jacobian is not None:  # due in F (lookahead deferred it)
             self.dynamics.add_contact_stiffness(step.F, step.stiffness_jacobian)
+        q, v, _ = self.z_parts
         if self.linearise:
-            self.z[:n], self.z[n : 2 * n] = step.q_lin, step.v_lin
+            q[:], v[:] = step.q_lin, step.v_lin
         else:
-            self.z[:n], self.z[n : 2 * n] = step.q, step.v
+            q[:], v[:] = step.q, step.v
         self.actuator.fresh = False
         self.actuator.tau = step.tau
         return step
@@ -217,7 +218,7 @@ class ModelFilter(abc.ABC):
         n = self.n
         P = self.prior()  # (3n, 3n)
         if index is self.joints and kernels.position_update(
-            P, self.z, index, y, r, self.gate2, self.K, self.work[0, :n, :n]
+            P, self.z, index, y, r, self.gate2, self.K, self.work_nn
         ):  # every position, nothing else, all within the gate: no bookkeeping
             self.rejections[:] = 0
             self.last_reading[:] = y
