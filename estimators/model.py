@@ -56,6 +56,9 @@ REACQUIRE = 10
 #: Smallest measurement variance [m² or rad²].
 VARIANCE_FLOOR = 1e-14
 
+#: ``tuple.__new__``: a NamedTuple from a tuple without its Python-level ``__new__`` (per tick).
+_new = tuple.__new__
+
 
 @dataclass(frozen=True)
 class Uncertainty:
@@ -265,12 +268,12 @@ class PredictionModel:
         ext, force = self.external(q)
         if not linearise:
             v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, tau, ext)
-            return Lookahead(q + T * v1, v1, end, None, None, None, None)
+            return _new(Lookahead, (q + T * v1, v1, end, None, None, None, None))
         J = self.contact_jacobian(q, force)
         F, ddq = self.transition(q, v, tau, ext, None if defer_contact else J)
         v1 = v + T * ddq  # the derivative call's q̈: the step's and F's
         q1 = q + T * v1
-        return Lookahead(q1, v1, end, q1, v1, F, J if defer_contact else None)
+        return _new(Lookahead, (q1, v1, end, q1, v1, F, J if defer_contact else None))
 
     def add_contact_stiffness(self, F: np.ndarray, J: np.ndarray) -> None:
         """Add the contact's M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z to F in place.
