@@ -313,13 +313,14 @@ class JointSpaceDynamics:
         M = np.array(pin.crba(model, data, q))  # upper triangle is CRBA's
         lower = self._lower
         M[lower] = M.T[lower]
-        if self.coupling is None:
+        if self.coupling is None:  # (joint_friction's R, without its check: once per tick)
             C = np.array(pin.computeCoriolisMatrix(model, data, q, v))
+            friction = friction_force(v, self.friction, self.damping)
         else:
             C = self.coriolis_matrix(q, v)
-        friction = self.joint_friction(v)
+            friction = self.joint_friction(v)
         g = np.array(pin.computeGeneralizedGravity(model, data, q))
-        return DynamicsTerms(M, C, g, friction)
+        return _new(DynamicsTerms, (M, C, g, friction))
 
     def applied(
         self, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
