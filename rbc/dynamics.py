@@ -191,7 +191,8 @@ class JointSpaceDynamics:
 
     Every method takes joint positions ``q`` [m or rad], shape (n,), and where relevant
     velocities ``v`` [m/s or rad/s], shape (n,), of the driving joints, and raises
-    :class:`~rbc.exceptions.StateShapeError` on a wrong length.
+    :class:`~rbc.exceptions.StateShapeError` on a wrong length (the ``*_unchecked`` methods
+    take float arrays of shape (n,) as given: see the module docstring).
 
     Args:
         model: The model (nq = nv = n; mimic joints as ``JointModelMimic``).

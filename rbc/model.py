@@ -117,7 +117,9 @@ class RobotModel(JointSpaceDynamics):
     Every method takes joint positions ``q`` [m or rad], shape (n,), and where
     relevant velocities ``v`` [m/s or rad/s], shape (n,), of the driving joints (mimic
     joints follow them). Methods raise :class:`~rbc.exceptions.StateShapeError` on a
-    wrong length.
+    wrong length, except the ``*_unchecked`` ones (``forward_dynamics_unchecked``,
+    ``forward_derivatives_unchecked``, ``frame_jacobian_unchecked``): the same numbers for a
+    per-tick caller that passes float arrays of shape (n,) it built itself.
 
     Attributes:
         model: The ``pinocchio.Model`` (nq = nv = n; mimic joints as ``JointModelMimic``).
