@@ -1,4 +1,4 @@
-"""The plant over one hold interval: zero-order hold, actuator lag, RK45 or Radau.
+"""The plant over one hold interval: zero-order hold, actuator lag, RK45, Radau or fixed RK4.
 
 One implementation, used by :func:`rbc.simulation.simulate` (sampled: one interval per
 controller tick) and by the simulated device (``realtime.sim_device``: one per device tick):
@@ -6,7 +6,13 @@ controller tick) and by the simulated device (``realtime.sim_device``: one per d
 interval, seen through the device's actuators when there are any (effort limit and
 first-order lag, exact within the interval: :meth:`rbc.device.Actuator.hold`,
 :meth:`rbc.device.ActuatorHold.torque`, :meth:`rbc.device.Actuator.advance`), by scipy's
-``solve_ivp`` with a first step of min(max_step, t₁ − t₀).
+``solve_ivp`` with a first step of min(max_step, t₁ − t₀) — or, with :data:`FIXED_STEP`
+(``"RK4"``), by the classical fixed-step Runge–Kutta of order 4 with ⌈(t₁ − t₀) / max_step⌉
+equal steps on buffers allocated once (:meth:`HoldIntegrator.advance`): four right-hand
+sides per step and no step control, for a device that must cost microseconds per tick
+(the simulated device, ``realtime.sim_device``). On the leg with its belt (1 ms, one step
+per tick) it differs from RK45 at rtol 1e-7 by ≤ 1e-9 rad over a tick (``bench`` in
+``tests/test_realtime_device_step.py``); it is explicit, so not for a stiff plant.
 
 **The method** is the run's :func:`choose_integrator`: scipy's ``Radau`` (implicit, with the
 plant's analytic ``state_jacobian`` when it has one, velocities kept to
@@ -31,6 +37,8 @@ from rbc.plant import Plant
 from rbc.tick import check_finite
 
 __all__ = [
+    "FIXED_STEP",
+    "HOLD_METHODS",
     "INTEGRATORS",
     "SOLVERS",
     "STIFF_RATIO",
@@ -62,6 +70,12 @@ STIFF_VELOCITY_ATOL = 1e-4
 
 #: scipy's stepping solvers by name (the law inside the integrator steps one by hand).
 SOLVERS = {"RK45": RK45, "Radau": Radau, "BDF": BDF}
+
+#: The fixed-step method of :class:`HoldIntegrator` (classical RK4, no step control).
+FIXED_STEP = "RK4"
+
+#: Methods a :class:`HoldIntegrator` takes: scipy's steppers and :data:`FIXED_STEP`.
+HOLD_METHODS = (*SOLVERS, FIXED_STEP)
 
 
 class IntegratorChoice(NamedTuple):
@@ -177,8 +191,9 @@ class HoldIntegrator:
 
     Args:
         plant: The plant (a :class:`SelfSteppingPlant` steps itself).
-        method: ``"RK45"``, ``"Radau"`` or ``"BDF"`` (:func:`choose_integrator`'s choice).
-        max_step: Largest step [s].
+        method: ``"RK45"``, ``"Radau"`` or ``"BDF"`` (:func:`choose_integrator`'s choice),
+            or :data:`FIXED_STEP` (``"RK4"``: fixed steps, the tolerances unused).
+        max_step: Largest step [s] (under RK4: the step, shortened to divide the interval).
         rtol: Relative tolerance.
         atol: Absolute tolerance (widened for the velocities by :func:`tolerances`).
         disturbance: Extra generalized force τ_d(t, q) on the plant, shape (n,), or None.
@@ -194,16 +209,18 @@ class HoldIntegrator:
         atol: float,
         disturbance: Callable | None = None,
     ) -> None:
-        if method not in SOLVERS:
-            raise ChoiceError("hold-interval integrator", method, list(SOLVERS))
+        if method not in HOLD_METHODS:
+            raise ChoiceError("hold-interval integrator", method, list(HOLD_METHODS))
         self.plant = plant
         self.method = method
         self.max_step = max_step
         self.rtol = rtol
-        self.atol = tolerances(plant.n, atol, method)
+        self.atol = tolerances(plant.n, atol, method if method in SOLVERS else "RK45")
         self.disturbance = disturbance
         own = getattr(plant, "hold_interval", None)
         self.own = own if callable(own) else None
+        m = 2 * plant.n  # RK4's buffers: the state, four slopes and the stage's state
+        self.buffers = np.zeros((6, m)) if method == FIXED_STEP else None
 
     def advance(
         self,
@@ -239,6 +256,8 @@ class HoldIntegrator:
                 else lambda t, x: effort(t, x) + disturbance(t, x[: self.plant.n])
             )
             x1 = np.asarray(self.own(t0, t1, x, felt), dtype=float)
+        elif self.buffers is not None:
+            x1 = self._rk4(t0, t1, x, effort)
         else:
             x1 = self._solve(t0, t1, x, effort)
         if actuator is not None:
@@ -263,3 +282,47 @@ class HoldIntegrator:
         if sol.status != 0:
             raise NonFiniteError("integration", f"t = {sol.t[-1]:.6f} s ({sol.message})")
         return sol.y[:, -1]
+
+    def _slope(self, t: float, y: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
+        """ẋ(t, y) into ``out`` (2n,): (q̇, q̈) under the effort ``tau`` (+ the disturbance)."""
+        n = self.plant.n
+        if self.disturbance is not None:
+            tau = tau + self.disturbance(t, y[:n])
+        out[:n] = y[n:]
+        out[n:] = self.plant.acceleration(y[:n], y[n:], tau)
+
+    def _rk4(self, t0: float, t1: float, x: np.ndarray, effort: Effort) -> np.ndarray:
+        """Classical RK4 over [t0, t1] in ⌈(t1 − t0) / max_step⌉ equal steps, on the buffers.
+
+        The held effort depends on time only (:meth:`advance`), so it is evaluated once per
+        step's start, middle and end.
+        """
+        y, k1, k2, k3, k4, stage = self.buffers
+        steps = max(int(np.ceil((t1 - t0) / self.max_step - 1e-9)), 1)
+        h = (t1 - t0) / steps
+        y[:] = x
+        slope = self._slope
+        tau = effort(t0, y)
+        for i in range(steps):
+            t = t0 + i * h
+            tau_mid, tau_end = effort(t + 0.5 * h, y), effort(t + h, y)
+            slope(t, y, tau, k1)
+            np.multiply(k1, 0.5 * h, out=stage)
+            stage += y
+            slope(t + 0.5 * h, stage, tau_mid, k2)
+            np.multiply(k2, 0.5 * h, out=stage)
+            stage += y
+            slope(t + 0.5 * h, stage, tau_mid, k3)
+            np.multiply(k3, h, out=stage)
+            stage += y
+            slope(t + h, stage, tau_end, k4)
+            k2 += k3  # y += h/6 (k1 + 2 (k2 + k3) + k4)
+            k2 *= 2.0
+            k2 += k1
+            k2 += k4
+            k2 *= h / 6.0
+            y += k2
+            tau = tau_end
+            if not np.isfinite(y).all():
+                raise NonFiniteError("state", f"t = {t + h:.6f} s")
+        return y.copy()

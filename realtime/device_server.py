@@ -7,8 +7,9 @@ t₀ + j T on the shared clock (:mod:`realtime.clock`); at device tick j it
    the previous tick — or, if that command has not arrived, holds the previous one and
    flags ``COMMAND_LATE``;
 2. sends the SAMPLE of tick j at once (:meth:`Backend.sample`: the encoder counts, the
-   applied effort, for a simulator the true state, and the seq of the command it applies
-   from now on, so the loop knows what acted over [t_j, t_j+1]); then
+   applied effort, for a simulator the true state, the seq of the command it applies
+   from now on, so the loop knows what acted over [t_j, t_j+1], and its own time stamps:
+   when its step over [t_j−1, t_j] ended and when it sent the sample); then
 3. hands the command to :meth:`Backend.actuate` for the interval [t_j, t_j+1] (a simulator
    integrates its plant over it; the SDK bridge writes the torques).
 
@@ -133,6 +134,7 @@ class DeviceServer:
         self.running = True
         self.overruns = 0
         self.late_commands = 0
+        self.stepped_ns = 0  # when the last backend step ended (shared clock)
 
     # -------------------------------------------------------------- messages
     def handle(self, data: bytes) -> None:
@@ -249,6 +251,7 @@ class DeviceServer:
                     self.backend.actuate(
                         tick * P * 1e-9, (tick + behind) * P * 1e-9, u, tick < 0 or not self.started
                     )
+                    self.stepped_ns = now_ns()
                     tick += behind
                     status |= Status.OVERRUN
                     self.overruns += 1
@@ -260,6 +263,7 @@ class DeviceServer:
                 last = (tick, round(stamp * 1e9), valid, counts, tau, truth)
                 self.send(tick, round(stamp * 1e9), status, valid, counts, tau, truth)
                 self.backend.actuate(t, (tick + 1) * P * 1e-9, u, frozen)
+                self.stepped_ns = now_ns()
                 tick += 1
         finally:
             self.enabled = False
@@ -277,8 +281,9 @@ class DeviceServer:
     def send(self, tick, stamp_ns, status, valid, counts, tau, truth) -> None:
         """Send one SAMPLE (a loop that went away ends the service)."""
         data = self.codec.sample(
-            tick, stamp_ns, status, valid, self.command_seq, counts, tau, truth
-        )
+            tick, stamp_ns, status, valid, self.command_seq, counts, tau, truth,
+            self.stepped_ns, now_ns(),
+        )  # fmt: skip
         try:
             self.sock.send(data)
         except ConnectionRefusedError:

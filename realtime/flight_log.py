@@ -1,8 +1,10 @@
 """The flight log: one row per loop tick, written to Parquet by a separate process.
 
 A row (:func:`columns`) holds the tick's timing (release, wake-up, sample arrival, command
-sent, end; on the shared clock, ns after the device's tick 0), whether it was late or missed
-its deadline, the measurement (seq, time stamp, status bits, positions, valid flags, the
+ready, command sent, end; on the shared clock, ns after the device's tick 0), the device's
+own stamps of the sample the tick waited for (its step's end and its send, NaN if it had
+not come), whether it was late or missed its deadline and why (``cause``:
+:mod:`realtime.causes`), the measurement (seq, time stamp, status bits, positions, valid flags, the
 applied effort, and the true state from a simulated device), the estimate, the reference,
 the command sent and its parts before the supervisor (``unsaturated`` and
 :data:`rbc.control.PARTS`), and the supervisor's state and the rule that fired at the tick.
@@ -29,6 +31,7 @@ import pyarrow.parquet as pq
 
 from rbc.control import PARTS
 from rbc.exceptions import LogWriterError, OutputError
+from realtime.causes import CAUSE_NAMES
 from realtime.link import CHILD_ENV, python_module
 from realtime.log_writer import HEADER
 from realtime.safety import RULE_NAMES, STATE_NAMES
@@ -40,11 +43,15 @@ SCALARS: tuple[tuple[str, str], ...] = (
     ("release_ns", "i8"),
     ("wake_ns", "i8"),
     ("sample_ns", "i8"),
+    ("command_ns", "i8"),
     ("sent_ns", "i8"),
     ("end_ns", "i8"),
+    ("dev_stepped_ns", "f8"),
+    ("dev_sent_ns", "f8"),
     ("late", "bool"),
     ("missed", "bool"),
     ("skipped", "i8"),
+    ("cause", "dict:" + ",".join(CAUSE_NAMES)),
     ("meas_seq", "i8"),
     ("meas_t", "f8"),
     ("fresh", "bool"),

@@ -11,19 +11,33 @@ device runs on a free phase (negative ticks, the plant held: ``FROZEN``). No soc
 processes, no sleeping: every tick is on time and the run is deterministic, so it can be
 compared tick by tick with :func:`rbc.simulation.simulate` (``tests/test_tick.py``).
 
-Not modelled: the device's command timeout and stalls (no real time passes), and the
-protocol's encoding beyond the counts (the true state and the effort are passed as is).
+**Stalls.** :class:`VirtualClock` can stall the loop (``loop_stalls``: a wake-up due at or
+after a time comes that much later — a host stall), and :class:`VirtualDevice` the device
+(``stalls``: :class:`realtime.sim_device.DeviceStall` — as the device process, it sends
+nothing from the stall's time until its end, then sends the sample it owed, carries the
+plant over the ticks it missed with the held command at once and flags ``OVERRUN``, as
+:class:`realtime.device_server.DeviceServer` does). A read with a deadline and no fresh
+sample waits on the clock until the deadline, as :class:`realtime.link.DeviceLink` does.
+The samples carry the device's stamps (stepped, sent): the tick's time, or the stall's end.
+
+Not modelled: the device's command timeout, and the protocol's encoding beyond the counts
+(the true state and the effort are passed as is).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
+from realtime.causes import SampleStamps
 from realtime.device_server import IDLE_OFFSET_NS, Backend, sample_status
 from realtime.interface import DeviceReading
 from realtime.protocol import Status
 
 __all__ = ["VirtualClock", "VirtualDevice"]
+
+NO_STATUS = Status(0)
 
 
 class VirtualClock:
@@ -31,19 +45,31 @@ class VirtualClock:
 
     Args:
         start_ns: The time at construction [ns].
+        loop_stalls: (at [ns], length [ns]) pairs: the first wake-up due at or after
+            ``at`` comes ``length`` late (a host stall of the loop's process).
     """
 
-    def __init__(self, start_ns: int = 1_000_000_000) -> None:
+    def __init__(
+        self, start_ns: int = 1_000_000_000, loop_stalls: Sequence[tuple[int, int]] = ()
+    ) -> None:
         self.t = int(start_ns)
+        self.loop_stalls = sorted((int(a), int(b)) for a, b in loop_stalls)
 
     def now_ns(self) -> int:
         """The virtual time [ns]."""
         return self.t
 
     def sleep_until(self, deadline_ns: int, spin_ns: int = 0) -> int:
-        """Jump to ``deadline_ns`` (if it is ahead); returns the time then [ns]."""
-        self.t = max(self.t, int(deadline_ns))
+        """Jump to ``deadline_ns`` (if it is ahead, plus a due stall); returns the time [ns]."""
+        deadline_ns = int(deadline_ns)
+        if self.loop_stalls and deadline_ns >= self.loop_stalls[0][0]:
+            deadline_ns += self.loop_stalls.pop(0)[1]
+        self.t = max(self.t, deadline_ns)
         return self.t
+
+    def wait_until(self, deadline_ns: int) -> None:
+        """Let time pass to ``deadline_ns`` without a wake-up (a wait on a socket)."""
+        self.t = max(self.t, int(deadline_ns))
 
 
 class VirtualDevice:
@@ -53,6 +79,7 @@ class VirtualDevice:
         backend: The device's backend (e.g. :class:`realtime.sim_device.SimulatedBackend`).
         period: Device tick period [s].
         clock: The clock the loop runs on (a :class:`VirtualClock`).
+        stalls: Device stalls (:class:`realtime.sim_device.DeviceStall`, device time [s]).
 
     Attributes:
         n: Number of joints.
@@ -60,7 +87,9 @@ class VirtualDevice:
         pid: None (no process).
     """
 
-    def __init__(self, backend: Backend, period: float, clock: VirtualClock) -> None:
+    def __init__(
+        self, backend: Backend, period: float, clock: VirtualClock, stalls: Sequence = ()
+    ) -> None:
         self.backend = backend
         self.n = backend.n
         self.period = period
@@ -75,6 +104,10 @@ class VirtualDevice:
         self.command_seq = -1
         self.latest: DeviceReading | None = None
         self.last_read_seq: int | None = None
+        self.stalls = sorted(stalls, key=lambda s: s.time)
+        self.pending_stalls: list = []
+        self.stamps = SampleStamps()
+        self.overruns = 0
 
     def _tick_at(self, now: int) -> int:
         """The first device tick at or after ``now`` [ns] (as the server re-phases)."""
@@ -100,23 +133,64 @@ class VirtualDevice:
         if self.next_tick < min(due, frozen_until):  # held ticks change nothing but the seq
             self.next_tick = min(due, frozen_until)
         while self.next_tick <= due:
-            self._device_tick(self.next_tick, now)
+            tick = self.next_tick
+            stall = self.pending_stalls[0] if self.pending_stalls else None
+            if stall is not None and tick * self.period_ns >= round(stall.time * 1e9):
+                resume = self.start_ns + round((stall.time + stall.duration) * 1e9)
+                if now < resume:
+                    return  # hung: nothing is sent until the stall's end
+                self.pending_stalls.pop(0)
+                self._device_tick(tick, now, resume)  # the sample it owed, sent late
+                self._catch_up(tick + 1, resume)
+                continue
+            self._device_tick(tick, now)
             self.next_tick += 1
 
-    def _device_tick(self, tick: int, now: int) -> None:
+    def _catch_up(self, tick: int, now: int) -> None:
+        """After a stall: carry the plant over the ticks missed since ``tick`` in one step."""
+        P = self.period_ns
+        behind = (now - (self.start_ns + tick * P)) // P
+        if behind < 1:
+            self.next_tick = tick
+            return
+        u, _ = self._command_for(tick)
+        self.backend.actuate(tick * P * 1e-9, (tick + behind) * P * 1e-9, u, False)
+        self.next_tick = tick + behind
+        self.overruns += 1
+        self._device_tick(self.next_tick, now, now, Status.OVERRUN, stepped=now)
+        self.next_tick += 1
+
+    def _device_tick(self, tick, now, sent=None, extra=NO_STATUS, stepped=None) -> None:
+        """Device tick ``tick``: sent at its time or ``sent``, stepped by then or ``stepped``."""
         frozen = tick < 0 or not self.started
         t = tick * self.period_ns * 1e-9
         u, status = self._command_for(tick)
         stamp, counts, valid, tau, truth, fault = self.backend.sample(tick, t, frozen)
-        status |= sample_status(self.enabled, frozen, fault)
+        status |= sample_status(self.enabled, frozen, fault) | extra
         q, stamp = counts * self.backend.lsb, round(stamp * 1e9) * 1e-9  # as the link decodes
-        reading = (tick, stamp, q, valid, status, True, now, tau, truth, self.command_seq)
-        self.latest = DeviceReading(*reading)
+        scheduled = self.start_ns + tick * self.period_ns
+        sent = scheduled if sent is None else sent
+        stepped = scheduled if stepped is None else stepped
+        reading = (tick, stamp, q, valid, status, True, max(now, sent), tau, truth)
+        self.latest = DeviceReading(*reading, self.command_seq, stepped, sent)
+        self.stamps.add(tick, stepped, sent, max(now, sent))
         self.backend.actuate(t, (tick + 1) * self.period_ns * 1e-9, u, frozen)
 
-    def read(self, wait_until_ns: int | None = None) -> DeviceReading:
-        """The newest sample due by now (fresh when not read before)."""
+    def stamps_of(self, seq: int) -> tuple[int, int, int] | None:
+        """The device's (stepped, sent, received) [ns] of sample ``seq``, or None."""
         self._run_due()
+        return self.stamps.of(seq)
+
+    def read(self, wait_until_ns: int | None = None) -> DeviceReading:
+        """The newest sample due by now (fresh when not read before).
+
+        With ``wait_until_ns`` and no fresh sample, time passes until then (a socket's wait).
+        """
+        self._run_due()
+        stale = self.latest is None or self.latest.seq == self.last_read_seq
+        if wait_until_ns is not None and stale:
+            self.clock.wait_until(wait_until_ns)
+            self._run_due()
         reading = self.latest
         fresh = reading.seq != self.last_read_seq
         self.last_read_seq = reading.seq
@@ -136,6 +210,8 @@ class VirtualDevice:
         self.commands.clear()
         self.command_seq = -1
         self.next_tick = self._tick_at(self.clock.now_ns())
+        self.pending_stalls = list(self.stalls)
+        self.stamps.clear()
         self.backend.reset()
 
     def disable(self, tick: int, timeout: float = 0.1) -> bool:

@@ -34,6 +34,9 @@ class DeviceReading(NamedTuple):
             at the previous tick).
         truth: True state (q, q̇) from a simulated device, shape (2n,); NaN otherwise.
         command_seq: The loop tick whose command the device applied at this tick.
+        stepped_ns: When the device finished its step over the previous tick (shared
+            clock) [ns]; 0 if it does not say.
+        sent_ns: When the device sent this sample (shared clock) [ns]; 0 if it does not say.
     """
 
     seq: int
@@ -46,6 +49,8 @@ class DeviceReading(NamedTuple):
     tau: np.ndarray
     truth: np.ndarray
     command_seq: int
+    stepped_ns: int = 0
+    sent_ns: int = 0
 
 
 @runtime_checkable

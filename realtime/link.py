@@ -6,7 +6,9 @@ its stdin, and waits for its HELLO. The child's stdin stays open: when this proc
 the device sees the end of its stdin and disables itself. The link then
 
 * reads: drains the socket and keeps the newest SAMPLE (a late datagram never overwrites a
-  newer one); with a deadline it waits on the socket for a fresh sample until then;
+  newer one); with a deadline it waits on the socket for a fresh sample until then; the
+  device's stamps of every sample that came are kept by seq (:meth:`DeviceLink.stamps_of`,
+  for the cause of a late tick: :mod:`realtime.causes`);
   positions are counts × the resolution the device model gives (checked against the
   device's HELLO);
 * writes a COMMAND per loop tick, ENABLE with tick 0's wall-clock time, DISABLE commands
@@ -28,6 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from rbc.exceptions import DeviceLostError, DeviceStartError
+from realtime.causes import SampleStamps
 from realtime.clock import now_ns
 from realtime.interface import DeviceReading
 from realtime.protocol import (
@@ -71,6 +74,7 @@ class DeviceLink:
         lsb: Resolution of the counts, shape (n,) [m or rad].
         pid: The device's process id (from its HELLO).
         last: The newest reading so far, or None.
+        stamps: The device's stamps of the samples received (:class:`SampleStamps`).
     """
 
     def __init__(
@@ -87,6 +91,8 @@ class DeviceLink:
         self.name = name
         self.last: DeviceReading | None = None
         self.closed = False
+        self.stamps = SampleStamps()
+        self.pending: tuple[Sample, int] | None = None  # drained, not yet read
 
     # ------------------------------------------------------------------ start
     @classmethod
@@ -180,10 +186,11 @@ class DeviceLink:
             why = f"its process exited with status {status}"
         return DeviceLostError(f"{self.name} lost: {why}")
 
-    def _drain(self) -> Sample | None:
-        """The newest SAMPLE waiting on the socket (newer than the last read), or None."""
-        newest = None
+    def _drain(self) -> tuple[Sample, int] | None:
+        """The newest SAMPLE that came (newer than the last read) and when, or None."""
+        newest, self.pending = self.pending, None
         last_seq = -(2**62) if self.last is None else self.last.seq
+        stamps = self.stamps
         while True:
             try:
                 data = self.sock.recv(MAX_DATAGRAM)
@@ -195,9 +202,20 @@ class DeviceLink:
                 message = self.codec.decode(data)
             except ProtocolError:
                 continue
-            if isinstance(message, Sample) and message.seq > last_seq:
-                if newest is None or message.seq > newest.seq:
-                    newest = message
+            if isinstance(message, Sample):
+                received = now_ns()
+                stamps.add(message.seq, message.stepped_ns, message.sent_ns, received)
+                if message.seq > last_seq and (newest is None or message.seq > newest[0].seq):
+                    newest = (message, received)
+
+    def stamps_of(self, seq: int) -> tuple[int, int, int] | None:
+        """The device's (stepped, sent, received) [ns] of sample ``seq``, or None if not come.
+
+        Takes what has come on the socket first, without reading it (the next
+        :meth:`read` returns it).
+        """
+        self.pending = self._drain()
+        return self.stamps.of(seq)
 
     def read(self, wait_until_ns: int | None = None) -> DeviceReading:
         """The newest sample; waits until ``wait_until_ns`` [ns] for a fresh one.
@@ -221,6 +239,7 @@ class DeviceLink:
             if self.last is None:
                 raise self._lost("no sample yet")
             return self.last._replace(fresh=False)
+        sample, received = sample
         reading = DeviceReading(
             seq=sample.seq,
             t=sample.t_ns * 1e-9,
@@ -228,10 +247,12 @@ class DeviceLink:
             valid=sample.valid,
             status=sample.status,
             fresh=True,
-            received_ns=now_ns(),
+            received_ns=received,
             tau=sample.tau,
             truth=sample.truth,
             command_seq=sample.command_seq,
+            stepped_ns=sample.stepped_ns,
+            sent_ns=sample.sent_ns,
         )
         self.last = reading
         return reading
@@ -253,6 +274,7 @@ class DeviceLink:
             DeviceStartError: No ENABLED sample within ``timeout`` [s].
             DeviceLostError: The device went away.
         """
+        self.stamps.clear()  # the device's ticks start again at 0
         self._send(self.codec.enable(start_ns, round(self.period * 1e9)))
         deadline = now_ns() + int(timeout * 1e9)
         while now_ns() < deadline:

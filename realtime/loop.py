@@ -70,6 +70,7 @@ import numpy as np
 
 from rbc.control import ControlLaw, StateEstimator
 from rbc.exceptions import DeviceLostError, ParameterError
+from realtime.causes import Cause, tick_cause
 from realtime.clock import (
     SPIN_NS,
     CpuLatency,
@@ -88,6 +89,7 @@ from realtime.stages import (
     TAP_EVERY,
     LoopTick,
     ReferenceGrid,
+    TickFlags,
     TickOutputs,
     TickTimes,
     check_first_reading,
@@ -185,9 +187,11 @@ class TickRecord:
 
     Attributes:
         count: Ticks executed.
-        wake_ns, sample_ns, sent_ns: Timing of each executed tick (after t₀) [ns].
+        wake_ns, sample_ns, command_ns, sent_ns: Timing of each executed tick (after
+            t₀) [ns].
         tick: The loop tick of each row.
         late, missed: The late-tick rule's flags.
+        cause: Why a tick was late or missed (:class:`realtime.causes.Cause`).
         running: The supervisor passed the law's command.
         device_late: The device held the previous command at the sample's tick.
         meas_seq: Device tick of the reading.
@@ -202,7 +206,9 @@ class TickRecord:
     skipped: int = 0
     wake_ns: np.ndarray = field(init=False)
     sample_ns: np.ndarray = field(init=False)
+    command_ns: np.ndarray = field(init=False)
     sent_ns: np.ndarray = field(init=False)
+    cause: np.ndarray = field(init=False)
     tick: np.ndarray = field(init=False)
     late: np.ndarray = field(init=False)
     missed: np.ndarray = field(init=False)
@@ -214,16 +220,19 @@ class TickRecord:
 
     def __post_init__(self) -> None:
         c = self.capacity
-        for name in ("wake_ns", "sample_ns", "sent_ns", "tick", "meas_seq"):
+        for name in ("wake_ns", "sample_ns", "command_ns", "sent_ns", "tick", "meas_seq"):
             setattr(self, name, np.zeros(c, dtype=np.int64))
         for name in ("late", "missed", "running", "device_late", "fresh"):
             setattr(self, name, np.zeros(c, dtype=bool))
         self.truth_q = np.full((c, self.n), np.nan)
+        self.cause = np.zeros(c, dtype=np.int8)
 
-    def add(self, k, times, start, late, missed, running, device_late, reading) -> None:
-        """Tick ``k``'s row (``times``: :class:`realtime.stages.TickTimes`, after ``start``).
+    def add(self, k, times, start, flags, late, running, device_late, reading) -> None:
+        """Tick ``k``'s row.
 
-        Rows beyond the capacity are dropped (the flight log has them).
+        ``times``: :class:`realtime.stages.TickTimes` (after ``start``); ``flags``:
+        :class:`realtime.stages.TickFlags`; ``late``: counted as late. Rows beyond the
+        capacity are dropped (the flight log has them).
         """
         c = self.count
         if c >= self.capacity:
@@ -231,10 +240,12 @@ class TickRecord:
         self.count += 1
         self.wake_ns[c] = times.wake - start
         self.sample_ns[c] = times.sample - start
+        self.command_ns[c] = times.command - start
         self.sent_ns[c] = times.sent - start
         self.tick[c] = k
         self.late[c] = late
-        self.missed[c] = missed
+        self.missed[c] = flags.missed
+        self.cause[c] = flags.cause
         self.running[c] = running
         self.device_late[c] = device_late
         self.meas_seq[c] = reading.seq
@@ -247,6 +258,7 @@ class TickRecord:
         for name in (
             "wake_ns",
             "sample_ns",
+            "command_ns",
             "sent_ns",
             "tick",
             "late",
@@ -256,6 +268,7 @@ class TickRecord:
             "meas_seq",
             "fresh",
             "truth_q",
+            "cause",
         ):
             setattr(out, name, getattr(self, name)[: self.count].copy())
         return out
@@ -410,6 +423,7 @@ class _Scheduler:
         self.k = 0
         self.start = 0
         self.reading: DeviceReading | None = None
+        self.stamps_of = getattr(device, "stamps_of", None)  # the device's own stamps
 
     def begin(self, u0: np.ndarray, row0) -> None:
         """Enable the device, write tick 0's command (computed before the start), log it."""
@@ -421,8 +435,10 @@ class _Scheduler:
         self.reading = device.read()
         t0 = self.now_ns()
         reading, estimate, out = row0
-        times = TickTimes(t0, t0, t0, t0)
-        self.outputs.tick(0, 0.0, times, (False, False, 0), reading, estimate, u0, out, False)
+        times = TickTimes(t0, t0, t0, t0, t0)
+        self.outputs.tick(
+            0, 0.0, times, TickFlags(False, False, 0), reading, estimate, u0, out, False
+        )
         self.k = 1
 
     def step(self, signals: _Signals) -> bool:
@@ -439,18 +455,38 @@ class _Scheduler:
         u, out, accepted = parts.command(k, t, estimate, late, self.u_prev)
         if not supervisor.running:
             u = supervisor.safe_command(k, self.u_prev)
+        command_ns = self.now_ns()
         if not self.write(k, t, u):
             accepted = None  # the command never arrived: nothing to learn from
         sent_ns = self.now_ns()
         missed = sent_ns > self.start + k * self.T_ns
         parts.update(k, accepted, estimate)  # after the write: off the deadline's path
-        times = TickTimes(release, wake, sample_ns, sent_ns)
-        self.outputs.tick(k, t, times, (late, missed, skipped), reading, estimate, u, out)
+        times = TickTimes(release, wake, sample_ns, command_ns, sent_ns)
+        flags = self.flags(k, reading, times, late, missed, skipped)
+        self.outputs.tick(k, t, times, flags, reading, estimate, u, out)
         self.u_prev = self.zeros if u is None else u
         self.sent[k] = self.u_prev
         self.sent.pop(k - 64, None)
         self.k = k + 1
         return supervisor.state is not State.DISABLED
+
+    def flags(self, k, reading: DeviceReading, times: TickTimes, late, missed, skipped):
+        """The tick's :class:`realtime.stages.TickFlags`, its cause decided after the write."""
+        expected = None
+        if reading.seq == k - 1 and reading.fresh:
+            expected = (reading.stepped_ns, reading.sent_ns)
+        elif self.stamps_of is not None and (late or missed):
+            expected = self.stamps_of(k - 1)
+        cause = Cause.NONE
+        if late or missed:
+            scheduled = self.start + (k - 1) * self.T_ns
+            cause = tick_cause(
+                late, missed, times.wake, times.release + self.late_ns, scheduled, expected,
+                times.command, self.start + k * self.T_ns,
+            )  # fmt: skip
+        if expected is not None and expected[1] == 0:
+            expected = None  # a device without stamps
+        return TickFlags(late, missed, skipped, int(cause), expected)
 
     def release_of(self, k: int) -> int:
         """Release of tick ``k`` on the clock [ns]: just after the device's tick k − 1."""

@@ -22,7 +22,10 @@ Bodies (``n`` joints):
   before the start), :class:`Status` bits, a bit mask of valid joints, the seq of the
   command applied at this tick, the encoder counts (int64 × n: position = counts × lsb),
   the effort acting at the sample's instant [N or N m] (float64 × n) and, from a
-  simulated device only, the true state (q, q̇) (float64 × 2n; NaN from a real device).
+  simulated device only, the true state (q, q̇) (float64 × 2n; NaN from a real device),
+  then the device's own time stamps on the shared clock [ns]: when it finished its step
+  over the previous tick (``stepped_ns``; 0 if it does not say) and when it sent this
+  sample (``sent_ns``) — so a late sample says whether the device was late.
 * COMMAND (loop → device, once per loop tick): :class:`Mode` and the efforts (float64 × n).
 * ENABLE (loop → device): the wall-clock time of device tick 0 (``CLOCK_MONOTONIC`` [ns],
   which both ends share) and the period [ns]; the device re-phases its ticks onto it.
@@ -46,7 +49,7 @@ import numpy as np
 MAGIC = b"RBRT"
 
 #: Protocol version; a message of another version is refused.
-VERSION = 1
+VERSION = 2
 
 #: The only interface either end binds or sends to.
 HOST = "127.0.0.1"
@@ -123,6 +126,8 @@ class Sample(NamedTuple):
     counts: np.ndarray
     tau: np.ndarray
     truth: np.ndarray
+    stepped_ns: int = 0
+    sent_ns: int = 0
 
 
 class Command(NamedTuple):
@@ -156,7 +161,7 @@ class Codec:
             raise ProtocolError(f"a device has 1 to 64 joints, got {n}")
         self.n = n = int(n)
         self._hello = struct.Struct(f"{_HEADER}q{n}dq")
-        self._sample = struct.Struct(f"{_HEADER}qIIq{n}q{n}d{2 * n}d")
+        self._sample = struct.Struct(f"{_HEADER}qIIq{n}q{n}d{2 * n}dqq")
         self._command = struct.Struct(f"{_HEADER}II{n}d")
         self._enable = struct.Struct(f"{_HEADER}qq")
         self._close = struct.Struct(_HEADER)
@@ -185,8 +190,13 @@ class Codec:
         counts: np.ndarray,
         tau: np.ndarray,
         truth: np.ndarray,
+        stepped_ns: int = 0,
+        sent_ns: int = 0,
     ) -> bytes:
-        """A SAMPLE message (``valid`` bool (n,), ``counts`` int (n,), ``truth`` (2n,))."""
+        """A SAMPLE message (``valid`` bool (n,), ``counts`` int (n,), ``truth`` (2n,)).
+
+        ``stepped_ns``, ``sent_ns``: the device's time stamps [ns] (the module docstring).
+        """
         bits = 0
         for j, ok in enumerate(valid):
             if ok:
@@ -200,6 +210,8 @@ class Codec:
             *(int(c) for c in counts),
             *map(float, tau),
             *map(float, truth),
+            int(stepped_ns),
+            int(sent_ns),
         )
 
     def command(self, seq: int, mode: Mode, u: np.ndarray) -> bytes:
@@ -241,9 +253,13 @@ class Codec:
             t_ns, status, bits, command_seq = fields[:4]
             counts = np.array(fields[4 : 4 + n], dtype=np.int64)
             tau = np.array(fields[4 + n : 4 + 2 * n], dtype=float)
-            truth = np.array(fields[4 + 2 * n :], dtype=float)
+            truth = np.array(fields[4 + 2 * n : 4 + 4 * n], dtype=float)
             valid = np.array([bool(bits >> j & 1) for j in range(n)])
-            return Sample(seq, t_ns, Status(status), valid, command_seq, counts, tau, truth)
+            stepped_ns, sent_ns = fields[-2:]
+            return Sample(
+                seq, t_ns, Status(status), valid, command_seq, counts, tau, truth,
+                stepped_ns, sent_ns,
+            )  # fmt: skip
         if kind is Kind.COMMAND:
             fields = self._command.unpack(data)[5:]
             return Command(seq, Mode(fields[0]), np.array(fields[2:], dtype=float))

@@ -24,6 +24,7 @@ import numpy as np
 from rbc.control import ControlLaw, StateEstimator
 from rbc.device import DeviceModel
 from rbc.model import RobotModel
+from realtime.causes import cause_counts
 from realtime.flight_log import FlightLog
 from realtime.interface import DeviceInterface
 from realtime.loop import LoopConfig, LoopResult, run_loop
@@ -51,6 +52,8 @@ class Summary:
         device_late: Samples in which the device held the previous command.
         skipped: Ticks the loop skipped.
         missed_fraction: (missed + skipped) / (ticks + skipped).
+        causes: Late or missed ticks (state ``run``) per cause, and the skipped ticks
+            (:func:`realtime.causes.cause_counts`).
         rmse: Tracking RMSE of the true state per joint [m or rad] (NaN without truth).
         joint_names: The joints, in order.
         trips: The rules that fired, as dicts (tick, t, rule, detail).
@@ -68,6 +71,7 @@ class Summary:
     device_late: int
     skipped: int
     missed_fraction: float
+    causes: dict
     rmse: list
     joint_names: list
     trips: list
@@ -110,6 +114,7 @@ def summarize(result: LoopResult, joint_names: list[str], period: float) -> Summ
         device_late=device_late,
         skipped=int(rec.skipped),
         missed_fraction=(missed + rec.skipped) / max(ticks + rec.skipped, 1),
+        causes=cause_counts(np.where(run, rec.cause, 0), np.array([rec.skipped])),
         rmse=rmse,
         joint_names=list(joint_names),
         trips=trips,

@@ -7,11 +7,14 @@ writes the pickled :class:`SimulatedDeviceSpec` on its stdin) runs a
 * the plant is any :class:`rbc.simulation.Plant` — a URDF robot with its joint friction and
   a plane contact (:class:`rbc.simulation.RigidBodyPlant`), or another model — integrated
   over each device tick by the hold-interval integrator of :func:`rbc.simulation.simulate`
-  (:class:`rbc.hold.HoldIntegrator`: the same tolerances, and the same method — Radau for a
-  stiff plant, RK45 otherwise, :func:`rbc.hold.choose_integrator` at x₀ with steps of
-  min(max_step, period)) under the command held over the tick, seen through the device
-  model's actuators (effort limit and first-order lag, exact within the tick:
-  :class:`rbc.device.ActuatorHold`). Before tick 0 the plant is held at x₀.
+  (:class:`rbc.hold.HoldIntegrator`) under the command held over the tick, seen through the
+  device model's actuators (effort limit and first-order lag, exact within the tick:
+  :class:`rbc.device.ActuatorHold`). The method is the spec's (:data:`DEVICE_METHODS`): by
+  default ``"fixed"`` — the fixed-step RK4 (:data:`rbc.hold.FIXED_STEP`, one step of
+  min(max_step, period), about 4 times cheaper than RK45 and without its step rejections),
+  or, for a stiff plant (:func:`rbc.hold.choose_integrator` at x₀), Radau; ``"auto"`` is
+  :func:`rbc.simulation.simulate`'s own choice (RK45 or Radau, its tolerances). Before tick
+  0 the plant is held at x₀.
 * The measurement is :meth:`rbc.device.Device.sample` of the device model — encoder
   resolution, noise, spikes, stuck encoders, dropped samples — sent as encoder counts. Its
   delay line holds ``delay_ticks − 1`` samples: the loop's read–compute–write cycle is the
@@ -34,13 +37,17 @@ import numpy as np
 
 from rbc.device import DeviceModel
 from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
-from rbc.hold import INTEGRATORS, HoldIntegrator, choose_integrator
+from rbc.hold import FIXED_STEP, INTEGRATORS, HoldIntegrator, IntegratorChoice, choose_integrator
 from rbc.model import RobotModel
 from rbc.simulation import Plant
 from realtime.clock import SPIN_NS, pin_to_cpu, set_fifo_priority
 from realtime.device_server import DeviceServer
 from realtime.link import DeviceLink, python_module
 from realtime.protocol import PROTOCOL_LSB, encode_counts
+
+#: The simulated device's integrators: ``fixed`` (RK4, Radau for a stiff plant),
+#: :data:`rbc.hold.INTEGRATORS` and RK4 itself.
+DEVICE_METHODS = ("fixed", *INTEGRATORS, FIXED_STEP)
 
 
 @dataclass(frozen=True)
@@ -78,8 +85,9 @@ class SimulatedDeviceSpec:
         max_step: Largest integrator step [s].
         rtol: Relative tolerance of the integrator.
         atol: Absolute tolerance of the integrator.
-        method: Integrator, one of :data:`rbc.hold.INTEGRATORS` (``"auto"``: Radau for a
-            stiff plant, RK45 otherwise, as :func:`rbc.simulation.simulate` chooses).
+        method: Integrator, one of :data:`DEVICE_METHODS` (``"fixed"``: RK4, Radau for a
+            stiff plant; ``"auto"``: Radau for a stiff plant, RK45 otherwise, as
+            :func:`rbc.simulation.simulate` chooses).
     """
 
     plant: Plant
@@ -93,7 +101,7 @@ class SimulatedDeviceSpec:
     max_step: float = 1e-3
     rtol: float = 1e-7
     atol: float = 1e-9
-    method: str = "auto"
+    method: str = "fixed"
 
     def __post_init__(self) -> None:
         n = self.robot.n
@@ -103,8 +111,8 @@ class SimulatedDeviceSpec:
         object.__setattr__(self, "x0", x0)
         if not self.command_timeout > 0.0:
             raise ParameterError(f"command timeout must be > 0 s, got {self.command_timeout}")
-        if self.method not in INTEGRATORS:
-            raise ChoiceError("integrator", self.method, list(INTEGRATORS))
+        if self.method not in DEVICE_METHODS:
+            raise ChoiceError("device integrator", self.method, list(DEVICE_METHODS))
 
     @property
     def lsb(self) -> np.ndarray:
@@ -116,6 +124,21 @@ def count_resolution(robot: RobotModel, device: DeviceModel) -> np.ndarray:
     """Counts' resolution per joint, shape (n,): the encoder step, or PROTOCOL_LSB without one."""
     steps = device.steps(robot)
     return np.where(steps > 0.0, steps, PROTOCOL_LSB)
+
+
+def device_integrator(plant: Plant, x0: np.ndarray, step: float, method: str) -> IntegratorChoice:
+    """The device's integrator for ``method`` (one of :data:`DEVICE_METHODS`).
+
+    ``"fixed"`` is RK4 unless :func:`rbc.hold.choose_integrator` finds the plant stiff at
+    ``x0`` with steps of ``step`` [s] (then its implicit method); ``"RK4"`` is RK4 always;
+    the others are :func:`rbc.hold.choose_integrator`'s.
+    """
+    if method == FIXED_STEP:
+        return choose_integrator(plant, x0, step, "RK45")._replace(method=FIXED_STEP)
+    choice = choose_integrator(plant, x0, step, "auto" if method == "fixed" else method)
+    if method == "fixed" and not choice.stiff:
+        return choice._replace(method=FIXED_STEP)
+    return choice
 
 
 class SimulatedBackend:
@@ -134,7 +157,7 @@ class SimulatedBackend:
         self.actuator = self.device.actuator
         self.plant = spec.plant
         period = spec.device.period
-        self.integrator = choose_integrator(
+        self.integrator = device_integrator(
             spec.plant, spec.x0, min(spec.max_step, period), spec.method
         )
         self.hold = HoldIntegrator(

@@ -31,6 +31,7 @@ __all__ = [
     "TAP_EVERY",
     "LoopTick",
     "ReferenceGrid",
+    "TickFlags",
     "TickOutputs",
     "TickTimes",
     "check_first_reading",
@@ -76,12 +77,40 @@ class ReferenceGrid(NamedTuple):
 
 
 class TickTimes(NamedTuple):
-    """One tick's times on the shared clock [ns]: release, wake-up, sample in hand, sent."""
+    """One tick's times on the shared clock [ns].
+
+    Attributes:
+        release: The tick's release.
+        wake: The loop woke.
+        sample: The sample was in hand.
+        command: The command (or the held one) was ready to write.
+        sent: The write returned.
+    """
 
     release: int
     wake: int
     sample: int
+    command: int
     sent: int
+
+
+class TickFlags(NamedTuple):
+    """One tick's timing verdicts (:mod:`realtime.loop`, :mod:`realtime.causes`).
+
+    Attributes:
+        late: The sample was not in hand by the late time.
+        missed: The command left after the deadline.
+        skipped: Ticks skipped before this one.
+        cause: Why it was late or missed (:class:`realtime.causes.Cause`).
+        expected: The device's (stepped, sent) stamps of the sample the tick waited for
+            (device tick k − 1) [ns], as far as known when the row was written, or None.
+    """
+
+    late: bool
+    missed: bool
+    skipped: int
+    cause: int = 0
+    expected: tuple | None = None
 
 
 def check_first_reading(
@@ -313,16 +342,16 @@ class TickOutputs:
         self.now_ns = now_ns
         self.start = 0
 
-    def tick(self, k, t, times: TickTimes, flags, reading, estimate, u, out, show=True) -> None:
-        """Tick ``k``'s row everywhere; ``flags`` = (late, missed, skipped).
+    def tick(self, k, t, times: TickTimes, flags: TickFlags, reading, estimate, u, out, show=True):
+        """Tick ``k``'s row everywhere.
 
         ``show``: refresh the viewer's tap on its ticks (not for tick 0, before the start).
         """
-        late, missed, _ = flags
+        late = flags.late
         running = self.supervisor.running
         device_late = bool(reading.status & Status.COMMAND_LATE)
         record = self.record
-        record.add(k, times, self.start, late and running, missed, running, device_late, reading)
+        record.add(k, times, self.start, flags, late and running, running, device_late, reading)
         if self.log is not None:
             self.log_row(k, t, times, flags, reading, estimate, u, out)
         if show and self.tap is not None and k % TAP_EVERY == 0:
@@ -331,8 +360,8 @@ class TickOutputs:
             shown = truth if np.all(np.isfinite(truth)) else reading.q
             self.tap.publish(t, shown, self.grid.at(k).r)
 
-    def log_row(self, k, t, times: TickTimes, flags, reading, estimate, u, out) -> None:
-        """Append tick ``k``'s row to the flight log (``flags`` = (late, missed, skipped))."""
+    def log_row(self, k, t, times: TickTimes, flags: TickFlags, reading, estimate, u, out):
+        """Append tick ``k``'s row to the flight log."""
         start, supervisor = self.start, self.supervisor
         n = reading.q.shape[0]
         nan = np.full(n, np.nan)
@@ -342,7 +371,8 @@ class TickOutputs:
             if out is None
             else (out.unsaturated, out.feedback, out.robust, out.learning, out.compensation)
         )
-        late, missed, skipped = flags
+        late, missed, skipped, cause, expected = flags
+        stepped, sent = (np.nan, np.nan) if expected is None else expected[:2]
         ref = self.grid.at(k)
         self.log.append(
             (
@@ -351,11 +381,15 @@ class TickOutputs:
                 times.release - start,
                 times.wake - start,
                 times.sample - start,
+                times.command - start,
                 times.sent - start,
                 self.now_ns() - start,
+                stepped - start,
+                sent - start,
                 late,
                 missed,
                 skipped,
+                cause,
                 reading.seq,
                 reading.t,
                 reading.fresh,

@@ -100,7 +100,7 @@ def leg_runs(request):
     online = law()
     plant_robot, leg_plant = plant()
     clock = VirtualClock()
-    spec = SimulatedDeviceSpec(leg_plant, plant_robot, OSL, X_INITIAL)
+    spec = SimulatedDeviceSpec(leg_plant, plant_robot, OSL, X_INITIAL, method="auto")  # simulate's
     device = VirtualDevice(SimulatedBackend(spec), PERIOD, clock)
     loop = run_loop(
         device,
@@ -343,10 +343,13 @@ def test_the_simulated_device_integrates_a_tick_as_simulate(stiff):
     for j in range(2):
         backend.actuate(j * PERIOD, (j + 1) * PERIOD, np.array([0.5]), False)
         np.testing.assert_array_equal(backend.x, [result.q[j + 1, 0], result.v[j + 1, 0]])
-    # and the rigid leg keeps RK45 on both sides
+    # and the rigid leg keeps RK45 on both sides with simulate's choice; the device's own
+    # default is the fixed-step RK4 of the same one hold integrator (Radau stays for the rotor)
     leg = leg_model()
-    leg_backend = SimulatedBackend(SimulatedDeviceSpec(RigidBodyPlant(leg), leg, OSL, X_INITIAL))
-    assert leg_backend.integrator.method == "RK45"
+    auto = SimulatedDeviceSpec(RigidBodyPlant(leg), leg, OSL, X_INITIAL, method="auto")
+    assert SimulatedBackend(auto).integrator.method == "RK45"
+    fixed = SimulatedBackend(dataclasses.replace(auto, method="fixed"))
+    assert fixed.integrator.method == fixed.hold.method == "RK4"
 
 
 def test_a_plant_that_steps_itself_gets_the_interval_and_the_effort(stiff):

@@ -1,0 +1,149 @@
+"""Why a tick was late or missed its deadline: one cause per tick, from both ends' clocks.
+
+Loop tick k is released at R = t₀ + (k − 1) T + φ T, is *late* when the device's sample of
+tick k − 1 is not in hand by L = R + ``late_after`` T, and *misses* its deadline when its
+command leaves after D = t₀ + k T (:mod:`realtime.loop`). Both processes stamp on the one
+shared monotonic clock, and every SAMPLE carries the device's own stamps — when it finished
+its step over the previous tick and when it sent the sample
+(:mod:`realtime.protocol`) — so the cause of a late tick is a fact, not a guess:
+
+=================  ==========================================================================
+cause              meaning
+=================  ==========================================================================
+``none``           on time
+``loop_wake``      the loop woke after L (by wake − R, in the log); a loop a whole period
+                   late skips ticks (counted as ``skipped``, their cause this one)
+``loop_read``      the device sent the sample by L, but the loop had it in hand only after L
+                   (the loop's process was descheduled, or the socket was slow)
+``device_step``    the device's step over tick k − 2 … k − 1 ended after t_{k−1}: it could not
+                   send on time (its integrator overran)
+``device_send``    the device's step ended in time but it sent the sample after L (its
+                   process woke late)
+``device_silent``  no sample of tick k − 1 had come when the tick's row was written (the
+                   device is behind or stalled; its previous sample's stamps are logged)
+``compute``        the sample was in hand in time, the command was ready after D
+``write``          the command was ready by D, the write returned after D
+=================  ==========================================================================
+
+:func:`tick_cause` decides it in the loop, after the write; :func:`cause_counts` counts a
+flight log's (or a record's) causes.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+__all__ = ["CAUSE_NAMES", "Cause", "SampleStamps", "cause_counts", "tick_cause"]
+
+
+class Cause(enum.IntEnum):
+    """The cause of a late or missed tick (module docstring)."""
+
+    NONE = 0
+    LOOP_WAKE = 1
+    LOOP_READ = 2
+    DEVICE_STEP = 3
+    DEVICE_SEND = 4
+    DEVICE_SILENT = 5
+    COMPUTE = 6
+    WRITE = 7
+
+
+#: The causes' names, by value (the flight log's ``cause`` column).
+CAUSE_NAMES: tuple[str, ...] = tuple(c.name.lower() for c in Cause)
+
+
+class SampleStamps:
+    """The device's stamps of every sample a link received, by seq, in preallocated rings.
+
+    Args:
+        capacity: Samples remembered (the newest ones).
+
+    Attributes:
+        seq, stepped, sent, received: Per slot: the sample's seq (−1: empty), when the
+            device finished its step, when it sent it, when the link received it [ns].
+    """
+
+    def __init__(self, capacity: int = 4096) -> None:
+        self.capacity = int(capacity)
+        self.seq = np.full(self.capacity, -1, dtype=np.int64)
+        self.stepped = np.zeros(self.capacity, dtype=np.int64)
+        self.sent = np.zeros(self.capacity, dtype=np.int64)
+        self.received = np.zeros(self.capacity, dtype=np.int64)
+
+    def clear(self) -> None:
+        """Forget every sample (the device's ticks start again)."""
+        self.seq[:] = -1
+
+    def add(self, seq: int, stepped_ns: int, sent_ns: int, received_ns: int) -> None:
+        """Remember one sample's stamps (negative seqs, before the start, are not kept)."""
+        if seq < 0:
+            return
+        i = seq % self.capacity
+        self.seq[i] = seq
+        self.stepped[i] = stepped_ns
+        self.sent[i] = sent_ns
+        self.received[i] = received_ns
+
+    def of(self, seq: int) -> tuple[int, int, int] | None:
+        """(stepped, sent, received) [ns] of sample ``seq``, or None if it never came."""
+        if seq < 0:
+            return None
+        i = seq % self.capacity
+        if self.seq[i] != seq:
+            return None
+        return int(self.stepped[i]), int(self.sent[i]), int(self.received[i])
+
+
+def tick_cause(
+    late: bool,
+    missed: bool,
+    wake_ns: int,
+    late_ns: int,
+    scheduled_ns: int,
+    expected: tuple[int, int, int] | None,
+    command_ns: int,
+    deadline_ns: int,
+) -> Cause:
+    """The cause of one tick (module docstring), on the shared clock [ns].
+
+    Args:
+        late: The tick was late.
+        missed: Its command left after the deadline.
+        wake_ns: When the loop woke.
+        late_ns: The tick's late time L.
+        scheduled_ns: The device's tick k − 1, t₀ + (k − 1) T.
+        expected: The device's stamps (stepped, sent, ...) of the sample of tick k − 1 as
+            far as the link knows when the row is written (:meth:`SampleStamps.of`), or None.
+        command_ns: When the command was ready to write.
+        deadline_ns: The deadline D.
+    """
+    if late:
+        if wake_ns > late_ns:
+            return Cause.LOOP_WAKE
+        if expected is None or expected[1] == 0:  # not come, or a device without stamps
+            return Cause.DEVICE_SILENT
+        stepped, sent = expected[0], expected[1]
+        if sent <= late_ns:
+            return Cause.LOOP_READ
+        return Cause.DEVICE_STEP if stepped > scheduled_ns else Cause.DEVICE_SEND
+    if missed:
+        return Cause.COMPUTE if command_ns > deadline_ns else Cause.WRITE
+    return Cause.NONE
+
+
+def cause_counts(cause: np.ndarray, skipped: np.ndarray) -> dict[str, int]:
+    """Late or missed ticks per cause (``none`` left out), and ``skipped`` ticks.
+
+    Args:
+        cause: Per-row :class:`Cause` codes, or their names (the flight log's column).
+        skipped: Per-row ticks skipped before the row (their cause: ``loop_wake``).
+    """
+    values = np.asarray(cause)
+    if values.dtype.kind not in "iu":
+        values = np.array([CAUSE_NAMES.index(str(v)) for v in values], dtype=np.int64)
+    counts = {name: int((values == c).sum()) for c, name in enumerate(CAUSE_NAMES) if c}
+    counts["skipped"] = int(np.asarray(skipped, dtype=np.int64).sum())
+    return counts
