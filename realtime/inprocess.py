@@ -68,8 +68,8 @@ class VirtualClock:
         return self.t
 
     def wait_until(self, deadline_ns: int) -> None:
-        """Let time pass to ``deadline_ns`` without a wake-up (a wait on a socket)."""
-        self.t = max(self.t, int(deadline_ns))
+        """Let time pass just past ``deadline_ns`` (a wait on a socket that timed out)."""
+        self.t = max(self.t, int(deadline_ns) + 1)
 
 
 class VirtualDevice:

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from rbc.exceptions import OutputError
+from realtime.causes import CAUSE_NAMES
 from realtime.flight_log import SCALARS, VECTORS, FlightLog, columns, read_metadata
 from realtime.safety import RULE_NAMES, STATE_NAMES
 
@@ -22,10 +23,13 @@ def _rows(count, seed=0):
         scalars = [
             k,
             k * 1e-3,
-            *rng.integers(0, 10**9, 5),
+            *rng.integers(0, 10**9, 6),
+            np.nan if k % 5 == 0 else k * 1e6,
+            k * 1e6 + 7,
             k % 2,
             0,
             0,
+            k % len(CAUSE_NAMES),
             k - 1,
             k * 1e-3,
             1,
@@ -61,6 +65,8 @@ def test_rows_read_back_with_pandas(tmp_path):
     assert list(frame["state"].cat.categories) == list(STATE_NAMES)
     assert frame["state"].iloc[4] == STATE_NAMES[4 % 3]
     assert frame["rule"].iloc[7] == RULE_NAMES[1]
+    assert frame["cause"].iloc[3] == CAUSE_NAMES[3]
+    assert np.isnan(frame["dev_stepped_ns"].iloc[5]) and frame["dev_sent_ns"].iloc[5] == 5e6 + 7
     meta = read_metadata(path)
     assert meta["robot"] == "test" and json.loads(meta["trips"]) == [{"rule": "end"}]
     assert not os.path.exists(log.ring_path)

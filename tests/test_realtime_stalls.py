@@ -1,0 +1,167 @@
+"""Stalls as a device would want them, and the cause of every late or missed tick.
+
+On the virtual clock (:mod:`realtime.inprocess`), deterministically, with the leg, its EKF
+and the deferred-gain law at 1 kHz: a 5 ms device-side stall is held through (late ticks,
+counted, with their cause), recovered from, and not a trip; a host stall longer than the
+watchdog still stops the run safely, with every tick in the flight log.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from estimators import make_estimator
+from rbc.device import OSL
+from rbc.simulation import RigidBodyPlant
+from realtime.causes import CAUSE_NAMES, Cause, SampleStamps, cause_counts, tick_cause
+from realtime.flight_log import FlightLog
+from realtime.inprocess import VirtualClock, VirtualDevice
+from realtime.loop import LoopConfig, run_loop
+from realtime.protocol import Status
+from realtime.safety import SafetyConfig, SafetySupervisor
+from realtime.session import summarize
+from realtime.sim_device import DeviceStall, SimulatedBackend, SimulatedDeviceSpec
+from robots.device_tuning import device_tuning
+from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
+from robots.prosthesis.parameters import X_INITIAL
+from robots.prosthesis.reference import blended_reference
+from robots.registry import build_controller
+
+PERIOD = 1e-3
+DURATION = 0.3
+
+
+def _leg_run(tmp_path, *, device_stalls=(), loop_stalls=(), watchdog=0.02):
+    """The leg through the loop on the virtual clock; (loop result, flight log frame)."""
+    robot = leg_model()
+    reference = blended_reference(strides=1)
+    tuning = device_tuning(robot, reference(0.0)[0], OSL)
+    setup = dataclasses.replace(
+        leg_setup(robot, reference, DURATION, tuning=tuning), ilc_dt=PERIOD, defer_gain=True
+    )
+    plant_robot = leg_model()
+    spec = SimulatedDeviceSpec(
+        RigidBodyPlant(plant_robot, belt(plant_robot)), plant_robot, OSL, X_INITIAL
+    )
+    clock = VirtualClock(loop_stalls=loop_stalls)
+    device = VirtualDevice(SimulatedBackend(spec), PERIOD, clock, stalls=device_stalls)
+    path = tmp_path / "log.parquet"
+    log = FlightLog(path, robot.joint_names)
+    try:
+        result = run_loop(
+            device,
+            build_controller(pd_sdre_name(True), setup),
+            reference,
+            SafetySupervisor(robot, OSL, SafetyConfig(watchdog=watchdog)),
+            LoopConfig(period=PERIOD, duration=DURATION, freeze_gc=False, cpu_latency=False),
+            estimator=make_estimator("ekf", robot, OSL, belt(robot)),
+            initial_state=X_INITIAL,
+            log=log,
+            clock=clock,
+        )
+    finally:
+        report = log.close()
+    frame = pd.read_parquet(path)
+    assert report["rows"] == result.record.count == len(frame)  # every tick in the log
+    return result, frame, device
+
+
+@pytest.fixture(scope="module")
+def calm(tmp_path_factory):
+    return _leg_run(tmp_path_factory.mktemp("calm"))
+
+
+def test_a_5_ms_device_stall_is_held_counted_and_recovered_without_a_trip(tmp_path, calm):
+    """The device hangs 5 ms at 0.1 s: the loop holds, counts each tick and carries on.
+
+    The ticks waiting on the hung device are late with cause ``device_silent`` (no sample
+    came), the device's first sample after the stall was sent late with its step in time
+    (``device_send``); the device flags its OVERRUN; the run ends by its duration, the law
+    commanding again from the tick after the stall, tracking within 10 % of the calm run's.
+    """
+    result, frame, device = _leg_run(tmp_path, device_stalls=[DeviceStall(0.1, 0.005)])
+    assert [t.rule for t in result.trips] == ["end"]
+    rec = result.record
+    late_ticks = rec.tick[rec.late]
+    assert 4 <= late_ticks.size <= 6 and rec.skipped == 0 and not rec.missed.any()
+    assert late_ticks.min() >= 100 and late_ticks.max() <= 107
+    causes = frame.loc[frame["late"], "cause"].astype(str)
+    assert set(causes) <= {"device_silent", "device_send"} and "device_silent" in set(causes)
+    assert (frame["cause"].astype(str) != "none").sum() == late_ticks.size
+    assert (
+        device.overruns == 1
+        and (frame["status"].astype(int).to_numpy() & int(Status.OVERRUN)).any()
+    )
+    after = frame[(frame["tick"] > late_ticks.max()) & (frame["state"].astype(str) == "run")]
+    assert len(after) >= 180
+    assert (~after["late"]).all() and np.isfinite(after["unsaturated.knee"]).all()
+    s, calm_s = (
+        summarize(result, leg_model().joint_names, PERIOD),
+        summarize(calm[0], leg_model().joint_names, PERIOD),
+    )
+    assert s.causes["device_silent"] >= 3 and s.causes["skipped"] == 0
+    assert np.all(np.asarray(s.rmse) <= 1.1 * np.asarray(calm_s.rmse))
+
+
+def test_a_host_stall_past_the_watchdog_still_stops_it_safely(tmp_path):
+    """The loop's own process stops for 30 ms at 0.15 s (watchdog 20 ms): it trips.
+
+    The loop wakes 30 ticks behind: more than the watchdog's worth, so ``loop_overrun``
+    fires, the supervisor damps and disables, the device confirms; the skipped ticks are
+    counted with their cause, and every executed tick is in the log.
+    """
+    result, frame, _ = _leg_run(tmp_path, loop_stalls=[(1_000_000_000 + 250_000_000, 30_000_000)])
+    rules = [t.rule for t in result.trips]
+    assert rules[0] == "loop_overrun" and result.disabled
+    assert result.record.skipped >= 29
+    s = summarize(result, leg_model().joint_names, PERIOD)
+    assert s.causes["skipped"] == result.record.skipped and s.state == "disabled"
+    assert frame["skipped"].sum() == result.record.skipped
+    assert frame["state"].astype(str).iloc[-1] == "disabled"
+
+
+def test_a_calm_run_has_no_cause_and_its_stamps(calm):
+    """On time throughout: no cause, and every timed row has the device's stamps in order."""
+    result, frame, _ = calm
+    assert [t.rule for t in result.trips] == ["end"]
+    timed = frame[(frame["tick"] > 0) & (frame["state"].astype(str) == "run")]
+    assert (timed["cause"].astype(str) == "none").all()
+    assert np.all(timed["dev_sent_ns"] <= timed["sample_ns"])
+    assert np.all(timed["dev_stepped_ns"] <= timed["dev_sent_ns"])
+    # the times of the deadline's path are in order
+    assert np.all(timed["sample_ns"] <= timed["command_ns"]) and np.all(
+        timed["command_ns"] <= timed["sent_ns"]
+    )
+
+
+def test_tick_cause_decides_each_case():
+    """Each branch of the rule of :mod:`realtime.causes`, on made-up stamps [ns]."""
+    R, L, S, D = 50, 550, 150, 1000  # release, late time, device's tick k − 1, deadline
+    on_time = (100, 200)
+    assert tick_cause(False, False, R, L, S, on_time, 600, D) is Cause.NONE
+    assert tick_cause(True, False, 700, L, S, on_time, 700, D) is Cause.LOOP_WAKE
+    assert tick_cause(True, False, R, L, S, on_time, 700, D) is Cause.LOOP_READ
+    assert tick_cause(True, False, R, L, S, (100, 600), 700, D) is Cause.DEVICE_SEND
+    assert tick_cause(True, False, R, L, S, (580, 600), 700, D) is Cause.DEVICE_STEP
+    assert tick_cause(True, False, R, L, S, None, 700, D) is Cause.DEVICE_SILENT
+    assert tick_cause(False, True, R, L, S, on_time, 1001, D) is Cause.COMPUTE
+    assert tick_cause(False, True, R, L, S, on_time, 990, D) is Cause.WRITE
+    counts = cause_counts(np.array([0, 1, 5, 5, 6]), np.array([0, 3, 0, 0, 0]))
+    assert counts["device_silent"] == 2 and counts["skipped"] == 3 and "none" not in counts
+    assert cause_counts(np.array(["compute", "none"]), np.zeros(2))["compute"] == 1
+    assert CAUSE_NAMES[Cause.WRITE] == "write"
+
+
+def test_sample_stamps_keep_each_seq_until_overwritten():
+    stamps = SampleStamps(capacity=4)
+    stamps.add(-3, 1, 2, 3)  # before the start: not kept
+    for seq in range(6):
+        stamps.add(seq, 10 * seq, 10 * seq + 1, 10 * seq + 2)
+    assert stamps.of(-3) is None and stamps.of(1) is None  # overwritten by 5
+    assert stamps.of(5) == (50, 51, 52) and stamps.of(2) == (20, 21, 22)
+    stamps.clear()
+    assert stamps.of(5) is None
