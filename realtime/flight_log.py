@@ -1,8 +1,8 @@
 """The flight log: one row per loop tick, written to Parquet by a separate process.
 
-A row (:func:`columns`) holds the tick's timing (release, wake-up, sample arrival, command
-ready, command sent, end; on the shared clock, ns after the device's tick 0), the device's
-own stamps of the sample the tick waited for (its step's end and its send, NaN if it had
+A row (:func:`columns`) holds the tick's timing (release, wake-up, sample arrival, estimate
+made, command ready, command sent, end; on the shared clock, ns after the device's tick 0),
+the device's own stamps of the sample the tick waited for (its step's end and its send, NaN if it had
 not come), whether it was late or missed its deadline and why (``cause``:
 :mod:`realtime.causes`), the measurement (seq, time stamp, status bits, positions, valid flags, the
 applied effort, and the true state from a simulated device), the estimate, the reference,
@@ -43,6 +43,7 @@ SCALARS: tuple[tuple[str, str], ...] = (
     ("release_ns", "i8"),
     ("wake_ns", "i8"),
     ("sample_ns", "i8"),
+    ("estimate_ns", "i8"),
     ("command_ns", "i8"),
     ("sent_ns", "i8"),
     ("end_ns", "i8"),

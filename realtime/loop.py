@@ -187,8 +187,8 @@ class TickRecord:
 
     Attributes:
         count: Ticks executed.
-        wake_ns, sample_ns, command_ns, sent_ns: Timing of each executed tick (after
-            t₀) [ns].
+        wake_ns, sample_ns, estimate_ns, command_ns, sent_ns: Timing of each executed
+            tick (after t₀) [ns].
         tick: The loop tick of each row.
         late, missed: The late-tick rule's flags.
         cause: Why a tick was late or missed (:class:`realtime.causes.Cause`).
@@ -206,6 +206,7 @@ class TickRecord:
     skipped: int = 0
     wake_ns: np.ndarray = field(init=False)
     sample_ns: np.ndarray = field(init=False)
+    estimate_ns: np.ndarray = field(init=False)
     command_ns: np.ndarray = field(init=False)
     sent_ns: np.ndarray = field(init=False)
     cause: np.ndarray = field(init=False)
@@ -220,7 +221,15 @@ class TickRecord:
 
     def __post_init__(self) -> None:
         c = self.capacity
-        for name in ("wake_ns", "sample_ns", "command_ns", "sent_ns", "tick", "meas_seq"):
+        for name in (
+            "wake_ns",
+            "sample_ns",
+            "estimate_ns",
+            "command_ns",
+            "sent_ns",
+            "tick",
+            "meas_seq",
+        ):
             setattr(self, name, np.zeros(c, dtype=np.int64))
         for name in ("late", "missed", "running", "device_late", "fresh"):
             setattr(self, name, np.zeros(c, dtype=bool))
@@ -240,6 +249,7 @@ class TickRecord:
         self.count += 1
         self.wake_ns[c] = times.wake - start
         self.sample_ns[c] = times.sample - start
+        self.estimate_ns[c] = times.estimate - start
         self.command_ns[c] = times.command - start
         self.sent_ns[c] = times.sent - start
         self.tick[c] = k
@@ -258,6 +268,7 @@ class TickRecord:
         for name in (
             "wake_ns",
             "sample_ns",
+            "estimate_ns",
             "command_ns",
             "sent_ns",
             "tick",
@@ -435,7 +446,7 @@ class _Scheduler:
         self.reading = device.read()
         t0 = self.now_ns()
         reading, estimate, out = row0
-        times = TickTimes(t0, t0, t0, t0, t0)
+        times = TickTimes(t0, t0, t0, t0, t0, t0)
         self.outputs.tick(
             0, 0.0, times, TickFlags(False, False, 0), reading, estimate, u0, out, False
         )
@@ -452,6 +463,7 @@ class _Scheduler:
             self.u_prev = self.sent.get(reading.command_seq, self.u_prev)
         supervisor.check_reading(k, t, reading, sample_ns)
         estimate = parts.estimate(k, t, reading, self.u_prev)
+        estimate_ns = self.now_ns()
         u, out, accepted = parts.command(k, t, estimate, late, self.u_prev)
         if not supervisor.running:
             u = supervisor.safe_command(k, self.u_prev)
@@ -461,7 +473,7 @@ class _Scheduler:
         sent_ns = self.now_ns()
         missed = sent_ns > self.start + k * self.T_ns
         parts.update(k, accepted, estimate)  # after the write: off the deadline's path
-        times = TickTimes(release, wake, sample_ns, command_ns, sent_ns)
+        times = TickTimes(release, wake, sample_ns, estimate_ns, command_ns, sent_ns)
         flags = self.flags(k, reading, times, late, missed, skipped)
         self.outputs.tick(k, t, times, flags, reading, estimate, u, out)
         self.u_prev = self.zeros if u is None else u

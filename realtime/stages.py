@@ -83,6 +83,7 @@ class TickTimes(NamedTuple):
         release: The tick's release.
         wake: The loop woke.
         sample: The sample was in hand.
+        estimate: The estimate was made and checked (the law's command starts).
         command: The command (or the held one) was ready to write.
         sent: The write returned.
     """
@@ -90,6 +91,7 @@ class TickTimes(NamedTuple):
     release: int
     wake: int
     sample: int
+    estimate: int
     command: int
     sent: int
 
@@ -381,6 +383,7 @@ class TickOutputs:
                 times.release - start,
                 times.wake - start,
                 times.sample - start,
+                times.estimate - start,
                 times.command - start,
                 times.sent - start,
                 self.now_ns() - start,

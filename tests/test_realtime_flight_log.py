@@ -23,7 +23,7 @@ def _rows(count, seed=0):
         scalars = [
             k,
             k * 1e-3,
-            *rng.integers(0, 10**9, 6),
+            *rng.integers(0, 10**9, 7),
             np.nan if k % 5 == 0 else k * 1e6,
             k * 1e6 + 7,
             k % 2,
