@@ -2,8 +2,8 @@
 
 A row (:func:`columns`) holds the tick's timing (release, wake-up, sample arrival, estimate
 made, command ready, command sent, end; on the shared clock, ns after the device's tick 0),
-the device's own stamps of the sample the tick waited for (its step's end and its send, NaN if it had
-not come), whether it was late or missed its deadline and why (``cause``:
+the device's own stamps of the sample the tick waited for (its step's end and its send,
+NaN if it had not come), whether it was late or missed its deadline and why (``cause``:
 :mod:`realtime.causes`), the measurement (seq, time stamp, status bits, positions, valid flags, the
 applied effort, and the true state from a simulated device), the estimate, the reference,
 the command sent and its parts before the supervisor (``unsaturated`` and
