@@ -14,6 +14,13 @@ the machine changes every timing). First (``--probe S``, default 20 s) the platf
 a periodic sleeper that does no work, on the loop's CPU and priority
 (:func:`realtime.clock.wake_latency`) — the deadlines that no loop could have kept on this
 machine.
+
+Every late or missed tick has its cause in the flight log (``cause``, :mod:`realtime.causes`:
+the loop woke late, the sample was sent in time but taken late, the device's step overran
+or it sent late, no sample came, the compute overran, the write left late); the benchmark
+prints their counts beside the floor of the same run, the deadline path (sample in hand →
+estimate → command → written) p50 / p99, and the simulated device's step time p50 / p99
+(its own stamps: the end of its step over a tick minus the send of the tick's sample).
 """
 
 from __future__ import annotations
@@ -63,6 +70,45 @@ def platform_floor(args) -> clock.WakeLatency:
         if fifo:
             clock.set_normal_priority()
         clock.restore_cpus(cpus)
+
+
+def _pcts(values: np.ndarray) -> dict:
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
+    p50, p99 = np.percentile(values, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "max": float(values.max())}
+
+
+def log_timing(frame: pd.DataFrame) -> dict:
+    """From the flight log: causes, the deadline path's stages and the device's step [µs].
+
+    Over the timed ticks (tick > 0) the supervisor let run: late or missed ticks per cause
+    (skipped ones apart); on the ticks that computed a command (not late), sample → sent and
+    its stages; the device's step over tick j → j + 1 from its stamps in consecutive rows.
+    """
+    run = (frame["tick"] > 0) & (frame["state"].astype(str) == "run")
+    timed = frame[run]
+    bad = timed["late"] | timed["missed"]
+    causes = timed.loc[bad, "cause"].astype(str).value_counts().to_dict()
+    causes["skipped"] = int(timed["skipped"].sum())
+    path = timed[~timed["late"]]
+    stage = lambda a, b: _pcts((path[b] - path[a]).to_numpy() * 1e-3)  # noqa: E731
+    consecutive = np.diff(frame["tick"].to_numpy()) == 1
+    step = frame["dev_stepped_ns"].to_numpy()[1:] - frame["dev_sent_ns"].to_numpy()[:-1]
+    return {
+        "late_or_missed": int(bad.sum()),
+        "late_missed_percent": 100.0
+        * (int(bad.sum()) + causes["skipped"])
+        / max(len(timed) + causes["skipped"], 1),
+        "causes": {k: int(v) for k, v in causes.items()},
+        "path_us": stage("sample_ns", "sent_ns"),
+        "estimate_us": stage("sample_ns", "estimate_ns"),
+        "law_us": stage("estimate_ns", "command_ns"),
+        "write_us": stage("command_ns", "sent_ns"),
+        "device_step_us": _pcts(step[consecutive & run.to_numpy()[1:]] * 1e-3),
+    }
 
 
 def realtime_run(rt_args, log_path):
@@ -125,6 +171,7 @@ def main() -> None:
         wall, cpu = time.monotonic() - started, time.process_time() - cpu
         size = os.path.getsize(log_path)
         frame = pd.read_parquet(log_path)
+        timing = log_timing(frame)
     load_after = os.getloadavg()
     s = result.summary
     minutes = len(frame) * args.period / 60.0
@@ -144,6 +191,10 @@ def main() -> None:
         "device_late": s.device_late,
         "skipped": s.skipped,
         "missed_percent": 100.0 * s.missed_fraction,
+        "late_missed_percent": 100.0
+        * (s.late + s.missed + s.skipped)
+        / max(s.ticks + s.skipped, 1),
+        **timing,
         "trips": s.trips,
         "rmse_realtime": s.rmse,
         "log_rows": len(frame),
@@ -176,17 +227,28 @@ def main() -> None:
     )
     print("loop period [us]  p50 {p50:8.1f}  p99 {p99:8.1f}  max {max:8.1f}".format(**s.period_us))
     print("tick compute [us] p50 {p50:8.1f}  p99 {p99:8.1f}  max {max:8.1f}".format(**s.compute_us))
+    for name, key in (
+        ("  sample->estimate", "estimate_us"),
+        ("  estimate->command", "law_us"),
+        ("  command->written", "write_us"),
+        ("device step [us]", "device_step_us"),
+    ):
+        p = out[key]
+        print(f"{name:18s} p50 {p['p50']:8.1f}  p99 {p['p99']:8.1f}  max {p['max']:8.1f}")
     print(
         f"missed deadlines {s.missed} (device held {s.device_late}), late {s.late}, skipped "
-        f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks"
+        f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks missed or skipped, "
+        f"{out['late_missed_percent']:.3f} % late + missed + skipped"
     )
+    print("causes: " + ", ".join(f"{k} {v}" for k, v in sorted(out["causes"].items())))
     if floor is not None:
         print(
             f"platform floor ({args.probe:g} s of a do-nothing sleeper, same CPU and priority, "
             f"just before): late p50 {floor.p50_us:.1f}  p99 {floor.p99_us:.1f}  p99.9 "
             f"{floor.p999_us:.1f}  max {floor.max_us:.1f} us; {floor.over_period} wake-ups "
             f"more than a period late ({100 * floor.over_period_fraction:.3f} %) in "
-            f"{floor.stalls} stalls"
+            f"{floor.stalls} stalls; the loop's target: late + missed + skipped <= 2 x that "
+            f"+ 0.02 % = {2 * 100 * floor.over_period_fraction + 0.02:.3f} %"
         )
     print("RMSE real time     " + "  ".join(f"{x:.4g}" for x in s.rmse))
     if "rmse_offline" in out:
