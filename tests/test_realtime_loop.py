@@ -365,3 +365,26 @@ def test_device_stall_of_200_ms(pendulum, tmp_path):
     assert 0.5 <= s.faults[0]["t"] <= 0.5 + 0.2
     assert s.state == "disabled" and s.disabled
     check_log(log, result, "watchdog")
+
+
+def test_device_stall_of_5_ms_is_held_without_a_trip(pendulum, tmp_path):
+    """A device process that hangs 5 ms (one period here) is held through, not tripped on.
+
+    The real device process sleeps 5 ms at 0.3 s: the ticks waiting on it hold the last
+    command and are counted late, their cause the device's (its sample sent late, or none
+    come); the run ends by its duration, and every tick's row,
+    its cause and the device's stamps are in the log.
+    """
+    path, robot = pendulum
+    log = tmp_path / "stall5.parquet"
+    result, _ = fx.run(path, fx.pd_law(robot), 0.6, log=log, stall=DeviceStall(0.3, 0.005))
+    s = result.summary
+    assert [t["rule"] for t in s.trips] == ["end"] and s.faults == []
+    frame = check_log(log, result, "end")
+    near = frame[(frame["t"] > 0.3) & (frame["t"] <= 0.3 + 0.02)]
+    stalled = near[near["late"]]
+    assert len(stalled) >= 1
+    assert set(stalled["cause"].astype(str)) <= {"device_send", "device_silent", "device_step"}
+    assert s.causes["device_send"] + s.causes["device_silent"] + s.causes["device_step"] >= 1
+    timed = frame[(frame["tick"] > 0) & (frame["state"].astype(str) == "run") & frame["fresh"]]
+    assert np.isfinite(timed["dev_sent_ns"]).mean() > 0.99  # the device's stamps are there
