@@ -26,7 +26,10 @@ cause              meaning
 =================  ==========================================================================
 
 :func:`tick_cause` decides it in the loop, after the write; :func:`cause_counts` counts a
-flight log's (or a record's) causes.
+flight log's (or a record's) causes. The log's ``cause`` is what was known when the row was
+written; a ``device_silent`` tick's sample, when it comes later, tells whether the device's
+step or its send was late: :class:`SilentTicks` resolves the loop's in-memory record (and so
+the run's summary) from it.
 """
 
 from __future__ import annotations
@@ -35,7 +38,14 @@ import enum
 
 import numpy as np
 
-__all__ = ["CAUSE_NAMES", "Cause", "SampleStamps", "cause_counts", "tick_cause"]
+__all__ = [
+    "CAUSE_NAMES",
+    "Cause",
+    "SampleStamps",
+    "SilentTicks",
+    "cause_counts",
+    "tick_cause",
+]
 
 
 class Cause(enum.IntEnum):
@@ -147,3 +157,39 @@ def cause_counts(cause: np.ndarray, skipped: np.ndarray) -> dict[str, int]:
     counts = {name: int((values == c).sum()) for c, name in enumerate(CAUSE_NAMES) if c}
     counts["skipped"] = int(np.asarray(skipped, dtype=np.int64).sum())
     return counts
+
+
+class SilentTicks:
+    """Ticks whose sample had not come by their row, resolved once the sample's stamps come.
+
+    The loop adds each ``device_silent`` tick (:meth:`add`) and, on later ticks, calls
+    :meth:`resolve`: the sample's stamps then tell ``device_step``, ``device_send`` or (sent
+    by the late time, yet in hand after it) ``loop_read``; a sample that never comes within
+    ``patience`` ticks (superseded unseen, or lost) leaves the tick ``device_silent``.
+    """
+
+    def __init__(self) -> None:
+        self.pending: list[tuple[int, int, int, int]] = []  # (row, tick, late time, t_{k−1})
+
+    def add(self, row: int, tick: int, late_ns: int, scheduled_ns: int) -> None:
+        """A silent tick: its record row, its late time L and the device's tick k − 1 [ns]."""
+        self.pending.append((row, tick, late_ns, scheduled_ns))
+
+    def resolve(self, now_tick: int, stamps_of, causes: np.ndarray, patience: int = 64) -> None:
+        """Resolve the pending ticks whose samples came (or waited ``patience`` ticks).
+
+        Args:
+            now_tick: The loop's tick now.
+            stamps_of: The device's ``stamps_of(seq)`` (:meth:`SampleStamps.of`'s answer).
+            causes: The record's per-row causes, updated in place.
+            patience: Ticks to wait for a sample before leaving the tick silent.
+        """
+        pending = self.pending
+        while pending and now_tick - pending[0][1] >= 1:
+            row, tick, late_ns, scheduled_ns = pending[0]
+            expected = stamps_of(tick - 1)
+            if expected is None and now_tick - tick < patience:
+                return
+            pending.pop(0)
+            if expected is not None and expected[1] and row < causes.shape[0]:
+                causes[row] = tick_cause(True, False, 0, late_ns, scheduled_ns, expected, 0, 0)

@@ -70,7 +70,7 @@ import numpy as np
 
 from rbc.control import ControlLaw, StateEstimator
 from rbc.exceptions import DeviceLostError, ParameterError
-from realtime.causes import Cause, tick_cause
+from realtime.causes import Cause, SilentTicks, tick_cause
 from realtime.clock import (
     SPIN_NS,
     CpuLatency,
@@ -395,6 +395,8 @@ def run_loop(
                 pass
         if not run.disabled and run.error is None:
             run.disabled = device.disable(run.k, timeout=0.2)
+        if run.silent.pending and run.error is None:  # the samples that came after all
+            run.silent.resolve(run.k + 10**9, run.stamps_of, record.cause)
     finally:
         restore_cpus(previous_cpus)
     first_trip = supervisor.first_trip
@@ -435,6 +437,7 @@ class _Scheduler:
         self.start = 0
         self.reading: DeviceReading | None = None
         self.stamps_of = getattr(device, "stamps_of", None)  # the device's own stamps
+        self.silent = SilentTicks()
 
     def begin(self, u0: np.ndarray, row0) -> None:
         """Enable the device, write tick 0's command (computed before the start), log it."""
@@ -476,6 +479,8 @@ class _Scheduler:
         times = TickTimes(release, wake, sample_ns, estimate_ns, command_ns, sent_ns)
         flags = self.flags(k, reading, times, late, missed, skipped)
         self.outputs.tick(k, t, times, flags, reading, estimate, u, out)
+        if self.silent.pending:
+            self.silent.resolve(k, self.stamps_of, self.outputs.record.cause)
         self.u_prev = self.zeros if u is None else u
         self.sent[k] = self.u_prev
         self.sent.pop(k - 64, None)
@@ -496,6 +501,9 @@ class _Scheduler:
                 late, missed, times.wake, times.release + self.late_ns, scheduled, expected,
                 times.command, self.start + k * self.T_ns,
             )  # fmt: skip
+        if cause is Cause.DEVICE_SILENT and self.stamps_of is not None:  # resolved later
+            scheduled = self.start + (k - 1) * self.T_ns
+            self.silent.add(self.outputs.record.count, k, times.release + self.late_ns, scheduled)
         if expected is not None and expected[1] == 0:
             expected = None  # a device without stamps
         return TickFlags(late, missed, skipped, int(cause), expected)

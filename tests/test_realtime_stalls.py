@@ -78,10 +78,12 @@ def calm(tmp_path_factory):
 def test_a_5_ms_device_stall_is_held_counted_and_recovered_without_a_trip(tmp_path, calm):
     """The device hangs 5 ms at 0.1 s: the loop holds, counts each tick and carries on.
 
-    The ticks waiting on the hung device are late with cause ``device_silent`` (no sample
-    came), the device's first sample after the stall was sent late with its step in time
-    (``device_send``); the device flags its OVERRUN; the run ends by its duration, the law
-    commanding again from the tick after the stall, tracking within 10 % of the calm run's.
+    The ticks waiting on the hung device are late with cause ``device_silent`` in the log
+    (no sample had come by their rows); once the device answers, the sample it owed shows
+    it was sent late with its step in time, so the record (and the summary) resolve that
+    tick to ``device_send``, while the ticks it carried over unsent stay silent; the device
+    flags its OVERRUN; the run ends by its duration, the law commanding again from the tick
+    after the stall, tracking within 10 % of the calm run's.
     """
     result, frame, device = _leg_run(tmp_path, device_stalls=[DeviceStall(0.1, 0.005)])
     assert [t.rule for t in result.trips] == ["end"]
@@ -103,7 +105,8 @@ def test_a_5_ms_device_stall_is_held_counted_and_recovered_without_a_trip(tmp_pa
         summarize(result, leg_model().joint_names, PERIOD),
         summarize(calm[0], leg_model().joint_names, PERIOD),
     )
-    assert s.causes["device_silent"] >= 3 and s.causes["skipped"] == 0
+    assert s.causes["device_silent"] == 4 and s.causes["device_send"] == 1
+    assert s.causes["skipped"] == 0 and sum(s.causes.values()) == late_ticks.size
     assert np.all(np.asarray(s.rmse) <= 1.1 * np.asarray(calm_s.rmse))
 
 
