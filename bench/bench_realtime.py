@@ -195,6 +195,7 @@ def main() -> None:
         * (s.late + s.missed + s.skipped)
         / max(s.ticks + s.skipped, 1),
         **timing,
+        "causes_resolved": s.causes,
         "trips": s.trips,
         "rmse_realtime": s.rmse,
         "log_rows": len(frame),
@@ -240,7 +241,12 @@ def main() -> None:
         f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks missed or skipped, "
         f"{out['late_missed_percent']:.3f} % late + missed + skipped"
     )
-    print("causes: " + ", ".join(f"{k} {v}" for k, v in sorted(out["causes"].items())))
+    print("causes (log): " + ", ".join(f"{k} {v}" for k, v in sorted(out["causes"].items())))
+    resolved = {k: v for k, v in s.causes.items() if v}
+    print(
+        "causes (silent ticks resolved by the samples that came later): "
+        + ", ".join(f"{k} {v}" for k, v in sorted(resolved.items()))
+    )
     if floor is not None:
         print(
             f"platform floor ({args.probe:g} s of a do-nothing sleeper, same CPU and priority, "
