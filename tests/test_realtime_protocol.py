@@ -48,6 +48,12 @@ def test_messages_round_trip(n):
     np.testing.assert_array_equal(sample.tau, tau)
     np.testing.assert_array_equal(sample.truth, truth)
     np.testing.assert_array_equal(sample.valid, valid)
+    assert (sample.stepped_ns, sample.sent_ns) == (0, 0)  # a device that does not say
+    stamped = codec.decode(
+        codec.sample(5, 5, status, valid, 4, counts, tau, truth, 2**61, 2**61 + 3)
+    )
+    assert (stamped.stepped_ns, stamped.sent_ns) == (2**61, 2**61 + 3)
+    np.testing.assert_array_equal(stamped.truth, truth)
     command = codec.decode(codec.command(9, Mode.DISABLE, tau))
     assert isinstance(command, Command) and command.seq == 9 and command.mode is Mode.DISABLE
     np.testing.assert_array_equal(command.u, tau)
