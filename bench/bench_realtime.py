@@ -191,9 +191,6 @@ def main() -> None:
         "device_late": s.device_late,
         "skipped": s.skipped,
         "missed_percent": 100.0 * s.missed_fraction,
-        "late_missed_percent": 100.0
-        * (s.late + s.missed + s.skipped)
-        / max(s.ticks + s.skipped, 1),
         **timing,
         "causes_resolved": s.causes,
         "trips": s.trips,
@@ -218,6 +215,11 @@ def main() -> None:
     if args.json:
         print(json.dumps(out, indent=2, default=float))
         return
+    report(out, s, floor, args, load_before, load_after, cpu, wall, frame)
+
+
+def report(out, s, floor, args, load_before, load_after, cpu, wall, frame) -> None:
+    """Print the run's numbers (``out``) beside the floor's."""
     print(
         f"load average before {load_before}, after {load_after} on {os.cpu_count()} CPUs; "
         f"SCHED_FIFO {args.priority}; CPUs loop/device {args.cpu}/{args.device_cpu}"
