@@ -49,7 +49,10 @@ command leaves after its deadline is a *missed deadline* (``missed``; the device
 previous command — it says so in its status, ``COMMAND_LATE``). A loop that wakes more than
 a whole period behind *skips* the ticks in between: they are counted (``skipped``), the
 estimator is stepped once for each with the held command, and more than the supervisor's
-watchdog of them trips ``loop_overrun``. Nothing is dropped silently.
+watchdog of them trips ``loop_overrun``. Nothing is dropped silently. Each late or missed
+tick gets its cause after the write (:mod:`realtime.causes`: the loop's own stamps — wake,
+sample in hand, estimate, command ready, written — against the device's stamps of the
+sample the tick waited for), in the record and the flight log.
 
 Around the loop: the garbage collector is frozen and disabled (:class:`realtime.clock.PausedGc`),
 the CPUs' wake-up latency held at 0 µs (:class:`realtime.clock.CpuLatency`);
