@@ -13,6 +13,8 @@ import dataclasses
 import numpy as np
 import pandas as pd
 import pytest
+from robots.device_tuning import device_tuning
+from robots.registry import build_controller
 
 from estimators import make_estimator
 from rbc.device import OSL
@@ -25,11 +27,9 @@ from realtime.protocol import Status
 from realtime.safety import SafetyConfig, SafetySupervisor
 from realtime.session import summarize
 from realtime.sim_device import DeviceStall, SimulatedBackend, SimulatedDeviceSpec
-from robots.device_tuning import device_tuning
 from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.reference import blended_reference
-from robots.registry import build_controller
 
 PERIOD = 1e-3
 DURATION = 0.3
