@@ -13,9 +13,9 @@ import dataclasses
 import numpy as np
 import pandas as pd
 import pytest
-from robots.device_tuning import device_tuning
-from robots.registry import build_controller
 
+from app.device_tuning import device_tuning
+from app.registry import build_controller
 from estimators import make_estimator
 from rbc.device import OSL
 from rbc.simulation import RigidBodyPlant
