@@ -21,7 +21,7 @@ from rbc.metrics import TrackingMetrics, compute_metrics
 from rbc.simulation import OUTPUT_DT, Plant, SimulationResult, simulate
 
 #: Default controller period [s]: 1 kHz with zero-order hold, for every robot. On the leg,
-#: halving it changes the RMSEs by < 1 % (tests/test_closed_loop.py): converged at this rate.
+#: halving it changes the RMSEs by < 1 % (tests/robots/test_closed_loop.py): converged at this rate.
 CONTROL_PERIOD = 1e-3
 
 

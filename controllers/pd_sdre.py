@@ -121,7 +121,7 @@ class PdSdre(RiccatiController):
     sliding mode (20)–(22) it is the robust PD-SDRE of (22), with the ILC feedforward
     H(t) of (23)–(27) as well the final law (26). Holding the gains for k ticks
     (``gain_hold``) divides the Riccati work by k at an accuracy cost (see
-    ``tests/test_fast_paths.py`` for its size on the leg).
+    ``tests/controllers/test_fast_paths.py`` for its size on the leg).
     """
 
     def __init__(self, robot, Q, R, **kwargs) -> None:

@@ -4,8 +4,8 @@ q̂ = the latest delivered position (no prediction); q̂̇ = a Butterworth low-p
 (q_k − q_{k−1}) / T, designed by ``scipy.signal.butter`` as second-order sections and run
 sample by sample with its state carried between ticks: the transposed direct form II
 recursion of ``scipy.signal.sosfilt``, in its order of operations (the same numbers,
-bit for bit; ``tests/test_estimators.py`` checks it against ``sosfilt``), on all joints at
-once — one ``sosfilt`` call per 3-sample tick cost ≈ 35 µs of argument checks.
+bit for bit; ``tests/estimators/test_estimators.py`` checks it against ``sosfilt``), on all
+joints at once — one ``sosfilt`` call per 3-sample tick cost ≈ 35 µs of argument checks.
 
 Its delay, stated (:attr:`FilteredDifference.delay`): the device's d T, plus T/2 for the
 backward difference, plus the filter's group delay at low frequency (for the default

@@ -17,7 +17,7 @@ stiff member would shrink every member's step). :func:`rk45_interval` is instead
 vectorised copy of scipy's RK45 (its Dormand–Prince tableau ``RK45.A``, ``RK45.B``,
 ``RK45.E`` and its step-size controller) that keeps the error norm, the step acceptance
 or rejection and the step size per member, so each member takes exactly the steps
-``solve_ivp(..., method="RK45")`` would take for it alone. ``tests/test_batch.py``
+``solve_ivp(..., method="RK45")`` would take for it alone. ``tests/rbc/test_batch.py``
 checks it against one ``solve_ivp`` per member to 1e-13 (also with rejected steps) and
 the batched closed loop against the serial runs.
 """

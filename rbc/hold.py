@@ -12,7 +12,7 @@ equal steps on buffers allocated once (:meth:`HoldIntegrator.advance`): four rig
 sides per step and no step control, for a device that must cost microseconds per tick
 (the simulated device, ``realtime.sim_device``). On the leg with its belt (1 ms, one step
 per tick) it differs from RK45 at rtol 1e-7 by ≤ 1e-9 rad over a tick (``bench`` in
-``tests/test_realtime_device_step.py``); it is explicit, so not for a stiff plant.
+``tests/realtime/test_device_step.py``); it is explicit, so not for a stiff plant.
 
 **The method** is the run's :func:`choose_integrator`: scipy's ``Radau`` (implicit, with the
 plant's analytic ``state_jacobian`` when it has one, velocities kept to

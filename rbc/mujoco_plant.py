@@ -57,7 +57,7 @@ stage of its integrator (MuJoCo's passive-force callback); ``"dry"`` is MuJoCo's
   approximation of J M⁻¹ Jᵀ, 13 times off the exact value at the leg's foot.)
 
 **Integrator and step** (:class:`MujocoOptions`): ``RK4`` at 1e-4 s by default, the choice
-of the cross-check (tests/test_mujoco_plant.py): over 1 s of open-loop motion it agrees
+of the cross-check (tests/rbc/test_mujoco_plant.py): over 1 s of open-loop motion it agrees
 with the Pinocchio plant to ≤ 1.5e-10 rad on every fixture without mimic joints, where
 ``implicitfast`` (semi-implicit Euler, first order) at the same step is 8e-6 to 13 rad
 apart on the tumbling arms; ten steps per 1 ms tick resolve the belt

@@ -9,7 +9,7 @@ command whose seq is ≤ j is taken (else the previous one is held, ``COMMAND_LA
 sample of tick j is taken, and the backend is actuated over [t_j, t_j+1]. Before ENABLE the
 device runs on a free phase (negative ticks, the plant held: ``FROZEN``). No sockets, no
 processes, no sleeping: every tick is on time and the run is deterministic, so it can be
-compared tick by tick with :func:`rbc.simulation.simulate` (``tests/test_tick.py``).
+compared tick by tick with :func:`rbc.simulation.simulate` (``tests/rbc/test_tick.py``).
 
 **Stalls.** :class:`VirtualClock` can stall the loop (``loop_stalls``: a wake-up due at or
 after a time comes that much later — a host stall), and :class:`VirtualDevice` the device

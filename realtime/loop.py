@@ -13,7 +13,7 @@ for a device delay of d ≥ 1 ticks, as offline (early on, the device's first sa
 device's read and write; what a tick computes is :mod:`realtime.stages`, on the control tick
 of the offline runs (:class:`rbc.tick.ControlTick`): the loop inserts only its supervisor
 checks, the write and the timing between the law's command and its update, so it runs what
-:func:`rbc.simulation.simulate` validated (``tests/test_tick.py`` checks it tick by tick).
+:func:`rbc.simulation.simulate` validated (``tests/rbc/test_tick.py`` checks it tick by tick).
 
 Tick 0 is computed before the start (:meth:`realtime.stages.LoopTick.first_command`): the
 plant is held at x₀ until then, so the sample tick 0 would read is already in hand, and a

@@ -322,7 +322,7 @@ def test_the_loop_reaches_the_law_only_through_the_one_tick(through_tick, stiff)
 # ------------------------------------------------------- (c) the one hold integrator
 @pytest.fixture(scope="module")
 def stiff(tmp_path_factory) -> RobotModel:
-    """The stiff rotor of ``tests/test_simulation.py`` (relaxation in 0.1 µs)."""
+    """The stiff rotor of ``tests/utils.py`` (relaxation in 0.1 µs)."""
     (path := tmp_path_factory.mktemp("stiff") / "stiff.urdf").write_text(STIFF_URDF)
     return RobotModel.from_urdf(path)
 
