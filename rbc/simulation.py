@@ -57,6 +57,7 @@ from rbc.hold import (
 from rbc.plant import Plant, RigidBodyPlant
 from rbc.tick import ControlTick, check_finite
 from rbc.trajectory import ReferenceSample
+from rbc.validation import outside_limits
 
 __all__ = [
     "CONTROL_PERIOD",
@@ -203,7 +204,7 @@ class _DivergenceGuard:
         self.names = names
 
     def check(self, t: float, q: np.ndarray) -> None:
-        bad = np.nonzero((q < self.lower) | (q > self.upper))[0]
+        bad = np.nonzero(outside_limits(q, self.lower, self.upper))[0]
         if bad.size:
             j = int(bad[0])
             name = self.names[j] if j < len(self.names) else f"joint {j}"

@@ -10,7 +10,13 @@ import numpy as np
 
 from rbc.exceptions import ParameterError
 
-__all__ = ["nonnegative_per_joint", "positive_fields", "positive_per_joint", "spd_matrix"]
+__all__ = [
+    "nonnegative_per_joint",
+    "outside_limits",
+    "positive_fields",
+    "positive_per_joint",
+    "spd_matrix",
+]
 
 
 def positive_per_joint(name: str, value, n: int) -> np.ndarray:
@@ -78,3 +84,8 @@ def positive_fields(settings, names: tuple[str, ...], what: str) -> None:
         value = getattr(settings, name)
         if not (np.isfinite(value) and value > 0.0):
             raise ParameterError(f"{what} {name} must be finite and > 0, got {value}")
+
+
+def outside_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Which positions lie outside [lower, upper]: bool, shape of ``q`` (n,) [m or rad]."""
+    return (q < lower) | (q > upper)

@@ -52,7 +52,7 @@ from rbc.device import DeviceModel
 from rbc.exceptions import ParameterError
 from rbc.jit import IN_VECTOR, jit
 from rbc.model import RobotModel
-from rbc.validation import positive_fields
+from rbc.validation import outside_limits, positive_fields
 from realtime.interface import DeviceReading
 from realtime.protocol import Status
 
@@ -414,7 +414,7 @@ class SafetySupervisor:
             self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {q.tolist()}")
             return
         if self.state is State.RUN and flags:
-            outside = (q < self.lower) | (q > self.upper)
+            outside = outside_limits(q, self.lower, self.upper)
             self._trip_joint(
                 tick,
                 t,

@@ -23,6 +23,7 @@ from rbc.control import ControlLaw, ControlOutput, Estimate, Measurement, StateE
 from rbc.exceptions import NonFiniteError, ParameterError
 from rbc.tick import ControlTick
 from rbc.trajectory import ReferenceSample
+from rbc.validation import outside_limits
 from realtime.interface import DeviceReading
 from realtime.protocol import Status
 from realtime.safety import Rule, SafetySupervisor
@@ -126,7 +127,7 @@ def check_first_reading(
     """
     if not np.all(np.isfinite(first.q)):
         raise ParameterError(f"the device's first measurement is not finite: {first.q.tolist()}")
-    outside = (first.q < supervisor.lower) | (first.q > supervisor.upper)
+    outside = outside_limits(first.q, supervisor.lower, supervisor.upper)
     if outside.any():
         j = int(np.argmax(outside))
         raise ParameterError(
