@@ -6,7 +6,6 @@ Each robot's ``urdf_gen`` module builds a ``yourdfpy.Robot`` and writes it with
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 from collections.abc import Callable
 
@@ -15,6 +14,7 @@ import yourdfpy
 from lxml import etree
 from scipy.spatial.transform import Rotation
 
+from app.cli.common import OneLineParser
 from rbc.trajectory import Trajectory, write_csv
 
 
@@ -135,9 +135,9 @@ def generator_main(
         outputs: Option name (e.g. ``"--out"``) → (default path, function giving the text).
         argv: Arguments (default ``sys.argv[1:]``).
     """
-    parser = argparse.ArgumentParser(description=description)
+    parser = OneLineParser(description=description)
     for option, (default, _) in outputs.items():
-        parser.add_argument(option, default=default)
+        parser.add_argument(option, default=default, help=f"output file (default: {default})")
     args = vars(parser.parse_args(argv))
     for option, (_, text) in outputs.items():
         path = args[option.lstrip("-").replace("-", "_")]

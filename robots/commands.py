@@ -10,6 +10,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from app.cli.common import version_line
+
 #: Subcommand → (module whose ``main(argv)`` runs it, what it does).
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("robots.prosthesis.run", "the leg's nominal experiment (section 4.1), or --walk N"),
@@ -32,7 +34,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def usage() -> str:
     """The list of subcommands."""
     width = max(map(len, COMMANDS))
-    lines = ["usage: rbc COMMAND [OPTIONS]  (rbc COMMAND --help: its options)", "", "commands:"]
+    lines = [
+        "usage: rbc COMMAND [OPTIONS]  (rbc COMMAND --help: its options; rbc --version)",
+        "",
+        "commands:",
+    ]
     lines += [f"  {name:<{width}}  {what}" for name, (_, what) in COMMANDS.items()]
     return "\n".join(lines)
 
@@ -42,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help"):
         print(usage())
+        return 0
+    if argv[0] == "--version":
+        print(version_line())
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:

@@ -7,16 +7,29 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 
+import rbc
 from app.output import ResultsWritten
 from rbc.exceptions import ChoiceError, ParameterError, RbcError
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr (exit status 2)."""
+    """An argument parser whose errors are one line on stderr (exit status 2).
+
+    Every command built on it also answers ``--version`` with the framework's version.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.add_argument("--version", action="version", version=version_line())
 
     def error(self, message: str) -> None:  # type: ignore[override]
         """Print ``prog: error: message`` and exit with status 2."""
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def version_line() -> str:
+    """``rbc-prosthesis X.Y.Z`` (:data:`rbc.__version__`)."""
+    return f"rbc-prosthesis {rbc.__version__}"
 
 
 def command_parser(module: str, description: str) -> OneLineParser:
