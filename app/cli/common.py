@@ -12,13 +12,27 @@ from app.output import ResultsWritten
 from rbc.exceptions import ChoiceError, ParameterError, RbcError
 
 
+class StatedDefaults(argparse.HelpFormatter):
+    """Help that states each value option's default, unless its text already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        takes_value = action.nargs != 0 and action.option_strings
+        if takes_value and default not in (None, argparse.SUPPRESS) and "default" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (exit status 2).
 
-    Every command built on it also answers ``--version`` with the framework's version.
+    Every command built on it also answers ``--version`` with the framework's version, and
+    its help states each value option's default (:class:`StatedDefaults`).
     """
 
     def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", StatedDefaults)
         super().__init__(*args, **kwargs)
         self.add_argument("--version", action="version", version=version_line())
 

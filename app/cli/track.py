@@ -115,7 +115,7 @@ def add_robot_options(
     )
     p.add_argument(
         "--reference",
-        metavar="CSV",
+        metavar="{auto}|CSV",
         default=reference_default,
         required=reference_default is None,
         help="reference CSV: column t [s] and one column per driving URDF joint (m or "

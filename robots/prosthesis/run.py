@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli.add_duration_option(p, None, "trial length in seconds (default: the reference's length)")
     p.add_argument(
         "--reference",
-        metavar="CSV",
+        metavar="{designed,human}|CSV",
         default=None,
         help="reference: 'designed' (the default gait), 'human' (OpenSim's subject01 "
         "walking, converted onto the leg; see robots/prosthesis/human_gait.py), or a CSV "
