@@ -184,6 +184,19 @@ class LoopConfig:
         return round(self.duration / self.period)
 
 
+#: The per-tick arrays of :class:`TickRecord` by dtype (besides ``truth_q`` and ``cause``).
+TICK_INT_FIELDS = (
+    "wake_ns",
+    "sample_ns",
+    "estimate_ns",
+    "command_ns",
+    "sent_ns",
+    "tick",
+    "meas_seq",
+)
+TICK_BOOL_FIELDS = ("late", "missed", "running", "device_late", "fresh")
+
+
 @dataclass
 class TickRecord:
     """Per-tick numbers the summary needs, kept in memory (the log has everything).
@@ -224,17 +237,9 @@ class TickRecord:
 
     def __post_init__(self) -> None:
         c = self.capacity
-        for name in (
-            "wake_ns",
-            "sample_ns",
-            "estimate_ns",
-            "command_ns",
-            "sent_ns",
-            "tick",
-            "meas_seq",
-        ):
+        for name in TICK_INT_FIELDS:
             setattr(self, name, np.zeros(c, dtype=np.int64))
-        for name in ("late", "missed", "running", "device_late", "fresh"):
+        for name in TICK_BOOL_FIELDS:
             setattr(self, name, np.zeros(c, dtype=bool))
         self.truth_q = np.full((c, self.n), np.nan)
         self.cause = np.zeros(c, dtype=np.int8)
@@ -268,22 +273,7 @@ class TickRecord:
     def trimmed(self) -> TickRecord:
         """A copy holding the executed ticks only."""
         out = TickRecord(0, self.n, self.count, self.skipped)
-        for name in (
-            "wake_ns",
-            "sample_ns",
-            "estimate_ns",
-            "command_ns",
-            "sent_ns",
-            "tick",
-            "late",
-            "missed",
-            "running",
-            "device_late",
-            "meas_seq",
-            "fresh",
-            "truth_q",
-            "cause",
-        ):
+        for name in (*TICK_INT_FIELDS, *TICK_BOOL_FIELDS, "truth_q", "cause"):
             setattr(out, name, getattr(self, name)[: self.count].copy())
         return out
 
