@@ -233,6 +233,11 @@ class JointSpaceDynamics:
             raise StateShapeError(what, self.n, x.shape)
         return x
 
+    def check_state(self, q, v, tau, tau_ext=None) -> tuple:
+        """(q, q̇, τ, τ_ext) checked by :meth:`check_vector` (τ_ext may be None), each (n,)."""
+        ext = None if tau_ext is None else self.check_vector(tau_ext, "tau_ext")
+        return self.check_vector(q), self.check_vector(v, "v"), self.check_vector(tau, "tau"), ext
+
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) by CRBA (armature included), full symmetric, shape (n, n)."""
         q = self.check_vector(q)
@@ -358,12 +363,7 @@ class JointSpaceDynamics:
             tau: Actuator efforts, shape (n,) [N or N m].
             tau_ext: External generalized forces (e.g. contact Jᵀf), shape (n,).
         """
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        tau = self.check_vector(tau, "tau")
-        if tau_ext is not None:
-            tau_ext = self.check_vector(tau_ext, "tau_ext")
-        return self.forward_dynamics_unchecked(q, v, tau, tau_ext)
+        return self.forward_dynamics_unchecked(*self.check_state(q, v, tau, tau_ext))
 
     def forward_dynamics_unchecked(
         self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
@@ -394,12 +394,7 @@ class JointSpaceDynamics:
             tau_ext: External generalized forces, shape (n,), held fixed (their own
                 derivatives are the caller's).
         """
-        q = self.check_vector(q)
-        v = self.check_vector(v, "v")
-        tau = self.check_vector(tau, "tau")
-        if tau_ext is not None:
-            tau_ext = self.check_vector(tau_ext, "tau_ext")
-        return self.forward_derivatives_unchecked(q, v, tau, tau_ext)
+        return self.forward_derivatives_unchecked(*self.check_state(q, v, tau, tau_ext))
 
     def forward_derivatives_unchecked(
         self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, tau_ext: np.ndarray | None = None
