@@ -6,9 +6,10 @@ Runs the leg at 1 kHz in the soft real-time loop (:mod:`realtime`) against the s
 OSL-class device in another process — what ``python -m robots.prosthesis.realtime --log FILE``
 does — then reads the flight log back and draws the timing histograms.
 
-This script is not run when the documentation is built: a real-time run measures the machine
-it runs on, and a docs build shares its machine with other jobs (a stall of 20 ms trips the
-loop's watchdog, as it must). Run it yourself, on a quiet machine, from the project root::
+The documentation build runs a two-second version of the same loop
+(:doc:`plot_realtime_timing`); this script is the longer run with a flight log. A real-time
+run measures the machine it runs on (a stall of 20 ms trips the loop's watchdog, as it
+must), so run it yourself, on a quiet machine, from the project root::
 
     python examples/realtime_loop.py --duration 10 --out rt_example
 
@@ -23,9 +24,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
@@ -33,34 +31,42 @@ import pandas as pd
 from robots.prosthesis import realtime as leg_realtime
 
 
-def timing_figure(log: Path, png: Path) -> dict:
-    """Histograms of the loop period and the tick compute time from flight log ``log``.
+def timing_figure(tick, wake_ns, sample_ns, sent_ns, title: str) -> tuple[plt.Figure, dict]:
+    """Histograms of the loop period and the tick compute time of one run.
+
+    Args:
+        tick: The loop tick of each row (a flight log's ``tick`` column or
+            :attr:`realtime.loop.TickRecord.tick`).
+        wake_ns: When each tick woke [ns] (any origin common to the three).
+        sample_ns: When each tick had its sample in hand [ns].
+        sent_ns: When each tick sent its command [ns].
+        title: The figure's title.
 
     Returns:
-        ``ticks`` (rows with a command sent) and the medians ``period_us``, ``compute_us``.
+        The figure, and ``ticks`` (timed rows) and the medians ``period_us``,
+        ``compute_us``.
     """
-    rows = pd.read_parquet(log)
-    rows = rows[rows["tick"] > 0]  # tick 0 is computed before the start, off the clock
-    period = np.diff(rows["wake_ns"].to_numpy()) / 1e3  # [µs]
-    compute = (rows["sent_ns"] - rows["sample_ns"]).to_numpy() / 1e3  # [µs]
+    timed = np.asarray(tick) > 0  # tick 0 is computed before the start, off the clock
+    period = np.diff(np.asarray(wake_ns)[timed]) / 1e3  # [µs]
+    compute = (np.asarray(sent_ns) - np.asarray(sample_ns))[timed] / 1e3  # [µs]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.2))
     ax1.hist(period, bins=60, color="C0")
-    ax1.set_xlabel("loop period [µs]")
+    ax1.set_xlabel("loop period: wake-up to wake-up [µs]")
+    ax1.set_ylabel("ticks")
     ax1.set_yscale("log")
     ax2.hist(compute, bins=60, color="C1")
     ax2.axvline(1000.0, color="k", ls="--", lw=1, label="1 ms period")
     ax2.set_xlabel("tick compute: sample in hand → command sent [µs]")
     ax2.set_yscale("log")
     ax2.legend()
-    fig.suptitle(f"{len(rows)} ticks at 1 kHz, EKF, simulated OSL-class device")
+    fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(png, dpi=100)
-    plt.close(fig)
-    return {
-        "ticks": len(rows),
+    summary = {
+        "ticks": int(timed.sum()),
         "period_us": float(np.median(period)) if len(period) else float("nan"),
         "compute_us": float(np.median(compute)) if len(compute) else float("nan"),
     }
+    return fig, summary
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,7 +86,13 @@ def main(argv: list[str] | None = None) -> int:
         if value is not None:
             command += [f"--{option.replace('_', '-')}", value]
     status = leg_realtime.main(command)  # 0: the end; 1: a supervisor rule stopped it
-    summary = timing_figure(log, args.out / "timing.png")
+    rows = pd.read_parquet(log)
+    title = f"{len(rows)} ticks at 1 kHz, EKF, simulated OSL-class device"
+    fig, summary = timing_figure(
+        rows["tick"], rows["wake_ns"], rows["sample_ns"], rows["sent_ns"], title
+    )
+    fig.savefig(args.out / "timing.png", dpi=100)
+    plt.close(fig)
     print(
         f"exit status {status}; {summary['ticks']} ticks, median period "
         f"{summary['period_us']:.1f} µs, median tick compute {summary['compute_us']:.0f} µs; "
