@@ -8,21 +8,70 @@ bandwidth (:data:`rbc.device.OSL`). Table 2's stiff gains have no phase margin t
 a device; the device-aware gains (:func:`app.device_tuning.device_tuning`) keep 45° of it,
 and an extended Kalman filter (:class:`estimators.ekf.RigidBodyEkf`) turns the readings back
 into a state. ``python -m robots.prosthesis.device_table`` runs every estimator and gain
-set; this script runs one row: EKF, device-aware gains, nominal leg, two ILC trials of one
-stride.
+set; this script first runs the table's headline with one trial per row, then one row in
+full: EKF, device-aware gains, nominal leg, two ILC trials of one stride.
 """
+
+# %%
+# The headline: Table 2's gains against device-aware gains
+# --------------------------------------------------------
+# One trial of one stride (1.2 s) per row of ``device_table`` — the perfect state, the
+# filtered difference and the EKF, each with Table 2's gains and with the device-aware ones
+# (the SDRE filter's rows are the EKF's; see :doc:`/device`). A run whose joints leave their
+# limits by half the range stops there: a divergence.
+import re
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import app
+from robots.prosthesis.definition import LEG
+from robots.prosthesis.device_table import ESTIMATOR_LABELS, Case, run_case
+
+estimators = ("ideal", "difference", "ekf")
+rows = {
+    (e, g): run_case(Case(e, g, iterations=1)) for g in ("table2", "device") for e in estimators
+}
+for (e, g), row in rows.items():
+    outcome = (
+        f"RMSE1/0.02 m = {row['rmse1_normalized']:.3f}, knee {row['rmse'][2] * 1e3:.2f} mrad"
+        if row["completed"]
+        else row["reason"]
+    )
+    print(f"{ESTIMATOR_LABELS[e]:>20}, {g:>6} gains: {outcome}")
+
+# %%
+# How long each row walks, and how well
+# -------------------------------------
+# Left: the time each run lasted out of the 1.2 s stride. Right: the knee's RMSE of the
+# runs that completed (trial 1: no learned feedforward yet).
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.2))
+y = np.arange(len(estimators))
+for offset, gains, color in ((0.2, "table2", "C3"), (-0.2, "device", "C0")):
+    lasted = []
+    for e in estimators:
+        row = rows[(e, gains)]
+        stop = re.search(r"t = ([0-9.]+) s", row["reason"])  # "simulation diverged at t = …"
+        lasted.append(1.2 if row["completed"] else float(stop.group(1)) if stop else 0.0)
+    label = "Table 2's gains" if gains == "table2" else "device-aware gains"
+    ax1.barh(y + offset, lasted, height=0.38, color=color, label=label)
+ax1.set_yticks(y, [ESTIMATOR_LABELS[e] for e in estimators])
+ax1.set_xlabel("time walked before diverging [s]")
+ax1.set_xlim(0, 1.25)
+ax1.legend(loc="lower right", fontsize=8)
+knee = [rows[(e, "device")]["rmse"][2] * 1e3 for e in estimators]
+ax2.barh(y, knee, height=0.5, color="C0")
+ax2.set_yticks(y, [ESTIMATOR_LABELS[e] for e in estimators])
+ax2.set_xlabel("knee RMSE, device-aware gains [mrad]")
+fig.suptitle("OSL-class device, one trial of one stride")
+fig.tight_layout()
+plt.show()
 
 # %%
 # The experiment as a specification
 # ---------------------------------
 # The same fields as ``python -m robots.prosthesis.run --strides 1 --device osl --estimator
 # ekf --gains device --iterations 2``.
-import matplotlib.pyplot as plt
-import numpy as np
-
-import app
-from robots.prosthesis.definition import LEG
-
 spec = app.ExperimentSpec(
     robot=app.RobotSpec(definition=LEG),  # Table 1's leg on the belt, from x_initial
     reference=app.ReferenceSpec(strides=1),
