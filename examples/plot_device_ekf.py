@@ -45,7 +45,7 @@ for (e, g), row in rows.items():
 # -------------------------------------
 # Left: the time each run lasted out of the 1.2 s stride. Right: the knee's RMSE of the
 # runs that completed (trial 1: no learned feedforward yet).
-fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.2))
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.6))
 y = np.arange(len(estimators))
 for offset, gains, color in ((0.2, "table2", "C3"), (-0.2, "device", "C0")):
     lasted = []
@@ -57,8 +57,9 @@ for offset, gains, color in ((0.2, "table2", "C3"), (-0.2, "device", "C0")):
     ax1.barh(y + offset, lasted, height=0.38, color=color, label=label)
 ax1.set_yticks(y, [ESTIMATOR_LABELS[e] for e in estimators])
 ax1.set_xlabel("time walked before diverging [s]")
+ax1.axvline(1.2, color="k", ls=":", lw=1)  # the end of the stride
 ax1.set_xlim(0, 1.25)
-ax1.legend(loc="lower right", fontsize=8)
+ax1.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=2, fontsize=8)
 knee = [rows[(e, "device")]["rmse"][2] * 1e3 for e in estimators]
 ax2.barh(y, knee, height=0.5, color="C0")
 ax2.set_yticks(y, [ESTIMATOR_LABELS[e] for e in estimators])

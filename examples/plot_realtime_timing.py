@@ -8,21 +8,24 @@ against the simulated OSL-class device in another process — the same experimen
 ``python -m robots.prosthesis.realtime --duration 2``. The histograms are this run's own
 clock readings, taken on the machine that built this page.
 
-**Read them with the machine in mind.** The loop runs under the normal scheduler here (no
-``SCHED_FIFO``, no pinned CPU) on a machine that may be busy with other jobs. When the host
-stalls the loop for 20 ms or more, the supervisor's rules (``watchdog``, ``loop_overrun``,
-``estimator_divergence``) stop the run safely, as they must; the figure then shows the ticks
-that ran, and the report below names the rule. A run a rule stopped is run once more (a
-stall is a passing event); both reports are printed. :doc:`realtime_loop` is the longer run with
-a flight log; :doc:`/benchmarks` has timings on a quiet machine.
+**The scheduler.** The run asks for ``SCHED_FIFO`` priority 50 for the loop and the
+device (``RealtimeSpec(priority=50)``, ``--priority 50`` on the command line): a machine
+busy with other jobs then still gives the loop its deadlines. Without the privilege (root,
+``CAP_SYS_NICE`` or an ``rtprio`` limit) the loop runs under the normal scheduler, and on a
+busy machine a host stall of 20 ms or more makes the supervisor's rules (``watchdog``,
+``loop_overrun``, ``estimator_divergence``) stop the run safely, as they must: the figure
+then shows the ticks that ran, and the report names the rule. :doc:`realtime_loop` is the
+longer run with a flight log; :doc:`/benchmarks` has timings on a quiet machine.
 """
 
 # %%
 # What this machine gives a loop
 # ------------------------------
-# A sleeper that does no work, woken every 1 ms for one second
+# A sleeper that does no work, woken every 1 ms for one second under the normal scheduler
 # (:func:`realtime.clock.wake_latency`): how late the operating system wakes it. Wake-ups
-# more than a period late are deadlines no loop could have met.
+# more than a period late are deadlines no loop on this scheduler could have met.
+import os
+
 import matplotlib.pyplot as plt
 from realtime_loop import timing_figure  # examples/realtime_loop.py, beside this script
 
@@ -36,7 +39,7 @@ from app import (
     RobotSpec,
 )
 from app.realtime import RealtimeSpec, parts, report, session
-from realtime.clock import wake_latency
+from realtime.clock import set_normal_priority, wake_latency
 from robots.prosthesis.definition import LEG
 
 host = wake_latency(1.0)
@@ -59,11 +62,13 @@ spec = ExperimentSpec(
     learning=LearningSpec(iterations=1),  # one trial: no learned feedforward yet
 )
 run_parts = parts(spec)
-for attempt in (1, 2):  # a host stall can stop a run in its first ticks: then once more
-    result = session(run_parts, RealtimeSpec(backend="sim", duration=2.0))
-    print(f"run {attempt}:", report(result), sep="\n")
-    if not result.summary.faults:
-        break
+try:
+    result = session(run_parts, RealtimeSpec(backend="sim", duration=2.0, priority=50))
+    fifo = os.sched_getscheduler(0) == os.SCHED_FIFO  # granted to this process?
+finally:
+    set_normal_priority()  # the loop ran in this process: back to the normal scheduler
+print("scheduler:", "SCHED_FIFO 50" if fifo else "normal (SCHED_FIFO not permitted)")
+print(report(result))
 
 # %%
 # Loop period and tick compute time
