@@ -65,9 +65,9 @@ for trial in result.run.trials:
 # %%
 # Tracking, first and last trial
 # ------------------------------
-# The first 0.2 s blend the reference from x_initial into the gait; heel strike is at
-# t = 0.2 s. Trial 1 has no learned feedforward yet; by trial 3 rule (27) has supplied most
-# of the inertial feedforward.
+# The first 0.2 s blend the reference from x_initial into the gait (heel strike at t = 0,
+# stance about 60 % of the stride). Trial 1 has no learned feedforward yet; by trial 3
+# rule (27) has supplied most of the inertial feedforward.
 first, last = result.run.trials[0].result, result.run.final.result
 scale = (1e3, 1e3, 1e3)  # mm, mrad, mrad
 fig, axes = plt.subplots(3, 2, figsize=(9, 5.5), sharex=True)

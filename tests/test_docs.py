@@ -320,18 +320,38 @@ def test_api_page_renders_the_docstrings(site, tmp_path):
     assert "Args" in html or "Parameters" in html
 
 
-def test_example_page_shows_the_figure_its_run_made(site, tmp_path):
+#: Each gallery page, and a line its run prints (the run's output is on the page; None:
+#: a page another part of the docs owns, its figure checked only).
+GALLERY_OUTPUT = {
+    "plot_device_ekf": "EKF velocity RMS error",
+    "plot_learning_while_walking": None,
+    "plot_own_leg": "trial 3: RMSE hip",
+    "plot_realtime_timing": "ticks run:",
+    "plot_reproduce_paper": "trial 5: RMSE1/0.02 m",
+    "plot_urdf_cli": "results written to",
+    "plot_urdf_robot": "trial 3: RMSE [rad]",
+}
+
+
+def test_every_example_is_a_gallery_page():
+    """Each ``examples/plot_*.py`` is checked below (a new one gets its line here)."""
+    assert {p.stem for p in (REPO / "examples").glob("plot_*.py")} == set(GALLERY_OUTPUT)
+
+
+@pytest.mark.parametrize("example", sorted(GALLERY_OUTPUT))
+def test_example_page_shows_the_figure_its_run_made(site, tmp_path, example):
     from PIL import Image
 
-    html = dom(site / "auto_examples" / "plot_device_ekf.html", tmp_path)
-    images = re.findall(r'<img[^>]+src="(\.\./_images/sphx_glr_plot_device_ekf_\d+\.png)"', html)
+    html = dom(site / "auto_examples" / f"{example}.html", tmp_path)
+    images = re.findall(rf'<img[^>]+src="(\.\./_images/sphx_glr_{example}_\d+\.png)"', html)
     assert images, "no figure on the example page"
-    png = (site / "auto_examples" / images[0]).resolve()
-    with Image.open(png) as image:
-        pixels = np.asarray(image.convert("L"), dtype=float)
-    assert pixels.shape[0] > 200 and pixels.shape[1] > 300
-    assert pixels.std() > 10.0  # a drawn figure, not a blank image
-    assert "EKF velocity RMS error" in html  # the run's printed output is on the page
+    for image_path in images:
+        with Image.open((site / "auto_examples" / image_path).resolve()) as image:
+            pixels = np.asarray(image.convert("L"), dtype=float)
+        assert pixels.shape[0] > 200 and pixels.shape[1] > 300
+        assert pixels.std() > 10.0  # a drawn figure, not a blank image
+    printed = GALLERY_OUTPUT[example]
+    assert printed is None or printed in html  # the run's printed output is on the page
 
 
 def test_search_index_is_present_and_searches(site, tmp_path):
