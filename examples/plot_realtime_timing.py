@@ -79,13 +79,14 @@ print(report(result))
 # command count (not the supervisor's damping after a trip), as in the report.
 record = result.loop.record
 run = record.running
-ended = result.summary.trips[0]["rule"] if result.summary.trips else "end"
+first = result.summary.trips[0]["rule"] if result.summary.trips else "end"
+ended = "ran to the end" if first == "end" else f"stopped by {first}"
 fig, timing = timing_figure(
     record.tick[run],
     record.wake_ns[run],
     record.sample_ns[run],
     record.sent_ns[run],
-    f"{int(run.sum())} ticks at 1 kHz, EKF, simulated OSL-class device (ended: {ended})",
+    f"{int(run.sum())} ticks at 1 kHz, EKF, simulated OSL-class device ({ended})",
 )
 print(
     f"median period {timing['period_us']:.1f} µs, median tick compute "
