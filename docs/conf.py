@@ -35,7 +35,7 @@ API_PACKAGES = [
     ("realtime", "the soft real-time loop, device interface, safety supervisor, flight log"),
     ("viz", "Meshcat views of any URDF robot"),
     ("app", "the application layer: experiment specs, build and run, results, the commands"),
-    ("robots", "the concrete robots: the prosthesis (Tables 1 and 2, its gaits, its commands), the arms"),
+    ("robots", "the concrete robots: the prosthesis (Tables 1 and 2, gaits, commands), the arms"),
 ]
 
 project = "rbc-prosthesis"
