@@ -31,7 +31,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from scipy.integrate import BDF, RK45, Radau, solve_ivp
 
-from rbc.device import Actuator
+from rbc.device import Actuator, ActuatorHold
 from rbc.exceptions import ChoiceError, NonFiniteError
 from rbc.plant import Plant
 from rbc.tick import check_finite
@@ -39,6 +39,7 @@ from rbc.tick import check_finite
 __all__ = [
     "FIXED_STEP",
     "HOLD_METHODS",
+    "HeldEffort",
     "INTEGRATORS",
     "SOLVERS",
     "STIFF_RATIO",
@@ -176,6 +177,26 @@ def state_jacobian(plant: Plant, effort: Effort, method: str):
     return jac
 
 
+class HeldEffort(NamedTuple):
+    """The effort of one hold interval from t₀: the held command through the actuators.
+
+    A callable τ(t, x) = ``hold.torque(t − t0)`` (time only); a :class:`SelfSteppingPlant`
+    may read ``hold`` (command u, effort τ₀ at t₀, bandwidths ω) to integrate the lag
+    itself instead of calling back for τ at every stage.
+
+    Attributes:
+        hold: The interval's :class:`rbc.device.ActuatorHold` (ω None: the effort is u).
+        t0: Start of the interval [s].
+    """
+
+    hold: ActuatorHold
+    t0: float
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """τ(t) [N or N m], shape (n,)."""
+        return self.hold.torque(t - self.t0)
+
+
 @runtime_checkable
 class SelfSteppingPlant(Protocol):
     """A plant that integrates itself over a hold interval (its own stepper)."""
@@ -243,11 +264,8 @@ class HoldIntegrator:
         Raises:
             NonFiniteError: The state became NaN or Inf, or the integration failed.
         """
-        if actuator is None:
-            effort = lambda t, x, u=u: u  # noqa: E731
-        else:
-            hold = actuator.hold(u)
-            effort = lambda t, x, h=hold, t0=t0: h.torque(t - t0)  # noqa: E731
+        hold = ActuatorHold(u, u) if actuator is None else actuator.hold(u)
+        effort = HeldEffort(hold, t0)
         if self.own is not None:
             disturbance = self.disturbance
             felt = (

@@ -78,8 +78,11 @@ import mujoco
 import numpy as np
 
 from rbc.contact import ContactForce, PlaneContact
+from rbc.device import ActuatorHold
 from rbc.exceptions import ChoiceError, JointNotFoundError, NonFiniteError, ParameterError
+from rbc.hold import HeldEffort
 from rbc.model import RobotModel
+from rbc.mujoco_native import SITE, PassiveBlock, passive_callback
 from rbc.tick import check_finite
 
 __all__ = [
@@ -125,9 +128,20 @@ EQUALITY_SOLREF_STEPS = 2.0
 #: Half extents of the belt box [m] (length along and across the belt, thickness).
 BELT_BOX = (50.0, 5.0, 0.05)
 
-#: Mass of the belt body [kg] (its velocity is re-set every step; the mass only keeps the
-#: contact's reaction on it negligible within a step).
-BELT_MASS = 1.0e4
+#: MuJoCo's warnings of an unstable state (bad qpos, qvel, qacc, ctrl), as indices.
+UNSTABLE = np.array(
+    [
+        int(mujoco.mjtWarning.mjWARN_BADQPOS),
+        int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADQACC),
+        int(mujoco.mjtWarning.mjWARN_BADCTRL),
+    ]
+)
+
+#: Mass of the belt body [kg]. Its velocity is re-set at each hold interval's start; this
+#: mass keeps the contact's reaction on it (β F_Z ≈ 320 N on the leg) below 1e-6 m/s of
+#: change over a 1 ms interval.
+BELT_MASS = 1.0e6
 
 
 @dataclass(frozen=True)
@@ -248,6 +262,11 @@ def _spec(robot: RobotModel, options: MujocoOptions) -> mujoco.MjSpec:
             joint.actfrcrange = [-limit, limit]
         motor = spec.add_actuator(name=f"motor_{name}", target=name)
         motor.trntype = mujoco.mjtTrn.mjTRN_JOINT
+    for name in robot.joint_names:  # the held command through the actuator's lag
+        lag = spec.add_actuator(name=f"lag_{name}", target=name)
+        lag.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        lag.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+        lag.dynprm[0] = 1.0
     for joint in spec.joints:
         if not options.joint_limits:
             joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
@@ -258,16 +277,22 @@ def _spec(robot: RobotModel, options: MujocoOptions) -> mujoco.MjSpec:
     return spec
 
 
-def _add_belt(spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact) -> None:
-    """The foot sphere at the contact frame and the belt box on its slide joint (mode b)."""
+def _add_site(spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact):
+    """The site ``rbc_foot`` at the contact frame; returns its body and position."""
     frame = robot.model.frames[contact.frame_id]
     parent = robot.model.names[frame.parentJoint]
     if frame.parentJoint == 0:
         raise ParameterError(f"contact frame {contact.frame!r} does not move with a joint")
     body = next(j.parent for j in spec.joints if j.name == parent)
-    friction = [contact.friction_coefficient, 0.0, 0.0]
     pos = np.array(frame.placement.translation)
     body.add_site(name="rbc_foot", pos=pos)
+    return body, pos
+
+
+def _add_belt(spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact) -> None:
+    """The foot sphere at the contact frame and the belt box on its slide joint (mode b)."""
+    body, pos = _add_site(spec, robot, contact)
+    friction = [contact.friction_coefficient, 0.0, 0.0]
     body.add_geom(
         name="rbc_foot", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[FOOT_RADIUS, 0, 0], pos=pos,
         contype=2, conaffinity=0, condim=3, friction=friction, solimp=list(STIFF_SOLIMP),
@@ -310,6 +335,8 @@ def build_model(
     spec = _spec(robot, options)
     if contact is not None and mode == "mujoco":
         _add_belt(spec, robot, contact)
+    elif contact is not None:
+        _add_site(spec, robot, contact)
     return spec.compile()
 
 
@@ -346,36 +373,63 @@ class MujocoPlant:
         self.robot = robot
         self.contact = contact
         self.mode = mode
-        self.model = build_model(robot, self.options, contact, mode)
-        self.data = mujoco.MjData(self.model)
-        self.map = joint_map(robot, self.model)
-        self.n = robot.n
         self.belt_speed = float(belt_speed)
         self.damping_ratio = float(damping_ratio)
         if not (np.isfinite(self.damping_ratio) and self.damping_ratio >= 0.0):
             raise ParameterError(f"damping_ratio must be >= 0, got {damping_ratio}")
+        self._compile()
+
+    def _compile(self) -> None:
+        """MuJoCo's model and data, the joint map and the buffers of the callbacks."""
+        self.model = build_model(self.robot, self.options, self.contact, self.mode)
+        self.data = mujoco.MjData(self.model)
+        self.map = joint_map(self.robot, self.model)
+        self.n = self.robot.n
         self.friction = np.zeros(self.model.nv)
         if self.options.friction == "smooth":  # the plant applies f tanh(q̇) itself
             self.friction[:] = self.model.dof_frictionloss
             self.model.dof_frictionloss[:] = 0.0
+        self._jacobian = np.zeros((3, self.model.nv))
+        self._warning_counts = self.data.warning.number  # a view of MuJoCo's counters
+        spring = None
+        if self.mode == "force" and self.contact is not None:
+            c = self.contact
+            spring = (c.height, c.stiffness, c.friction_coefficient, c.belt_direction)
+        self._passive = None
+        if spring is not None or self.friction.any():
+            self._passive = PassiveBlock(self.data, self.friction, self._jacobian, spring)
         self._belt = None
-        self._foot_geom = self._belt_geom = -1
-        self._contacts: dict[bytes, ContactForce] = {}
-        if contact is not None and mode == "mujoco":
+        self._site = self._foot_geom = self._belt_geom = -1
+        self._ends: dict[bytes, tuple] = {}
+        if self.contact is not None:
+            self._site = self.model.site("rbc_foot").id
+            if self._passive is not None:
+                self._passive.ints[SITE] = self._site if self.mode == "force" else -1
+        if self.contact is not None and self.mode == "mujoco":
             self._belt = int(self.model.jnt_dofadr[self.model.joint("rbc_belt").id])
             self._belt_qpos = int(self.model.jnt_qposadr[self.model.joint("rbc_belt").id])
             self._foot_geom = self.model.geom("rbc_foot").id
             self._belt_geom = self.model.geom("rbc_belt").id
-            self._site = self.model.site("rbc_foot").id
+
+    def __getstate__(self) -> dict:
+        """What pickles (e.g. to the simulated device's process): MuJoCo's model is rebuilt."""
+        keep = ("options", "robot", "contact", "mode", "belt_speed", "damping_ratio")
+        return {name: getattr(self, name) for name in keep}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._compile()
 
     # ------------------------------------------------------------------ state
     def set_state(self, x: np.ndarray) -> None:
-        """Put the framework's state x = (q, v), shape (2n,), into MuJoCo's data."""
+        """Put the framework's state x = (q, v), shape (2n,), into MuJoCo's data (τ = 0)."""
         n, data = self.n, self.data
         qpos, qvel = self.map.to_mujoco(x[:n], x[n:])
         rq, rv = self._robot_sizes()
         data.qpos[:rq] = qpos[:rq]
         data.qvel[:rv] = qvel[:rv]
+        data.act[:] = 0.0
+        data.ctrl[:] = 0.0
         if self._belt is not None:
             data.qpos[self._belt_qpos] = 0.0
             data.qvel[self._belt] = self.belt_speed
@@ -392,19 +446,22 @@ class MujocoPlant:
 
     # ------------------------------------------------------------- the plant
     @contextlib.contextmanager
-    def _forces(self, effort: Effort):
-        """MuJoCo's control and passive callbacks for the block (τ, friction, the spring).
+    def _forces(self, effort: Effort | None):
+        """MuJoCo's callbacks for the block: τ (a Python control callback), friction, spring.
 
-        τ(t, x) goes into ``ctrl``; −f tanh(q̇_mj) (and in mode ``"force"`` the spring's
-        Jᵀf) into ``qfrc_passive``. MuJoCo calls them at every evaluation of the dynamics
-        (each RK4 stage) with the stage's time and state, so these forces are integrated at
-        the integrator's order. The callbacks are MuJoCo's global ones: one plant steps at a
-        time in a process. MuJoCo drops a callback's exception, so it is kept and raised when
-        the block ends (:meth:`_check`); so is a non-finite τ, which MuJoCo would answer by
-        resetting its state.
+        The smooth friction −f tanh(q̇_mj) and, in mode ``"force"``, the spring's J_siteᵀ f
+        go into ``qfrc_passive`` by the compiled callback
+        (:func:`rbc.mujoco_native.passive_callback`). τ(t, x) goes into the direct motors'
+        ``ctrl`` by a Python control callback; ``effort=None``: no control callback, the
+        caller has set the lag motors' ``ctrl`` and ``act`` (:meth:`_hold_natively`).
+        MuJoCo calls both at every evaluation of the dynamics (each RK4 stage) with the
+        stage's time and state, so these forces are integrated at the integrator's order.
+        The callbacks are MuJoCo's global ones: one plant steps at a time in a process.
+        MuJoCo drops a callback's exception, so it is kept and raised when the block ends
+        (:meth:`_check`); so is a non-finite τ, which MuJoCo would answer by resetting its
+        state.
         """
-        spring = self.contact if self.mode == "force" else None
-        dof, friction, state = self.map.dof, self.friction, self.map.from_mujoco
+        n, state = self.n, self.map.from_mujoco
         self._failure = None
 
         def control(m, d) -> None:
@@ -412,22 +469,16 @@ class MujocoPlant:
                 tau = np.asarray(effort(d.time, state(d.qpos, d.qvel)), dtype=float)
                 if not np.isfinite(tau).all():  # (the cheap test first: each RK4 stage)
                     check_finite("command", d.time, tau)
-                d.ctrl[:] = tau
+                d.ctrl[:n] = tau
             except Exception as exc:  # re-raised by _check
                 self._failure = self._failure or exc
-                d.ctrl[:] = 0.0
+                d.ctrl[:n] = 0.0
 
-        def passive(m, d) -> None:
-            try:
-                d.qfrc_passive[:] -= friction * np.tanh(d.qvel)
-                if spring is not None:
-                    d.qfrc_passive[dof] += spring.force(d.qpos[self.map.qpos]).generalized
-            except Exception as exc:  # re-raised by _check
-                self._failure = self._failure or exc
-
+        if self._passive is not None:
+            self._passive.load()
         warnings = self._warnings()
-        mujoco.set_mjcb_control(control)
-        mujoco.set_mjcb_passive(passive if spring is not None or friction.any() else None)
+        mujoco.set_mjcb_control(control if effort is not None else None)
+        mujoco.set_mjcb_passive(passive_callback() if self._passive is not None else None)
         try:
             yield
         finally:
@@ -437,13 +488,7 @@ class MujocoPlant:
 
     def _warnings(self) -> np.ndarray:
         """MuJoCo's counts of its instability warnings (bad qpos, qvel, qacc, ctrl)."""
-        kinds = (
-            mujoco.mjtWarning.mjWARN_BADQPOS,
-            mujoco.mjtWarning.mjWARN_BADQVEL,
-            mujoco.mjtWarning.mjWARN_BADQACC,
-            mujoco.mjtWarning.mjWARN_BADCTRL,
-        )
-        return np.array([self.data.warning[int(k)].number for k in kinds])
+        return self._warning_counts[UNSTABLE]
 
     def _check(self, before: np.ndarray) -> None:
         """Raise a callback's exception, or NonFiniteError when MuJoCo warned of instability."""
@@ -463,56 +508,81 @@ class MujocoPlant:
             mujoco.mj_forward(self.model, self.data)
         return self.data.qacc[self.map.dof].copy()
 
+    def _hold_natively(self, hold: ActuatorHold) -> None:
+        """The lag motors carry the held command: ctrl = u, act = τ₀, time constant 1/ω.
+
+        MuJoCo's filter dynamics τ̇ = (u − τ) / T with T = 1/ω is the actuator's lag
+        (:meth:`rbc.device.ActuatorHold.torque`), integrated by MuJoCo's integrator with the
+        state; without a lag τ₀ = u and τ stays u.
+        """
+        n, data = self.n, self.data
+        data.ctrl[:n] = 0.0
+        data.ctrl[n:] = hold.u
+        if hold.omega is None:
+            data.act[:] = hold.u
+        else:
+            data.act[:] = hold.tau0
+            self.model.actuator_dynprm[n:, 0] = 1.0 / np.asarray(hold.omega, dtype=float)
+        if not np.isfinite(data.ctrl).all():
+            check_finite("command", data.time, np.asarray(hold.u, dtype=float))
+
     def hold_interval(self, t0: float, t1: float, x: np.ndarray, effort: Effort) -> np.ndarray:
         """The state at ``t1`` from ``x`` at ``t0`` [s]: MuJoCo steps under τ(t, x).
 
-        Whole steps of ``options.timestep``, the last one shortened to end at ``t1``; τ, the
-        smooth friction and the spring are evaluated by MuJoCo's integrator
-        (:meth:`_forces`). In mode ``"mujoco"`` the belt's solref is set from the effective
-        mass at ``t0`` and its velocity re-set to ``belt_speed`` every step.
+        Whole steps of ``options.timestep``, the last one shortened to end at ``t1``. A
+        :class:`rbc.hold.HeldEffort` (the held command through the actuators' lag) is
+        MuJoCo's own (:meth:`_hold_natively`): the steps but the last run in one
+        ``mj_step(nstep)`` with no Python callback; any other τ(t, x) is a Python control
+        callback at every stage (:meth:`_forces`). The smooth friction and the spring are
+        compiled. In mode ``"mujoco"`` the belt's solref is set from the effective mass at
+        ``t0`` and its velocity re-set to ``belt_speed`` (its mass, :data:`BELT_MASS`, keeps
+        it within 1e-6 m/s over an interval).
         """
         model, data = self.model, self.data
+        native = isinstance(effort, HeldEffort)
         self.set_state(x)
         data.time = t0
         if self._belt is not None:
             self._set_belt_solref()
+        if native:
+            self._hold_natively(effort.hold)
         h = self.options.timestep
         steps = max(int(np.ceil((t1 - t0) / h - 1e-9)), 1)
-        with self._forces(effort):
-            for k in range(steps):
-                model.opt.timestep = t1 - (t0 + k * h) if k == steps - 1 else h
-                if self._belt is not None:
-                    data.qvel[self._belt] = self.belt_speed
-                mujoco.mj_step(model, data)
+        with self._forces(None if native else effort):
+            if steps > 1:
+                mujoco.mj_step(model, data, nstep=steps - 1)
+            model.opt.timestep = t1 - (t0 + (steps - 1) * h)
+            mujoco.mj_step(model, data)
         model.opt.timestep = h
         x1 = self.state()
         check_finite("state", t1, x1)
         if self._belt is not None:
-            with self._forces(effort):  # MuJoCo's contact at (t1, x1)
-                mujoco.mj_forward(model, data)
-            self._remember_contact(x1)
+            self._remember_end(t1, x1, None if native else effort)
         return x1
 
     def contact_force(self, q: np.ndarray) -> ContactForce | None:
         """The contact at ``q``: the spring (mode ``"force"``), MuJoCo's (mode ``"mujoco"``).
 
-        In mode ``"mujoco"`` the force is the one MuJoCo computed at the end of the hold
-        interval that reached ``q``; at any other ``q`` (e.g. the initial state) MuJoCo's
-        contact at rest (v = 0, τ = 0) there.
+        In mode ``"mujoco"`` the force is MuJoCo's at the end of the hold interval that
+        reached ``q`` (its velocity, effort and solref, forwarded again here); at any other
+        ``q`` (e.g. the initial state) MuJoCo's contact at rest (v = 0, τ = 0) there.
         """
         if self.contact is None:
             return None
         if self.mode == "force":
             return self.contact.force(q)
         q = np.asarray(q, dtype=float)
-        known = self._contacts.get(q.tobytes())
-        if known is not None:
-            return known
-        x = np.concatenate([q, np.zeros(self.n)])
-        self.set_state(x)
-        with self._forces(lambda t, x: np.zeros(self.n)):
-            mujoco.mj_forward(self.model, self.data)
-        return self._mujoco_contact(q)
+        end = self._ends.get(q.tobytes())
+        model, data = self.model, self.data
+        if end is None:
+            self.set_state(np.concatenate([q, np.zeros(self.n)]))
+            effort = lambda t, x: np.zeros(self.n)  # noqa: E731
+        else:
+            data.time, data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:], solref, effort = end
+            model.geom_solref[[self._foot_geom, self._belt_geom]] = solref
+        with self._forces(effort):
+            mujoco.mj_forward(model, data)
+        return self._mujoco_contact()
 
     # ----------------------------------------------------------- MuJoCo contact
     def effective_mass(self) -> float:
@@ -526,22 +596,27 @@ class MujocoPlant:
         return 1.0 / float((Jz @ out.T)[0, 0])
 
     def _set_belt_solref(self) -> None:
-        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_makeM(self.model, self.data)
+        mujoco.mj_factorM(self.model, self.data)
         m = self.effective_mass()
         damping = 2.0 * self.damping_ratio * np.sqrt(self.contact.stiffness * m)
         solref = belt_solref(self.contact.stiffness, damping, m)
         self.model.geom_solref[self._foot_geom] = solref
         self.model.geom_solref[self._belt_geom] = solref
 
-    def _remember_contact(self, x: np.ndarray) -> None:
-        """Keep MuJoCo's contact at the interval's end (forwarded at ``x``) for contact_force."""
-        q = x[: self.n].copy()
-        if len(self._contacts) > 200_000:
-            self._contacts.clear()
-        self._contacts[q.tobytes()] = self._mujoco_contact(q)
+    def _remember_end(self, t1: float, x: np.ndarray, effort: Effort | None) -> None:
+        """Keep MuJoCo's state at an interval's end (for :meth:`contact_force` at its q)."""
+        if len(self._ends) > 200_000:
+            self._ends.clear()
+        d = self.data
+        solref = self.model.geom_solref[self._foot_geom].copy()
+        end = (t1, d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy(), solref, effort)
+        self._ends[x[: self.n].tobytes()] = end
 
-    def _mujoco_contact(self, q: np.ndarray) -> ContactForce:
-        """The foot–belt contact in MuJoCo's data, as the framework's ContactForce."""
+    def _mujoco_contact(self) -> ContactForce:
+        """The foot–belt contact in MuJoCo's data (after forward), as a ContactForce."""
         model, data = self.model, self.data
         f = np.zeros(3)
         depth = 0.0
@@ -556,6 +631,7 @@ class MujocoPlant:
             f += world if con.geom2 == self._foot_geom else -world
             depth = max(depth, -float(con.dist))
         position = data.site_xpos[self._site].copy()
-        J = self.robot.frame_jacobian(q, self.contact.frame)[:3]
+        mujoco.mj_jacSite(model, data, self._jacobian, None, self._site)
+        J = self._jacobian @ self.map.coupling  # (3, n): the framework's coordinates
         tangential = float(np.hypot(f[0], f[1]))
         return ContactForce(depth, float(f[2]), tangential, f, J.T @ f, position)
