@@ -89,10 +89,12 @@ __all__ = [
     "CONTACT_MODES",
     "FOOT_RADIUS",
     "FRICTION_LAWS",
+    "IMPEDANCE_RANGE",
     "INTEGRATORS",
     "JointMap",
     "MujocoOptions",
     "MujocoPlant",
+    "SPRING_IMPEDANCE",
     "belt_solref",
     "build_model",
     "joint_map",
@@ -121,6 +123,14 @@ FOOT_RADIUS = 0.01
 #: solimp of the mimic equality constraints and of the belt contact: d = 0.9999 (MuJoCo's
 #: largest impedance), constant over the violation.
 STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
+
+#: solimp d of the belt contact by default (MuJoCo's least impedance, 1e-4): MuJoCo's
+#: regulariser then dominates its contact's inverse mass and the normal force is the belt's
+#: spring k_b r + b_b ṙ to within d A / ((1 − d) D) ≈ 0.15 % (module docstring).
+SPRING_IMPEDANCE = 1e-4
+
+#: The range of a solimp impedance (MuJoCo's mjMINIMP, mjMAXIMP).
+IMPEDANCE_RANGE = (1e-4, 0.9999)
 
 #: Time constant of the mimic equality constraints, in MuJoCo steps (MuJoCo asks ≥ 2).
 EQUALITY_SOLREF_STEPS = 2.0
@@ -231,15 +241,32 @@ def joint_map(robot: RobotModel, model: mujoco.MjModel) -> JointMap:
     return JointMap(tuple(robot.joint_names), np.array(qpos), np.array(dof), G, offset)
 
 
-def belt_solref(stiffness: float, damping: float, effective_mass: float) -> tuple[float, float]:
-    """MuJoCo's direct solref (−K, −B) of a belt k_b [N/m], b_b [N s/m] under m_eff [kg].
+def belt_solref(
+    stiffness: float,
+    damping: float,
+    effective_mass: float,
+    impedance: float = SPRING_IMPEDANCE,
+    diag_approx: float = 0.0,
+) -> tuple[float, float]:
+    """MuJoCo's direct solref of a belt k_b [N/m], b_b [N s/m] at impedance d (module docstring).
 
-    K = k_b / m_eff [1/s²], B = b_b / m_eff [1/s] (module docstring: with solimp d = dmin =
-    dmax the penetration obeys r̈ = −B ṙ − K r + (1 − d) a₀).
+    solref = −(k_b, b_b) · (d A + (1 − d) D), A = 1 / m_eff [1/kg] the contact's exact
+    inverse mass, D [1/kg] MuJoCo's approximation of it (``efc_diagApprox``, from the bodies'
+    ``body_invweight0``): with MuJoCo's regulariser R = (1 − d) / d · D, the normal force is
+    f = (k_b r + b_b ṙ) − a₀ / (A + R) for a penetration r, a₀ the unconstrained
+    acceleration along the normal.
+
+    Args:
+        stiffness: k_b [N/m].
+        damping: b_b [N s/m].
+        effective_mass: m_eff [kg], > 0.
+        impedance: d = dmin = dmax of solimp, in [1e-4, 0.9999].
+        diag_approx: D [1/kg], ≥ 0.
     """
     if not effective_mass > 0.0:
         raise ParameterError(f"contact effective mass must be > 0 kg, got {effective_mass}")
-    return -stiffness / effective_mass, -damping / effective_mass
+    scale = impedance / effective_mass + (1.0 - impedance) * diag_approx
+    return -stiffness * scale, -damping * scale
 
 
 def _spec(robot: RobotModel, options: MujocoOptions) -> mujoco.MjSpec:
@@ -289,14 +316,17 @@ def _add_site(spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact):
     return body, pos
 
 
-def _add_belt(spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact) -> None:
+def _add_belt(
+    spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact, impedance: float
+) -> None:
     """The foot sphere at the contact frame and the belt box on its slide joint (mode b)."""
     body, pos = _add_site(spec, robot, contact)
     friction = [contact.friction_coefficient, 0.0, 0.0]
+    solimp = [impedance, impedance, 0.001, 0.5, 2.0]
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     body.add_geom(
         name="rbc_foot", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[FOOT_RADIUS, 0, 0], pos=pos,
-        contype=2, conaffinity=0, condim=3, friction=friction, solimp=list(STIFF_SOLIMP),
-        mass=0.0,
+        contype=2, conaffinity=0, condim=3, friction=friction, solimp=solimp, mass=0.0,
     )  # fmt: skip
     half = BELT_BOX
     top = contact.height - FOOT_RADIUS
@@ -307,7 +337,7 @@ def _add_belt(spec: mujoco.MjSpec, robot: RobotModel, contact: PlaneContact) -> 
     belt.add_geom(
         name="rbc_belt", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(half),
         quat=[np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)], contype=0, conaffinity=2,
-        condim=3, friction=friction, solimp=list(STIFF_SOLIMP), mass=BELT_MASS,
+        condim=3, friction=friction, solimp=solimp, mass=BELT_MASS,
     )  # fmt: skip
 
 
@@ -316,6 +346,7 @@ def build_model(
     options: MujocoOptions | None = None,
     contact: PlaneContact | None = None,
     mode: str = "force",
+    impedance: float = SPRING_IMPEDANCE,
 ) -> mujoco.MjModel:
     """MuJoCo's model of ``robot`` from its URDF file (module docstring).
 
@@ -324,6 +355,7 @@ def build_model(
         options: Integrator, step, friction law, joint limits (default :class:`MujocoOptions`).
         contact: The belt; it enters the MuJoCo model in mode ``"mujoco"`` only.
         mode: One of :data:`CONTACT_MODES`.
+        impedance: solimp d of the belt contact (mode ``"mujoco"``), in :data:`IMPEDANCE_RANGE`.
 
     Raises:
         ChoiceError: For an unknown mode.
@@ -334,7 +366,7 @@ def build_model(
         raise ChoiceError("contact mode", mode, list(CONTACT_MODES))
     spec = _spec(robot, options)
     if contact is not None and mode == "mujoco":
-        _add_belt(spec, robot, contact)
+        _add_belt(spec, robot, contact, impedance)
     elif contact is not None:
         _add_site(spec, robot, contact)
     return spec.compile()
@@ -350,6 +382,9 @@ class MujocoPlant:
         belt_speed: Speed of the belt along its direction [m/s] (mode ``"mujoco"``).
         damping_ratio: ζ of the belt contact (mode ``"mujoco"``): b_b = 2 ζ √(k_b m_eff)
             [N s/m] (Table 1 gives no damping; 1 is MuJoCo's default damping ratio).
+        impedance: solimp d of the belt contact (mode ``"mujoco"``), in
+            :data:`IMPEDANCE_RANGE`: :data:`SPRING_IMPEDANCE` makes MuJoCo's normal force
+            the belt's spring, 0.9999 a stiff constraint that cancels the load.
         options: Integrator, step, friction law and joint limits.
 
     Attributes:
@@ -367,6 +402,7 @@ class MujocoPlant:
         mode: str = "force",
         belt_speed: float = 0.0,
         damping_ratio: float = 1.0,
+        impedance: float = SPRING_IMPEDANCE,
         options: MujocoOptions | None = None,
     ) -> None:
         self.options = options or MujocoOptions()
@@ -377,11 +413,17 @@ class MujocoPlant:
         self.damping_ratio = float(damping_ratio)
         if not (np.isfinite(self.damping_ratio) and self.damping_ratio >= 0.0):
             raise ParameterError(f"damping_ratio must be >= 0, got {damping_ratio}")
+        low, high = IMPEDANCE_RANGE
+        self.impedance = float(impedance)
+        if not low <= self.impedance <= high:
+            raise ParameterError(f"impedance must be in [{low:g}, {high:g}], got {impedance}")
         self._compile()
 
     def _compile(self) -> None:
         """MuJoCo's model and data, the joint map and the buffers of the callbacks."""
-        self.model = build_model(self.robot, self.options, self.contact, self.mode)
+        self.model = build_model(
+            self.robot, self.options, self.contact, self.mode, self.impedance
+        )
         self.data = mujoco.MjData(self.model)
         self.map = joint_map(self.robot, self.model)
         self.n = self.robot.n
@@ -410,10 +452,12 @@ class MujocoPlant:
             self._belt_qpos = int(self.model.jnt_qposadr[self.model.joint("rbc_belt").id])
             self._foot_geom = self.model.geom("rbc_foot").id
             self._belt_geom = self.model.geom("rbc_belt").id
+            bodies = self.model.geom_bodyid[[self._foot_geom, self._belt_geom]]
+            self.diag_approx = float(self.model.body_invweight0[bodies, 0].sum())
 
     def __getstate__(self) -> dict:
         """What pickles (e.g. to the simulated device's process): MuJoCo's model is rebuilt."""
-        keep = ("options", "robot", "contact", "mode", "belt_speed", "damping_ratio")
+        keep = ("options", "robot", "contact", "mode", "belt_speed", "damping_ratio", "impedance")
         return {name: getattr(self, name) for name in keep}
 
     def __setstate__(self, state: dict) -> None:
@@ -602,7 +646,9 @@ class MujocoPlant:
         mujoco.mj_factorM(self.model, self.data)
         m = self.effective_mass()
         damping = 2.0 * self.damping_ratio * np.sqrt(self.contact.stiffness * m)
-        solref = belt_solref(self.contact.stiffness, damping, m)
+        solref = belt_solref(
+            self.contact.stiffness, damping, m, self.impedance, self.diag_approx
+        )
         self.model.geom_solref[self._foot_geom] = solref
         self.model.geom_solref[self._belt_geom] = solref
 
