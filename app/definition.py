@@ -109,6 +109,7 @@ def mujoco_plant(
         mode=spec.contact_mode,
         belt_speed=belt_speed,
         damping_ratio=spec.damping_ratio,
+        impedance=spec.impedance,
         options=options,
     )
 

@@ -285,6 +285,9 @@ class PlantSpec:
         timestep: MuJoCo's step [s], > 0.
         friction: MuJoCo's joint friction law (:data:`rbc.mujoco_plant.FRICTION_LAWS`).
         damping_ratio: ζ of MuJoCo's own contact (b = 2 ζ √(k m_eff)), >= 0.
+        impedance: solimp d of MuJoCo's own contact, in
+            :data:`rbc.mujoco_plant.IMPEDANCE_RANGE`: the default 1e-4 makes its normal
+            force the contact's spring k r + b ṙ, 0.9999 a stiff constraint.
     """
 
     engine: str = "pinocchio"
@@ -293,6 +296,7 @@ class PlantSpec:
     timestep: float = 1e-4
     friction: str = "smooth"
     damping_ratio: float = 1.0
+    impedance: float = 1e-4
 
     @property
     def contact_mode(self) -> str:
@@ -537,10 +541,14 @@ def _plant_problems(p: PlantSpec, robot: RobotSpec) -> list[str]:
         problems.append(f"plant.timestep must be a finite number > 0 s, got {p.timestep}")
     if not _finite(p.damping_ratio, 0.0):
         problems.append(f"plant.damping_ratio must be a finite number >= 0, got {p.damping_ratio}")
+    low, high = mujoco_plant.IMPEDANCE_RANGE
+    if not (isinstance(p.impedance, (int, float)) and low <= p.impedance <= high):
+        problems.append(f"plant.impedance must be in [{low:g}, {high:g}], got {p.impedance}")
     if robot.perturbation:
         problems.append(
             "robot.perturbation changes the definition's own plant equations; MuJoCo "
-            "compiles the URDF: give plant.engine 'pinocchio'"
+            "compiles the URDF: give plant.engine 'pinocchio', or a perturbed URDF as "
+            "robot.urdf"
         )
     return problems
 

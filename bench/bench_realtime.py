@@ -43,6 +43,7 @@ if str(REPO) not in sys.path:
 import pandas as pd  # noqa: E402
 
 from app.cli import realtime as command  # noqa: E402
+from app.cli.spec import plant_spec  # noqa: E402
 from app.device_tuning import device_tuning  # noqa: E402
 from app.realtime import parts, session  # noqa: E402
 from estimators import make_estimator  # noqa: E402
@@ -136,6 +137,7 @@ def offline_run(args, reference):
         control_period=args.period,
         gain_timing="deferred" if args.defer_gain else "tick",
         gain_hold=args.gain_hold,
+        plant=args.plant,  # --plant / --mujoco-contact: the same engine as the device's
     )
     return run.final.result
 
@@ -166,6 +168,7 @@ def main() -> None:
     args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
     args.defer_gain = rt_args.gain_timing == "deferred"  # the offline run times it as the loop
     args.gain_hold = rt_args.gain_hold
+    args.plant = plant_spec(rt_args)  # the simulated device's engine (--plant), offline too
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
     load_before = os.getloadavg()
     floor = platform_floor(args) if args.probe > 0 else None
@@ -184,6 +187,7 @@ def main() -> None:
         "duration_s": args.duration,
         "period_s": args.period,
         "estimator": args.estimator,
+        "plant": args.plant.describe(),
         "priority": args.priority,
         "cpus": [args.cpu, args.device_cpu],
         "load_average_before": load_before,

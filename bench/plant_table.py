@@ -19,9 +19,9 @@ MuJoCo plant compiled from the same URDF with MuJoCo's own contact (``PlantSpec(
   nominal URDF.
 
 Prints one markdown table: per row and plant the RMSE of hip [m], thigh and knee [rad],
-the largest saturated fraction, the peak ground reaction force and the wall time, and the MuJoCo / Pinocchio ratio of each
-RMSE (``**`` marks a ratio beyond 2×); then the command's wall time. ``--out FILE`` writes
-the rows as JSON too.
+the largest saturated fraction, the peak ground reaction force and the wall time, and the
+MuJoCo / Pinocchio ratio of each RMSE (``**`` marks a ratio beyond 2×); then the command's
+wall time. ``--out FILE`` writes the rows as JSON too.
 """
 
 from __future__ import annotations
@@ -129,7 +129,9 @@ def perturbed_row(plant: str, iterations: int, strides: int, directory: str) -> 
     else:
         spec = leg_spec(PROPOSED, reference, None, iterations, gains=GAINS, plant=MUJOCO)
         urdf = perturbed_urdf(SCALE, directory)
-        robot = replace(spec.robot, urdf=str(urdf), controller_urdf=str(REPO / "urdf" / "prosthesis.urdf"))
+        robot = replace(
+            spec.robot, urdf=str(urdf), controller_urdf=str(REPO / "urdf" / "prosthesis.urdf")
+        )
         spec = replace(spec, robot=robot)
     run = build(spec).run().run
     return _outcome(run.final.metrics, started, trials=len(run.trials))
@@ -189,7 +191,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="strides of Table 3's gait (default: %(default)s)")  # fmt: skip
     parser.add_argument("--walk-strides", type=int, default=20,
                         help="strides of the learning walk (default: %(default)s)")  # fmt: skip
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default: %(default)s)")
+    parser.add_argument(
+        "--jobs", type=int, default=2, help="worker processes (default: %(default)s)"
+    )
     parser.add_argument("--out", default=None, help="write the rows as JSON to this file")
     args = parser.parse_args(argv)
     started = time.perf_counter()

@@ -39,11 +39,11 @@ from rbc.tick import check_finite
 __all__ = [
     "FIXED_STEP",
     "HOLD_METHODS",
-    "HeldEffort",
     "INTEGRATORS",
     "SOLVERS",
     "STIFF_RATIO",
     "STIFF_VELOCITY_ATOL",
+    "HeldEffort",
     "HoldIntegrator",
     "IntegratorChoice",
     "SelfSteppingPlant",

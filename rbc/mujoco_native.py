@@ -7,7 +7,8 @@ bindings install as a native function pointer (``ctypes``), so a whole interval 
 one ``mj_step(model, data, nstep)`` without re-entering Python. It adds, in MuJoCo's dof
 space (shape (nv,)):
 
-* the framework's smooth joint friction −f tanh(q̇) per dof (:meth:`rbc.model.RobotModel.joint_friction`);
+* the framework's smooth joint friction −f tanh(q̇) per dof
+  (:meth:`rbc.model.RobotModel.joint_friction`);
 * optionally the belt spring of :class:`rbc.contact.PlaneContact` at a MuJoCo site (the
   contact frame): depth d = height − z_site, F_Z = k d, F_X = β F_Z along the belt
   direction, τ += J_siteᵀ f with J_site from ``mj_jacSite`` (MuJoCo's own kinematics of the

@@ -31,40 +31,32 @@ stage of its integrator (MuJoCo's passive-force callback); ``"dry"`` is MuJoCo's
 **Contact** (:data:`CONTACT_MODES`) with a :class:`rbc.contact.PlaneContact` (the belt):
 
 * ``"force"``: the framework's belt spring, F_Z = k_b d, F_X = β F_Z at the contact frame
-  (:meth:`rbc.contact.PlaneContact.force`), applied as the contact's generalized force Jᵀf
-  at every integrator stage. Only the integrator differs from the Pinocchio plant.
+  (a site), applied as J_siteᵀ f at every integrator stage. Only the integrator differs.
 * ``"mujoco"``: MuJoCo's own soft contact. A sphere of radius :data:`FOOT_RADIUS` at the
-  contact frame (on the body of its parent joint) touches a belt box whose top is at
-  ``height − FOOT_RADIUS`` (so that the sphere's penetration equals the frame's depth below
-  the plane, as for the spring). The belt is a body on a slide joint along the belt
-  direction, its velocity held at ``belt_speed`` (and its position reset each interval: the
-  box is translation invariant). Friction: Coulomb, μ = β (condim 3, pyramidal cone), on
-  the slip between foot and belt. solref/solimp from the belt's stiffness k_b [N/m] and
-  damping b_b [N s/m]: with solimp d = dmin = dmax (:data:`STIFF_SOLIMP`, d = 0.9999) and
-  MuJoCo's direct solref (−K, −B), MuJoCo gives the penetration r the reference dynamics
-  r̈ = −B ṙ − K r + (1 − d) a₀ (a₀: the unconstrained acceleration; MuJoCo's
-  K = −solref₀ / dmax², B = −solref₁ / dmax, a_ref = −B ṙ − K d r, r̈ = (1 − d) a₀ + d a_ref),
-  a mass-normalised spring-damper. With the contact's effective mass
-  m_eff = 1 / (J_z M⁻¹ J_zᵀ) at the interval's start (:func:`belt_solref`),
-  **K = k_b / m_eff, B = b_b / m_eff** give the belt's natural frequency √(k_b / m_eff);
-  Table 1 gives no belt damping, and an undamped constraint bounces the foot off the belt
-  (the load cannot hold it in, see below), so b_b = 2 ζ √(k_b m_eff) with ζ = 1 (MuJoCo's
-  default damping ratio) by default; re-set every hold interval. Unlike the spring,
-  MuJoCo's constraint also cancels the load (a₀), so a standing foot sinks by
-  (1 − d) a₀ / K rather than F / k_b (≈ 1.9 cm at 700 N): a different contact law, which is
-  the point of this mode. (A small impedance d would make MuJoCo's normal force the spring
-  k_b r, but then MuJoCo's regulariser R = (1 − d)/d · diagA sets it, with diagA MuJoCo's
-  approximation of J M⁻¹ Jᵀ, 13 times off the exact value at the leg's foot.)
+  contact frame touches a belt box whose top is at ``height − FOOT_RADIUS`` (the sphere's
+  penetration r is the frame's depth below the plane). The belt is a heavy body
+  (:data:`BELT_MASS`) on a slide joint along the belt direction at ``belt_speed``.
+  Friction: Coulomb, μ = β (condim 3, elliptic cone), on the slip between foot and belt.
+  solimp d = dmin = dmax (``impedance``, constant over the sink) and the direct solref of
+  :func:`belt_solref` make MuJoCo's normal force f = k_b r + b_b ṙ − a₀ / (A + R) (A the
+  contact's exact inverse mass, R = (1 − d) / d · D MuJoCo's regulariser, D its
+  approximation of A, a₀ the unconstrained acceleration): at d = :data:`SPRING_IMPEDANCE`
+  R ≫ A and the load term is ≤ 0.2 % of the weight — the belt's spring (a standing leg
+  sinks F / k_b); at d = 0.9999 R ≈ 0 and the constraint cancels the load (no sink). Table 1
+  gives no belt damping; MuJoCo's friction needs the damping (its frictional reference
+  is −b_b v_slip), so b_b = 2 ζ √(k_b m_eff) with ζ = ``damping_ratio`` (1 by default,
+  MuJoCo's default), m_eff = 1 / A at each interval's start. docs/plants.md has the
+  measured consequences.
 
 **Integrator and step** (:class:`MujocoOptions`): ``RK4`` at 1e-4 s by default, the choice
 of the cross-check (tests/rbc/test_mujoco_plant.py): over 1 s of open-loop motion it agrees
-with the Pinocchio plant to ≤ 1.5e-10 rad on every fixture without mimic joints, where
-``implicitfast`` (semi-implicit Euler, first order) at the same step is 8e-6 to 13 rad
-apart on the tumbling arms; ten steps per 1 ms tick resolve the belt
-(√(k_b / m_eff) ≈ 70 rad/s on the leg) and RK4's real-axis limit (2.8) holds for joint
-damping rates up to 2.8e4 1/s. ``implicitfast`` (damping integrated implicitly) is the
-option for stiffer robots. The forces the plant adds (τ(t, x), smooth friction, the spring)
-are MuJoCo callbacks, evaluated at each RK4 stage with its time and state.
+with the Pinocchio plant to ≤ 1.5e-10 rad on every fixture without mimic joints
+(``implicitfast``, first order, is 8e-6 to 13 rad apart on the tumbling arms); ten steps per
+1 ms tick resolve the belt. **Cost**: a held command through the actuators' lag
+(:class:`rbc.hold.HeldEffort`) is MuJoCo's own (filter actuators, ``act`` = τ₀); the smooth
+friction and the spring are a compiled callback (:mod:`rbc.mujoco_native`), so an interval
+is one ``mj_step(nstep)`` without Python per stage; any other τ(t, x) is a Python control
+callback at each stage.
 """
 
 from __future__ import annotations
@@ -86,15 +78,17 @@ from rbc.mujoco_native import SITE, PassiveBlock, passive_callback
 from rbc.tick import check_finite
 
 __all__ = [
+    "BOUND_INERTIA",
+    "BOUND_MASS",
     "CONTACT_MODES",
     "FOOT_RADIUS",
     "FRICTION_LAWS",
     "IMPEDANCE_RANGE",
     "INTEGRATORS",
+    "SPRING_IMPEDANCE",
     "JointMap",
     "MujocoOptions",
     "MujocoPlant",
-    "SPRING_IMPEDANCE",
     "belt_solref",
     "build_model",
     "joint_map",
@@ -120,8 +114,7 @@ CONTACT_MODES = ("force", "mujoco")
 #: Radius of the contact sphere of mode ``"mujoco"`` [m].
 FOOT_RADIUS = 0.01
 
-#: solimp of the mimic equality constraints and of the belt contact: d = 0.9999 (MuJoCo's
-#: largest impedance), constant over the violation.
+#: solimp of the mimic equality constraints: d = 0.9999 (MuJoCo's largest), constant.
 STIFF_SOLIMP = (0.9999, 0.9999, 0.001, 0.5, 2.0)
 
 #: solimp d of the belt contact by default (MuJoCo's least impedance, 1e-4): MuJoCo's
@@ -140,13 +133,14 @@ BELT_BOX = (50.0, 5.0, 0.05)
 
 #: MuJoCo's warnings of an unstable state (bad qpos, qvel, qacc, ctrl), as indices.
 UNSTABLE = np.array(
-    [
-        int(mujoco.mjtWarning.mjWARN_BADQPOS),
-        int(mujoco.mjtWarning.mjWARN_BADQVEL),
-        int(mujoco.mjtWarning.mjWARN_BADQACC),
-        int(mujoco.mjtWarning.mjWARN_BADCTRL),
-    ]
+    [int(getattr(mujoco.mjtWarning, f"mjWARN_BAD{k}")) for k in ("QPOS", "QVEL", "QACC", "CTRL")]
 )
+
+#: MuJoCo's ``boundmass`` under ``repair_inertia`` [kg]: the least mass of a moving body.
+BOUND_MASS = 1e-6
+
+#: MuJoCo's ``boundinertia`` under ``repair_inertia`` [kg m²]: the least principal inertia.
+BOUND_INERTIA = 1e-9
 
 #: Mass of the belt body [kg]. Its velocity is re-set at each hold interval's start; this
 #: mass keeps the contact's reaction on it (β F_Z ≈ 320 N on the leg) below 1e-6 m/s of
@@ -164,12 +158,17 @@ class MujocoOptions:
             is shortened to end on the interval).
         friction: One of :data:`FRICTION_LAWS`.
         joint_limits: Keep the URDF's position limits as MuJoCo limit constraints.
+        repair_inertia: Let MuJoCo's compiler repair inertias it refuses (``balanceinertia``,
+            ``boundmass`` :data:`BOUND_MASS`, ``boundinertia`` :data:`BOUND_INERTIA`): the
+            plant then differs from the URDF's (and the controller's) model by the repair.
+            False: such a URDF is refused in one line.
     """
 
     integrator: str = "RK4"
     timestep: float = 1e-4
     friction: str = "smooth"
     joint_limits: bool = False
+    repair_inertia: bool = False
 
     def __post_init__(self) -> None:
         if self.integrator not in INTEGRATORS:
@@ -274,6 +273,10 @@ def _spec(robot: RobotModel, options: MujocoOptions) -> mujoco.MjSpec:
     if robot.path is None:
         raise ParameterError("a MuJoCo plant needs a RobotModel loaded from a URDF file")
     spec = mujoco.MjSpec.from_file(str(robot.path))
+    if options.repair_inertia:
+        spec.compiler.balanceinertia = True
+        spec.compiler.boundmass = BOUND_MASS
+        spec.compiler.boundinertia = BOUND_INERTIA
     spec.option.timestep = options.timestep
     spec.option.integrator = INTEGRATORS[options.integrator]
     joints = {j.name: j for j in spec.joints}
@@ -369,7 +372,17 @@ def build_model(
         _add_belt(spec, robot, contact, impedance)
     elif contact is not None:
         _add_site(spec, robot, contact)
-    return spec.compile()
+    try:
+        return spec.compile()
+    except ValueError as exc:  # MuJoCo's compiler: one message, e.g. an inertia it refuses
+        reason = str(exc).strip().splitlines()[0].removeprefix("Error: ")
+        hint = ""
+        if ("inertia" in reason or "mass" in reason) and not options.repair_inertia:
+            hint = (
+                "; MujocoOptions(repair_inertia=True) lets MuJoCo repair it (balanceinertia, "
+                f"boundmass {BOUND_MASS:g} kg, boundinertia {BOUND_INERTIA:g} kg m²)"
+            )
+        raise ParameterError(f"MuJoCo cannot compile {robot.path}: {reason}{hint}") from None
 
 
 class MujocoPlant:
@@ -421,9 +434,7 @@ class MujocoPlant:
 
     def _compile(self) -> None:
         """MuJoCo's model and data, the joint map and the buffers of the callbacks."""
-        self.model = build_model(
-            self.robot, self.options, self.contact, self.mode, self.impedance
-        )
+        self.model = build_model(self.robot, self.options, self.contact, self.mode, self.impedance)
         self.data = mujoco.MjData(self.model)
         self.map = joint_map(self.robot, self.model)
         self.n = self.robot.n
@@ -646,9 +657,7 @@ class MujocoPlant:
         mujoco.mj_factorM(self.model, self.data)
         m = self.effective_mass()
         damping = 2.0 * self.damping_ratio * np.sqrt(self.contact.stiffness * m)
-        solref = belt_solref(
-            self.contact.stiffness, damping, m, self.impedance, self.diag_approx
-        )
+        solref = belt_solref(self.contact.stiffness, damping, m, self.impedance, self.diag_approx)
         self.model.geom_solref[self._foot_geom] = solref
         self.model.geom_solref[self._belt_geom] = solref
 

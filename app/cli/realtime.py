@@ -60,7 +60,7 @@ def _stall(text: str) -> DeviceStall:
 
 def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own tuning") -> None:
     """Add the experiment's options (real-time defaults) and the loop's to ``parser``."""
-    add_experiment_options(parser, REALTIME, nominal)
+    add_experiment_options(parser, REALTIME, nominal, plant=True)
     g = parser.add_argument_group("real-time loop")
     g.add_argument(
         "--backend",
@@ -175,6 +175,8 @@ def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Non
     if args.port is not None and not 0 < args.port < 65536:
         parser.error(f"--port must be in 1..65535, got {args.port}")
     found = realtime_spec(args).problems(args.estimator)
+    if args.backend != "sim" and getattr(args, "plant", "pinocchio") != "pinocchio":
+        found.append(f"--plant {args.plant} is the simulated device's engine: give --backend sim")
     for name, flag in RT_FLAGS.items():
         found = [re.sub(rf"\b{name}\b", flag, f) for f in found]
     if found:

@@ -9,13 +9,16 @@ run, and on MuJoCo's own contact completes and tracks; every offline command tak
 from __future__ import annotations
 
 import json
+import pickle
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from app.build import run
+from app.realtime import parts
 from app.spec import (
+    DeviceSpec,
     ExperimentSpec,
     LearningSpec,
     PlantSpec,
@@ -24,6 +27,9 @@ from app.spec import (
     validate,
 )
 from rbc.exceptions import ParameterError
+from rbc.hold import HoldIntegrator
+from rbc.mujoco_plant import MujocoPlant
+from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM
 from robots.prosthesis.definition import LEG
 from robots.prosthesis.parameters import NOMINAL
@@ -203,3 +209,38 @@ def test_every_offline_command_states_the_plant_option(module, refused):
     text = " ".join(proc.stdout.split())
     assert "--plant {pinocchio,mujoco}" in text and "(default: pinocchio)" in text
     assert ("'mujoco' is refused here" in text) == refused
+
+
+def test_the_simulated_device_steps_the_mujoco_plant():
+    """The real-time loop's parts on ``--plant mujoco``: the device steps MuJoCo.
+
+    The device's backend (the plant pickled to its process) steps it through the OSL-class
+    lag as the offline hold does.
+    """
+    spec = replace(NOMINAL_RUN, device=DeviceSpec(model="osl"), plant=PlantSpec("mujoco"))
+    run_parts = parts(spec)
+    assert isinstance(run_parts.plant, MujocoPlant)
+    device = SimulatedDeviceSpec(
+        pickle.loads(pickle.dumps(run_parts.plant)), run_parts.plant_robot, run_parts.model,
+        run_parts.x0,
+    )  # fmt: skip
+    backend = SimulatedBackend(device)
+    u = np.array([500.0, 10.0, 2.0])
+    for k in range(20):
+        backend.actuate(k * 1e-3, (k + 1) * 1e-3, u, False)
+    actuator = run_parts.model.actuator(run_parts.plant_robot)
+    hold = HoldIntegrator(run_parts.plant, max_step=1e-3, rtol=1e-7, atol=1e-9)
+    x = run_parts.x0
+    for k in range(20):
+        x = hold.advance(k * 1e-3, (k + 1) * 1e-3, x, u, actuator)
+    np.testing.assert_allclose(backend.x, x, atol=1e-12, rtol=0)
+
+
+def test_the_realtime_command_takes_the_plant_and_refuses_it_on_hardware():
+    """``--plant`` is the simulated device's engine: with ``--backend osl`` one line."""
+    proc = run_module(
+        "robots.prosthesis.realtime", "--backend", "osl", "--osl-offline", "--plant", "mujoco"
+    )
+    _one_line_refusal(proc, "--plant mujoco", "--backend sim")
+    text = " ".join(run_module("robots.prosthesis.realtime", "--help").stdout.split())
+    assert "--plant {pinocchio,mujoco}" in text

@@ -10,18 +10,21 @@ the spring's force (mode ``"force"``) reproduces the Pinocchio plant's nominal l
 
 from __future__ import annotations
 
+import pickle
+
 import mujoco
 import numpy as np
 import pytest
 
-from rbc.device import OSL
+from rbc.device import OSL, ActuatorHold
 from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
-from rbc.hold import HoldIntegrator, choose_integrator
+from rbc.hold import HeldEffort, HoldIntegrator, choose_integrator
 from rbc.model import RobotModel
 from rbc.mujoco_plant import (
     CONTACT_MODES,
     FOOT_RADIUS,
     INTEGRATORS,
+    SPRING_IMPEDANCE,
     STIFF_SOLIMP,
     MujocoOptions,
     MujocoPlant,
@@ -35,8 +38,9 @@ from robots.prosthesis.playback import BELT_SPEED
 from robots.prosthesis.reference import default_reference
 from tests.utils import LEG_URDF, PUBLIC_URDF, assert_close, leg
 
-#: The fixture robots MuJoCo compiles (allegro_right_hand, finger_edu and romeo_left_arm
-#: fail MuJoCo's inertia checks; quadrotor_base has no joint, solo12 a floating base).
+#: The fixture robots MuJoCo compiles as they are (allegro_right_hand, finger_edu and
+#: romeo_left_arm fail MuJoCo's inertia checks: test_inertias_mujoco_refuses_...;
+#: quadrotor_base has no joint, solo12 a floating base).
 #: Mimic joints: baxter, panda, pr2_right_arm; continuous joints: kinova, the continuous
 #: double pendulum, the UR arms, so101, talos, twodofs, xarm7 and pr2.
 FIXTURES = (
@@ -264,10 +268,11 @@ def test_the_belt_as_a_force_reproduces_the_pinocchio_leg_run(nominal_run):
 def test_the_controller_tracks_on_mujocos_own_contact(nominal_run):
     """Mode "mujoco": the run completes; RMSE ≤ (30 mm, 8 mrad, 15 mrad).
 
-    MuJoCo's contact is a constraint: it cancels the load, so the foot does not sink by
-    F / k_b (≈ 1.9 cm at 700 N) as on the controller's belt model, and the hip, commanded
-    for the spring's depth, presses harder (measured RMSE 15.8 mm, 3.6 mrad, 7.0 mrad
-    against 3.3 mm, 2.1 mrad, 0.22 mrad on the Pinocchio plant).
+    MuJoCo's soft contact at the least impedance is the belt's spring in the normal
+    direction, but its friction is Coulomb's on the slip (the belt at 1.1 m/s) and its
+    critically damped normal adds b_b ṙ at touch-down: measured RMSE 1.5 mm, 2.2 mrad,
+    0.93 mrad against 3.3 mm, 2.1 mrad, 0.22 mrad on the Pinocchio plant (peak GRF 982 N
+    against 879 N).
     """
     robot = leg()
     contact = belt(robot)
@@ -275,20 +280,12 @@ def test_the_controller_tracks_on_mujocos_own_contact(nominal_run):
     result = leg_run(plant)
     assert result.t[-1] == pytest.approx(DURATION)
     assert np.all(rmse(result) <= [0.03, 0.008, 0.015]), rmse(result)
-    assert np.all(rmse(nominal_run) <= rmse(result))  # the independent plant is harder
+    assert rmse(nominal_run)[2] < rmse(result)[2]  # the knee feels the other contact law
     force = result.contact_force
     stance = force[:, 2] > 0.0
     assert stance.mean() > 0.5  # mostly standing on the belt
     tangential = np.hypot(force[:, 0], force[:, 1])
     assert np.all(tangential <= NOMINAL.beta * force[:, 2] * (1 + 1e-6) + 1e-9)  # the cone
-    # the belt's solref: K = k_b / m_eff, B = 2 ζ √(k_b / m_eff) with ζ = 1 (the docstring)
-    x = np.concatenate([result.q[-1], result.v[-1]])
-    plant.hold_interval(0.0, 1e-3, x, lambda t, x: np.zeros(3))
-    J = robot.frame_jacobian(x[:3], "foot")[2]
-    m = 1.0 / (J @ np.linalg.solve(robot.mass_matrix(x[:3]), J))  # Pinocchio's m_eff [kg]
-    K, B = -plant.model.geom_solref[plant.model.geom("rbc_foot").id]
-    assert K * m == pytest.approx(NOMINAL.k_b, rel=1e-12)
-    assert B == pytest.approx(2.0 * np.sqrt(K), rel=1e-12)
     top = plant.model.geom("rbc_belt")
     assert plant.model.geom_size[top.id][0] > 1.0 and FOOT_RADIUS > 0.0
 
@@ -331,3 +328,104 @@ def test_failures_inside_mujocos_callbacks_are_raised():
     assert mujoco.get_mjcb_control() is None and mujoco.get_mjcb_passive() is None
     x = plant.hold_interval(0.0, 1e-3, X_INITIAL, lambda t, x: np.zeros(3))
     assert np.all(np.isfinite(x)) and not np.array_equal(x, X_INITIAL)
+
+
+def test_a_held_command_is_mujocos_own_and_agrees_with_the_callback():
+    """The held command as MuJoCo's own = τ(t, x) called back at every stage (2e-12).
+
+    Through the OSL-class lag as MuJoCo's filter actuators (one ``mj_step(nstep)``, friction
+    and spring compiled), in both contact modes.
+    """
+    robot = leg()
+    contact = belt(robot)
+    x = X_INITIAL.copy()
+    x[0] += 0.015  # [m] into the belt
+    hold = ActuatorHold(
+        np.array([600.0, 20.0, -5.0]), np.array([400.0, -10.0, 3.0]), np.full(3, 2 * np.pi * 8)
+    )
+    for mode in CONTACT_MODES:
+        plant = MujocoPlant(robot, contact, mode=mode, belt_speed=BELT_SPEED)
+        native = plant.hold_interval(0.0, 1e-3, x, HeldEffort(hold, 0.0))
+        called = plant.hold_interval(0.0, 1e-3, x, lambda t, x: hold.torque(t))
+        np.testing.assert_allclose(native, called, atol=1e-10, rtol=0)
+        assert plant.contact_force(native[:3]).normal > 100.0  # in contact
+        assert np.max(np.abs(native - x)) > 1e-3  # it moved
+
+
+def standing(plant, seconds: float = 0.8) -> np.ndarray:
+    """The leg held at x_initial's thigh and knee by a stiff PD, dropped on the belt."""
+    q0 = X_INITIAL[:3]
+
+    def pd(t, x):
+        return np.concatenate([[0.0], -2000.0 * (x[1:3] - q0[1:]) - 100.0 * x[4:6]])
+
+    x = np.concatenate([q0, np.zeros(3)])
+    for k in range(round(seconds / 1e-3)):
+        x = plant.hold_interval(k * 1e-3, (k + 1) * 1e-3, x, pd)
+    return x
+
+
+def test_mujocos_own_contact_is_the_belts_spring_at_the_least_impedance():
+    """A leg standing on the still belt: MuJoCo's normal force is k_b r (0.2 %).
+
+    At impedance 0.9999 the constraint carries the same weight without sinking (< 0.5 mm).
+    """
+    robot = leg()
+    contact = belt(robot)
+    spring = MujocoPlant(robot, contact, mode="mujoco", damping_ratio=0.05)
+    x = standing(spring)
+    force = spring.contact_force(x[:3])
+    assert force.normal == pytest.approx(contact.stiffness * force.penetration, rel=2e-3)
+    assert force.penetration > 0.01  # [m]: the spring's sink under ≈ 500 N
+    stiff = MujocoPlant(robot, contact, mode="mujoco", impedance=0.9999, damping_ratio=0.05)
+    x = standing(stiff)
+    assert stiff.contact_force(x[:3]).penetration < 5e-4
+    assert stiff.contact_force(x[:3]).normal == pytest.approx(force.normal, rel=0.05)
+
+
+def test_the_belts_solref_follows_its_formula():
+    """The solref = −(k_b, b_b) (d / m_eff + (1 − d) D), b_b = 2 ζ √(k_b m_eff) (belt_solref)."""
+    robot = leg()
+    contact = belt(robot)
+    for d in (SPRING_IMPEDANCE, 0.9999):
+        plant = MujocoPlant(robot, contact, mode="mujoco", impedance=d, damping_ratio=0.5)
+        x = X_INITIAL.copy()
+        plant.hold_interval(0.0, 1e-3, x, lambda t, x: np.zeros(3))
+        J = robot.frame_jacobian(x[:3], "foot")[2]
+        m = 1.0 / (J @ np.linalg.solve(robot.mass_matrix(x[:3]), J))  # Pinocchio's m_eff
+        scale = d / m + (1.0 - d) * plant.diag_approx
+        solref = plant.model.geom_solref[plant.model.geom("rbc_foot").id]
+        assert solref[0] == pytest.approx(-NOMINAL.k_b * scale, rel=1e-9)
+        assert solref[1] == pytest.approx(-2 * 0.5 * np.sqrt(NOMINAL.k_b * m) * scale, rel=1e-9)
+    with pytest.raises(ParameterError, match="impedance"):
+        MujocoPlant(robot, contact, mode="mujoco", impedance=1.0)
+
+
+def test_a_plant_pickles_to_another_process():
+    """The simulated device gets its plant pickled: MuJoCo's model is rebuilt from the URDF."""
+    robot = leg()
+    plant = MujocoPlant(robot, belt(robot), mode="mujoco", belt_speed=BELT_SPEED)
+    copy = pickle.loads(pickle.dumps(plant))
+    u = np.array([500.0, 5.0, 1.0])
+    effort = HeldEffort(ActuatorHold(u, u), 0.0)
+    x = X_INITIAL.copy()
+    np.testing.assert_array_equal(
+        copy.hold_interval(0.0, 1e-3, x, effort), plant.hold_interval(0.0, 1e-3, x, effort)
+    )
+
+
+@pytest.mark.parametrize("name", ["allegro_right_hand", "finger_edu", "romeo_left_arm"])
+def test_inertias_mujoco_refuses_are_one_line_errors_or_repaired(name):
+    """Inertias MuJoCo refuses: one line naming the repair, or repaired on request.
+
+    With ``repair_inertia`` (balanceinertia, boundmass, boundinertia) the plant compiles,
+    maps every joint and steps.
+    """
+    robot = RobotModel.from_urdf(PUBLIC_URDF / f"{name}.urdf", armature=0.01)
+    with pytest.raises(ParameterError, match="repair_inertia=True") as info:
+        MujocoPlant(robot)
+    assert "\n" not in str(info.value)
+    plant = MujocoPlant(robot, options=MujocoOptions(repair_inertia=True))
+    assert plant.map.names == tuple(robot.joint_names)
+    x = plant.hold_interval(0.0, 1e-3, np.zeros(2 * robot.n), lambda t, x: np.zeros(robot.n))
+    assert np.all(np.isfinite(x))
