@@ -97,8 +97,10 @@ def test_mujoco_with_the_belt_as_a_force_reproduces_the_pinocchio_run(pinocchio_
 def test_mujocos_own_contact_completes_and_tracks(pinocchio_run):
     """MuJoCo's contact (the default with --plant mujoco): RMSE ≤ (30 mm, 8 mrad, 15 mrad).
 
-    Measured (16.1 mm, 3.3 mrad, 6.0 mrad) against (7.3 µm, 93 µrad, 34 µrad) on the
-    Pinocchio plant: the controller's belt model is a spring, MuJoCo's a constraint.
+    Measured (24 µm, 1.7 mrad, 0.86 mrad) against (7.3 µm, 93 µrad, 34 µrad) on the
+    Pinocchio plant: MuJoCo's normal force is the belt's spring, its friction Coulomb's on
+    the slip (the controller's model: β F_Z always) and its damped normal adds to the peak
+    force (936 N against 760 N).
     """
     result = run(replace(NOMINAL_RUN, plant=PlantSpec("mujoco"))).final_result
     assert result.t[-1] == pytest.approx(0.6)
