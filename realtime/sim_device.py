@@ -5,7 +5,9 @@ writes the pickled :class:`SimulatedDeviceSpec` on its stdin) runs a
 :class:`realtime.device_server.DeviceServer` around :class:`SimulatedBackend`:
 
 * the plant is any :class:`rbc.simulation.Plant` — a URDF robot with its joint friction and
-  a plane contact (:class:`rbc.simulation.RigidBodyPlant`), or another model — integrated
+  a plane contact (:class:`rbc.simulation.RigidBodyPlant`), MuJoCo's engine of the same URDF
+  (:class:`rbc.mujoco_plant.MujocoPlant`: pickled to this process, where MuJoCo recompiles
+  the URDF and steps each tick itself, ``--plant mujoco``), or another model — integrated
   over each device tick by the hold-interval integrator of :func:`rbc.simulation.simulate`
   (:class:`rbc.hold.HoldIntegrator`) under the command held over the tick, seen through the
   device model's actuators (effort limit and first-order lag, exact within the tick:
