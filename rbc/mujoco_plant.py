@@ -631,6 +631,7 @@ class MujocoPlant:
         model, data = self.model, self.data
         if end is None:
             self.set_state(np.concatenate([q, np.zeros(self.n)]))
+            self._set_belt_solref()
             effort = lambda t, x: np.zeros(self.n)  # noqa: E731
         else:
             data.time, data.qpos[:], data.qvel[:], data.act[:], data.ctrl[:], solref, effort = end
