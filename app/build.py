@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from app.definition import RobotDefinition, definition_of
-from app.device_tuning import LoopMargins, added_delay, device_tuning, loop_margins
+from app.device_tuning import LoopMargins, estimator_gains
 from app.learning import LearningDesign, build_learning
 from app.registry import ControllerSetup, build_controller
 from app.result import ExperimentResult
@@ -177,9 +177,8 @@ def _gains(spec, definition, robot, r0, device, estimator):
     if spec.controller.gains == "nominal":
         return definition.nominal_tuning(spec, robot, r0), None
     on = device or IDEAL.with_(period=spec.timing.control_period or CONTROL_PERIOD)
-    extra = added_delay(estimator)
-    tuning = device_tuning(robot, r0, on, added_delay=extra)
-    return tuning, loop_margins(tuning, on, extra)
+    gains = estimator_gains(robot, r0, on, estimator)
+    return gains.tuning, gains.margins
 
 
 def _learning(spec, definition, name, setup, device):

@@ -198,3 +198,39 @@ def loop_margins(tuning: Tuning, device: DeviceModel, added_delay: float = 0.0) 
 def added_delay(estimator) -> float:
     """The delay τ_e [s] a state estimator adds to the loop (0 without one)."""
     return float(getattr(estimator, "added_delay", 0.0)) if estimator is not None else 0.0
+
+
+class EstimatorGains(NamedTuple):
+    """The device-aware gains designed for one estimator on one device.
+
+    Attributes:
+        tuning: The gains (:func:`device_tuning` with the estimator's delay).
+        margins: Their loops' margins on the device with that delay.
+        added_delay: The estimator's own delay τ_e the design counted [s].
+    """
+
+    tuning: Tuning
+    margins: LoopMargins
+    added_delay: float
+
+
+def estimator_gains(
+    robot: RobotModel, q0: np.ndarray, device: DeviceModel, estimator, *, zeta: float = ZETA
+) -> EstimatorGains:
+    """The device-aware gains for ``estimator`` on ``device``: the one design of every command.
+
+    The offline runs, the real-time loop (both through :func:`app.build.build`) and the
+    device table all design their ``--gains device`` here, so an estimator that adds delay
+    (the filtered difference: T/2 + its low-pass's group delay) always gets the lower
+    bandwidth that delay allows.
+
+    Args:
+        robot: The controller's model.
+        q0: Configuration of the rule's inertia (the reference's first sample), (n,).
+        device: The device the loop runs on.
+        estimator: The state estimator, or None (the true state: no added delay).
+        zeta: Damping ratio ζ of the rule.
+    """
+    extra = added_delay(estimator)
+    tuning = device_tuning(robot, q0, device, zeta=zeta, added_delay=extra)
+    return EstimatorGains(tuning, loop_margins(tuning, device, extra), extra)

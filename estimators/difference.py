@@ -13,9 +13,14 @@ backward difference, plus the filter's group delay at low frequency (for the def
 positions lag by d T = 1 ms).
 
 Faults: a dropped sample keeps the last position and velocity (flagged); a sample that
-implies a speed above the URDF velocity limit (or 20 rad/s / 5 m/s without one) is
-treated as a spike, replaced by the last value and flagged. A stuck encoder cannot be
-told from a joint at rest by this estimator: it reads as zero velocity and is not flagged.
+implies a speed above the URDF velocity limit (or 20 rad/s / 5 m/s without one) since the
+joint's last accepted sample is treated as a spike, replaced by the last value and
+flagged. The bound grows with the time since that accepted sample, and the next accepted
+sample is differenced over that whole time: a joint whose samples were dropped or rejected
+is re-acquired as soon as its reading is again within reach of a joint at its velocity
+limit (a one-sample spike is rejected; a joint that really moved is not locked out, and its
+velocity is not the missed motion counted as one tick's). A stuck encoder cannot be told
+from a joint at rest by this estimator: it reads as zero velocity and is not flagged.
 """
 
 from __future__ import annotations
@@ -91,6 +96,7 @@ class FilteredDifference:
         zi = signal.sosfilt_zi(self.sos)  # (sections, 2) for a unit step
         self.zi = zi[:, None, :] * self.v_raw[None, :, None]  # (sections, n, 2)
         self.v = self.v_raw.copy()
+        self.since = np.zeros(self.n)  # ticks from each joint's last accepted sample
         self.flagged_total = 0
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
@@ -99,20 +105,22 @@ class FilteredDifference:
         flagged = 0
         if self.t_last is None or measurement.t > self.t_last + 0.5 * self.T:
             ticks = 1 if self.t_last is None else round((measurement.t - self.t_last) / self.T)
-            ticks = max(ticks, 1)
+            elapsed = self.since + max(ticks, 1)  # (n,) ticks since the accepted sample
             q_new = np.asarray(measurement.q, dtype=float)
             step = q_new - self.q
-            jump = np.abs(step) > self.max_step * ticks
+            jump = np.abs(step) > self.max_step * elapsed
             accept = np.asarray(measurement.valid, dtype=bool) & ~jump
             if accept.all():
                 if self.t_last is not None:
-                    self.v_raw = step / (ticks * self.T)
+                    self.v_raw = step / (elapsed * self.T)
                 self.q = q_new.copy()
+                self.since[:] = 0.0
             else:
                 flagged = int((~accept).sum())
                 if self.t_last is not None:
-                    self.v_raw = np.where(accept, step / (ticks * self.T), self.v_raw)
+                    self.v_raw = np.where(accept, step / (elapsed * self.T), self.v_raw)
                 self.q = np.where(accept, q_new, self.q)
+                self.since = np.where(accept, 0.0, elapsed)
             self.v = self.filter(self.v_raw)
             self.t_last = measurement.t
         self.flagged_total += flagged

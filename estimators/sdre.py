@@ -19,10 +19,15 @@ D'Souza 1996), written for our model and device:
   sensor), P = Φ P Φᵀ − Φ P Hᵀ (H P Hᵀ + R)⁻¹ H P Φᵀ + Q, solved by scipy's
   ``solve_discrete_are`` on the problem scaled by diag(√R_q, √R_q / T, σ_d), and
   K = P Hᵀ (H P Hᵀ + R)⁻¹. Q and R follow the rules of :mod:`estimators.model`.
+* The equation is solved by the compiled structure-preserving doubling of
+  :func:`estimators.riccati.solve_dare_into` (≈ 50 µs for 9 states, where scipy's
+  ``solve_discrete_are`` takes ≈ 1 ms — a whole tick of a 1 kHz loop; the two agree to
+  rounding, ~1e-14 relative), and by scipy's solver only if the doubling has not
+  converged (counted in :attr:`SdreFilter.fallbacks`).
 * Unlike the EKF the covariance is not propagated: P is the steady-state solution at the
-  current estimate, re-solved every ``gain_hold`` ticks (default 10 ms) and held between
-  (scipy's solver takes ≈ 1 ms for 9 states), as the controller's Riccati gain is. Only
-  while samples are missing or rejected is P propagated (see :meth:`SdreFilter.predict`).
+  current estimate, re-solved every ``gain_hold`` ticks (default 10 ms) and held between,
+  as the controller's Riccati gain is. Only while samples are missing or rejected is P
+  propagated (see :meth:`SdreFilter.predict`).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from scipy.linalg import solve_discrete_are
 from estimators import kernels
 from estimators.kalman import ModelFilter
 from estimators.model import process_noise
+from estimators.riccati import MAX_ITERATIONS, TOLERANCE, solve_dare_into
 from rbc.exceptions import ParameterError
 from rbc.sdc import sdc_from_terms
 
@@ -47,6 +53,8 @@ class SdreFilter(ModelFilter):
 
     Attributes:
         solves: Riccati solves since :meth:`reset`.
+        fallbacks: Solves since :meth:`reset` for which the doubling did not converge and
+            scipy's ``solve_discrete_are`` solved instead.
     """
 
     name = "sdre"
@@ -63,6 +71,7 @@ class SdreFilter(ModelFilter):
         self.P_open: np.ndarray | None = None
         self.since = 0
         self.solves = 0
+        self.fallbacks = 0
 
     def predict(self, u: np.ndarray) -> None:
         """Advance z by one tick under command u (n,); the gain ages by one tick.
@@ -137,6 +146,9 @@ class SdreFilter(ModelFilter):
         H_s = np.zeros((measured.size, 3 * n))
         H_s[np.arange(measured.size), measured] = D[measured] / np.sqrt(r)
         Q_s = Q / np.outer(D, D)
-        P_s = solve_discrete_are(Phi_s.T, H_s.T, Q_s, np.eye(measured.size))
+        P_s = np.empty_like(Q_s)
+        if solve_dare_into(P_s, Phi_s.T, H_s.T @ H_s, Q_s, TOLERANCE, MAX_ITERATIONS) < 0:
+            self.fallbacks += 1
+            P_s = solve_discrete_are(Phi_s.T, H_s.T, Q_s, np.eye(measured.size))
         P = P_s * np.outer(D, D)
         return 0.5 * (P + P.T)

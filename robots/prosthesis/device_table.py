@@ -28,7 +28,7 @@ from app.build import build
 from app.cli import common as cli
 from app.cli.common import OneLineParser, guarded
 from app.cli.options import add_plant_options, refuse_plant
-from app.device_tuning import added_delay, device_tuning, loop_margins
+from app.device_tuning import estimator_gains
 from app.output import check_output_dir, json_text, write_json, write_results
 from app.spec import (
     ControllerSpec,
@@ -288,11 +288,10 @@ def margins_text() -> str:
     q0 = reference_of("designed", 1)(0.0)[0]
     lines = []
     for name, label in ESTIMATOR_LABELS.items():
-        extra = added_delay(make_estimator(name, robot, OSL, belt(robot)))
-        m = loop_margins(device_tuning(robot, q0, OSL, added_delay=extra), OSL, extra)
+        gains = estimator_gains(robot, q0, OSL, make_estimator(name, robot, OSL, belt(robot)))
         lines.append(
-            f"device-aware gains on osl with {label} (added delay {1e3 * extra:.2f} ms): "
-            + m.describe()
+            f"device-aware gains on osl with {label} (added delay "
+            f"{1e3 * gains.added_delay:.2f} ms): " + gains.margins.describe()
         )
     return "\n".join(lines)
 

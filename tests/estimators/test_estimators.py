@@ -233,6 +233,33 @@ def test_filtered_difference_rejects_an_implausible_jump(leg):
     assert e.flagged == 1 and e.q[1] == 0.0
 
 
+def test_filtered_difference_reacquires_a_fast_joint_after_missing_samples(leg):
+    """A joint near its velocity limit loses 5 samples: re-acquired at once, its speed right.
+
+    The first sample after the gap is 6 ticks of motion from the last accepted one: more
+    than one tick's plausible step, but within 6 ticks' worth, so it is accepted (not a
+    spike), differenced over the 6 ticks, and nothing is flagged afterwards; a one-sample
+    spike in the same motion is still rejected and the next sample accepted.
+    """
+    est = FilteredDifference(leg, OSL)
+    speed = 0.9 * np.asarray(leg.model.velocityLimit, dtype=float)  # (3,) [m/s, rad/s]
+    est.reset(0.0, np.zeros(3), speed)
+    ones, gap = np.ones(3, bool), np.array([True, True, False])
+    flagged = []
+    for k in range(40):
+        q = speed * k * T
+        if k == 30:
+            q = q + np.array([0.0, 0.0, 0.5])  # a spike on the knee
+        valid = gap if 10 <= k < 15 else ones
+        e = est.step(Measurement(k * T, q, None, valid), np.zeros(3))
+        flagged.append(e.flagged)
+        if k == 15:
+            np.testing.assert_allclose(est.v_raw, speed, rtol=1e-9)
+    assert flagged[10:15] == [1] * 5 and flagged[15:30] == [0] * 15
+    assert flagged[30] == 1 and flagged[31:] == [0] * 9
+    np.testing.assert_allclose(e.q, speed * 39 * T, rtol=1e-12)
+
+
 @pytest.mark.parametrize("order", [1, 2, 3, 4])
 def test_filtered_difference_runs_sosfilt_bit_for_bit(leg, order):
     """The per-tick low-pass gives exactly what ``scipy.signal.sosfilt`` gives, state too."""
