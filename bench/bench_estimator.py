@@ -8,9 +8,15 @@ side in one process, interleaved over the repeats: one tick = the estimator's ``
 Also printed: the estimator's step alone (median, same ticks), the deadline's path (the
 estimator's step and the law's ``command``: what a real-time loop runs before it writes the
 command) and the ``update`` after it, and the law's Newton–Kleinman steps per tick (the law
-costs more on estimated states: its warm start predicts them less well). The EKF variant
-runs twice: with the gain solved in the command, and with it deferred to ``update`` for the
-next tick (``defer_gain``, the real-time command's default).
+costs more on estimated states: its warm start predicts them less well). The EKF and SDRE
+filter variants run with the law's gain solved in the command, and with it deferred to
+``update`` for the next tick (``defer_gain``, the real-time command's default); the SDRE
+filter also with scipy's ``solve_discrete_are`` for its own Riccati equation (``solver=
+"scipy"``) instead of the compiled doubling. The deadline's path is shown as its median, its
+99th percentile and its maximum: the SDRE filter solves its equation every tenth tick, so
+its cost is in the tail, not the median. Every number is per tick the least over the
+repeats (the replays do the same work), so a host that preempts some ticks in one replay
+does not make the tail; ``--repeats 5`` on a shared machine.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ if str(REPO) not in sys.path:
 from app.device_tuning import device_tuning  # noqa: E402
 from app.registry import build_controller  # noqa: E402
 from app.trials import run_trials  # noqa: E402
-from estimators import make_estimator  # noqa: E402
+from estimators import SdreFilter, make_estimator  # noqa: E402
 from rbc.control import Measurement  # noqa: E402
 from rbc.device import OSL  # noqa: E402
 from rbc.simulation import RigidBodyPlant  # noqa: E402
@@ -73,13 +79,16 @@ def main() -> None:
     variants = {"ideal state (law only)": (None, law)}
     for name in ("difference", "ekf", "sdre"):
         variants[f"{name} + law"] = (name, law)
+    variants["sdre(scipy) + law"] = ("sdre-scipy", law)
     variants["ekf + law, gain deferred"] = ("ekf", deferred)
-    best: dict[str, np.ndarray] = {}  # per tick: whole, estimator, deadline's path
+    variants["sdre + law, gain deferred"] = ("sdre", deferred)
+    variants["sdre(scipy) + law, deferred"] = ("sdre-scipy", deferred)
+    best: dict[str, np.ndarray] = {}  # (3, ticks): whole, estimator, deadline's path
     newton: dict[str, float] = {}
     for _ in range(args.repeats):
         for label, (name, ctrl) in variants.items():
             ctrl.reset()
-            est = None if name is None else make_estimator(name, robot, OSL, belt(robot))
+            est = _estimator(name, robot)
             if est is not None:
                 est.reset(0.0, run.q[0], run.v[0])
             times = np.zeros((3, count))
@@ -98,23 +107,35 @@ def main() -> None:
                 times[0, k] = time.perf_counter() - start
             times *= 1e6
             newton[label] = ctrl.gain.newton_steps / count
-            if label not in best or np.median(times[0]) < np.median(best[label][0]):
-                best[label] = times
+            # per tick, the least over the repeats: a tick preempted by the host in one
+            # replay is timed by another (the same work each time)
+            best[label] = times if label not in best else np.minimum(best[label], times)
     base = float(np.median(best["ideal state (law only)"][0]))
     print(f"One tick on the OSL-class device, device-aware gains, {count} ticks at 1 kHz")
     print(
-        f"{'variant':26s} {'median µs':>10s} {'p90 µs':>8s} {'this/ideal':>11s}"
-        f" {'estimator µs':>13s} {'deadline path µs':>17s} {'update µs':>10s}"
+        f"{'variant':28s} {'median µs':>10s} {'p90 µs':>8s} {'this/ideal':>11s}"
+        f" {'estimator µs':>13s} {'deadline path µs p50/p99/max':>29s} {'update µs':>10s}"
         f" {'Newton/tick':>12s}"
     )
     for label, times in best.items():
         med = float(np.median(times[0]))
-        path = float(np.median(times[2]))
+        path = "{:.1f} / {:.1f} / {:.1f}".format(
+            np.median(times[2]), np.percentile(times[2], 99), times[2].max()
+        )
         after = float(np.median(times[0] - times[2]))
         print(
-            f"{label:26s} {med:10.1f} {np.percentile(times[0], 90):8.1f} {med / base:11.2f}"
-            f" {np.median(times[1]):13.1f} {path:17.1f} {after:10.1f} {newton[label]:12.2f}"
+            f"{label:28s} {med:10.1f} {np.percentile(times[0], 90):8.1f} {med / base:11.2f}"
+            f" {np.median(times[1]):13.1f} {path:>29s} {after:10.1f} {newton[label]:12.2f}"
         )
+
+
+def _estimator(name: str | None, robot):
+    """The variant's estimator: None, a named one, or ``"sdre-scipy"`` (scipy's solver)."""
+    if name is None:
+        return None
+    if name == "sdre-scipy":
+        return SdreFilter(robot, OSL, belt(robot), solver="scipy")
+    return make_estimator(name, robot, OSL, belt(robot))
 
 
 if __name__ == "__main__":

@@ -38,9 +38,12 @@ from scipy.linalg import solve_discrete_are
 from estimators import kernels
 from estimators.kalman import ModelFilter
 from estimators.model import process_noise
-from estimators.riccati import MAX_ITERATIONS, TOLERANCE, solve_dare_into
-from rbc.exceptions import ParameterError
+from estimators.riccati import filter_prior_into
+from rbc.exceptions import ChoiceError, ParameterError
 from rbc.sdc import sdc_from_terms
+
+#: ``SdreFilter(solver=...)``: the compiled doubling (default) or scipy's Schur solver.
+SOLVERS = ("doubling", "scipy")
 
 
 class SdreFilter(ModelFilter):
@@ -49,6 +52,9 @@ class SdreFilter(ModelFilter):
     Args:
         *args: As :class:`estimators.kalman.ModelFilter`.
         gain_hold: Ticks between Riccati solves (≥ 1).
+        solver: One of :data:`SOLVERS`: ``"doubling"``, or ``"scipy"`` for scipy's
+            ``solve_discrete_are`` on every solve (the reference the doubling is measured
+            against: the same P to rounding, ≈ 20× the time).
         **kwargs: As :class:`estimators.kalman.ModelFilter`.
 
     Attributes:
@@ -59,10 +65,13 @@ class SdreFilter(ModelFilter):
 
     name = "sdre"
 
-    def __init__(self, *args, gain_hold: int = 10, **kwargs) -> None:
+    def __init__(self, *args, gain_hold: int = 10, solver: str = "doubling", **kwargs) -> None:
         if int(gain_hold) != gain_hold or gain_hold < 1:
             raise ParameterError(f"gain_hold must be a whole number >= 1, got {gain_hold}")
+        if solver not in SOLVERS:
+            raise ChoiceError("SDRE filter solver", solver, SOLVERS)
         self.gain_hold = int(gain_hold)
+        self.solver = solver
         super().__init__(*args, **kwargs)
 
     def reset_gain(self) -> None:
@@ -133,22 +142,47 @@ class SdreFilter(ModelFilter):
         return A, B7[n:]
 
     def solve(self) -> np.ndarray:
-        """The a-priori P of the filter DARE at the estimate, (3n, 3n)."""
+        """The a-priori P of the filter DARE at the estimate, (3n, 3n).
+
+        :func:`estimators.riccati.filter_prior_into` in one compiled call; with
+        ``solver="scipy"`` (or should the doubling not converge) scipy's
+        ``solve_discrete_are`` on the same scaled problem (:meth:`scipy_solve`).
+        """
+        n = self.n
+        if self.solver == "doubling":
+            terms = self.robot.terms(self.z[:n], self.z[n : 2 * n])
+            P = np.empty((3 * n, 3 * n))
+            scale, gain = self.scaling()
+            if filter_prior_into(
+                P, terms.M, terms.C, self.T, self.white, self.bias_var, scale, gain
+            ) >= 0:
+                return P
+            self.fallbacks += 1
+        return self.scipy_solve()
+
+    def scaling(self) -> tuple[np.ndarray, np.ndarray]:
+        """The scaled problem's D = (√R_q, √R_q / T, σ_d), (3n,), and diag(D Hᵀ R⁻¹ H D)."""
+        n, T = self.n, self.T
+        sq = np.sqrt(self.R_q)
+        D = np.concatenate([sq, sq / T, self.bias])
+        gain = np.zeros(3 * n)
+        gain[:n] = D[:n] ** 2 / self.R_q
+        if self.device.velocity_sensor:
+            gain[n : 2 * n] = D[n : 2 * n] ** 2 / self.R_v
+        return D, gain
+
+    def scipy_solve(self) -> np.ndarray:
+        """The a-priori P by scipy's ``solve_discrete_are`` on the scaled problem, (3n, 3n)."""
         n, T = self.n, self.T
         A, M_inv = self.sdc_matrix()
         Phi = np.eye(3 * n) + A * T
         Q = process_noise(M_inv, T, self.white, self.bias, self.uncertainty.bias_time)
-        sq = np.sqrt(self.R_q)
-        D = np.concatenate([sq, sq / T, self.bias])  # state scale
-        measured = np.arange(n) if not self.device.velocity_sensor else np.arange(2 * n)
-        r = self.R_q if not self.device.velocity_sensor else np.concatenate([self.R_q, self.R_v])
+        D, gain = self.scaling()
+        measured = np.nonzero(gain)[0]
         Phi_s = Phi * (D[None, :] / D[:, None])  # D⁻¹ Φ D
         H_s = np.zeros((measured.size, 3 * n))
-        H_s[np.arange(measured.size), measured] = D[measured] / np.sqrt(r)
+        H_s[np.arange(measured.size), measured] = np.sqrt(gain[measured])
         Q_s = Q / np.outer(D, D)
-        P_s = np.empty_like(Q_s)
-        if solve_dare_into(P_s, Phi_s.T, H_s.T @ H_s, Q_s, TOLERANCE, MAX_ITERATIONS) < 0:
-            self.fallbacks += 1
-            P_s = solve_discrete_are(Phi_s.T, H_s.T, Q_s, np.eye(measured.size))
+        P_s = solve_discrete_are(Phi_s.T, H_s.T, Q_s, np.eye(measured.size))
         P = P_s * np.outer(D, D)
         return 0.5 * (P + P.T)

@@ -89,3 +89,17 @@ def test_sdre_filter_prior_is_scipys_solution_and_fast(sdre, speed):
         sdre.solve()
         times.append(time.perf_counter() - start)
     assert np.median(times) < 400e-6, np.median(times)
+
+
+def test_scipy_solver_gives_the_same_prior_and_a_bad_name_is_refused(sdre):
+    """``solver="scipy"``: the same P to rounding; an unknown solver lists the choices."""
+    from rbc.exceptions import ChoiceError
+
+    other = SdreFilter(sdre.robot, sdre.device, sdre.dynamics.contact, solver="scipy")
+    for f in (sdre, other):
+        f.reset(0.0, X_INITIAL[:3], X_INITIAL[3:])
+    P, ref = sdre.solve(), other.solve()
+    D = np.sqrt(np.diag(ref))
+    np.testing.assert_allclose(P / np.outer(D, D), ref / np.outer(D, D), rtol=0, atol=1e-10)
+    with pytest.raises(ChoiceError, match="'doubling', 'scipy'|doubling, scipy"):
+        SdreFilter(sdre.robot, sdre.device, solver="schur")
