@@ -119,8 +119,8 @@ def main() -> None:
     )
     for label, times in best.items():
         med = float(np.median(times[0]))
-        path = "{:.1f} / {:.1f} / {:.1f}".format(
-            np.median(times[2]), np.percentile(times[2], 99), times[2].max()
+        path = (
+            f"{np.median(times[2]):.1f} / {np.percentile(times[2], 99):.1f} / {times[2].max():.1f}"
         )
         after = float(np.median(times[0] - times[2]))
         print(

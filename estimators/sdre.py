@@ -153,9 +153,12 @@ class SdreFilter(ModelFilter):
             terms = self.robot.terms(self.z[:n], self.z[n : 2 * n])
             P = np.empty((3 * n, 3 * n))
             scale, gain = self.scaling()
-            if filter_prior_into(
-                P, terms.M, terms.C, self.T, self.white, self.bias_var, scale, gain
-            ) >= 0:
+            if (
+                filter_prior_into(
+                    P, terms.M, terms.C, self.T, self.white, self.bias_var, scale, gain
+                )
+                >= 0
+            ):
                 return P
             self.fallbacks += 1
         return self.scipy_solve()

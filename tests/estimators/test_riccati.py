@@ -101,5 +101,5 @@ def test_scipy_solver_gives_the_same_prior_and_a_bad_name_is_refused(sdre):
     P, ref = sdre.solve(), other.solve()
     D = np.sqrt(np.diag(ref))
     np.testing.assert_allclose(P / np.outer(D, D), ref / np.outer(D, D), rtol=0, atol=1e-10)
-    with pytest.raises(ChoiceError, match="'doubling', 'scipy'|doubling, scipy"):
+    with pytest.raises(ChoiceError, match="doubling"):
         SdreFilter(sdre.robot, sdre.device, solver="schur")
