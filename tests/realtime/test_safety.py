@@ -1,4 +1,8 @@
-"""The safety supervisor, rule by rule, on made-up readings (no processes)."""
+"""The safety supervisor, rule by rule, on made-up readings (no processes).
+
+And its divergence rule on the filtered difference in the loop (virtual clock): silent
+with the gains the estimator's delay allows, tripping on the divergence without them.
+"""
 
 from __future__ import annotations
 
@@ -202,3 +206,68 @@ def test_vectors_of_the_wrong_length_are_refused_not_read_past():
     with pytest.raises(ValueError, match=r"command u has shape \(4,\)"):
         s.filter_command(1, 1e-3, long)
     assert s.state is State.RUN and s.saturated.shape == (3,)
+
+
+# ------------------------------------------------ the difference estimator in the loop
+def _virtual_leg_run(estimator: str, duration: float, estimator_delay: bool = True):
+    """The real-time command's leg on the virtual clock (:mod:`realtime.inprocess`).
+
+    The parts are those of ``python -m robots.prosthesis.realtime --estimator NAME``
+    (:func:`app.realtime.parts`); ``estimator_delay=False`` designs the gains as if the
+    estimator added no delay (what the real-time commands once did).
+    """
+    import dataclasses
+
+    from app.device_tuning import estimator_gains
+    from app.realtime import parts
+    from app.registry import build_controller
+    from realtime.inprocess import VirtualClock, VirtualDevice
+    from realtime.loop import LoopConfig, run_loop
+    from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
+    from robots.prosthesis import realtime as command
+    from robots.prosthesis.experiment import leg_setup, pd_sdre_name
+
+    args = command.build_parser().parse_args(
+        ["--estimator", estimator, "--duration", str(duration)]
+    )
+    run = parts(command.spec_from_args(args))
+    law = run.law
+    if not estimator_delay:
+        gains = estimator_gains(run.robot, run.reference(0.0)[0], run.model, None)
+        setup = leg_setup(run.robot, run.reference, duration, tuning=gains.tuning)
+        setup = dataclasses.replace(setup, ilc_dt=run.model.period, defer_gain=True)
+        law = build_controller(pd_sdre_name(True), setup)
+    T = run.model.period
+    clock = VirtualClock()
+    device = VirtualDevice(
+        SimulatedBackend(SimulatedDeviceSpec(run.plant, run.plant_robot, run.model, run.x0)),
+        T,
+        clock,
+    )
+    return run_loop(
+        device,
+        law,
+        run.reference,
+        SafetySupervisor(run.robot, run.model),
+        LoopConfig(period=T, duration=duration, freeze_gc=False, cpu_latency=False),
+        estimator=run.estimator,
+        initial_state=run.x0,
+        clock=clock,
+    )
+
+
+def test_difference_estimator_runs_to_the_end_with_the_gains_its_delay_allows():
+    """The filtered difference in the loop: no trip with its gains; without, it diverges.
+
+    Its velocity lags ≈ 9 ms on the OSL-class device; gains designed for that delay keep
+    the loop's 45° margin and the run ends by its duration. The gains of a
+    delay-free estimator (ω ≈ 60 rad/s) have no margin left with that lag: the knee
+    oscillates past its velocity limit within a few tenths of a second and the supervisor
+    trips (rightly: the robot is diverging) — the failure the real-time commands had before
+    they designed the gains with the estimator's delay.
+    """
+    calm = _virtual_leg_run("difference", 2.0)
+    assert [t.rule for t in calm.trips] == ["end"] and calm.trips[0].tick == 2000
+    unstable = _virtual_leg_run("difference", 1.0, estimator_delay=False)
+    first = unstable.trips[0]
+    assert first.rule in (Rule.ESTIMATOR_DIVERGENCE, Rule.VELOCITY_LIMIT) and first.t < 0.5
