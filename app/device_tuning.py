@@ -24,6 +24,17 @@ caps:
 
 :func:`loop_margins` reports, per joint, ω, the crossover ω_c, the phase margin and the
 gain margin of L_i for a tuning on a device.
+
+**A lagging velocity estimate and trial-wise learning.** An estimator whose q̂̇ lags the
+truth by τ_v (the filtered difference: its ``delay``, 9.0 ms on the OSL-class device; the
+model-based filters predict to the present: 0) makes the derivative feedback act on
+ė ≈ (q̇ − ṙ) − τ_v q̈, so it carries a feedforward K_SD τ_v r̈ = 2 ζ ω τ_v · m r̈ of its own:
+38 % of the inertial feedforward at ω = 21 rad/s. Rule (27) of the ILC drives H towards the
+full D_d = M r̈ + C ṙ whatever the errors, so the total overshoots to ≈ 1.38 M r̈ as the
+trials go on, and the best trial is the one whose H is nearest (1 − 2 ζ ω τ_v) D_d — the
+second (H = 0.7 D_d) for the filtered difference, after which tracking gets worse and
+settles. :func:`lag_feedforward` gives the share per joint; the commands say it
+(:func:`lag_note`).
 """
 
 from __future__ import annotations
@@ -234,3 +245,33 @@ def estimator_gains(
     extra = added_delay(estimator)
     tuning = device_tuning(robot, q0, device, zeta=zeta, added_delay=extra)
     return EstimatorGains(tuning, loop_margins(tuning, device, extra), extra)
+
+
+def lag_feedforward(tuning: Tuning, estimator) -> np.ndarray:
+    """The inertial feedforward the derivative feedback adds on a lagging q̂̇, (n,) [-].
+
+    2 ζ ω_i τ_v per joint (module docstring), τ_v the estimator's ``delay`` (the lag of its
+    velocity estimate behind the truth [s]); 0 for an estimator without one (the
+    model-based filters predict across the device's delay) or none.
+    """
+    lag = float(getattr(estimator, "delay", 0.0)) if estimator is not None else 0.0
+    return 2.0 * tuning.zeta * np.asarray(tuning.omega, dtype=float) * lag
+
+
+def lag_note(tuning: Tuning, estimator, trials: int) -> str | None:
+    """One line on why trial-wise learning may track worse later, or None when it cannot.
+
+    Said when there are ≥ 2 trials and the lag's feedforward (:func:`lag_feedforward`) is
+    at least 5 % of the inertial one on some joint.
+    """
+    share = lag_feedforward(tuning, estimator)
+    if trials < 2 or share.size == 0 or share.max() < 0.05:
+        return None
+    return (
+        f"note: the {getattr(estimator, 'name', 'state')} estimator's velocity lags "
+        f"{1e3 * estimator.delay:.1f} ms, so the derivative feedback adds "
+        + ", ".join(f"{100 * x:.0f}" for x in share)
+        + " % of the inertial feedforward per joint (2 zeta omega lag); trial-wise learning "
+        "moves H towards the full D_d regardless, so a later trial can track worse than "
+        "an earlier one"
+    )

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from app.build import Experiment, build
+from app.device_tuning import lag_note
 from app.output import check_output_dir, check_output_file, json_text
 from app.result import ExperimentResult
 from app.spec import ExperimentSpec
@@ -138,6 +139,17 @@ def walk_lines(result: ExperimentResult, stride_line: Callable[[int, object], st
     return lines
 
 
+def learning_lag_note(experiment: Experiment) -> str | None:
+    """:func:`app.device_tuning.lag_note` for the trials of a learning law, else None."""
+    spec, definition = experiment.spec, experiment.definition
+    if spec.learning.walk is not None:
+        return None
+    if not definition.controllers.entry(experiment.controller_name).learns:
+        return None
+    trials = spec.learning.iterations or definition.default_iterations
+    return lag_note(experiment.tuning, experiment.estimator, trials)
+
+
 def run_command(args: argparse.Namespace, spec: ExperimentSpec, presenter: Presenter) -> int:
     """Build and run ``spec``, print what ``presenter`` says, write ``--out``, show; exit 0."""
     quiet = bool(getattr(args, "json", False))
@@ -149,6 +161,9 @@ def run_command(args: argparse.Namespace, spec: ExperimentSpec, presenter: Prese
     if not experiment.feasibility.within_limits:
         say("warning: the reference needs more effort than the limits allow; expect saturation")
     say(experiment.integrator.describe())
+    note = learning_lag_note(experiment)
+    if note is not None:
+        say(note)
     result = experiment.run(on_trial=lambda trial: say(presenter.curve_line(trial)))
     if result.walked:
         for line in walk_lines(result, presenter.stride_line):

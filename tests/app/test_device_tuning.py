@@ -10,7 +10,10 @@ import pytest
 from app.device_tuning import (
     PHASE_MARGIN,
     device_tuning,
+    estimator_gains,
     joint_margins,
+    lag_feedforward,
+    lag_note,
     loop_margins,
 )
 from app.tuning import default_tuning
@@ -76,6 +79,48 @@ def test_estimator_delay_softens_the_gains(leg):
     soft = device_tuning(leg, Q0, OSL, added_delay=extra)
     assert np.all(np.asarray(soft.omega) < np.asarray(device_tuning(leg, Q0, OSL).omega))
     assert np.all(loop_margins(soft, OSL, extra).phase_margin >= PHASE_MARGIN - 1e-6)
+
+
+@pytest.mark.parametrize("name", ["difference", "ekf", "sdre"])
+def test_real_time_commands_design_the_gains_with_the_estimators_delay(name):
+    """``robots.prosthesis.realtime`` and ``app.realtime``: the gains of estimator_gains.
+
+    Both real-time commands build their parts through :func:`app.build.build`, so the law
+    gets :func:`app.device_tuning.estimator_gains` for the estimator in the loop — for the
+    filtered difference the lower bandwidth its delay allows — with the offline runs.
+    """
+    from app.build import build
+    from app.cli import realtime as generic
+    from app.spec import RobotSpec
+    from robots.prosthesis import realtime as leg_command
+
+    leg_args = leg_command.build_parser().parse_args(["--estimator", name, "--duration", "1"])
+    ur5 = "tests/fixtures/urdf/ur5.urdf"
+    ur5_args = generic.build_parser().parse_args(
+        ["--urdf", ur5, "--reference", "auto", "--estimator", name, "--duration", "1"]
+    )
+    for spec in (
+        leg_command.spec_from_args(leg_args),
+        generic.spec_from_args(ur5_args, RobotSpec(urdf=ur5)),
+    ):
+        e = build(spec)
+        gains = estimator_gains(e.robot, e.reference(0.0)[0], e.device, e.estimator)
+        assert gains.added_delay == e.estimator.added_delay
+        np.testing.assert_array_equal(e.tuning.omega, gains.tuning.omega)
+        assert (name == "difference") == (gains.added_delay > 0.0)
+
+
+def test_lag_feedforward_and_its_note(leg):
+    """The difference's lagging velocity: 2 ζ ω τ_v per joint, said for ≥ 2 trials only."""
+    est = FilteredDifference(leg, OSL)
+    gains = estimator_gains(leg, Q0, OSL, est)
+    share = lag_feedforward(gains.tuning, est)
+    np.testing.assert_allclose(share, 2.0 * np.asarray(gains.tuning.omega) * est.delay)
+    assert np.all((share > 0.3) & (share < 0.45))  # 21 rad/s x 9.0 ms
+    assert "38, 38, 38 %" in lag_note(gains.tuning, est, 3)
+    assert lag_note(gains.tuning, est, 1) is None
+    ekf = estimator_gains(leg, Q0, OSL, None)
+    assert lag_note(ekf.tuning, None, 10) is None
 
 
 def test_human_gait_fits_the_belt(leg):
