@@ -16,14 +16,14 @@ D'Souza 1996), written for our model and device:
   CRBA and ``computeCoriolisMatrix`` at the estimate; G, the contact and friction are
   state-dependent inputs, not in A): the *algebraic* filter Riccati equation of the
   discrete pair Φ = I + A T, H = [I 0 0] (positions; also velocities with a velocity
-  sensor), P = Φ P Φᵀ − Φ P Hᵀ (H P Hᵀ + R)⁻¹ H P Φᵀ + Q, solved by scipy's
-  ``solve_discrete_are`` on the problem scaled by diag(√R_q, √R_q / T, σ_d), and
-  K = P Hᵀ (H P Hᵀ + R)⁻¹. Q and R follow the rules of :mod:`estimators.model`.
-* The equation is solved by the compiled structure-preserving doubling of
-  :func:`estimators.riccati.solve_dare_into` (≈ 50 µs for 9 states, where scipy's
-  ``solve_discrete_are`` takes ≈ 1 ms — a whole tick of a 1 kHz loop; the two agree to
-  rounding, ~1e-14 relative), and by scipy's solver only if the doubling has not
-  converged (counted in :attr:`SdreFilter.fallbacks`).
+  sensor), P = Φ P Φᵀ − Φ P Hᵀ (H P Hᵀ + R)⁻¹ H P Φᵀ + Q, solved on the problem scaled by
+  diag(√R_q, √R_q / T, σ_d), and K = P Hᵀ (H P Hᵀ + R)⁻¹. Q and R follow the rules of
+  :mod:`estimators.model`.
+* The equation is solved by the compiled structure-preserving doubling,
+  :func:`estimators.riccati.filter_prior_into` (the whole solve in one call, ≈ 80 µs for 9
+  states on the leg, where scipy's ``solve_discrete_are`` takes ≈ 1.2 ms — more than a
+  tick of a 1 kHz loop; the two agree to rounding, ~1e-14 relative), and by scipy's solver
+  only if the doubling has not converged (counted in :attr:`SdreFilter.fallbacks`).
 * Unlike the EKF the covariance is not propagated: P is the steady-state solution at the
   current estimate, re-solved every ``gain_hold`` ticks (default 10 ms) and held between,
   as the controller's Riccati gain is. Only while samples are missing or rejected is P
@@ -54,7 +54,7 @@ class SdreFilter(ModelFilter):
         gain_hold: Ticks between Riccati solves (≥ 1).
         solver: One of :data:`SOLVERS`: ``"doubling"``, or ``"scipy"`` for scipy's
             ``solve_discrete_are`` on every solve (the reference the doubling is measured
-            against: the same P to rounding, ≈ 20× the time).
+            against: the same P to rounding, ≈ 15× the time).
         **kwargs: As :class:`estimators.kalman.ModelFilter`.
 
     Attributes:
