@@ -46,6 +46,11 @@ from rbc.sdc import sdc_from_terms
 SOLVERS = ("doubling", "scipy")
 
 
+def _at(ready: tuple, q: np.ndarray, v: np.ndarray) -> bool:
+    """Whether a prepared (q, v, P) was solved at exactly the state (q, v)."""
+    return np.array_equal(ready[0], q) and np.array_equal(ready[1], v)
+
+
 class SdreFilter(ModelFilter):
     """SDRE filter of the module docstring.
 
@@ -59,6 +64,7 @@ class SdreFilter(ModelFilter):
 
     Attributes:
         solves: Riccati solves since :meth:`reset`.
+        on_path: Of them, those solved inside a correction, not ahead by :meth:`prepare`.
         fallbacks: Solves since :meth:`reset` for which the doubling did not converge and
             scipy's ``solve_discrete_are`` solved instead.
     """
@@ -81,6 +87,8 @@ class SdreFilter(ModelFilter):
         self.since = 0
         self.solves = 0
         self.fallbacks = 0
+        self.on_path = 0
+        self.ready: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # see prepare()
 
     def predict(self, u: np.ndarray) -> None:
         """Advance z by one tick under command u (n,); the gain ages by one tick.
@@ -107,10 +115,38 @@ class SdreFilter(ModelFilter):
         if self.P_open is not None:
             return self.P_open
         if self.P_ss is None or self.since >= self.gain_hold:
-            self.P_ss = self.solve()
+            n, ready = self.n, self.ready
+            self.ready = None
+            if ready is not None and _at(ready, self.z[:n], self.z[n : 2 * n]):
+                self.P_ss = ready[2]  # solved after the last write, at this very state
+            else:
+                self.P_ss = self.solve()
+                self.on_path += 1
             self.since = 0
             self.solves += 1
         return self.P_ss
+
+    def prepare(self) -> None:
+        """Solve the next correction's Riccati equation now, off the deadline's path.
+
+        The real-time loop calls this after each tick's write
+        (:meth:`realtime.stages.LoopTick.update`). When the next correction is due to
+        re-solve, the state it will solve at is already known: the tick after z under the
+        first pending command, which the estimate of this tick computed
+        (:meth:`estimators.kalman.ModelFilter.lookahead`) and the next prediction reuses,
+        array for array. P is solved there now and used by :meth:`prior` if the correction
+        does come at that state (the next sample one tick on, none missing), so the numbers
+        are those of a filter that solves in the tick, bit for bit; otherwise :meth:`prior`
+        solves as before (counted in :attr:`on_path`).
+        """
+        due = self.P_ss is None or self.since + 1 >= self.gain_hold
+        ahead, pending = self.ahead, self.pending
+        if not due or self.P_open is not None or ahead is None or not pending:
+            return
+        if pending[0] is not ahead[0] or self.ready is not None:
+            return
+        step = ahead[1]
+        self.ready = (step.q.copy(), step.v.copy(), self.solve_at(step.q, step.v))
 
     def replace_prior(self, P: np.ndarray) -> None:
         """Carry P on by propagation until a complete sample is accepted."""
@@ -126,14 +162,17 @@ class SdreFilter(ModelFilter):
             kernels.subtract_gain_into(P, K, index)
         self.P_open = P
 
-    def sdc_matrix(self) -> tuple[np.ndarray, np.ndarray]:
-        """A(z) of the SDC form at the estimate, (3n, 3n), and M⁻¹ (n, n).
+    def sdc_matrix(
+        self, q: np.ndarray | None = None, v: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A(z) of the SDC form at the estimate (or at (q, v)), (3n, 3n), and M⁻¹ (n, n).
 
         A = [[A₇, B₇], [0, 0]] with (A₇, B₇) equation (7)'s pair (:func:`rbc.sdc.sdc_from_terms`):
         d enters as the actuators do.
         """
         n = self.n
-        q, v = self.z[:n], self.z[n : 2 * n]
+        if q is None:
+            q, v = self.z[:n], self.z[n : 2 * n]
         terms = self.robot.terms(q, v)
         A7, B7 = sdc_from_terms(terms.M, terms.C)
         A = np.zeros((3 * n, 3 * n))
@@ -149,8 +188,13 @@ class SdreFilter(ModelFilter):
         ``solve_discrete_are`` on the same scaled problem (:meth:`scipy_solve`).
         """
         n = self.n
+        return self.solve_at(self.z[:n], self.z[n : 2 * n])
+
+    def solve_at(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`solve` at the state (q, v), each (n,) (P depends on z through them only)."""
+        n = self.n
         if self.solver == "doubling":
-            terms = self.robot.terms(self.z[:n], self.z[n : 2 * n])
+            terms = self.robot.terms(q, v)
             P = np.empty((3 * n, 3 * n))
             scale, gain = self.scaling()
             if (
@@ -161,7 +205,7 @@ class SdreFilter(ModelFilter):
             ):
                 return P
             self.fallbacks += 1
-        return self.scipy_solve()
+        return self.scipy_solve(q, v)
 
     def scaling(self) -> tuple[np.ndarray, np.ndarray]:
         """The scaled problem's D = (√R_q, √R_q / T, σ_d), (3n,), and diag(D Hᵀ R⁻¹ H D)."""
@@ -174,10 +218,10 @@ class SdreFilter(ModelFilter):
             gain[n : 2 * n] = D[n : 2 * n] ** 2 / self.R_v
         return D, gain
 
-    def scipy_solve(self) -> np.ndarray:
-        """The a-priori P by scipy's ``solve_discrete_are`` on the scaled problem, (3n, 3n)."""
+    def scipy_solve(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """P at (q, v) by scipy's ``solve_discrete_are`` on the scaled problem, (3n, 3n)."""
         n, T = self.n, self.T
-        A, M_inv = self.sdc_matrix()
+        A, M_inv = self.sdc_matrix(q, v)
         Phi = np.eye(3 * n) + A * T
         Q = process_noise(M_inv, T, self.white, self.bias, self.uncertainty.bias_time)
         D, gain = self.scaling()

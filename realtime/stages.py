@@ -307,13 +307,27 @@ class LoopTick:
         return u, out, (t, estimate.q, estimate.v, ref, out)
 
     def update(self, k: int, accepted: tuple | None, estimate: Estimate | None) -> None:
-        """The law's update after the write (off the deadline); a failure trips ``exception``.
+        """After the write (off the deadline): the law's update, the estimator's ``prepare``.
+
+        The law's update runs on an accepted tick; an estimator with a ``prepare`` method
+        (the SDRE filter: its next Riccati solve, :meth:`estimators.SdreFilter.prepare`)
+        has it called on every tick it stepped. A failure of either trips ``exception``.
 
         Args:
             k: The tick.
             accepted: (t, q̂, q̂̇, ref, output) of :meth:`command`, or None (no update).
             estimate: The tick's estimate (for the trip's record).
         """
+        prepare = getattr(self.estimator, "prepare", None)
+        if prepare is not None and estimate is not None:
+            try:
+                prepare()
+            except Exception as exc:  # as a failed estimate: stop safely, say why
+                t = k * self.supervisor.period if accepted is None else accepted[0]
+                self.supervisor.trip(
+                    k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}", estimate
+                )
+                return
         if accepted is None:
             return
         try:

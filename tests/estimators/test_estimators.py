@@ -176,6 +176,30 @@ def test_sdre_filter_beats_the_difference_and_solves_its_riccati_equation(leg, b
     assert np.max(np.abs(residual / np.outer(D, D))) <= 1e-8
 
 
+@pytest.mark.parametrize("faults", [False, True])
+def test_sdre_filter_prepared_off_the_path_gives_the_same_numbers(leg, belt, nominal_run, faults):
+    """``prepare()`` after every tick (as the real-time loop calls it): bit-for-bit estimates.
+
+    Every Riccati solve but the first then happens in ``prepare``, none inside a
+    correction, on the clean device; with dropped samples and a spike (P propagated, the
+    state not the one prepared for) the filter still gives the same numbers, solving in
+    the correction where it must.
+    """
+    device = OSL.with_(drop_rate=0.1, spikes=(Spike(2, 0.3, 100.0),), seed=3) if faults else OSL
+    plain = _estimate(SdreFilter(leg, device, belt), leg, device, nominal_run)
+    prepared = SdreFilter(leg, device, belt)
+    sensor = device.device(leg)
+    prepared.reset(0.0, nominal_run.X[0, :3], nominal_run.X[0, 3:])
+    for k, x in enumerate(nominal_run.X):
+        e = prepared.step(sensor.sample(k * T, x), nominal_run.U[k - 1] if k else np.zeros(3))
+        np.testing.assert_array_equal(e.q, plain.q[k])
+        np.testing.assert_array_equal(e.v, plain.v[k])
+        prepared.prepare()
+    if not faults:
+        assert prepared.solves >= TICKS // prepared.gain_hold - 1
+        assert prepared.on_path == 1  # the first correction, before any prepare
+
+
 @pytest.mark.parametrize("name", ["ekf", "sdre"])
 def test_faults_are_flagged_and_the_estimate_survives(name, leg, belt, nominal_run):
     """Drops (10 %), a 100-step spike, a 50 ms stuck encoder: all flagged, error bounded.
