@@ -12,11 +12,12 @@ costs more on estimated states: its warm start predicts them less well). The EKF
 filter variants run with the law's gain solved in the command, and with it deferred to
 ``update`` for the next tick (``defer_gain``, the real-time command's default); the SDRE
 filter also with scipy's ``solve_discrete_are`` for its own Riccati equation (``solver=
-"scipy"``) instead of the compiled doubling. The deadline's path is shown as its median, its
-99th percentile and its maximum: the SDRE filter solves its equation every tenth tick, so
-its cost is in the tail, not the median. Every number is per tick the least over the
-repeats (the replays do the same work), so a host that preempts some ticks in one replay
-does not make the tail; ``--repeats 5`` on a shared machine.
+"scipy"``) instead of the compiled doubling, and with its solve prepared after the update
+(:meth:`estimators.SdreFilter.prepare`, as the real-time loop runs it). The deadline's
+path is shown as its median, its 99th percentile and its maximum: the SDRE filter solves
+its equation every tenth tick, so its cost is in the tail, not the median. Every number is
+per tick the least over the repeats (the replays do the same work), so a host that preempts
+some ticks in one replay does not make the tail; ``--repeats 5`` on a shared machine.
 """
 
 from __future__ import annotations
@@ -76,17 +77,18 @@ def main() -> None:
     refs = [ReferenceSample(r[k], rd[k], rdd[k]) for k in range(count)]
     sensor = OSL.device(robot)
     samples = [sensor.sample(run.t[k], np.concatenate([run.q[k], run.v[k]])) for k in range(count)]
-    variants = {"ideal state (law only)": (None, law)}
+    variants = {"ideal state (law only)": (None, law, False)}
     for name in ("difference", "ekf", "sdre"):
-        variants[f"{name} + law"] = (name, law)
-    variants["sdre(scipy) + law"] = ("sdre-scipy", law)
-    variants["ekf + law, gain deferred"] = ("ekf", deferred)
-    variants["sdre + law, gain deferred"] = ("sdre", deferred)
-    variants["sdre(scipy) + law, deferred"] = ("sdre-scipy", deferred)
+        variants[f"{name} + law"] = (name, law, False)
+    variants["sdre(scipy) + law"] = ("sdre-scipy", law, False)
+    variants["ekf + law, gain deferred"] = ("ekf", deferred, False)
+    variants["sdre + law, gain deferred"] = ("sdre", deferred, False)
+    variants["sdre(scipy) + law, deferred"] = ("sdre-scipy", deferred, False)
+    variants["sdre prepared + law deferred"] = ("sdre", deferred, True)
     best: dict[str, np.ndarray] = {}  # (3, ticks): whole, estimator, deadline's path
     newton: dict[str, float] = {}
     for _ in range(args.repeats):
-        for label, (name, ctrl) in variants.items():
+        for label, (name, ctrl, prepare) in variants.items():
             ctrl.reset()
             est = _estimator(name, robot)
             if est is not None:
@@ -104,6 +106,8 @@ def main() -> None:
                 out = ctrl.command(run.t[k], q, v, refs[k])
                 times[2, k] = time.perf_counter() - start
                 ctrl.update(run.t[k], q, v, refs[k], out)
+                if prepare:  # as the real-time loop: after the write, with the update
+                    est.prepare()
                 times[0, k] = time.perf_counter() - start
             times *= 1e6
             newton[label] = ctrl.gain.newton_steps / count
