@@ -247,13 +247,16 @@ def estimator_gains(
     return EstimatorGains(tuning, loop_margins(tuning, device, extra), extra)
 
 
-def lag_feedforward(tuning: Tuning, estimator) -> np.ndarray:
+def lag_feedforward(tuning: Tuning, estimator) -> np.ndarray | None:
     """The inertial feedforward the derivative feedback adds on a lagging q̂̇, (n,) [-].
 
     2 ζ ω_i τ_v per joint (module docstring), τ_v the estimator's ``delay`` (the lag of its
     velocity estimate behind the truth [s]); 0 for an estimator without one (the
-    model-based filters predict across the device's delay) or none.
+    model-based filters predict across the device's delay) or none. None for stated gains
+    (Table 2's), which record no ω and ζ.
     """
+    if tuning.omega is None or tuning.zeta is None:
+        return None
     lag = float(getattr(estimator, "delay", 0.0)) if estimator is not None else 0.0
     return 2.0 * tuning.zeta * np.asarray(tuning.omega, dtype=float) * lag
 
@@ -265,7 +268,7 @@ def lag_note(tuning: Tuning, estimator, trials: int) -> str | None:
     at least 5 % of the inertial one on some joint.
     """
     share = lag_feedforward(tuning, estimator)
-    if trials < 2 or share.size == 0 or share.max() < 0.05:
+    if trials < 2 or share is None or share.size == 0 or share.max() < 0.05:
         return None
     return (
         f"note: the {getattr(estimator, 'name', 'state')} estimator's velocity lags "

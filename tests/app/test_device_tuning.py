@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -121,6 +122,8 @@ def test_lag_feedforward_and_its_note(leg):
     assert lag_note(gains.tuning, est, 1) is None
     ekf = estimator_gains(leg, Q0, OSL, None)
     assert lag_note(ekf.tuning, None, 10) is None
+    stated = dataclasses.replace(gains.tuning, omega=None, zeta=None)  # as Table 2's
+    assert lag_feedforward(stated, est) is None and lag_note(stated, est, 10) is None
 
 
 def test_human_gait_fits_the_belt(leg):
