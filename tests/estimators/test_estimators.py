@@ -176,6 +176,30 @@ def test_sdre_filter_beats_the_difference_and_solves_its_riccati_equation(leg, b
     assert np.max(np.abs(residual / np.outer(D, D))) <= 1e-8
 
 
+@pytest.mark.parametrize("faults", [False, True])
+def test_sdre_filter_prepared_off_the_path_gives_the_same_numbers(leg, belt, nominal_run, faults):
+    """``prepare()`` after every tick (as the real-time loop calls it): bit-for-bit estimates.
+
+    Every Riccati solve but the first then happens in ``prepare``, none inside a
+    correction, on the clean device; with dropped samples and a spike (P propagated, the
+    state not the one prepared for) the filter still gives the same numbers, solving in
+    the correction where it must.
+    """
+    device = OSL.with_(drop_rate=0.1, spikes=(Spike(2, 0.3, 100.0),), seed=3) if faults else OSL
+    plain = _estimate(SdreFilter(leg, device, belt), leg, device, nominal_run)
+    prepared = SdreFilter(leg, device, belt)
+    sensor = device.device(leg)
+    prepared.reset(0.0, nominal_run.X[0, :3], nominal_run.X[0, 3:])
+    for k, x in enumerate(nominal_run.X):
+        e = prepared.step(sensor.sample(k * T, x), nominal_run.U[k - 1] if k else np.zeros(3))
+        np.testing.assert_array_equal(e.q, plain.q[k])
+        np.testing.assert_array_equal(e.v, plain.v[k])
+        prepared.prepare()
+    if not faults:
+        assert prepared.solves >= TICKS // prepared.gain_hold - 1
+        assert prepared.on_path == 1  # the first correction, before any prepare
+
+
 @pytest.mark.parametrize("name", ["ekf", "sdre"])
 def test_faults_are_flagged_and_the_estimate_survives(name, leg, belt, nominal_run):
     """Drops (10 %), a 100-step spike, a 50 ms stuck encoder: all flagged, error bounded.
@@ -231,6 +255,33 @@ def test_filtered_difference_rejects_an_implausible_jump(leg):
     jump = Measurement(T, np.array([0.0, 0.5, 0.0]), None, np.ones(3, bool))  # 500 rad/s
     e = est.step(jump, np.zeros(3))
     assert e.flagged == 1 and e.q[1] == 0.0
+
+
+def test_filtered_difference_reacquires_a_fast_joint_after_missing_samples(leg):
+    """A joint near its velocity limit loses 5 samples: re-acquired at once, its speed right.
+
+    The first sample after the gap is 6 ticks of motion from the last accepted one: more
+    than one tick's plausible step, but within 6 ticks' worth, so it is accepted (not a
+    spike), differenced over the 6 ticks, and nothing is flagged afterwards; a one-sample
+    spike in the same motion is still rejected and the next sample accepted.
+    """
+    est = FilteredDifference(leg, OSL)
+    speed = 0.9 * np.asarray(leg.model.velocityLimit, dtype=float)  # (3,) [m/s, rad/s]
+    est.reset(0.0, np.zeros(3), speed)
+    ones, gap = np.ones(3, bool), np.array([True, True, False])
+    flagged = []
+    for k in range(40):
+        q = speed * k * T
+        if k == 30:
+            q = q + np.array([0.0, 0.0, 0.5])  # a spike on the knee
+        valid = gap if 10 <= k < 15 else ones
+        e = est.step(Measurement(k * T, q, None, valid), np.zeros(3))
+        flagged.append(e.flagged)
+        if k == 15:
+            np.testing.assert_allclose(est.v_raw, speed, rtol=1e-9)
+    assert flagged[10:15] == [1] * 5 and flagged[15:30] == [0] * 15
+    assert flagged[30] == 1 and flagged[31:] == [0] * 9
+    np.testing.assert_allclose(e.q, speed * 39 * T, rtol=1e-12)
 
 
 @pytest.mark.parametrize("order", [1, 2, 3, 4])
