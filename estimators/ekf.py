@@ -24,6 +24,7 @@ class RigidBodyEkf(ModelFilter):
 
     name = "ekf"
     linearise = True
+    predicts_ahead = True
 
     def predict(self, u: np.ndarray) -> None:
         """Advance z and P by one tick under command u (n,)."""

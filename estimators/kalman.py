@@ -14,6 +14,15 @@ flagged (dropped samples repaired by prediction, spikes and a stuck encoder reje
 Subclasses say how P and the gain are obtained (:class:`estimators.ekf.RigidBodyEkf`:
 propagated covariance on the Jacobian; :class:`estimators.sdre.SdreFilter`:
 state-dependent algebraic Riccati equation).
+
+**Predicting ahead.** The next :meth:`ModelFilter.step`'s first prediction (z and its
+covariance one tick on under the oldest pending command) depends on nothing the next
+sample brings. :meth:`ModelFilter.prepare` runs it at once — a real-time loop calls it
+after writing the tick's command, off the deadline's path — and the next step then only
+corrects and carries on. The numbers are those of the step without it, bit for bit: the
+same operations on the same operands, earlier (``tests/estimators/test_predict_ahead.py``
+checks it tick by tick, with stale and dropped samples). Filters opt in with
+:attr:`ModelFilter.predicts_ahead`.
 """
 
 from __future__ import annotations
@@ -59,6 +68,9 @@ class ModelFilter(abc.ABC):
     #: Whether :meth:`lookahead` also linearises (the EKF's prediction needs F).
     linearise = False
 
+    #: Whether :meth:`prepare` predicts the next tick ahead (see the module docstring).
+    predicts_ahead = False
+
     def __init__(
         self,
         robot: RobotModel,
@@ -96,6 +108,7 @@ class ModelFilter(abc.ABC):
         self.t0 = float(t0)
         self.tick = 0  # step() calls so far
         self.filter_tick = 0  # the tick the state z refers to
+        self.ahead_ticks = 0  # 1: z is already the prior of filter_tick (prepare)
         self.pending: list[np.ndarray] = []  # commands of the ticks after filter_tick
         self.z = np.concatenate([q0, v0, np.zeros(n)]).astype(float)
         self.z_parts = (self.z[:n], self.z[n : 2 * n], self.z[2 * n :])  # views: q, q̇, d
@@ -121,27 +134,48 @@ class ModelFilter(abc.ABC):
             self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
         m_tick = round((measurement.t - self.t0) / self.T)
         flagged = 0
-        if m_tick >= self.filter_tick and (m_tick > self.filter_tick or self.tick == 0):
+        last = self.filter_tick - self.ahead_ticks  # the tick of the last correction
+        if m_tick >= last and (m_tick > last or self.tick == 0):
             while self.filter_tick < m_tick and self.pending:
                 self.predict(self.pending.pop(0))
                 self.filter_tick += 1
+            self.ahead_ticks = 0
             flagged = self.correct(measurement)
         q, v = self.carried()
         self.tick += 1
         self.flagged_total += flagged
         return Estimate(q, v, flagged)
 
+    def prepare(self) -> None:
+        """Run the next step's first prediction now (module docstring); idempotent.
+
+        Nothing is done for a filter that does not :attr:`predict ahead <predicts_ahead>`,
+        with no command pending, or when it was done since the last correction.
+        """
+        if self.predicts_ahead and not self.ahead_ticks and self.pending:
+            self.predict(self.pending.pop(0))
+            self.filter_tick += 1
+            self.ahead_ticks = 1
+
     # ---------------------------------------------------------------- machinery
     def carried(self) -> tuple[np.ndarray, np.ndarray]:
-        """The filter's state carried over the pending ticks to the present, each (n,)."""
+        """The filter's state carried over the pending ticks to the present, each (n,).
+
+        The tick after the last correction is :meth:`lookahead`'s (the next prediction's,
+        F included); the later ones are integrated without F. After :meth:`prepare` that
+        first tick is already in z (its prior), so every pending tick is a later one.
+        """
         pending = self.pending
         if not pending:
             return self.z_parts[0].copy(), self.z_parts[1].copy()
-        first = self.lookahead(pending[0])
-        q, v = first.q, first.v
-        if len(pending) > 1:
-            tau, d, limit = first.tau, self.z_parts[2], self.actuator.limit
-            for u in pending[1:]:
+        if self.ahead_ticks:
+            q, v, tau, later = self.z_parts[0], self.z_parts[1], self.actuator.tau, pending
+        else:
+            first = self.lookahead(pending[0])
+            q, v, tau, later = first.q, first.v, first.tau, pending[1:]
+        if later:
+            d, limit = self.z_parts[2], self.actuator.limit
+            for u in later:
                 q, v, tau = self.dynamics.lookahead(q, v, d, saturate(u, limit), tau, False)[:3]
         return q.copy(), v.copy()
 

@@ -36,8 +36,9 @@ loop runs ticks 1, 2, …; each, in order:
    gain — the real-time commands' default, ``defer_gain`` — solves its Riccati equation
    there for the next tick; a failure there trips
    ``exception`` as a failed command does — the tick's row then shows the law's command,
-   which was sent, with the supervisor tripped), the row goes to the flight log, the state
-   to the viewer's tap. The tick's compute time (sample in hand → command sent) therefore
+   which was sent, with the supervisor tripped), then the estimator's prediction for the
+   next tick (``prepare``: :mod:`estimators.kalman`), the row goes to the flight log, the
+   state to the viewer's tap. The tick's compute time (sample in hand → command sent) therefore
    leaves the update out.
 
 **The late-tick rule.** A tick whose sample is not
@@ -469,6 +470,7 @@ class _Scheduler:
         sent_ns = self.now_ns()
         missed = sent_ns > self.start + k * self.T_ns
         parts.update(k, accepted, estimate)  # after the write: off the deadline's path
+        parts.prepare(k, t, estimate)  # the estimator's next prediction, likewise
         times = TickTimes(release, wake, sample_ns, estimate_ns, command_ns, sent_ns)
         flags = self.flags(k, reading, times, late, missed, skipped)
         self.outputs.tick(k, t, times, flags, reading, estimate, u, out)

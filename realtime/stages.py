@@ -200,6 +200,7 @@ class LoopTick:
         self.supervisor = supervisor
         self.grid = grid
         self.last = grid.r.shape[0] - 1
+        self.ahead = getattr(estimator, "prepare", None)  # its work that can wait
 
     def start(self, first: DeviceReading, q0: np.ndarray, v0: np.ndarray, T: float):
         """Warm up, reset law, estimator and supervisor, and compute tick 0's command.
@@ -305,6 +306,18 @@ class LoopTick:
         if u is None:
             return None, out, None
         return u, out, (t, estimate.q, estimate.v, ref, out)
+
+    def prepare(self, k: int, t: float, estimate: Estimate | None) -> None:
+        """After the write: the estimator's work for the next tick that can wait (``prepare``).
+
+        Only after a tick whose estimate was made; a failure trips ``exception``.
+        """
+        if self.ahead is None or estimate is None:
+            return
+        try:
+            self.ahead()
+        except Exception as exc:  # as a failed estimate: stop safely, say why
+            self.supervisor.trip(k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}")
 
     def update(self, k: int, accepted: tuple | None, estimate: Estimate | None) -> None:
         """The law's update after the write (off the deadline); a failure trips ``exception``.
