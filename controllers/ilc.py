@@ -16,10 +16,23 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from rbc.exceptions import ParameterError, StateShapeError
+from rbc.jit import F8, IN_MATRIX, VECTOR, jit
 from rbc.model import RobotModel
+
+
+@jit(VECTOR(IN_MATRIX, numba.intp, F8))
+def interpolate_row(H, k, w):  # pragma: no cover - compiled
+    """(1 − w) H[k] + w H[k + 1], a new (n,) array: numpy's elementwise operations, in one call."""
+    n = H.shape[1]
+    out = np.empty(n)
+    a = 1.0 - w
+    for j in range(n):
+        out[j] = a * H[k, j] + w * H[k + 1, j]
+    return out
 
 
 def desired_dynamics(
@@ -125,6 +138,8 @@ class IterativeLearning:
         if k >= times.size - 1:
             return H[-1].copy()
         w = x - k if self._uniform else (t - times[k]) / (times[k + 1] - times[k])
+        if H.ndim == 2:
+            return interpolate_row(H, k, w)
         return (1.0 - w) * H[k] + w * H[k + 1]
 
     def observe(self, t, q, v, ref, out) -> None:

@@ -12,7 +12,7 @@ import math
 import numba
 import numpy as np
 
-from controllers.sdre import RiccatiController
+from controllers.sdre import RiccatiController, linear_feedback_into
 from rbc.dense import add_symmetrised_into
 from rbc.jit import F8, IN_MATRIX, IN_STACK, MATRIX, STACK, jit
 
@@ -131,13 +131,17 @@ class PdSdre(RiccatiController):
         isotropic = np.array_equal(R_inv, diag * np.eye(robot.n))
         self._r_inv = diag if isotropic else R_inv  # a float selects the cheaper form
 
+    linear_feedback = True
+
     def gains(self, M_inv: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """K_SP, K_SD at a state, each (n, n) (or (B, n, n) for a batch)."""
         return pd_gains(K, M_inv, self._r_inv)
 
     def feedback(self, e, e_dot, M_inv, K):
-        """−K_SP e − K_SD ė, shape (n,) (or (B, n))."""
+        """−K_SP e − K_SD ė, shape (n,) (:func:`~controllers.sdre.linear_feedback_into`) or (B, n)."""
         K_SP, K_SD = self.cached(M_inv, K, self.gains)
         if e.ndim == 1:
-            return -(K_SP @ e + K_SD @ e_dot)
+            out = np.empty(e.shape[0])
+            linear_feedback_into(out, e, e_dot, K_SP, K_SD)
+            return out
         return -(matvec(K_SP, e) + matvec(K_SD, e_dot))

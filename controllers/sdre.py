@@ -9,16 +9,17 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from scipy.linalg import lapack
 
-from controllers.base import Controller, LearningLaw, ReferenceSample, same_point
+from controllers.base import Controller, LearningLaw, ReferenceSample, assemble, same_point
 from controllers.compensation import ModelCompensation
 from controllers.riccati import CareSolution, CareSolver
-from controllers.sliding_mode import SlidingMode
+from controllers.sliding_mode import SlidingMode, sliding_term_into
 from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError, RiccatiError
-from rbc.jit import IN_VECTOR, VECTOR, jit
+from rbc.jit import IN_VECTOR, MATRIX, VECTOR, jit
 from rbc.model import DynamicsTerms, RobotModel
 from rbc.sdc import sdc_buffers, sdc_pair
 from rbc.validation import spd_matrix
@@ -68,6 +69,59 @@ def _quartic(*h: np.ndarray) -> np.ndarray:
 
 #: ``tuple.__new__``: builds a NamedTuple without its Python-level ``__new__`` (per tick).
 _new = tuple.__new__
+
+#: A C-contiguous matrix, only read (BLAS's operand in :func:`linear_feedback_into`).
+_IN_C_MATRIX = numba.types.Array(numba.float64, 2, "C", readonly=True)
+_IN_C_VECTOR = numba.types.Array(numba.float64, 1, "C", readonly=True)
+
+
+@jit(numba.void(VECTOR, _IN_C_VECTOR, _IN_C_VECTOR, _IN_C_MATRIX, _IN_C_MATRIX))
+def linear_feedback_into(out, e, e_dot, A, B):  # pragma: no cover - compiled
+    """−(A e + B ė), (n,), written into ``out``: the SDRE laws' feedback of one state.
+
+    The products are BLAS's (``np.dot``), as numpy's ``A @ e``: the same numbers.
+
+    Args:
+        out: Output, (n,) [N or N m].
+        e: q − r, (n,).
+        e_dot: q̇ − ṙ, (n,).
+        A: Gain on e, (n, n) (K_SP, or K_p).
+        B: Gain on ė, (n, n) (K_SD, or K_d).
+    """
+    a = np.dot(A, e)
+    b = np.dot(B, e_dot)
+    for i in range(out.shape[0]):
+        out[i] = -(a[i] + b[i])
+
+
+@jit(
+    numba.void(
+        MATRIX, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, _IN_C_MATRIX, _IN_C_MATRIX,
+        IN_VECTOR, IN_VECTOR, IN_VECTOR,
+    )
+)  # fmt: skip
+def feedback_parts_into(
+    out, q, v, r, rd, A, B, gamma, phi, neg_k_d
+):  # pragma: no cover - compiled
+    """The feedback and robust parts of one state in one call, into ``out`` (2, n).
+
+    Row 0: :func:`linear_feedback_into` of e = q − r, ė = q̇ − ṙ; row 1: the sliding
+    mode's :func:`~controllers.sliding_mode.sliding_term_into` (left alone when ``gamma``
+    is empty: no sliding mode).
+    """
+    n = q.shape[0]
+    e = np.empty(n)
+    e_dot = np.empty(n)
+    for i in range(n):
+        e[i] = q[i] - r[i]
+        e_dot[i] = v[i] - rd[i]
+    linear_feedback_into(out[0], e, e_dot, A, B)
+    if gamma.shape[0]:
+        sliding_term_into(out[1], e, e_dot, gamma, phi, neg_k_d)
+
+
+#: An empty vector: no sliding mode in :func:`feedback_parts_into`.
+_NONE = np.empty(0)
 
 
 class GainSolve(NamedTuple):
@@ -319,6 +373,12 @@ class RiccatiController(Controller):
         self.gain_hold = int(gain_hold)
         self.defer_gain = bool(defer_gain)
         self._gain_cache: tuple[np.ndarray, np.ndarray, tuple] | None = None
+        # parts reads only G and R of the terms once a gain is held (see command)
+        self._light = (
+            type(self).parts is RiccatiController.parts
+            and type(self).model_terms is Controller.model_terms
+            and type(self.compensation) is ModelCompensation
+        )
         self._reset_hold()
 
     def _reset_hold(self) -> None:
@@ -343,6 +403,9 @@ class RiccatiController(Controller):
         """Let the learning law learn from the whole trial (the ILC rule (27))."""
         if self.learning is not None:
             self.learning.end_trial()
+
+    #: Whether :meth:`feedback` is −(A e + B ė) with (A, B) = :meth:`gains` (cached).
+    linear_feedback = False
 
     def feedback(
         self, e: np.ndarray, e_dot: np.ndarray, M_inv: np.ndarray, K: np.ndarray
@@ -374,7 +437,7 @@ class RiccatiController(Controller):
         model terms) for :meth:`update` at the same state.
         """
         if self._held is not None and (self.defer_gain or self._age < self.gain_hold):
-            if self.defer_gain:
+            if self.defer_gain and terms.M is not None:
                 self._terms = (q, v, terms)  # for update's solve at this state
             return self._held
         return self._solve(q, v, terms)
@@ -406,13 +469,44 @@ class RiccatiController(Controller):
         if self.learning is not None:
             self.learning.observe(t, q, v, ref, out)
 
+    def command(self, t: float, q: np.ndarray, v: np.ndarray, ref: ReferenceSample):
+        """The saturated command with its parts; pure.
+
+        With ``defer_gain`` and a gain held from the last :meth:`update`, the command needs
+        of the model terms only G and R (u_add): M and C — the next solve's — are left to
+        :meth:`update`, after a real-time loop's write. The numbers are the same (the terms
+        at one state do not depend on which of them are computed).
+        """
+        if self.defer_gain and self._held is not None and self._light and q.ndim == 1:
+            robot = self.robot
+            terms = _new(DynamicsTerms, (None, None, robot.gravity(q), robot.joint_friction(v)))
+            return assemble(*self.parts(t, q, v, ref, terms), self.effort_limit)
+        return super().command(t, q, v, ref)
+
     def parts(self, t, q, v, ref: ReferenceSample, terms: DynamicsTerms):
-        """Feedback from K(x), sliding mode, learned feedforward and u_add; pure."""
-        e = q - ref.r
-        e_dot = v - ref.rd
+        """Feedback from K(x), sliding mode, learned feedforward and u_add; pure.
+
+        For one state of a law whose feedback is linear in (e, ė) (:attr:`linear_feedback`)
+        the feedback and the sliding mode are one compiled call
+        (:func:`feedback_parts_into`), with the numbers of the separate ones.
+        """
         M_inv, K = self.riccati(q, v, terms)
-        feedback = self.feedback(e, e_dot, M_inv, K)
-        robust = self._zero if self.sliding_mode is None else self.sliding_mode.term(e, e_dot)
+        smc = self.sliding_mode
+        if self.linear_feedback and q.ndim == 1 and (smc is None or type(smc) is SlidingMode):
+            A, B = self.cached(M_inv, K, self.gains)
+            out = np.empty((2, q.shape[0]))
+            if smc is None:
+                feedback_parts_into(out, q, v, ref.r, ref.rd, A, B, _NONE, _NONE, _NONE)
+            else:
+                feedback_parts_into(
+                    out, q, v, ref.r, ref.rd, A, B, smc.gamma, smc.phi, smc.neg_k_d
+                )
+            feedback, robust = out[0], (self._zero if smc is None else out[1])
+        else:
+            e = q - ref.r
+            e_dot = v - ref.rd
+            feedback = self.feedback(e, e_dot, M_inv, K)
+            robust = self._zero if smc is None else smc.term(e, e_dot)
         learning = self._zero if self.learning is None else self.learning.feedforward(t, q, v, ref)
         return feedback, robust, learning, self.compensation(q, terms)
 
@@ -441,11 +535,15 @@ class Sdre(RiccatiController):
     The arguments are those of :class:`RiccatiController`.
     """
 
+    linear_feedback = True
+
     def gains(self, M_inv, K):
         """K_p, K_d = R⁻¹BᵀK at a state (:func:`sdre_gains`), each (n, n)."""
         return sdre_gains(K, M_inv, self.gain.R_inv)
 
     def feedback(self, e, e_dot, M_inv, K):
-        """−R⁻¹ M⁻¹ (K12ᵀ e + K22 ė), i.e. −R⁻¹BᵀK[e; ė]."""
+        """−R⁻¹ M⁻¹ (K12ᵀ e + K22 ė), i.e. −R⁻¹BᵀK[e; ė] (:func:`linear_feedback_into`)."""
         K_p, K_d = self.cached(M_inv, K, self.gains)
-        return -(K_p @ e + K_d @ e_dot)
+        out = np.empty(e.shape[0])
+        linear_feedback_into(out, e, e_dot, K_p, K_d)
+        return out
