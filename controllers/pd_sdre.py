@@ -138,7 +138,7 @@ class PdSdre(RiccatiController):
         return pd_gains(K, M_inv, self._r_inv)
 
     def feedback(self, e, e_dot, M_inv, K):
-        """−K_SP e − K_SD ė, shape (n,) (:func:`~controllers.sdre.linear_feedback_into`) or (B, n)."""
+        """−K_SP e − K_SD ė, shape (n,) (compiled: ``linear_feedback_into``) or (B, n)."""
         K_SP, K_SD = self.cached(M_inv, K, self.gains)
         if e.ndim == 1:
             out = np.empty(e.shape[0])

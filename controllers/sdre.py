@@ -100,9 +100,7 @@ def linear_feedback_into(out, e, e_dot, A, B):  # pragma: no cover - compiled
         IN_VECTOR, IN_VECTOR, IN_VECTOR,
     )
 )  # fmt: skip
-def feedback_parts_into(
-    out, q, v, r, rd, A, B, gamma, phi, neg_k_d
-):  # pragma: no cover - compiled
+def feedback_parts_into(out, q, v, r, rd, A, B, gamma, phi, neg_k_d):  # pragma: no cover
     """The feedback and robust parts of one state in one call, into ``out`` (2, n).
 
     Row 0: :func:`linear_feedback_into` of e = q − r, ė = q̇ − ṙ; row 1: the sliding
@@ -495,12 +493,8 @@ class RiccatiController(Controller):
         if self.linear_feedback and q.ndim == 1 and (smc is None or type(smc) is SlidingMode):
             A, B = self.cached(M_inv, K, self.gains)
             out = np.empty((2, q.shape[0]))
-            if smc is None:
-                feedback_parts_into(out, q, v, ref.r, ref.rd, A, B, _NONE, _NONE, _NONE)
-            else:
-                feedback_parts_into(
-                    out, q, v, ref.r, ref.rd, A, B, smc.gamma, smc.phi, smc.neg_k_d
-                )
+            sliding = (_NONE,) * 3 if smc is None else (smc.gamma, smc.phi, smc.neg_k_d)
+            feedback_parts_into(out, q, v, ref.r, ref.rd, A, B, *sliding)
             feedback, robust = out[0], (self._zero if smc is None else out[1])
         else:
             e = q - ref.r

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from app.trials import CONTROL_PERIOD, run_trials
+from controllers.ilc import IterativeLearning
 from controllers.pd_sdre import PdSdre, pd_gains
 from controllers.riccati import solve_care
-from controllers.sdre import RiccatiGain, inverse_spd
+from controllers.sdre import RiccatiGain, Sdre, inverse_spd
+from controllers.sliding_mode import SlidingMode
 from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError
 from rbc.simulation import RigidBodyPlant
@@ -211,3 +213,53 @@ def test_extrapolated_warm_start_needs_one_newton_step_and_matches_cold_solves()
             assert_close(X, cold, 1e-9, f"X at tick {k}")
     assert gain.recoveries == 0
     assert gain.newton_steps / (gain.solves - 1) < 1.2
+
+
+@pytest.mark.parametrize("law_class", [PdSdre, Sdre])
+@pytest.mark.parametrize("defer", [False, True])
+def test_compiled_parts_are_the_numpy_formulas_bit_for_bit(law_class, defer):
+    """One state's command, compiled and (deferred) without M or C, is numpy's formulas.
+
+    The feedback and the sliding mode are one compiled call, the ILC's interpolation
+    another, and a deferred gain's command computes no M or C; bit for bit:
+    Feedback −(A e + B ė) with the gains of the solution the command used, the sliding
+    mode −K_d sat(Φ⁻¹(ė + Γ e)), the learned (1 − w) H[k] + w H[k + 1] (a random H, so the
+    interpolation is not of zeros), u_add = G + R + T_e from the full model terms, and the
+    saturated sum.
+    """
+    rng = np.random.default_rng(11)
+    robot = leg()
+    contact = PlaneContact(robot, "foot", -NOMINAL.S_z, NOMINAL.k_b, NOMINAL.beta)
+    smc = SlidingMode(3, [20.0, 15.0, 10.0], [300.0, 40.0, 20.0], [0.05, 0.2, 0.3])
+    times = np.linspace(0.0, 0.1, 101)
+    learning = IterativeLearning(times, rng.normal(0.0, 50.0, (101, 3)))
+    learning.H = rng.normal(0.0, 50.0, (101, 3))
+    law = law_class(
+        robot, np.asarray(TABLE2.Q), np.asarray(TABLE2.R), contact=contact,
+        sliding_mode=smc, learning=learning, defer_gain=defer,
+    )  # fmt: skip
+    q, v = random_leg_states(rng, 40)
+    used = None  # (M⁻¹, K) the command's gain comes from
+    for k in range(q.shape[0]):
+        t = 7.3e-4 * k
+        ref = ReferenceSample(q[k] + rng.normal(0, 0.02, 3), v[k] + rng.normal(0, 0.3, 3), 0 * q[k])
+        out = law.command(t, q[k], v[k], ref)
+        if not defer or k == 0:
+            used = law._memo[2], law._memo[3].X  # the solve the command made
+        A, B = law.gains(*used)
+        e, e_dot = q[k] - ref.r, v[k] - ref.rd
+        np.testing.assert_array_equal(out.feedback, -(A @ e + B @ e_dot))
+        ratio = (e_dot + smc.gamma * e) / smc.phi
+        np.testing.assert_array_equal(out.robust, np.clip(ratio, -1.0, 1.0) * -smc.k_d)
+        x = t / (times[1] - times[0])
+        i, w = int(x), x - int(x)
+        np.testing.assert_array_equal(out.learning, (1 - w) * learning.H[i] + w * learning.H[i + 1])
+        terms = robot.terms(q[k], v[k])
+        u_add = terms.g + terms.friction - contact.generalized_force(q[k])
+        np.testing.assert_array_equal(out.compensation, u_add)
+        total = out.feedback + out.robust + out.learning + out.compensation
+        np.testing.assert_array_equal(out.unsaturated, total)
+        np.testing.assert_array_equal(out.u, np.clip(total, -law.effort_limit, law.effort_limit))
+        law.update(t, q[k], v[k], ref, out)
+        if defer:  # the next command's gain: the solve update made at this state
+            used = inverse_spd(terms.M), law.gain.X

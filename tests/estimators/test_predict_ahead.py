@@ -31,9 +31,11 @@ def leg():
 
 
 def _ticks(robot, device, seed, stale=0.08):
-    """(measurement, command in force) per tick: the reference through the device, a
-    fraction ``stale`` of the ticks without a new sample (the last one again, so the next
-    new one comes after a gap), the commands its inverse dynamics plus noise."""
+    """(measurement, command in force) per tick, from the reference through the device.
+
+    A fraction ``stale`` of the ticks get no new sample (the last one again, so the next
+    new one comes after a gap); the commands are its inverse dynamics plus noise.
+    """
     rng = np.random.default_rng(seed)
     t = np.arange(TICKS) * T
     r, rd, rdd = blended_reference(strides=1).evaluate(t)
