@@ -33,7 +33,12 @@ from rbc.simulation import Plant
 from realtime.bridge import start_osl_bridge
 from realtime.loop import LoopConfig
 from realtime.session import SessionResult, run_session
-from realtime.sim_device import DeviceStall, SimulatedDeviceSpec, start_simulated_device
+from realtime.sim_device import (
+    DEVICE_METHODS,
+    DeviceStall,
+    SimulatedDeviceSpec,
+    start_simulated_device,
+)
 from realtime.tap import StateTap
 
 #: Device processes ``RealtimeSpec.backend`` can start.
@@ -58,6 +63,8 @@ class RealtimeSpec:
         osl_ports: Serial port of each joint's Dephy actuator, in joint order.
         osl_gears: Gear ratio of each joint's actuator (default 1 each).
         osl_offline: The SDK's offline mode (no hardware).
+        device_integrator: The simulated device's integrator, one of
+            :data:`realtime.sim_device.DEVICE_METHODS` (``backend="sim"``).
     """
 
     backend: str = "sim"
@@ -70,6 +77,7 @@ class RealtimeSpec:
     osl_ports: tuple[str, ...] = ()
     osl_gears: tuple[float, ...] = ()
     osl_offline: bool = False
+    device_integrator: str = "fixed"
 
     def problems(self, estimator: str | None = None) -> list[str]:
         """Every problem of the spec (and of the estimator named, if given), one line each."""
@@ -82,6 +90,13 @@ class RealtimeSpec:
             found.append(f"priority must be in 1..99, got {self.priority}")
         if self.stall is not None and self.backend != "sim":
             found.append("stall needs backend 'sim'")
+        if self.device_integrator not in DEVICE_METHODS:
+            found.append(
+                f"device_integrator {self.device_integrator!r} is not one of "
+                + ", ".join(map(repr, DEVICE_METHODS))
+            )
+        elif self.device_integrator != "fixed" and self.backend != "sim":
+            found.append("device_integrator needs backend 'sim'")
         osl = self.osl_ports or self.osl_gears or self.osl_offline
         if self.backend != "osl" and osl:
             found.append("osl_ports, osl_gears and osl_offline need backend 'osl'")
@@ -159,6 +174,7 @@ def start_device(rt: RealtimeSpec, run: RunParts):
         stall=rt.stall,
         cpu=rt.device_cpu,
         priority=rt.priority,
+        method=rt.device_integrator,
     )
     return start_simulated_device(spec)
 

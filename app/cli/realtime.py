@@ -44,7 +44,7 @@ from app.realtime import (
 from app.spec import ExperimentSpec, RobotSpec
 from rbc.device import preset
 from rbc.exceptions import ParameterError, RbcError
-from realtime.sim_device import DeviceStall
+from realtime.sim_device import DEVICE_METHODS, DeviceStall
 from realtime.tap import StateTap
 
 
@@ -111,6 +111,14 @@ def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own
         metavar="T[,DUR]",
         help="the simulated device hangs at time T for DUR seconds (default 0.2)",
     )
+    g.add_argument(
+        "--device-integrator",
+        choices=DEVICE_METHODS,
+        default="fixed",
+        help="the simulated device's plant integrator over each tick: 'fixed' = RK4 "
+        "(Radau for a stiff plant), 'auto' = the offline simulator's choice, or a scipy "
+        "method (default: %(default)s)",
+    )
     o = parser.add_argument_group("Open Source Leg bridge (--backend osl)")
     o.add_argument(
         "--osl-python",
@@ -147,6 +155,7 @@ RT_FLAGS = {
     "duration": "--duration",
     "priority": "--priority",
     "stall": "--stall",
+    "device_integrator": "--device-integrator",
     "osl_ports, osl_gears and osl_offline": "--osl-port, --osl-gear and --osl-offline",
     "estimator": "--estimator",
 }
@@ -165,6 +174,7 @@ def realtime_spec(args: argparse.Namespace) -> RealtimeSpec:
         osl_ports=tuple(args.osl_port),
         osl_gears=tuple(args.osl_gear),
         osl_offline=args.osl_offline,
+        device_integrator=args.device_integrator,
     )
 
 
