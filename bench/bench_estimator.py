@@ -10,7 +10,8 @@ estimator's step and the law's ``command``: what a real-time loop runs before it
 command) and the ``update`` after it, and the law's Newton–Kleinman steps per tick (the law
 costs more on estimated states: its warm start predicts them less well). The EKF variant
 runs twice: with the gain solved in the command, and with it deferred to ``update`` for the
-next tick (``defer_gain``, the real-time command's default).
+next tick (``defer_gain``, the real-time command's default). ``--against TREE`` then
+prints the loop's deadline path beside another tree's (:mod:`deadline_path`).
 """
 
 from __future__ import annotations
@@ -43,6 +44,12 @@ from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL  # noqa: E
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="replays per variant")
+    parser.add_argument(
+        "--against",
+        metavar="TREE",
+        help="then the deadline path side by side with another tree's code "
+        "(bench/deadline_path.py), e.g. a checkout of main",
+    )
     args = parser.parse_args()
     robot = leg_model()
     reference = reference_of("designed", 1)
@@ -115,6 +122,11 @@ def main() -> None:
             f"{label:26s} {med:10.1f} {np.percentile(times[0], 90):8.1f} {med / base:11.2f}"
             f" {np.median(times[1]):13.1f} {path:17.1f} {after:10.1f} {newton[label]:12.2f}"
         )
+    if args.against:  # the loop's deadline path, this tree against another (A B A B)
+        import deadline_path
+
+        print()
+        print(deadline_path.report(deadline_path.side_by_side(args.against, args.repeats)))
 
 
 if __name__ == "__main__":

@@ -21,6 +21,9 @@ or it sent late, no sample came, the compute overran, the write left late); the 
 prints their counts beside the floor of the same run, the deadline path (sample in hand →
 estimate → command → written) p50 / p99, and the simulated device's step time p50 / p99
 (its own stamps: the end of its step over a tick minus the send of the tick's sample).
+``--device-integrator`` (the real-time command's) chooses the simulated device's
+integrator. ``--against TREE`` runs the benchmark (without the offline run) with this
+tree's code and another's in turn, A B A B, and prints their deadline paths side by side.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import argparse
 import dataclasses
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -157,13 +161,26 @@ def main() -> None:
         metavar="S",
         help="seconds of the do-nothing sleeper on the loop's CPU and priority first (0: none)",
     )
+    parser.add_argument(
+        "--against",
+        metavar="TREE",
+        help="run this benchmark with this tree's code and TREE's in turn (A B A B, "
+        "without the offline run) and print the deadline path side by side",
+    )
+    parser.add_argument(
+        "--pairs", type=int, default=2, help="runs per tree with --against (default: 2)"
+    )
     args, loop_options = parser.parse_known_args()
+    if args.against:
+        compare_trees(args, loop_options)
+        return
     rt_args = leg_realtime.build_parser().parse_args(
         ["--backend", "sim", "--duration", str(args.duration), *loop_options]
     )
     args.period = command.loop_period(rt_args)
     args.estimator, args.priority = rt_args.estimator, rt_args.priority
     args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
+    args.device_integrator = rt_args.device_integrator
     args.defer_gain = rt_args.gain_timing == "deferred"  # the offline run times it as the loop
     args.gain_hold = rt_args.gain_hold
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
@@ -186,6 +203,7 @@ def main() -> None:
         "estimator": args.estimator,
         "priority": args.priority,
         "cpus": [args.cpu, args.device_cpu],
+        "device_integrator": args.device_integrator,
         "load_average_before": load_before,
         "load_average_after": load_after,
         "ticks_run": s.ticks,
@@ -223,11 +241,59 @@ def main() -> None:
     report(out, s, floor, args, load_before, load_after, cpu, wall, frame)
 
 
+def tree_run(tree: str, args, loop_options: list[str]) -> dict:
+    """This benchmark's JSON with ``tree``'s code (its own copy of this script)."""
+    env = {**os.environ, "PYTHONPATH": tree, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    argv = [
+        sys.executable, os.path.join(tree, "bench", "bench_realtime.py"), "--json",
+        "--no-offline", "--duration", str(args.duration), "--probe", str(args.probe),
+        *loop_options,
+    ]  # fmt: skip
+    done = subprocess.run(argv, env=env, cwd=tree, capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise SystemExit(f"error: the run with {tree} failed: {done.stderr.strip()[-400:]}")
+    return json.loads(done.stdout)
+
+
+def compare_trees(args, loop_options: list[str]) -> None:
+    """``--against``: the runs of both trees in turn, their deadline paths side by side."""
+    trees = (str(REPO), str(Path(args.against).resolve()))
+    print(f"A = {trees[0]}\nB = {trees[1]}")
+    print(
+        f"{'run':4s} {'load':>5s} {'floor %':>8s} {'late+missed %':>14s} "
+        f"{'path p50/p99':>14s} {'estimate':>13s} {'law':>13s} {'write':>13s} "
+        f"{'device p99':>10s}  [us]"
+    )
+    paths: dict[str, list] = {"A": [], "B": []}
+    for pair in range(args.pairs):
+        for name, tree in zip("AB", trees, strict=True):
+            out = tree_run(tree, args, loop_options)
+            paths[name].append([out["path_us"]["p50"], out["path_us"]["p99"]])
+            floor = out.get("platform_floor", {}).get("over_period_percent", float("nan"))
+            cells = " ".join(
+                "{p50:6.1f}/{p99:6.1f}".format(**out[k])
+                for k in ("path_us", "estimate_us", "law_us", "write_us")
+            )
+            print(
+                f"{name}{pair + 1:<3d} {out['load_average_before'][0]:5.2f} {floor:8.3f} "
+                f"{out['late_missed_percent']:14.3f} {cells} "
+                f"{out['device_step_us']['p99']:10.1f}",
+                flush=True,
+            )
+    for name in "AB":
+        p50, p99 = np.median(paths[name], axis=0)
+        print(
+            f"{name}: deadline path (sample in hand -> written) median p50 {p50:.1f}, "
+            f"p99 {p99:.1f} us"
+        )
+
+
 def report(out, s, floor, args, load_before, load_after, cpu, wall, frame) -> None:
     """Print the run's numbers (``out``) beside the floor's."""
     print(
         f"load average before {load_before}, after {load_after} on {os.cpu_count()} CPUs; "
-        f"SCHED_FIFO {args.priority}; CPUs loop/device {args.cpu}/{args.device_cpu}"
+        f"SCHED_FIFO {args.priority}; CPUs loop/device {args.cpu}/{args.device_cpu}; "
+        f"device integrator {args.device_integrator}"
     )
     print(
         f"{s.ticks} ticks run of {round(args.duration / args.period)}; trips: "
