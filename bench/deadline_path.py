@@ -10,8 +10,9 @@ sample in hand and the write — then what the loop runs after the write: the la
 ``update`` and the estimator's ``prepare`` where it has one. The workers take turns, one
 replay each (A B A B …), so that both see the same load. Printed per tree: the median over
 its replays of each replay's p50 / p99 [µs] of the estimator, the law's command, the
-deadline path and the work after the write, and whether the two trees' commands and
-estimates are the same numbers (bit for bit).
+deadline path and the work after the write; the same of each tick's least time over the
+replays (the code's own cost, with most preemption by other work filtered out); and whether
+the two trees' commands and estimates are the same numbers (bit for bit).
 """
 
 from __future__ import annotations
@@ -130,11 +131,15 @@ class Replay:
             for a in (e.q, e.v, *out):
                 digest.update(np.ascontiguousarray(a).tobytes())
         times *= 1e-3
-        stats = {
-            s: [float(np.percentile(times[i], 50)), float(np.percentile(times[i], 99))]
-            for i, s in enumerate(STAGES)
-        }
-        return {"stats": stats, "digest": digest.hexdigest()}
+        return {"stats": _stats(times), "times": times.tolist(), "digest": digest.hexdigest()}
+
+
+def _stats(times: np.ndarray) -> dict:
+    """{stage: [p50, p99]} of per-tick times (4, N) [µs]."""
+    return {
+        s: [float(np.percentile(times[i], 50)), float(np.percentile(times[i], 99))]
+        for i, s in enumerate(STAGES)
+    }
 
 
 def worker(tree: str, states: str) -> None:
@@ -204,6 +209,7 @@ def side_by_side(against: str, pairs: int = 3) -> dict:
         out[name] = {
             s: np.median([r["stats"][s] for r in results], axis=0).tolist() for s in STAGES
         }
+        out[f"{name}_least"] = _stats(np.min([r["times"] for r in results], axis=0))
     digests = {r["digest"] for results in runs.values() for r in results}
     out["same_numbers"] = len(digests) == 1
     return out
@@ -226,9 +232,14 @@ def report(out: dict) -> str:
         "path": "deadline path (step + command)",
         "after": "after the write (update, prepare)",
     }
-    for s in STAGES:
-        (a50, a99), (b50, b99) = out["A"][s], out["B"][s]
-        lines.append(f"{names[s]:34s} {a50:8.1f} {a99:8.1f} {b50:8.1f} {b99:8.1f}")
+    for key, title in (
+        ("", "median over the replays of each one's p50 / p99"),
+        ("_least", "per tick the least of the replays (preemption mostly filtered out)"),
+    ):
+        lines.append(f"  {title}:")
+        for s in STAGES:
+            (a50, a99), (b50, b99) = out["A" + key][s], out["B" + key][s]
+            lines.append(f"{names[s]:34s} {a50:8.1f} {a99:8.1f} {b50:8.1f} {b99:8.1f}")
     lines.append(
         "commands and estimates: "
         + ("the same numbers, bit for bit" if out["same_numbers"] else "DIFFERENT")
