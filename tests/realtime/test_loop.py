@@ -25,7 +25,7 @@ from realtime.flight_log import read_metadata
 from realtime.interface import DeviceReading
 from realtime.loop import LoopConfig
 from realtime.protocol import Status
-from realtime.safety import SafetyConfig
+from realtime.safety import SafetyConfig, State
 from realtime.session import run_session
 from realtime.sim_device import DeviceStall
 from tests import realtime_fixtures as fx
@@ -388,3 +388,70 @@ def test_device_stall_of_5_ms_is_held_without_a_trip(pendulum, tmp_path):
     assert s.causes["device_send"] + s.causes["device_silent"] + s.causes["device_step"] >= 1
     timed = frame[(frame["tick"] > 0) & (frame["state"].astype(str) == "run") & frame["fresh"]]
     assert np.isfinite(timed["dev_sent_ns"]).mean() > 0.99  # the device's stamps are there
+
+
+class _PreparingEstimator:
+    """A filtered difference with a ``prepare`` hook; its calls go into ``events``.
+
+    ``prepare`` raises at its ``fail_at``-th call (1-based), if given.
+    """
+
+    def __init__(self, robot, events: list, fail_at: int | None = None) -> None:
+        self.inner, self.events, self.fail_at, self.prepared = (
+            FilteredDifference(robot, fx.DEVICE), events, fail_at, 0,
+        )  # fmt: skip
+
+    def reset(self, t0, q0, v0) -> None:
+        self.inner.reset(t0, q0, v0)
+
+    def step(self, measurement, u_applied):
+        self.events.append(("step", None, None))
+        return self.inner.step(measurement, u_applied)
+
+    def prepare(self) -> None:
+        self.prepared += 1
+        self.events.append(("prepare", None, None))
+        if self.prepared == self.fail_at:
+            raise FloatingPointError("the prediction failed")
+
+
+def _preparing_run(robot, tmp_path, fail_at=None):
+    r, rd, _ = fx.reference(robot)(0.0)
+    events: list = []
+    device = _RecordedDevice(events, robot, np.concatenate([r, rd]), fx.PERIOD)
+    estimator = _PreparingEstimator(robot, events, fail_at)
+    log = tmp_path / "prepare.parquet"
+    result = run_session(
+        device, fx.estimated_pd_law(robot), fx.reference(robot), robot, fx.DEVICE,
+        LoopConfig(period=fx.PERIOD, duration=0.05), estimator=estimator,
+        safety=SafetyConfig(watchdog=0.1), initial_state=np.concatenate([r, rd]), log_path=log,
+    )  # fmt: skip
+    return result, events, log
+
+
+def test_estimator_prepare_runs_after_the_write(pendulum, tmp_path):
+    """The estimator's ``prepare`` runs after each timed tick's write, off the deadline.
+
+    Once per tick that made an estimate, right after its write and before the next step.
+    """
+    _, robot = pendulum
+    result, events, _ = _preparing_run(robot, tmp_path)
+    assert [t.rule for t in result.loop.trips] == ["end"]
+    kinds = [kind for kind, _, _ in events]
+    assert kinds.count("prepare") >= 1  # (a loaded host skips ticks: no prepare for those)
+    for i, kind in enumerate(kinds):
+        if kind == "prepare":
+            assert kinds[i - 1] == "write", kinds[max(i - 3, 0) : i + 1]
+            later = kinds[i + 1 :]
+            assert "prepare" not in later[: later.index("step")] if "step" in later else True
+
+
+def test_a_failing_prepare_trips_exception(pendulum, tmp_path):
+    """A ``prepare`` that raises stops the run safely: rule ``exception``, log complete."""
+    _, robot = pendulum
+    result, _, log = _preparing_run(robot, tmp_path, fail_at=1)
+    first = result.loop.trips[0]
+    assert first.rule == "exception"
+    assert first.detail == "estimator: FloatingPointError: the prediction failed"
+    assert result.loop.state is State.DISABLED and result.loop.disabled
+    check_log(log, result, "exception")
