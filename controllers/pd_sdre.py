@@ -142,6 +142,8 @@ class PdSdre(RiccatiController):
         K_SP, K_SD = self.cached(M_inv, K, self.gains)
         if e.ndim == 1:
             out = np.empty(e.shape[0])
-            linear_feedback_into(out, e, e_dot, K_SP, K_SD)
+            linear_feedback_into(
+                out, np.ascontiguousarray(e), np.ascontiguousarray(e_dot), K_SP, K_SD
+            )
             return out
         return -(matvec(K_SP, e) + matvec(K_SD, e_dot))

@@ -539,5 +539,5 @@ class Sdre(RiccatiController):
         """−R⁻¹ M⁻¹ (K12ᵀ e + K22 ė), i.e. −R⁻¹BᵀK[e; ė] (:func:`linear_feedback_into`)."""
         K_p, K_d = self.cached(M_inv, K, self.gains)
         out = np.empty(e.shape[0])
-        linear_feedback_into(out, e, e_dot, K_p, K_d)
+        linear_feedback_into(out, np.ascontiguousarray(e), np.ascontiguousarray(e_dot), K_p, K_d)
         return out
