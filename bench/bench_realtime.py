@@ -255,6 +255,12 @@ def tree_run(tree: str, args, loop_options: list[str]) -> dict:
     return json.loads(done.stdout)
 
 
+def _end(out: dict) -> str:
+    """How a run ended: its first trip's rule and time."""
+    trips = out.get("trips") or [{"rule": "?", "t": float("nan")}]
+    return f"{trips[0]['rule']} at {trips[0]['t']:.2f} s"
+
+
 def compare_trees(args, loop_options: list[str]) -> None:
     """``--against``: the runs of both trees in turn, their deadline paths side by side."""
     trees = (str(REPO), str(Path(args.against).resolve()))
@@ -262,7 +268,7 @@ def compare_trees(args, loop_options: list[str]) -> None:
     print(
         f"{'run':4s} {'load':>5s} {'floor %':>8s} {'late+missed %':>14s} "
         f"{'path p50/p99':>14s} {'estimate':>13s} {'law':>13s} {'write':>13s} "
-        f"{'device p99':>10s}  [us]"
+        f"{'device p99':>10s}  [us]  end"
     )
     paths: dict[str, list] = {"A": [], "B": []}
     for pair in range(args.pairs):
@@ -277,7 +283,7 @@ def compare_trees(args, loop_options: list[str]) -> None:
             print(
                 f"{name}{pair + 1:<3d} {out['load_average_before'][0]:5.2f} {floor:8.3f} "
                 f"{out['late_missed_percent']:14.3f} {cells} "
-                f"{out['device_step_us']['p99']:10.1f}",
+                f"{out['device_step_us']['p99']:10.1f}  {_end(out)}",
                 flush=True,
             )
     for name in "AB":
