@@ -18,6 +18,8 @@ path is shown as its median, its 99th percentile and its maximum: the SDRE filte
 its equation every tenth tick, so its cost is in the tail, not the median. Every number is
 per tick the least over the repeats (the replays do the same work), so a host that preempts
 some ticks in one replay does not make the tail; ``--repeats 5`` on a shared machine.
+``--against TREE`` then prints the loop's deadline path beside another tree's
+(:mod:`deadline_path`).
 """
 
 from __future__ import annotations
@@ -50,6 +52,12 @@ from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL  # noqa: E
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3, help="replays per variant")
+    parser.add_argument(
+        "--against",
+        metavar="TREE",
+        help="then the deadline path side by side with another tree's code "
+        "(bench/deadline_path.py), e.g. a checkout of main",
+    )
     args = parser.parse_args()
     robot = leg_model()
     reference = reference_of("designed", 1)
@@ -131,6 +139,11 @@ def main() -> None:
             f"{label:28s} {med:10.1f} {np.percentile(times[0], 90):8.1f} {med / base:11.2f}"
             f" {np.median(times[1]):13.1f} {path:>29s} {after:10.1f} {newton[label]:12.2f}"
         )
+    if args.against:  # the loop's deadline path, this tree against another (A B A B)
+        import deadline_path
+
+        print()
+        print(deadline_path.report(deadline_path.side_by_side(args.against, args.repeats)))
 
 
 def _estimator(name: str | None, robot):

@@ -130,7 +130,7 @@ class SdreFilter(ModelFilter):
         """Solve the next correction's Riccati equation now, off the deadline's path.
 
         The real-time loop calls this after each tick's write
-        (:meth:`realtime.stages.LoopTick.update`). When the next correction is due to
+        (:meth:`realtime.stages.LoopTick.prepare`). When the next correction is due to
         re-solve, the state it will solve at is already known: the tick after z under the
         first pending command, which the estimate of this tick computed
         (:meth:`estimators.kalman.ModelFilter.lookahead`) and the next prediction reuses,

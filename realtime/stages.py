@@ -200,6 +200,7 @@ class LoopTick:
         self.supervisor = supervisor
         self.grid = grid
         self.last = grid.r.shape[0] - 1
+        self.ahead = getattr(estimator, "prepare", None)  # its work that can wait
 
     def start(self, first: DeviceReading, q0: np.ndarray, v0: np.ndarray, T: float):
         """Warm up, reset law, estimator and supervisor, and compute tick 0's command.
@@ -306,28 +307,31 @@ class LoopTick:
             return None, out, None
         return u, out, (t, estimate.q, estimate.v, ref, out)
 
-    def update(self, k: int, accepted: tuple | None, estimate: Estimate | None) -> None:
-        """After the write (off the deadline): the law's update, the estimator's ``prepare``.
+    def prepare(self, k: int, t: float, estimate: Estimate | None) -> None:
+        """After the write: the estimator's work for the next tick that can wait (``prepare``).
 
-        The law's update runs on an accepted tick; an estimator with a ``prepare`` method
-        (the SDRE filter: its next Riccati solve, :meth:`estimators.SdreFilter.prepare`)
-        has it called on every tick it stepped. A failure of either trips ``exception``.
+        The EKF's next prediction (:meth:`estimators.kalman.ModelFilter.prepare`), the SDRE
+        filter's next Riccati solve (:meth:`estimators.SdreFilter.prepare`). Only after a
+        tick whose estimate was made; a failure trips ``exception``.
+        """
+        if self.ahead is None or estimate is None:
+            return
+        try:
+            self.ahead()
+        except Exception as exc:  # as a failed estimate: stop safely, say why
+            self.supervisor.trip(k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}")
+
+    def update(self, k: int, accepted: tuple | None, estimate: Estimate | None) -> None:
+        """After the write (off the deadline): the law's update on an accepted tick.
+
+        The estimator's own work that can wait is :meth:`prepare`, called next. A failure
+        trips ``exception``.
 
         Args:
             k: The tick.
             accepted: (t, q̂, q̂̇, ref, output) of :meth:`command`, or None (no update).
             estimate: The tick's estimate (for the trip's record).
         """
-        prepare = getattr(self.estimator, "prepare", None)
-        if prepare is not None and estimate is not None:
-            try:
-                prepare()
-            except Exception as exc:  # as a failed estimate: stop safely, say why
-                t = k * self.supervisor.period if accepted is None else accepted[0]
-                self.supervisor.trip(
-                    k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}", estimate
-                )
-                return
         if accepted is None:
             return
         try:
