@@ -171,6 +171,20 @@ def set_timer_slack(slack_ns: int = 1_000) -> bool:
         return False
 
 
+def current_scheduler() -> tuple[int, int]:
+    """This process's scheduling policy and priority, for :func:`restore_scheduler`."""
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+
+
+def restore_scheduler(previous: tuple[int, int]) -> None:
+    """Put this process back on the policy and priority :func:`current_scheduler` returned."""
+    policy, priority = previous
+    try:
+        os.sched_setscheduler(0, policy, os.sched_param(priority))
+    except (PermissionError, OSError):  # pragma: no cover - lowering needs no privilege
+        pass
+
+
 def set_normal_priority() -> None:
     """Switch this process back to the normal scheduler (undoes :func:`set_fifo_priority`)."""
     try:

@@ -79,9 +79,11 @@ from realtime.clock import (
     SPIN_NS,
     CpuLatency,
     PausedGc,
+    current_scheduler,
     now_ns,
     pin_to_cpu,
     restore_cpus,
+    restore_scheduler,
     set_fifo_priority,
     set_timer_slack,
     sleep_until,
@@ -375,6 +377,7 @@ def run_loop(
     record = TickRecord(steps + round(2.0 / T) + 16, n)
     outputs = TickOutputs(record, log, tap, grid, supervisor, clock.now_ns)
     previous_cpus = pin_to_cpu(config.cpu)
+    previous_scheduler = current_scheduler()
     fifo = set_fifo_priority(config.priority)
     set_timer_slack()
     run = _Scheduler(device, parts, outputs, supervisor, config, clock, fifo)
@@ -393,6 +396,8 @@ def run_loop(
             run.silent.resolve(run.k + 10**9, run.stamps_of, record.cause)
     finally:
         restore_cpus(previous_cpus)
+        if fifo:  # a caller from Python gets its own scheduler back
+            restore_scheduler(previous_scheduler)
     first_trip = supervisor.first_trip
     if first_trip is not None and first_trip.rule == Rule.END.value:
         law.end_trial(0)  # trial-wise learning only after a whole, undisturbed trial

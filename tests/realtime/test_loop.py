@@ -455,3 +455,27 @@ def test_a_failing_prepare_trips_exception(pendulum, tmp_path):
     assert first.detail == "estimator: FloatingPointError: the prediction failed"
     assert result.loop.state is State.DISABLED and result.loop.disabled
     check_log(log, result, "exception")
+
+
+def test_a_python_caller_gets_its_scheduler_back(pendulum):
+    """After a run at SCHED_FIFO the calling process is on the scheduler it had before."""
+    path, robot = pendulum
+    before = os.sched_getscheduler(0)
+    r, rd, _ = fx.reference(robot)(0.0)
+    device = fx.start_device(path, np.concatenate([r, rd]))
+    try:
+        run_session(
+            device,
+            fx.pd_law(robot),
+            fx.reference(robot),
+            robot,
+            fx.DEVICE,
+            LoopConfig(period=fx.PERIOD, duration=0.05, priority=fx.PRIORITY),
+            safety=SafetyConfig(watchdog=0.1),
+            initial_state=np.concatenate([r, rd]),
+        )
+    finally:
+        device.close()
+    if before == os.SCHED_FIFO:
+        pytest.skip("the test process already runs at SCHED_FIFO")
+    assert os.sched_getscheduler(0) == before
