@@ -54,11 +54,19 @@ class LearningDesign(NamedTuple):
 
     Attributes:
         gain: Learning gain γ.
-        factor: Convergence factor ρ at that gain over the linearisations (< 1).
+        factor: Convergence factor ρ of the design over the linearisations (< 1 when it
+            converges; with a fallback, the smallest ρ the search found).
         tried: (cutoff [Hz], lead, best γ, its ρ) for every (cutoff, lead) evaluated.
         q_cutoff: Q- and error-filter cutoff [Hz].
         phases: Number of linearisations along the gait.
         lead: Phase lead δ [grid bins].
+        omega: Frequency where ρ is reached [rad/s]: what bounds it.
+        loop: Linearisation (0-based, of ``phases`` along the stride) where it is reached.
+        weights: Norm weights per joint of the norm ρ is measured in (all 1: plain).
+        search: ``"grid"``, ``"wide"`` (:func:`~controllers.error_ilc.design.choose_design`)
+            or ``"given"`` (a given gain).
+        fallback: None, or the law used instead because nothing converges (``"paper"``:
+            rule (27) per stride).
     """
 
     gain: float
@@ -67,6 +75,56 @@ class LearningDesign(NamedTuple):
     q_cutoff: float
     phases: int
     lead: int = 0
+    omega: float = float("nan")
+    loop: int = 0
+    weights: tuple[float, ...] = ()
+    search: str = "grid"
+    fallback: str | None = None
+
+    def describe(self) -> str:
+        """One line: the design and what bounds its ρ, or the fallback and why."""
+        where = (
+            f"at {self.omega / (2 * np.pi):.3g} Hz, phase {self.loop}/{self.phases} of the stride"
+        )
+        if self.fallback is not None:
+            return (
+                f"error-driven learning: no gain, Q-filter cutoff and lead converge (best rho = "
+                f"{self.factor:.3g} {where}, {len(self.tried)} designs tried); falling back to "
+                "rule (27) per stride"
+            )
+        norm = (
+            ""
+            if self.search != "wide"
+            else " in the weighted norm " + "/".join(f"{w:.3g}" for w in self.weights)
+        )
+        return (
+            f"learning gain {self.gain:g}: convergence factor rho = {self.factor:.3f}{norm} on "
+            f"the controller's linearised loop at {self.phases} phases (Q-filter "
+            f"{self.q_cutoff:g} Hz, lead {self.lead}; bounded {where})"
+        )
+
+    def as_dict(self) -> dict:
+        """JSON-ready: the choice, its ρ, what bounds it and every design tried."""
+        return {
+            "gain": self.gain,
+            "convergence_factor": self.factor,
+            "converged": self.factor < 1.0,
+            "bounded_by": {
+                "frequency_hz": self.omega / (2 * np.pi),
+                "omega_rad_s": self.omega,
+                "phase": self.loop / self.phases,
+            },
+            "norm_weights": list(self.weights),
+            "search": self.search,
+            "fallback": self.fallback,
+            "tried": [
+                {"q_cutoff_hz": c, "lead": d, "gain": g, "convergence_factor": r}
+                for c, d, g, r in self.tried
+            ],
+            "q_cutoff_hz": self.q_cutoff,
+            "lead": self.lead,
+            "phases": self.phases,
+        }
 
 
 @dataclass(frozen=True)
@@ -149,15 +207,23 @@ def build_learning(
 
     Raises:
         ChoiceError: An unknown ``kind``.
-        ParameterError: A non-periodic reference, no design law for ``"error"``, or no
-            gain satisfying the convergence condition.
+        ParameterError: A non-periodic reference or no design law for ``"error"``.
+
+    When no error-driven design converges (ρ ≥ 1 everywhere the search looked), the
+    learning is rule (27) per stride, and the design says so (``fallback``,
+    :meth:`LearningDesign.describe`).
     """
     if kind not in LEARNING_KINDS:
         raise ChoiceError("learning", kind, LEARNING_KINDS)
     period = walking_period(reference)
     bins = round(period / dt)
     by_contact = contact is not None and options.strikes == "contact"
-    detector = error_ilc.ContactStrikes(contact) if by_contact else error_ilc.PhaseStrikes(period)
+    events = error_ilc.stride_events(reference)
+    detector = (
+        error_ilc.ContactStrikes(contact)
+        if by_contact
+        else error_ilc.PhaseStrikes(period, events=events)
+    )
     common = {"period": period, "bins": bins, "detector": detector, "limit": robot.effort_limit}
     if kind == "paper":
         return error_ilc.StrideLearning(robot.n, error_ilc.PaperRule(robot, alpha), **common), None
@@ -186,12 +252,20 @@ def build_learning(
     gain, q_cutoff, phases = options.gain, options.q_cutoff, options.phases
     if gain is None:
         c = ilc_design.choose_design(loops, make_rule)
-        result = LearningDesign(c.gain, c.factor, c.tried, c.cutoff, phases, c.lead)
+        result = LearningDesign(
+            c.gain, c.factor, c.tried, c.cutoff, phases, c.lead, c.omega, c.loop, c.weights,
+            c.search, None if c.converged else "paper",
+        )  # fmt: skip
+        if not c.converged:  # the paper's law, which needs no convergence condition
+            law = error_ilc.StrideLearning(robot.n, error_ilc.PaperRule(robot, alpha), **common)
+            return law, result
     else:
-        factor = ilc_design.convergence_factor(loops, make_rule(gain, q_cutoff, 0)).factor
-        tried = ((float(q_cutoff), 0, float(gain), factor),)
-        result = LearningDesign(float(gain), factor, tried, q_cutoff, phases)
+        c = ilc_design.convergence_factor(loops, make_rule(gain, q_cutoff, 0))
+        tried = ((float(q_cutoff), 0, float(gain), c.factor),)
+        result = LearningDesign(float(gain), c.factor, tried, q_cutoff, phases, 0, c.omega,
+                                c.loop, (1.0,) * robot.n, "given")  # fmt: skip
     rule = make_rule(result.gain, result.q_cutoff, result.lead)
+    rule.weights = np.asarray(result.weights, dtype=float)
     prior = None
     if options.start == "model":
         prior = model_feedforward(
@@ -217,7 +291,10 @@ def model_feedforward(
     touching the modelled contact (found with the same detector on r(t) at the tick
     ``dt``), or the reference's phase zero without a contact model.
     """
-    start = period  # one stride in: past any blend into the gait
+    start, span = period, period  # one stride in: past any blend into the gait
+    events = error_ilc.stride_events(reference)
+    if events is not None and events.size >= 3:  # its second stride, of its own length
+        start, span = float(events[1]), float(events[2] - events[1])
     offset = 0.0
     if contact is not None:
         detector = error_ilc.ContactStrikes(contact)
@@ -227,5 +304,5 @@ def model_feedforward(
             if strike is not None:
                 offset = strike - start
                 break
-    r, rd, rdd = reference.evaluate(start + offset + period * np.arange(bins) / bins)
+    r, rd, rdd = reference.evaluate(start + offset + span * np.arange(bins) / bins)
     return desired_dynamics(robot, r, rd, rdd)

@@ -130,6 +130,8 @@ class ReferenceSpec:
             definitions that start off the reference: the leg); None: the robot's default.
         q0: Initial positions (n) or positions and velocities (2n) [m, rad, m/s, rad/s];
             None: the robot's default (the reference's first sample, the leg's x_initial).
+        stride_variation: Stride times varying by ± this fraction, a fixed sequence
+            (the leg: ``robots.prosthesis.reference.stride_times``); 0: every stride alike.
     """
 
     source: str | os.PathLike | Trajectory | None = None
@@ -138,6 +140,7 @@ class ReferenceSpec:
     strides: int = 4
     blend: float | None = None
     q0: tuple[float, ...] | None = None
+    stride_variation: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -429,6 +432,10 @@ def _reference_problems(ref: ReferenceSpec, learning: LearningSpec) -> list[str]
         problems.append(f"reference.strides must be a whole number >= 1, got {ref.strides}")
     if not _finite(ref.blend, 0.0):
         problems.append(f"reference.blend must be a finite number >= 0 s, got {ref.blend}")
+    if not (_finite(ref.stride_variation, 0.0) and ref.stride_variation < 0.5):
+        problems.append(
+            f"reference.stride_variation must be in [0, 0.5), got {ref.stride_variation}"
+        )
     if ref.q0 is not None and not all(_finite(x) for x in ref.q0):
         problems.append(f"reference.q0 values must be finite numbers, got {ref.q0}")
     if learning.walk is not None and ref.duration is not None:

@@ -5,12 +5,16 @@ one :func:`rbc.simulation.simulate` call over N periods of the reference: the co
 never reset, its ``update`` runs at every tick, so a stride-indexed learning law
 (:class:`controllers.error_ilc.StrideLearning`, built by :func:`app.learning.build_learning`)
 learns at each heel strike while the robot walks on. Metrics are computed per stride of the
-reference (the windows [k T, (k + 1) T], the same for every law, learning or not).
+reference, each over its own span (the windows [t_k, t_{k+1}] of the reference's stride
+starts: k T for a periodic reference of any period T, whole number of samples or not;
+the reference's own stride starts when its strides differ), the same for every law.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,17 +48,68 @@ def window(result: SimulationResult, start: int, stop: int) -> SimulationResult:
     return SimulationResult(**fields)
 
 
+def stride_bounds(reference, strides: int) -> np.ndarray:
+    """Start times of ``strides`` strides of the reference and the end of the last [s].
+
+    The reference's own stride starts when its strides differ in length
+    (:func:`controllers.error_ilc.stride_events`), else k · T of its period T; shape
+    (strides + 1,), from 0.
+    """
+    events = error_ilc.stride_events(reference)
+    if events is None or events.size < strides + 1:
+        period = walking_period(reference)
+        return np.arange(strides + 1) * period
+    return events[: strides + 1] - events[0]
+
+
+def stride_windows(t: np.ndarray, bounds) -> list[tuple[int, int]]:
+    """Sample ranges (first, last, inclusive) of the strides [b_k, b_{k+1}] within ``t``.
+
+    Args:
+        t: Recorded times [s], shape (N,), uniform.
+        bounds: Stride boundaries [s], shape (K + 1,), increasing; or a period T [s]
+            (boundaries k T over the run).
+
+    Returns:
+        One (first, last) per whole stride: the samples from the first at or after
+        b_k to the last at or before b_{k+1}; a stride ending less than one sample
+        after the run's last sample ends there (a period that is no whole number of
+        samples); one ending later is not whole and is left out.
+    """
+    t = np.asarray(t, dtype=float)
+    step = float(t[1] - t[0])
+    if np.ndim(bounds) == 0:
+        period = float(bounds)
+        if not period > 0.0:
+            raise ParameterError(f"stride period must be > 0 s, got {period}")
+        bounds = np.arange(math.floor((t[-1] - t[0]) / period + 1e-9) + 2) * period + t[0]
+    bounds = np.asarray(bounds, dtype=float)
+    tol = 1e-6 * step
+    windows = []
+    for a, b in itertools.pairwise(bounds):
+        if b > t[-1] + step - tol:
+            break
+        first = int(np.searchsorted(t, a - tol, side="left"))
+        last = min(int(np.searchsorted(t, b + tol, side="right")) - 1, t.size - 1)
+        if last > first:
+            windows.append((first, last))
+    return windows
+
+
 def stride_metrics(
-    result: SimulationResult, period: float, normalisation: float = 1.0
+    result: SimulationResult, bounds, normalisation: float = 1.0
 ) -> list[TrackingMetrics]:
-    """Metrics of every whole stride [k T, (k + 1) T] of the run (equation (29) per stride)."""
-    dt = float(result.t[1] - result.t[0])
-    per = round(period / dt)
-    if abs(per * dt - period) > 1e-9 * period:
-        raise ParameterError(f"stride period {period} s is not a whole number of {dt} s samples")
-    count = (result.t.size - 1) // per
+    """Metrics of every whole stride of the run, each over its own span (equation (29) per stride).
+
+    Args:
+        result: The run.
+        bounds: Stride boundaries [s], shape (K + 1,), or the period T [s]
+            (:func:`stride_windows`); any period, a whole number of samples or not.
+        normalisation: Divisor of RMSE_1.
+    """
     return [
-        compute_metrics(window(result, k * per, (k + 1) * per), normalisation) for k in range(count)
+        compute_metrics(window(result, first, last), normalisation)
+        for first, last in stride_windows(result.t, bounds)
     ]
 
 
@@ -143,17 +198,7 @@ def learning_report(law: error_ilc.StrideLearning, design: LearningDesign | None
         ],
     }
     if design is not None:
-        report["design"] = {
-            "gain": design.gain,
-            "convergence_factor": design.factor,
-            "tried": [
-                {"q_cutoff_hz": c, "lead": d, "gain": g, "convergence_factor": r}
-                for c, d, g, r in design.tried
-            ],
-            "q_cutoff_hz": design.q_cutoff,
-            "lead": design.lead,
-            "phases": design.phases,
-        }
+        report["design"] = design.as_dict()
     return report
 
 
@@ -177,7 +222,7 @@ def walk(
         controller: The control law (its learning slot, if any, learns at heel strikes).
         reference: The periodic reference (its period is the stride).
         x0: Initial state (q, q̇), shape (2n,).
-        strides: Number of strides N ≥ 1; the run lasts N periods.
+        strides: Number of strides N ≥ 1; the run lasts N strides of the reference.
         label: The law's name for the report.
         normalisation: Divisor of RMSE_1 in the metrics.
         learning: The controller's stride-indexed learning law, for the report.
@@ -187,7 +232,7 @@ def walk(
     """
     if int(strides) != strides or strides < 1:
         raise ParameterError(f"strides must be a whole number >= 1, got {strides!r}")
-    period = walking_period(reference)
-    result = simulate(plant, controller, reference, x0, strides * period, **simulate_kwargs)
-    metrics = stride_metrics(result, period, normalisation)
+    bounds = stride_bounds(reference, int(strides))
+    result = simulate(plant, controller, reference, x0, float(bounds[-1]), **simulate_kwargs)
+    metrics = stride_metrics(result, bounds, normalisation)
     return WalkRun(label, result, metrics, learning, design, normalisation)

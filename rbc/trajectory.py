@@ -417,6 +417,65 @@ class BlendedTrajectory(Trajectory):
         )
 
 
+class StrideTimedTrajectory(Trajectory):
+    """A periodic trajectory walked with strides of given lengths: one cycle, time-scaled.
+
+    Stride k lasts T_k (``durations``) and covers one period T of ``base`` at a constant
+    pace: with the stride starts t_0 = 0, t_{k+1} = t_k + T_k and the stride phase
+    φ = (t − t_k) / T_k,
+
+        r(t) = r_b(φ T),  ṙ = ṙ_b(φ T) T / T_k,  r̈ = r̈_b(φ T) (T / T_k)²,
+
+    so every stride is the base cycle, starting at its phase zero exactly at t_k, and a
+    sample at phase φ of any stride is the base at φ T (what a learning memory indexed by
+    phase expects). r is continuous; ṙ steps by the ratio T_{k−1} / T_k at a stride start
+    (the pace changes at the heel strike). Before t_0 and after the last stride the
+    first and last paces continue.
+
+    Args:
+        base: A periodic trajectory (its ``period`` is the nominal stride T).
+        durations: Stride lengths T_k [s], shape (K,), each > 0.
+
+    Attributes:
+        period: The base's period T [s] (the nominal stride).
+        stride_starts: t_0 … t_K [s], shape (K + 1,).
+        durations: T_0 … T_{K−1} [s], shape (K,).
+    """
+
+    def __init__(self, base: Trajectory, durations) -> None:
+        if not getattr(base, "periodic", False):
+            raise TrajectoryError("stride times need a periodic base trajectory (one cycle)")
+        durations = np.asarray(durations, dtype=float)
+        if (
+            durations.ndim != 1
+            or durations.size < 1
+            or not np.all(np.isfinite(durations) & (durations > 0.0))
+        ):
+            raise TrajectoryError("stride durations must be one or more positive times [s]")
+        self.base = base
+        self.period = float(base.period)
+        self.durations = durations
+        self.stride_starts = np.concatenate([[0.0], np.cumsum(durations)])
+        self.joint_names = list(base.joint_names)
+        self.duration = float(self.stride_starts[-1])
+        self.periodic = False
+
+    def stride_phase(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Stride index k (clamped to the strides) and phase φ = (t − t_k) / T_k, (N,) each."""
+        t = np.asarray(t, dtype=float)
+        k = np.searchsorted(self.stride_starts, t, side="right") - 1
+        k = np.clip(k, 0, self.durations.size - 1)
+        return k, (t - self.stride_starts[k]) / self.durations[k]
+
+    def evaluate_times(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The base at φ T, its derivatives scaled by the stride's pace T / T_k."""
+        k, phase = self.stride_phase(t)
+        T = self.period
+        r, rd, rdd = self.base.evaluate(phase * T)
+        pace = (T / self.durations[k])[:, None]
+        return r, rd * pace, rdd * pace**2
+
+
 # ------------------------------------------------------------------------- CSV files
 def _read_rows(path: str) -> tuple[list[str], list[tuple[int, list[str]]]]:
     """Header and (line number, cells) of every non-blank row of a CSV file."""

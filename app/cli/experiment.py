@@ -121,11 +121,7 @@ def walk_lines(result: ExperimentResult, stride_line: Callable[[int, object], st
     walk = result.run
     lines = [stride_line(k, m) for k, m in enumerate(walk.strides, start=1)]
     if walk.design is not None:
-        d = walk.design
-        lines.append(
-            f"learning gain {d.gain:g}: convergence factor rho = {d.factor:.3f} on the "
-            f"controller's linearised loop at {d.phases} phases (Q-filter {d.q_cutoff:g} Hz)"
-        )
+        lines.append(walk.design.describe())
     learner = walk.learning
     lines += [] if learner is None else [event.describe() for event in learner.events]
     if learner is not None:
@@ -133,7 +129,7 @@ def walk_lines(result: ExperimentResult, stride_line: Callable[[int, object], st
         lines.append(
             f"heel strikes: {len(learner.history)} stride(s) closed, "
             f"{learner.learned_strides} learned, {len(skipped)} skipped "
-            "(the run's start before the first strike)"
+            "(too short or too long to learn from)"
         )
     return lines
 

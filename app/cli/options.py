@@ -360,6 +360,14 @@ def add_learning_options(parser: argparse.ArgumentParser, walk_help: str, strike
         help=f"the learning's stride clock: {strikes_help}, or the reference's own phase "
         "(default: %(default)s)",
     )
+    w.add_argument(
+        "--stride-variation",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="stride times vary by +-F (e.g. 0.03), a fixed sequence T_k = T (1 + F sin(2 pi k "
+        "g)), g the golden ratio's conjugate (default: %(default)s, every stride alike)",
+    )
     return w
 
 

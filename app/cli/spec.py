@@ -84,6 +84,7 @@ def experiment_spec(
             strides=strides or _get(args, "strides", 4),
             blend=_get(args, "blend"),
             q0=None if _get(args, "q0") is None else tuple(args.q0),
+            stride_variation=_get(args, "stride_variation", 0.0),
         ),
         controller=specs.ControllerSpec(
             name=controller or _get(args, "controller"),

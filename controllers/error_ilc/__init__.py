@@ -11,7 +11,12 @@ from controllers.error_ilc.law import StrideLearning, StrideRecord
 from controllers.error_ilc.memory import PhaseMemory, ZeroPhaseFilter, to_phase_grid
 from controllers.error_ilc.monitor import ConvergenceMonitor, MonitorEvent
 from controllers.error_ilc.rules import ErrorRule, PaperRule, StrideSignals
-from controllers.error_ilc.strikes import ContactStrikes, PhaseStrikes, reference_period
+from controllers.error_ilc.strikes import (
+    ContactStrikes,
+    PhaseStrikes,
+    reference_period,
+    stride_events,
+)
 
 __all__ = [
     "ContactStrikes",
@@ -26,5 +31,6 @@ __all__ = [
     "StrideSignals",
     "ZeroPhaseFilter",
     "reference_period",
+    "stride_events",
     "to_phase_grid",
 ]

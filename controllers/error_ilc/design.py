@@ -19,8 +19,12 @@ guarantees that ‖s_k − s*‖ decreases monotonically, by at least ρ per str
 holds for the feedforward error ‖H_k − H*‖, whose contraction is the same E(ω)).
 :func:`choose_gain` takes the γ of a grid that minimises ρ over the linearisations at
 several phases of the gait (the loop is state dependent), and refuses when none gives
-ρ < 1. The linearisation uses only what the controller knows (its own model as the
-plant), so the margin 1 − ρ is what covers the real plant's difference.
+ρ < 1; :func:`choose_design` also chooses the filters' cutoff and the lead, searches
+wider when its grid holds no ρ < 1 (:func:`norm_weights`: the same guarantee in a
+weighted norm; lower cutoffs and gains, a longer lead) and says when nothing converges,
+for the caller to fall back to a safe law. The linearisation uses only what the
+controller knows (its own model as the plant), so the margin 1 − ρ is what covers the
+real plant's difference.
 """
 
 from __future__ import annotations
@@ -202,6 +206,9 @@ def contraction(
     weight = rule.gain * lead * rule.error_filter.gain(omega)  # (F,)
     E = rule.forgetting * np.eye(rule.n) - weight[:, None, None] * LG
     E *= rule.q_filter.gain(omega)[:, None, None]
+    w = getattr(rule, "weights", None)
+    if w is not None and np.any(w != 1.0):  # the norm ‖W s‖: W E W⁻¹
+        E = w[None, :, None] * E / w[None, None, :]
     return np.linalg.norm(E, 2, axis=(1, 2))
 
 
@@ -307,6 +314,55 @@ LEAD_GRID = (0, 1, 2, 5, 10, 20)
 #: Largest convergence factor :func:`choose_design` accepts before it lowers the cutoff.
 TARGET = 0.9
 
+#: The wider search when the grid holds no ρ < 1 in the plain norm: lower cutoffs [Hz],
+#: lower gains and a longer lead [bins], with the norm weights of :func:`norm_weights`.
+WIDE_CUTOFFS = (*CUTOFF_GRID, 1.0, 0.5)
+WIDE_GAINS = (0.02, 0.05, *GAIN_GRID)
+WIDE_LEADS = (*LEAD_GRID, 50)
+
+#: Frequencies per loop while the norm weights are fitted (the result is checked on POINTS).
+WEIGHT_POINTS = 200
+
+
+def norm_weights(
+    loops: Sequence[SampledLoop], rule, points: int = WEIGHT_POINTS, cache: dict | None = None
+) -> np.ndarray:
+    """Diagonal norm weights w (n,) that minimise ρ of ``rule`` in the norm ‖diag(w) s‖.
+
+    The learning signal s has one entry per joint, in N for a slide and N m for a
+    revolute joint: the plain norm adds them as if 1 N were 1 N m, and a loop whose
+    joints couple strongly (a hip force that follows the knee's error) can contract in
+    no such norm although every joint converges. Any fixed w > 0 gives a norm in which
+    ρ < 1 is the same guarantee (monotone convergence of ‖diag(w)(s_k − s*)‖ by ρ per
+    stride, E(ω) → W E(ω) W⁻¹). w is fitted by Nelder–Mead on log w (w_0 = 1), from
+    w_j = sqrt(L_jj⁻¹ L_00) (the joints' position gains equalised).
+
+    Args:
+        loops: Linearised loops.
+        rule: An :class:`~controllers.error_ilc.rules.ErrorRule` (its own weights ignored).
+        points: Frequencies per loop.
+        cache: As :func:`convergence_factor`'s, for ``points`` frequencies.
+    """
+    from scipy.optimize import minimize
+
+    n = rule.n
+    cache = {} if cache is None else cache
+    K = np.abs(np.diag(rule.operator[:, :n]))
+    start = 0.5 * np.log(np.where(K > 0, K[0] / np.where(K > 0, K, 1.0), 1.0))[1:]
+
+    def factor(logw: np.ndarray) -> float:
+        rule.weights = np.exp(np.concatenate([[0.0], logw]))
+        return convergence_factor(loops, rule, points, cache).factor
+
+    saved = rule.weights
+    try:
+        best = minimize(factor, start, method="Nelder-Mead",
+                        options={"xatol": 1e-3, "fatol": 1e-4, "maxfev": 400})  # fmt: skip
+        x = best.x if best.fun < factor(start) else start
+    finally:
+        rule.weights = saved
+    return np.exp(np.concatenate([[0.0], x]))
+
 
 class DesignChoice(NamedTuple):
     """Filter cutoff, lead and gain chosen by :func:`choose_design`.
@@ -315,8 +371,14 @@ class DesignChoice(NamedTuple):
         gain: γ [-].
         cutoff: Q- and error-filter cutoff [Hz].
         lead: Phase lead δ [grid bins].
-        factor: ρ of the choice over the loops.
+        factor: ρ of the choice over the loops (≥ 1 when ``converged`` is False).
         tried: (cutoff, lead, best γ, its ρ) for every (cutoff, lead) evaluated.
+        converged: True when ρ < 1.
+        omega: Frequency where ρ is reached [rad/s] (what bounds it).
+        loop: Index of the linearised loop where ρ is reached.
+        weights: Norm weights w (n,) of the norm ρ is measured in (all 1: the plain norm).
+        search: ``"grid"`` (the plain norm on the grid) or ``"wide"`` (norm weights,
+            lower cutoffs and gains, a longer lead).
     """
 
     gain: float
@@ -324,6 +386,34 @@ class DesignChoice(NamedTuple):
     lead: int
     factor: float
     tried: tuple[tuple[float, int, float, float], ...]
+    converged: bool = True
+    omega: float = float("nan")
+    loop: int = 0
+    weights: tuple[float, ...] = ()
+    search: str = "grid"
+
+
+def _search(loops, make_rule, gains, cutoffs, leads, target, points, weights):
+    """(tried, the first (cutoff, lead) with ρ ≤ target or the best found) of a grid."""
+    cache: dict = {}  # L G per loop: the same operator for every candidate
+    tried, best = [], None
+    for cutoff in cutoffs:
+        for lead in leads:
+            row = None
+            for g in gains:
+                rule = make_rule(g, cutoff, lead)
+                if weights is not None:
+                    rule.weights = weights
+                c = convergence_factor(loops, rule, points, cache)
+                if row is None or c.factor < row[0].factor:
+                    row = (c, float(g))
+            c, gain = row
+            tried.append((float(cutoff), int(lead), gain, c.factor))
+            if best is None or c.factor < best[0].factor:
+                best = (c, gain, float(cutoff), int(lead))
+            if c.factor <= target:
+                return tried, (c, gain, float(cutoff), int(lead))
+    return tried, best
 
 
 def choose_design(
@@ -334,13 +424,17 @@ def choose_design(
     leads: Sequence[int] = LEAD_GRID,
     target: float = TARGET,
     points: int = POINTS,
+    wide: bool = True,
 ) -> DesignChoice:
     """The widest learning band that converges: the highest cutoff with ρ ≤ ``target``.
 
     For each cutoff (highest first) and lead (smallest first) the γ of ``gains`` with the
     smallest ρ is found; the first (cutoff, lead) whose ρ ≤ ``target`` is chosen (a wide
     Q-filter learns more of the error; a slow or lagging loop needs a lower one). When no
-    pair reaches ``target`` the smallest ρ < 1 found is taken.
+    pair reaches ``target`` the smallest ρ < 1 found is taken. When the grid holds no
+    ρ < 1 at all, the search goes wider (``wide``): the norm weights of
+    :func:`norm_weights`, :data:`WIDE_CUTOFFS`, :data:`WIDE_GAINS` and :data:`WIDE_LEADS`,
+    the same rule of choice.
 
     Args:
         loops: Linearised loops at several phases of the gait.
@@ -350,25 +444,27 @@ def choose_design(
         leads: Candidate leads [bins], tried in this order.
         target: Acceptable ρ.
         points: Frequencies per loop.
+        wide: Search wider when the grid holds no convergent design.
 
-    Raises:
-        ParameterError: If no candidate gives ρ < 1 (the best found is in the message).
+    Returns:
+        The choice; ``converged`` False (and the smallest ρ found) when nothing converges:
+        the caller falls back to a safe law.
     """
-    cache: dict = {}  # L G per loop: the same operator for every candidate
-    tried = []
-    for cutoff in cutoffs:
-        for lead in leads:
-            rho, gain = min(
-                (convergence_factor(loops, make_rule(g, cutoff, lead), points, cache).factor, g)
-                for g in gains
-            )
-            tried.append((float(cutoff), int(lead), float(gain), float(rho)))
-            if rho <= target:
-                return DesignChoice(float(gain), float(cutoff), int(lead), rho, tuple(tried))
-    cutoff, lead, gain, rho = min(tried, key=lambda row: row[3])
-    if not rho < 1.0:
-        raise ParameterError(
-            f"no learning gain, Q-filter cutoff and lead satisfy the convergence condition "
-            f"rho < 1 (best: rho = {rho:.3g} at {cutoff:g} Hz, lead {lead}, gain {gain:g})"
+    tried, (c, gain, cutoff, lead) = _search(
+        loops, make_rule, gains, cutoffs, leads, target, points, None
+    )
+    search, weights = "grid", None
+    if not c.factor < 1.0 and wide:
+        probe = make_rule(float(np.median(WIDE_GAINS)), min(cutoffs), 0)
+        weights = norm_weights(loops, probe)
+        more, found = _search(
+            loops, make_rule, WIDE_GAINS, WIDE_CUTOFFS, WIDE_LEADS, target, points, weights
         )
-    return DesignChoice(gain, cutoff, lead, rho, tuple(tried))
+        tried += more
+        if found[0].factor < c.factor:
+            (c, gain, cutoff, lead), search = found, "wide"
+    n = loops[0].feedback.shape[0]
+    w = tuple(float(x) for x in (np.ones(n) if search == "grid" else weights))
+    return DesignChoice(
+        gain, cutoff, lead, c.factor, tuple(tried), c.factor < 1.0, c.omega, c.loop, w, search
+    )

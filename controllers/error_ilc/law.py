@@ -18,11 +18,17 @@ control stack (``controllers.base.LearningLaw``):
 * ``reset()`` — forget what was learned.
 
 The first stride: the memory starts at ``initial`` (zero by default), so stride 1 is the
-feedback loop alone. Samples before the first detected heel strike belong to no known
-phase when they cover less than ``duration_range[0]`` of a period (the run's first
-milliseconds before the foot touches): they are discarded, not learned. A stride whose
-duration is outside ``duration_range`` × the period (a missed or spurious strike) is not
-learned either; the clock restarts at its end.
+feedback loop alone. With a detector whose ``starts_at_strike`` is False (heel strikes
+from contact) the run's start is not a heel strike: the samples before the first detected
+strike belong to no known phase and are neither learned nor counted as a stride; with the
+reference's phase clock the run starts at phase zero. A stride whose duration is outside
+``duration_range`` × the period (a missed or spurious strike) is not learned; the clock
+restarts at its end.
+
+Strides of any length: every closed stride is resampled onto the same N phases over its
+own span, so a stride 3 % longer than the last lands its errors at the same phases. T̂ is
+the reference's own stride length when the detector knows it (``stride_after``, the
+reference's phase events), else the last accepted stride's.
 """
 
 from __future__ import annotations
@@ -185,10 +191,13 @@ class StrideLearning:
         """One accepted tick: detect a heel strike, store the errors, learn at a strike."""
         del out
         t = float(t)
-        if self._start is None:
-            self._start = t
         strike = self.detector.step(t, q)
-        if strike is not None and strike > self._start:
+        if self._start is None:
+            if strike is None and not getattr(self.detector, "starts_at_strike", True):
+                return  # before the first heel strike: no known phase, not a stride
+            self._start = t if strike is None else strike
+            self._set_expected(self._start)
+        elif strike is not None and strike > self._start:
             self._close(strike)
             self._start = strike
         self._times.append(t)
@@ -228,6 +237,12 @@ class StrideLearning:
         self._extra: list[np.ndarray] = []
         self.detector.reset()
 
+    def _set_expected(self, start: float) -> None:
+        """T̂ of the stride beginning at ``start``: the reference's own, if it knows it."""
+        known = getattr(self.detector, "stride_after", None)
+        if known is not None:
+            self._expected = float(known(start))
+
     def _bounded(self, H: np.ndarray) -> np.ndarray:
         """H such that H + prior lies within the effort limits, shape (N, n)."""
         if self.limit is None:
@@ -265,12 +280,14 @@ class StrideLearning:
 
         if times.size < 4 or not low <= duration / self.period <= high:
             record(math.nan, "skipped")
+            self._set_expected(end)
             return
         grid = to_phase_grid(times, errors, start, end, self.bins)
         grid_extra = None if extra is None else to_phase_grid(times, extra, start, end, self.bins)
         stride = StrideSignals(grid, grid_extra, duration)
         norm = self.rule.error_norm(stride)
         self._expected = duration
+        self._set_expected(end)
         if self.frozen:
             record(norm, "frozen")
             return

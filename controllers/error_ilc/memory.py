@@ -42,10 +42,10 @@ def to_phase_grid(
     if not end > start:
         raise ParameterError(f"stride must end after it starts, got [{start}, {end}] s")
     phase = (times - start) / (end - start)  # (M,)
-    phase = np.append(phase, phase[0] + 1.0)  # periodic closure
-    values = np.vstack([samples, samples[:1]])
     grid = np.arange(bins) / bins
-    return np.column_stack([np.interp(grid, phase, col) for col in values.T])
+    # periodic in phase: a grid point before the first sample (the strike fell between two
+    # ticks) lies between the stride's last sample and its first one, one period on
+    return np.column_stack([np.interp(grid, phase, col, period=1.0) for col in samples.T])
 
 
 @dataclass(frozen=True)

@@ -59,6 +59,9 @@ class ErrorRule:
         error_cutoff: Cutoff of the stored-error filter F [Hz] (None: F = 1).
         order: Butterworth order of both one-way filters.
         forgetting: λ ∈ (0, 1]; 1 keeps everything learned.
+        weights: Norm weights w, shape (n,), > 0: the learning signal's norm is
+            ‖diag(w) s‖ (joints in N and N m made commensurable); None: all 1. They change
+            no update, only the norm the convergence condition and the monitor measure.
     """
 
     name = "error"
@@ -74,6 +77,7 @@ class ErrorRule:
         error_cutoff: float | None = 15.0,
         order: int = 4,
         forgetting: float = 1.0,
+        weights: np.ndarray | None = None,
     ) -> None:
         operator = np.asarray(operator, dtype=float)
         if operator.ndim != 2 or operator.shape[1] != 2 * operator.shape[0]:
@@ -94,6 +98,10 @@ class ErrorRule:
         self.q_filter = ZeroPhaseFilter(q_cutoff, order, sample_period)
         self.error_filter = ZeroPhaseFilter(error_cutoff, order, sample_period)
         self.sample_period = float(sample_period)
+        w = np.ones(self.n) if weights is None else np.asarray(weights, dtype=float)
+        if w.shape != (self.n,) or not np.all(np.isfinite(w) & (w > 0.0)):
+            raise ParameterError(f"ILC norm weights must be {self.n} finite numbers > 0, got {w}")
+        self.weights = w
 
     def extra(self, t: float, q: np.ndarray, v: np.ndarray, ref: ReferenceSample) -> None:
         """No signal beyond the errors."""
@@ -104,8 +112,8 @@ class ErrorRule:
         return self.error_filter.apply(errors) @ self.operator.T
 
     def error_norm(self, stride: StrideSignals) -> float:
-        """‖s‖ = sqrt(mean_i |s_i|²) [N or N m]: the norm of the convergence condition."""
-        s = self.learning_signal(stride.errors)
+        """‖s‖ = sqrt(mean_i |diag(w) s_i|²) [N or N m]: the convergence condition's norm."""
+        s = self.learning_signal(stride.errors) * self.weights
         return float(np.sqrt(np.mean(np.sum(s**2, axis=1))))
 
     def update(self, H: np.ndarray, stride: StrideSignals) -> np.ndarray:

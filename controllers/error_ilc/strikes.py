@@ -11,7 +11,12 @@ happened since the previous tick (or at it), or ``None``.
   is interpolated between the two ticks on the signed spring force k (height − z) − threshold,
   which is linear in the foot height, so it is resolved well below one tick.
 * :class:`PhaseStrikes` is the fallback without a contact model: strikes at the
-  reference's own phase zero, t = offset + k · period.
+  reference's own phase zero, t = offset + k · period, or at its own stride starts when
+  its strides differ in length (:func:`stride_events`).
+
+A detector's ``starts_at_strike`` says whether the run's start is itself a heel strike
+(the reference's phase zero at t = 0): a contact detector's is False — the first stride
+begins at the first strike it sees, never at the run's start.
 """
 
 from __future__ import annotations
@@ -54,6 +59,7 @@ class ContactStrikes:
         self.threshold = _nonnegative("strike threshold", threshold)
         self.min_swing = _nonnegative("min_swing", min_swing)
         self.refractory = _nonnegative("refractory", refractory)
+        self.starts_at_strike = False
         self.reset()
 
     def reset(self) -> None:
@@ -89,42 +95,100 @@ class ContactStrikes:
 
 
 class PhaseStrikes:
-    """Heel strikes at the reference's phase zero: t = offset + k · period.
+    """Heel strikes at the reference's phase zero: its stride starts, or offset + k · period.
 
     Args:
-        period: Stride period of the reference [s], > 0.
+        period: Stride period of the reference [s], > 0 (after the last of ``events``
+            the strikes go on at this period).
         offset: Time of a phase-zero instant [s] (0 for a reference starting at heel strike).
+        events: The reference's own stride starts [s], increasing (a reference whose
+            strides differ in length, :func:`stride_events`); None: every ``period``.
+
+    Attributes:
+        starts_at_strike: True: the run's start is a phase-zero instant when it is one of
+            the strikes (offset 0, or ``events`` from 0).
     """
 
-    def __init__(self, period: float, offset: float = 0.0) -> None:
+    def __init__(self, period: float, offset: float = 0.0, events=None) -> None:
         period = float(period)
         if not (math.isfinite(period) and period > 0.0):
             raise ParameterError(f"stride period must be a finite number > 0 s, got {period}")
         self.period = period
         self.offset = float(offset)
+        self.events = None
+        if events is not None:
+            events = np.asarray(events, dtype=float)
+            if events.ndim != 1 or events.size < 1 or np.any(np.diff(events) <= 0.0):
+                raise ParameterError(
+                    "stride events must be a non-empty increasing sequence of times"
+                )
+            self.events = events
+            self.offset = float(events[0])
+        self.starts_at_strike = self.offset == 0.0
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous tick."""
         self._count: int | None = None
 
+    def strike(self, count: int) -> float:
+        """Time of phase zero number ``count`` (0: the offset) [s]."""
+        if self.events is None:
+            return self.offset + count * self.period
+        last = self.events.size - 1
+        if count <= last:
+            return float(self.events[max(count, 0)])
+        return float(self.events[-1]) + (count - last) * self.period
+
+    def count(self, t: float) -> int:
+        """Number of the last phase zero at or before ``t`` [s] (−1 before the first)."""
+        if self.events is None:
+            return math.floor((t - self.offset) / self.period + 1e-9)
+        tol = 1e-9 * self.period
+        k = int(np.searchsorted(self.events, t + tol, side="right")) - 1
+        if k == self.events.size - 1:
+            k += math.floor((t - self.events[-1]) / self.period + 1e-9)
+        return k
+
+    def stride_after(self, start: float) -> float:
+        """Length of the reference's stride that begins at the strike ``start`` [s]."""
+        k = self.count(start)
+        return self.strike(k + 1) - self.strike(k)
+
     def step(self, t: float, q: np.ndarray) -> float | None:
         """Feed one tick at ``t`` [s] (``q`` unused); the phase-zero time passed, or None."""
         del q
-        count = math.floor((t - self.offset) / self.period + 1e-9)
+        count = self.count(t)
         last, self._count = self._count, count
         if last is None or count <= last:
             return None
-        return self.offset + count * self.period
+        return self.strike(count)
+
+
+def stride_events(reference) -> np.ndarray | None:
+    """The stride starts of a reference whose strides differ in length [s], or None.
+
+    A reference with an attribute ``stride_starts`` (:class:`rbc.trajectory.StrideTimedTrajectory`),
+    or a blend into one, has them; a periodic reference has none (its strides are its period).
+    """
+    for obj in (reference, getattr(reference, "base", None)):
+        starts = getattr(obj, "stride_starts", None)
+        if starts is not None:
+            return np.asarray(starts, dtype=float)
+    return None
 
 
 def reference_period(reference) -> float | None:
-    """The stride period of a periodic reference [s], or None.
+    """The (nominal) stride period of a walkable reference [s], or None.
 
+    A periodic reference has its period; a reference whose strides differ
+    (:func:`stride_events`) has its base cycle's period, the phase grid's nominal stride.
     A :class:`~rbc.trajectory.BlendedTrajectory` has the period of its base trajectory
     (the blend changes only its start).
     """
     for obj in (reference, getattr(reference, "base", None)):
-        if obj is not None and getattr(obj, "periodic", False):
+        if obj is not None and (
+            getattr(obj, "periodic", False) or getattr(obj, "stride_starts", None) is not None
+        ):
             return float(obj.period)
     return None

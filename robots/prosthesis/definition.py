@@ -28,7 +28,7 @@ from robots.prosthesis.gains import GAINS, TABLE2, TABLE2_ITERATIONS
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import BELT_SPEED, HIP_NORMALISATION, X_INITIAL
 from robots.prosthesis.plant import PerturbedLegPlant
-from robots.prosthesis.reference import BLEND_TIME, JOINT_NAMES, default_reference
+from robots.prosthesis.reference import BLEND_TIME, JOINT_NAMES, default_reference, stride_timed
 
 #: Gaits selectable by name in ``ReferenceSpec.source`` (a CSV path otherwise).
 REFERENCES = {"designed": default_reference, "human": human_reference}
@@ -110,6 +110,8 @@ class LegDefinition(RobotDefinition):
         else:
             gait = load_csv(source, robot.joint_names, periodic=spec.reference.periodic)
             where = str(source)
+        if spec.reference.stride_variation:
+            gait = stride_timed(gait, spec.reference.stride_variation, spec.learning.walk)
         blend = BLEND_TIME if spec.reference.blend is None else spec.reference.blend
         if blend > 0:
             gait = BlendedTrajectory(gait, X_INITIAL[:3], X_INITIAL[3:], blend)

@@ -58,13 +58,20 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from rbc.exceptions import ParameterError
-from rbc.trajectory import BlendedTrajectory, FourierTrajectory, write_csv
+from rbc.trajectory import (
+    BlendedTrajectory,
+    FourierTrajectory,
+    StrideTimedTrajectory,
+    Trajectory,
+    write_csv,
+)
 from robots.prosthesis.parameters import NOMINAL, X_INITIAL, ProsthesisParameters
 
 #: Joint names of the prosthesis URDF, in configuration order.
@@ -207,6 +214,49 @@ def blended_reference(strides: int = 4, blend: float = BLEND_TIME) -> BlendedTra
         blend: Length of the quintic blend from x_initial into the gait [s], > 0.
     """
     return BlendedTrajectory(default_reference(strides), X_INITIAL[:3], X_INITIAL[3:], blend)
+
+
+#: Golden-ratio step of the fixed stride-time pattern (:func:`stride_times`).
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def stride_times(strides: int, period: float, variation: float) -> np.ndarray:
+    """The fixed stride-time sequence T_k = T (1 + a sin(2π k g)), g = (√5 − 1) / 2.
+
+    Stride 0 lasts T; the others spread over T (1 ± a) without repeating (the golden-ratio
+    step), the next stride up to 2 a longer or shorter than the last — the stride-to-stride
+    variation of real walking, the same sequence every run.
+
+    Args:
+        strides: Number of strides K ≥ 1.
+        period: Nominal stride T [s], > 0.
+        variation: Amplitude a ∈ [0, 0.5) [-] (0.03: ±3 %).
+
+    Returns:
+        T_0 … T_{K−1} [s], shape (K,).
+    """
+    if int(strides) != strides or strides < 1:
+        raise ParameterError(f"strides must be a positive integer, got {strides!r}")
+    if not (math.isfinite(variation) and 0.0 <= variation < 0.5):
+        raise ParameterError(f"stride variation must be in [0, 0.5), got {variation}")
+    k = np.arange(int(strides))
+    return period * (1.0 + variation * np.sin(2.0 * np.pi * k * _GOLDEN))
+
+
+def stride_timed(gait: Trajectory, variation: float, strides: int | None = None) -> Trajectory:
+    """``gait`` (periodic) walked with the stride times of :func:`stride_times`.
+
+    Args:
+        gait: One periodic cycle (its period is the nominal stride).
+        variation: Amplitude a [-]; 0 returns ``gait`` unchanged.
+        strides: Strides K; default the gait's duration in periods.
+    """
+    if variation == 0.0:
+        return gait
+    if not getattr(gait, "periodic", False):
+        raise ParameterError("stride variation needs a periodic gait (a CSV needs --periodic)")
+    K = strides or max(1, round(gait.duration / gait.period))
+    return StrideTimedTrajectory(gait, stride_times(K, gait.period, variation))
 
 
 def main(argv: list[str] | None = None) -> None:

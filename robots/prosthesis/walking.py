@@ -222,10 +222,7 @@ def run(args: argparse.Namespace) -> int:
         for event in [] if run_.learning is None else run_.learning.events:
             print(f"{run_.label}: {event.describe()}")
         if run_.design is not None:
-            print(
-                f"{run_.label}: learning gain {run_.design.gain:g} from the convergence condition "
-                f"(rho = {run_.design.factor:.3f} over {run_.design.phases} phases)"
-            )
+            print(f"{run_.label}: {run_.design.describe()}")
     if args.out is not None:
         data = {
             "settings": vars(args),

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from app.walking import stride_metrics, window
+from app.walking import stride_metrics, stride_windows, window
 from rbc.metrics import compute_metrics
 from rbc.simulation import SimulationResult
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM
@@ -46,6 +46,59 @@ def test_stride_metrics_are_the_metrics_of_each_window():
                                rtol=1e-3)  # fmt: skip
 
 
+def test_stride_metrics_of_a_period_that_is_no_whole_number_of_samples():
+    """T = 0.5005 s on 1 ms samples: each stride over its own span, the last one whole."""
+    result = synthetic_run(3, 0.5005)
+    strides = stride_metrics(result, 0.5005)
+    assert len(strides) == 3
+    windows = stride_windows(result.t, np.arange(4) * 0.5005)
+    assert windows == [(0, 500), (501, 1001), (1001, 1501)]  # the last ends at the run's end
+    for (first, last), m in zip(windows, strides, strict=True):
+        assert m.rmse == compute_metrics(window(result, first, last)).rmse
+    # strides of different lengths: each over its own [t_k, t_k+1]
+    assert stride_windows(result.t, [0.0, 0.4, 1.0, 1.5]) == [(0, 400), (400, 1000), (1000, 1500)]
+
+
+def test_human_gait_walk_completes_and_reports_rho(capsys):
+    """--reference human --learning error --walk 2 (T = 1.2333 s): strides, design, no refusal."""
+    code = run_cli.main(["--reference", "human", "--learning", "error", "--walk", "2", "--json"])
+    assert code == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert [s["stride"] for s in metrics["strides"]] == [1, 2]
+    assert metrics["strides"][0]["duration"] == pytest.approx(74 / 60, abs=2e-3)
+    design = metrics["learning"]["design"]
+    assert design["converged"] and design["convergence_factor"] < 1.0
+    assert design["fallback"] is None and 0.0 < design["bounded_by"]["frequency_hz"] <= 500.0
+    assert len(metrics["learning"]["heel_strikes"]) == 1  # N strides: N − 1 strikes + none at 0
+
+
+def test_fallback_to_rule_27_is_taken_and_announced(monkeypatch):
+    """No convergent design on the grid searched: rule (27) per stride, and a line saying why."""
+    from functools import partial
+
+    import app.learning as learning
+    from controllers.error_ilc import PaperRule
+    from robots.prosthesis.experiment import leg_controller
+    from robots.prosthesis.reference import STRIDE_PERIOD, default_reference
+    from tests.utils import belt, leg
+
+    real = learning.ilc_design.choose_design
+    monkeypatch.setattr(
+        learning.ilc_design, "choose_design", partial(real, gains=(50.0,), wide=False)
+    )
+    robot, reference = leg(), default_reference(2)
+    design_law = leg_controller(robot, reference, STRIDE_PERIOD, learning=False)
+    options = learning.LearningOptions(phases=2)
+    law, design = learning.build_learning(
+        "error", robot, reference, options, design_law=design_law, contact=belt(robot)
+    )
+    assert isinstance(law.rule, PaperRule)
+    assert design.fallback == "paper" and design.factor >= 1.0
+    line = design.describe()
+    assert "\n" not in line and "falling back to rule (27)" in line and "rho =" in line
+    assert design.as_dict()["converged"] is False
+
+
 def test_leg_walk_learns_at_the_first_heel_strike_on_the_changed_plant(capsys):
     """--learning error --walk 2 on all P +30 %: per-stride JSON; stride 2 already better."""
     code = run_cli.main(["--learning", "error", "--walk", "2", "--perturb", "all=1.3", "--json"])
@@ -59,8 +112,8 @@ def test_leg_walk_learns_at_the_first_heel_strike_on_the_changed_plant(capsys):
     learning = metrics["learning"]
     assert learning["rule"] == "error" and learning["learned_strides"] == 1
     assert learning["design"]["convergence_factor"] < 1.0
-    before, stride = learning["heel_strikes"]  # the run's start before the foot touches
-    assert before["action"] == "skipped" and stride["action"] == "learned"
+    (stride,) = learning["heel_strikes"]  # the run's start is no heel strike: one stride
+    assert stride["action"] == "learned" and 0.0 < stride["start"] < 0.1
     assert stride["start"] + stride["duration"] == pytest.approx(1.2, abs=2e-3)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
@@ -18,11 +19,12 @@ from controllers.error_ilc import (
     ZeroPhaseFilter,
     design,
     reference_period,
+    stride_events,
     to_phase_grid,
 )
 from rbc.exceptions import ParameterError
 from rbc.simulation import RigidBodyPlant
-from rbc.trajectory import ReferenceSample
+from rbc.trajectory import ReferenceSample, StrideTimedTrajectory
 from robots.prosthesis.experiment import leg_controller
 from robots.prosthesis.reference import STRIDE_PERIOD, blended_reference, default_reference
 from tests.utils import belt, leg
@@ -172,8 +174,8 @@ def test_zero_phase_filter_gain_is_the_one_the_condition_uses():
         np.testing.assert_allclose(f.apply(x), f.gain(np.array([omega]))[0] * x, atol=1e-6)
 
 
-def test_first_stride_before_the_first_strike_is_not_learned():
-    """The run's milliseconds before the foot touches are skipped; full strides are learned."""
+def test_the_run_start_is_not_a_heel_strike_of_the_contact_clock():
+    """Before the foot first touches nothing is learned or counted: N strides, N records."""
     robot = leg()
     contact = belt(robot)
     reference = default_reference(3)
@@ -190,9 +192,10 @@ def test_first_stride_before_the_first_strike_is_not_learned():
         law.observe(t, r, rd + 1e-3, ReferenceSample(r, rd, rdd), None)
     law.end_trial()
     actions = [h.action for h in law.history]
-    assert actions == ["skipped", "learned", "learned", "learned"]
-    assert law.history[0].duration < 0.01
-    assert law.history[1].duration == pytest.approx(STRIDE_PERIOD, abs=1e-4)
+    assert actions == ["learned", "learned", "learned"]  # the third closed at the trial's end
+    assert 0.0 < law.history[0].start < 0.01  # the first touch-down, not t = 0
+    assert law.history[0].duration == pytest.approx(STRIDE_PERIOD, abs=1e-4)
+    assert law.learned_strides == 3
 
 
 # ------------------------------------------------------------------ convergence
@@ -404,3 +407,115 @@ def test_a_prior_is_kept_while_the_correction_is_learned_and_bounded():
         law.observe(k * DT, np.zeros(N), np.zeros(N), ZERO, None)
     np.testing.assert_allclose(law.memory.values, np.broadcast_to([50.0, 50.0, 25.0], (BINS, N)))
     np.testing.assert_allclose(law.feedforward(0.3, ZERO.r, ZERO.r, ZERO), [350.0, 350.0, 325.0])
+
+
+# ------------------------------------------------------------------ strides of any length
+class CaptureRule:
+    """A rule that learns nothing and keeps every stride's errors on the phase grid."""
+
+    name = "capture"
+
+    def __init__(self):
+        self.grids = []
+
+    def extra(self, t, q, v, ref):
+        """No signal of its own."""
+        del t, q, v, ref
+
+    def error_norm(self, stride):
+        """RMS of the stored errors."""
+        return float(np.sqrt(np.mean(stride.errors**2)))
+
+    def update(self, H, stride):
+        """Keep the stride's position errors; H unchanged."""
+        self.grids.append(stride.errors[:, :N].copy())
+        return H
+
+
+def test_phase_memory_is_exact_on_a_gait_resampled_at_two_stride_lengths():
+    """The gait walked at T and 1.03 T lands on one phase grid: r_b(φ_i T), to interpolation.
+
+    The recorded "error" is the gait itself, ticks at 1 ms, the heel strikes the reference's
+    own stride starts (1.2 s, 1.236 s, 1.2 s): every stride's grid is the base cycle at the
+    grid's phases within the linear-interpolation bound max|r̈| Δt² / 8 of the tick, and
+    the 3 % longer stride's equals the others'.
+    """
+    base = default_reference(1)
+    timed = StrideTimedTrajectory(base, [STRIDE_PERIOD, 1.03 * STRIDE_PERIOD, STRIDE_PERIOD])
+    rule = CaptureRule()
+    clock = PhaseStrikes(STRIDE_PERIOD, events=stride_events(timed))
+    law = StrideLearning(N, rule, period=STRIDE_PERIOD, bins=BINS, detector=clock)
+    times = np.arange(math.floor(timed.duration / DT) + 1) * DT
+    r, rd, rdd = timed.evaluate(times)
+    phases = []
+    for k, t in enumerate(times):
+        law.observe(t, r[k], rd[k], ZERO, None)
+        phases.append(law.phase(t))
+    law.end_trial()
+    assert [round(h.duration, 9) for h in law.history] == pytest.approx([1.2, 1.236, 1.2], abs=2e-3)
+    exact = base.evaluate(np.arange(BINS) / BINS * STRIDE_PERIOD)[0]
+    bound = np.abs(rdd).max(axis=0) * DT**2 / 8
+    for grid in rule.grids[:2]:  # the last stride is closed one tick past its samples
+        assert np.all(np.abs(grid - exact) <= bound + 1e-12)
+    assert np.all(np.abs(rule.grids[1] - rule.grids[0]) <= 2 * bound + 1e-12)
+    # the expected stride is the reference's own: the phase runs over the 3 % longer one
+    second = (times >= timed.stride_starts[1]) & (times < timed.stride_starts[2])
+    expected = (times[second] - timed.stride_starts[1]) / timed.durations[1]
+    np.testing.assert_allclose(np.array(phases)[second], expected, atol=1e-9)
+
+
+def test_stride_timed_reference_has_phase_events_and_a_nominal_period():
+    """A stride-timed gait: its strides start at phase zero; the clock strikes there."""
+    base = default_reference(1)
+    timed = StrideTimedTrajectory(base, [1.2, 1.25, 1.15])
+    np.testing.assert_allclose(stride_events(timed), [0.0, 1.2, 2.45, 3.6])
+    assert reference_period(timed) == STRIDE_PERIOD and not timed.periodic
+    for start, length in zip(timed.stride_starts[:-1], timed.durations, strict=True):
+        np.testing.assert_allclose(timed(start)[0], base(0.0)[0], atol=1e-12)
+        np.testing.assert_allclose(timed(start + length / 3)[1], base(0.4)[1] * 1.2 / length)
+    detector = PhaseStrikes(STRIDE_PERIOD, events=timed.stride_starts)
+    found = [s for k in range(3700) if (s := detector.step(k * DT, ZERO.r)) is not None]
+    np.testing.assert_allclose(found, [1.2, 2.45, 3.6], atol=1e-12)
+    assert detector.stride_after(1.2) == pytest.approx(1.25)
+
+
+def coupled_loop(coupling: np.ndarray) -> design.SampledLoop:
+    """A loop whose L G(z) = coupling · z⁻¹ (two joints, one tick of delay)."""
+    n = coupling.shape[0]
+    B = np.vstack([coupling, np.zeros((n, n))])
+    operator = np.hstack([np.eye(n), np.zeros((n, n))])
+    return design.SampledLoop(np.zeros((2 * n, 2 * n)), B, DT, operator, np.eye(2 * n))
+
+
+def test_wide_search_finds_a_weighted_norm_when_the_plain_one_holds_none():
+    """A strongly coupled loop contracts in no plain norm, but in a weighted one (ρ reported)."""
+    loop = coupled_loop(np.array([[1.0, 10.0], [0.0, 1.0]]))
+
+    def make(gain, cutoff, lead):
+        return ErrorRule(loop.feedback, STRIDE_PERIOD / BINS, gain=gain, lead=lead,
+                         q_cutoff=cutoff, error_cutoff=cutoff)  # fmt: skip
+
+    plain = design.choose_design([loop], make, wide=False)
+    assert not plain.converged and plain.factor > 1.0
+    choice = design.choose_design([loop], make)
+    assert choice.converged and choice.search == "wide" and choice.factor < 1.0
+    assert choice.weights[0] == 1.0 and choice.weights[1] > 10.0
+    rule = make(choice.gain, choice.cutoff, choice.lead)
+    rule.weights = np.array(choice.weights)
+    assert design.convergence_factor([loop], rule).factor == pytest.approx(choice.factor)
+    assert 0.0 < choice.omega <= np.pi / DT
+
+
+def test_no_convergent_design_is_reported_not_raised():
+    """A joint whose loop gain is negative converges for no γ > 0 in any norm: converged False."""
+    loop = coupled_loop(np.diag([1.0, -1.0]))
+
+    def make(gain, cutoff, lead):
+        return ErrorRule(loop.feedback, STRIDE_PERIOD / BINS, gain=gain, lead=lead,
+                         q_cutoff=cutoff, error_cutoff=cutoff)  # fmt: skip
+
+    choice = design.choose_design([loop], make, points=100)
+    assert not choice.converged and choice.factor >= 1.0
+    assert len(choice.tried) == len(design.CUTOFF_GRID) * len(design.LEAD_GRID) + len(
+        design.WIDE_CUTOFFS
+    ) * len(design.WIDE_LEADS)
