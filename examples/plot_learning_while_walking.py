@@ -15,6 +15,9 @@ all=1.3`` runs the full comparison.
 # %%
 # Walk five strides with each learning law
 # ----------------------------------------
+import json
+from pathlib import Path
+
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -47,5 +50,37 @@ for ax, name in zip(axes, ("hip [m]", "thigh [rad]", "knee [rad]"), strict=True)
     ax.set_xticks(k)
     ax.grid(True, which="both", alpha=0.3)
 axes[0].legend(fontsize=8)
+fig.tight_layout()
+plt.show()
+
+# %%
+# The human gait on the OSL-class device
+# --------------------------------------
+# The shipped human stride lasts 1.2333 s — no whole number of 1 ms ticks: every stride
+# is resampled onto the same 1233 phases, and its metrics are taken over its own span.
+# ``examples/walking_on_device.py`` walks it on the OSL-class device (14-bit encoders, one
+# tick of delay, 50 Hz actuators) with the EKF and device-aware gains, 20 strides per law,
+# on the nominal leg and with all P +30 % (≈ 1 h of runs); its per-stride RMSE is committed
+# as JSON, plotted here.
+runs = json.loads(
+    (
+        Path(__file__).resolve().parents[1] / "docs" / "figures" / "walking_device_human.json"
+    ).read_text()
+)
+fig, axes = plt.subplots(2, 3, figsize=(9, 5.4), sharex=True)
+for row, (title, key) in zip(axes, (("nominal", "nom"), ("all P +30 %", "p13")), strict=True):
+    for law, label in (("err", "error-driven ILC"), ("paper", "rule (27) per stride")):
+        run = runs[f"dev_{law}_{key}"]
+        rmse = np.array(run["rmse"])
+        rmse[:, 0] = run["rmse1_normalized"]
+        k = np.arange(1, rmse.shape[0] + 1)
+        for j, ax in enumerate(row):
+            ax.semilogy(k, rmse[:, j], "o-" if law == "err" else "s--", ms=3, label=label)
+    for ax, name in zip(row, ("RMSE1 / 0.02 m", "RMSE2 [rad]", "RMSE3 [rad]"), strict=True):
+        ax.set_title(f"{name}, {title}", fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+for ax in axes[-1]:
+    ax.set_xlabel("stride")
+axes[0, 0].legend(fontsize=8)
 fig.tight_layout()
 plt.show()
