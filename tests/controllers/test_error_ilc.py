@@ -495,14 +495,14 @@ def test_wide_search_finds_a_weighted_norm_when_the_plain_one_holds_none():
         return ErrorRule(loop.feedback, STRIDE_PERIOD / BINS, gain=gain, lead=lead,
                          q_cutoff=cutoff, error_cutoff=cutoff)  # fmt: skip
 
-    plain = design.choose_design([loop], make, wide=False)
+    plain = design.choose_design([loop], make, points=200, wide=False)
     assert not plain.converged and plain.factor > 1.0
-    choice = design.choose_design([loop], make)
+    choice = design.choose_design([loop], make, points=200)
     assert choice.converged and choice.search == "wide" and choice.factor < 1.0
     assert choice.weights[0] == 1.0 and choice.weights[1] > 10.0
     rule = make(choice.gain, choice.cutoff, choice.lead)
     rule.weights = np.array(choice.weights)
-    assert design.convergence_factor([loop], rule).factor == pytest.approx(choice.factor)
+    assert design.convergence_factor([loop], rule, 200).factor == pytest.approx(choice.factor)
     assert 0.0 < choice.omega <= np.pi / DT
 
 

@@ -112,3 +112,32 @@ def test_bad_stride_count_raises(strides):
     """A non-positive or fractional stride count raises ParameterError."""
     with pytest.raises(ParameterError, match="strides"):
         reference.default_reference(strides=strides)
+
+
+def test_stride_times_are_a_fixed_sequence_within_the_variation():
+    """T_k = T (1 + a sin(2π k g)): stride 0 nominal, all within ±a, the same every call."""
+    times = reference.stride_times(30, PERIOD, 0.03)
+    assert times[0] == PERIOD
+    assert np.all(np.abs(times / PERIOD - 1.0) <= 0.03)
+    assert np.abs(times / PERIOD - 1.0).max() > 0.029  # the whole ±3 % is used
+    assert np.abs(np.diff(times)).max() > 0.05 * PERIOD  # stride to stride, up to 2a
+    np.testing.assert_array_equal(times, reference.stride_times(30, PERIOD, 0.03))
+
+
+def test_stride_timed_gait_walks_the_cycle_at_each_strides_pace():
+    """Each stride of the timed gait is the designed cycle at its own pace, from heel strike."""
+    gait = reference.default_reference(6)
+    timed = reference.stride_timed(gait, 0.03)
+    assert timed.durations.size == 6 and reference.stride_timed(gait, 0.0) is gait
+    for start, length in zip(timed.stride_starts[:-1], timed.durations, strict=True):
+        for phase in (0.0, 0.3, 0.75):
+            r, rd, _ = timed(start + phase * length)
+            r0, rd0, _ = gait(phase * PERIOD)
+            np.testing.assert_allclose(r, r0, atol=1e-12)
+            np.testing.assert_allclose(rd, rd0 * PERIOD / length, atol=1e-12)
+
+
+@pytest.mark.parametrize("variation", [-0.01, 0.5, float("nan")])
+def test_bad_stride_variation_raises(variation):
+    with pytest.raises(ParameterError, match="stride variation"):
+        reference.stride_times(4, PERIOD, variation)
