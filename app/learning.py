@@ -229,17 +229,7 @@ def build_learning(
         return error_ilc.StrideLearning(robot.n, error_ilc.PaperRule(robot, alpha), **common), None
     if design_law is None:
         raise ParameterError("error-driven learning needs a design copy of the law")
-    plant = RigidBodyPlant(robot, contact)
-    first = period  # one stride in: past any blend into the gait
-    lag = None if device is None else device.actuator_bandwidth
-    delay = 0 if device is None else device.delay_ticks
-    loops = [
-        ilc_design.linearise_law(
-            plant, design_law, reference, first + k * period / options.phases, dt,
-            actuator_bandwidth=lag, delay=delay,
-        )
-        for k in range(options.phases)
-    ]  # fmt: skip
+    loops = design_loops(robot, reference, design_law, contact, period, options.phases, dt, device)
 
     def make_rule(g: float, cutoff: float, lead: int) -> error_ilc.ErrorRule:
         return error_ilc.ErrorRule(
@@ -275,6 +265,24 @@ def build_learning(
         robot.n, rule, monitor=error_ilc.ConvergenceMonitor(), prior=prior, **common
     )
     return law, result
+
+
+def design_loops(robot, reference, design_law, contact, period, phases, dt, device):
+    """The law's loop linearised on its own model at ``phases`` phases of the second stride.
+
+    One stride in (past any blend into the gait); with a device, its actuator lag and
+    delay in the loop (:func:`controllers.error_ilc.design.linearise_law`).
+    """
+    plant = RigidBodyPlant(robot, contact)
+    lag = None if device is None else device.actuator_bandwidth
+    delay = 0 if device is None else device.delay_ticks
+    return [
+        ilc_design.linearise_law(
+            plant, design_law, reference, period + k * period / phases, dt,
+            actuator_bandwidth=lag, delay=delay,
+        )
+        for k in range(phases)
+    ]  # fmt: skip
 
 
 def model_feedforward(
