@@ -211,6 +211,11 @@ class RobotDefinition:
     def reference(self, spec: ExperimentSpec, robot: RobotModel) -> tuple[Trajectory, str]:
         """(the trajectory, where it comes from, for messages)."""
         source = spec.reference.source
+        if spec.reference.stride_variation:
+            raise ParameterError(
+                "reference.stride_variation (--stride-variation): the leg's walks only; give "
+                "a rbc.trajectory.StrideTimedTrajectory as the reference instead"
+            )
         if source is None:
             raise ParameterError("reference.source: give a CSV, a trajectory or 'auto'")
         if isinstance(source, str) and source == "auto":

@@ -3,9 +3,10 @@
 Not a gallery example (it takes ≈ 1 h on one core): it walks the shipped human gait
 (``--reference human``, 1.2333 s strides, 1233 phase bins) on the OSL-class device with
 the EKF and device-aware gains, with each learning law, on the nominal leg and with all
-P +30 %, 20 strides each, and 30 strides of error-driven learning with constant stride
-times and with stride times varying ±3 % (the fixed sequence of
-:func:`robots.prosthesis.reference.stride_times`), on ideal sensing and on the device. Both
+P +30 %, 20 strides each, and 30 strides of error-driven learning with stride times
+varying ±3 % (the fixed sequence of :func:`robots.prosthesis.reference.stride_times`) on
+ideal sensing (beside 30 constant strides) and on the device (beside the 20 constant
+strides of ``dev_err_nom``, which have levelled off by stride 15). Both
 laws use the reference's own phase as the stride clock (``--strikes phase``); the
 error-driven memory starts at the model's D_d (``--ilc-start model``).
 
@@ -47,7 +48,6 @@ RUNS = {
     "ideal_err_30": ["--reference", "human", "--learning", "error", "--walk", "30"],
     "ideal_err_30v": ["--reference", "human", "--learning", "error", "--walk", "30",
                       "--stride-variation", "0.03"],
-    "dev_err_30": [*HUMAN, *ERROR, "--walk", "30", *DEVICE],
     "dev_err_30v": [*HUMAN, *ERROR, "--walk", "30", *DEVICE, "--stride-variation", "0.03"],
 }  # fmt: skip
 

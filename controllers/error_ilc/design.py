@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
+from scipy.optimize import minimize
 
 from rbc.exceptions import ParameterError
 from rbc.trajectory import ReferenceSample
@@ -343,8 +344,6 @@ def norm_weights(
         points: Frequencies per loop.
         cache: As :func:`convergence_factor`'s, for ``points`` frequencies.
     """
-    from scipy.optimize import minimize
-
     n = rule.n
     cache = {} if cache is None else cache
     K = np.abs(np.diag(rule.operator[:, :n]))
