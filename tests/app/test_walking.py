@@ -145,6 +145,12 @@ def test_track_walks_a_periodic_reference_with_error_learning(capsys, tmp_path):
         (run_cli.main, ["--walk", "2", "--forgetting", "0"], "--forgetting"),
         (run_cli.main, ["--learning", "other"], "invalid choice"),
         (pendulum_main, ["--walk", "2"], "--periodic"),
+        (run_cli.main, ["--walk", "2", "--stride-variation", "0.7"], "stride_variation"),
+        (
+            pendulum_main,
+            ["--periodic", "--walk", "2", "--stride-variation", "0.03"],
+            "stride_variation",
+        ),  # fmt: skip
     ],
 )
 def test_bad_walking_options_are_one_line_errors(main, argv, needle, capsys):
