@@ -5,10 +5,11 @@ Not a gallery example (it takes ≈ 1 h on one core): it walks the shipped human
 the EKF and device-aware gains, with each learning law, on the nominal leg and with all
 P +30 %, 20 strides each, and 30 strides of error-driven learning with stride times
 varying ±3 % (the fixed sequence of :func:`robots.prosthesis.reference.stride_times`) on
-ideal sensing (beside 30 constant strides) and on the device (beside the 20 constant
-strides of ``dev_err_nom``, which have levelled off by stride 15). Both
-laws use the reference's own phase as the stride clock (``--strikes phase``); the
-error-driven memory starts at the model's D_d (``--ilc-start model``).
+ideal sensing (beside 30 constant strides; with the contact clock and with the phase
+clock) and on the device (beside the 20 constant strides of ``dev_err_nom``, which have
+levelled off by stride 15). On the device both laws use the reference's own phase as the
+stride clock (``--strikes phase``); the error-driven memory starts at the model's D_d
+(``--ilc-start model``).
 
 ``python examples/walking_on_device.py DIR`` runs what ``DIR`` does not hold yet (each run
 writes ``DIR/<name>/metrics.json`` through ``python -m robots.prosthesis.run --out``), then
@@ -48,6 +49,9 @@ RUNS = {
     "ideal_err_30": ["--reference", "human", "--learning", "error", "--walk", "30"],
     "ideal_err_30v": ["--reference", "human", "--learning", "error", "--walk", "30",
                       "--stride-variation", "0.03"],
+    "ideal_err_30_ph": [*HUMAN, "--learning", "error", "--walk", "30"],
+    "ideal_err_30v_ph": [*HUMAN, "--learning", "error", "--walk", "30",
+                         "--stride-variation", "0.03"],
     "dev_err_30v": [*HUMAN, *ERROR, "--walk", "30", *DEVICE, "--stride-variation", "0.03"],
 }  # fmt: skip
 
