@@ -21,6 +21,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+import robots
 from robots.prosthesis.walking import leg_walk
 
 heavier = {f"P{i}": 1.3 for i in range(1, 9)}
@@ -62,11 +63,8 @@ plt.show()
 # tick of delay, 50 Hz actuators) with the EKF and device-aware gains, 20 strides per law,
 # on the nominal leg and with all P +30 % (≈ 1 h of runs); its per-stride RMSE is committed
 # as JSON, plotted here.
-runs = json.loads(
-    (
-        Path(__file__).resolve().parents[1] / "docs" / "figures" / "walking_device_human.json"
-    ).read_text()
-)
+figures = Path(robots.__file__).resolve().parents[1] / "docs" / "figures"  # the project's
+runs = json.loads((figures / "walking_device_human.json").read_text())
 fig, axes = plt.subplots(2, 3, figsize=(9, 5.4), sharex=True)
 for row, (title, key) in zip(axes, (("nominal", "nom"), ("all P +30 %", "p13")), strict=True):
     for law, label in (("err", "error-driven ILC"), ("paper", "rule (27) per stride")):
