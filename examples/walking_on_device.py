@@ -1,4 +1,6 @@
-"""Learning while walking on the human gait, on the OSL-class device: the runs behind the docs.
+"""
+The runs behind the docs: learning while walking on the human gait, on the device
+=================================================================================
 
 Not a gallery example (it takes ≈ 1 h on one core): it walks the shipped human gait
 (``--reference human``, 1.2333 s strides, 1233 phase bins) on the OSL-class device with
@@ -104,7 +106,7 @@ def figure(data: dict, path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run what is missing, write the JSON and the figure."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument("runs", type=Path, help="directory of the runs (created if missing)")
     args = parser.parse_args(argv)
     data = {}
