@@ -150,7 +150,7 @@ def test_track_walks_a_periodic_reference_with_error_learning(capsys, tmp_path):
             pendulum_main,
             ["--periodic", "--walk", "2", "--stride-variation", "0.03"],
             "stride_variation",
-        ),  # fmt: skip
+        ),
     ],
 )
 def test_bad_walking_options_are_one_line_errors(main, argv, needle, capsys):
