@@ -59,8 +59,8 @@ class FloatingBaseError(RbcError):
         self.root_link = root_link
         super().__init__(
             f"{path}: {reason}, but the framework simulates fixed-base robots only; pass "
-            f"--fixed-base (RobotModel.from_urdf(..., base='fixed')) to weld {root_link!r} "
-            "to the world"
+            f"--base fixed (RobotModel.from_urdf(..., base='fixed'), the default) to weld "
+            f"{root_link!r} to the world"
         )
 
 
@@ -78,7 +78,9 @@ class NoMovingJointError(RbcError):
 class LockedJointError(RbcError):
     """A revolute or prismatic joint whose lower and upper limits leave it no motion."""
 
-    def __init__(self, path: str, joint: str, lower: float, upper: float) -> None:
+    def __init__(
+        self, path: str, joint: str, lower: float, upper: float, bullet: bool = False
+    ) -> None:
         self.path = path
         self.joint = joint
         if lower == upper:
@@ -87,17 +89,30 @@ class LockedJointError(RbcError):
                 what += " (the URDF default when <limit> has no lower/upper)"
         else:
             what = f"lower {lower:g} > upper {upper:g}"
+        hint = (
+            "; a description written for Bullet means an unlimited joint by lower > upper or "
+            "no lower/upper: pass --joint-limits bullet (RobotModel.from_urdf(..., "
+            "joint_limits='bullet'))"
+            if bullet
+            else ""
+        )
         super().__init__(
             f"{path}: joint {joint!r} has position limits {what}, so it cannot move; give its "
             "range in <limit lower=... upper=...>, or make it type='continuous' (unbounded) "
-            "or type='fixed'"
+            f"or type='fixed'{hint}"
         )
 
 
 class MasslessJointError(RbcError):
     """A moving joint that moves no inertia: M(q) is singular."""
 
-    def __init__(self, path: str | None, joint: str, links: Iterable[str]) -> None:
+    def __init__(
+        self,
+        path: str | None,
+        joint: str,
+        links: Iterable[str],
+        reason: str = "have no <inertial>",
+    ) -> None:
         self.path = path
         self.joint = joint
         self.links = list(links)
@@ -105,10 +120,21 @@ class MasslessJointError(RbcError):
         more = f" and {len(self.links) - 4} more" if len(self.links) > 4 else ""
         super().__init__(
             f"{path or 'robot'}: joint {joint!r} moves no inertia (links {shown}{more} below "
-            "it have no <inertial>), so the mass matrix M(q) is singular; give those links "
-            "<inertial>, make the joint fixed, or add rotor inertia with --armature X "
+            f"it {reason}), so the mass matrix M(q) is singular; give those links a mass, "
+            "make the joint fixed, or add rotor inertia with --armature X "
             "(RobotModel.from_urdf(..., armature=X)) [kg m² or kg]"
         )
+
+
+class RobotDescriptionError(RbcError):
+    """Several problems of one robot description, reported at once, each with its fix."""
+
+    def __init__(self, path: str, problems: Iterable[RbcError]) -> None:
+        self.path = path
+        self.problems = list(problems)
+        parts = [str(p).removeprefix(f"{path}: ") for p in self.problems]
+        listed = " | ".join(f"({k}) {text}" for k, text in enumerate(parts, start=1))
+        super().__init__(f"{path}: {len(parts)} problems: {listed}")
 
 
 class FrameNotFoundError(RbcError):

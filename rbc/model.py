@@ -35,13 +35,17 @@ Joints (top-level ``<joint>`` elements only; a ``<joint>`` inside ``<gazebo>`` o
   and position limits are not used (they are the driver's business); its friction and
   damping act through the coupling.
 * ``fixed`` joints merge their links.
-* ``floating`` and ``planar`` joints, and a root link with legs hanging from it, are a
-  floating base: refused (:class:`~rbc.exceptions.FloatingBaseError`) unless
-  ``base="fixed"`` welds the root to the world.
+* ``floating`` and ``planar`` joints are welded: a URDF describes a robot fixed to the
+  world unless it says otherwise, and ``base="fixed"`` (the default) also welds a floating
+  joint's child, with a notice (:attr:`RobotModel.notices`) when the robot looks meant to
+  float (a floating joint, or legs hanging from its root). ``base="auto"`` refuses such a
+  robot (:class:`~rbc.exceptions.FloatingBaseError`).
 
-:meth:`RobotModel.from_urdf` also refuses a robot without a moving joint, a joint whose
-lower and upper limits are equal, and a mass matrix that is not positive definite (a
-joint moving no inertia, named; ``armature=`` adds rotor inertia instead).
+:meth:`RobotModel.from_urdf` refuses a robot without a moving joint, a joint whose limits
+leave it no motion (``joint_limits="bullet"`` reads lower > upper, or none, as unlimited),
+a body inertia that is not positive semi-definite beyond a tolerance relative to the
+robot's own inertias, and a mass matrix that is not positive definite (a joint moving no
+inertia, named; ``armature=`` adds rotor inertia instead): every problem in one error.
 """
 
 from __future__ import annotations
@@ -65,6 +69,7 @@ from rbc.sdc import sdc_from_terms
 from rbc.urdf_ingest import (
     BASE_CHOICES,
     FLOATING_JOINT_TYPES,
+    JOINT_LIMIT_CHOICES,
     MOVING_JOINT_TYPES,
     SUPPORTED_JOINT_TYPES,
     LoadedUrdf,
@@ -74,11 +79,13 @@ from rbc.urdf_ingest import (
     load_urdf,
     mimic_joints,
     prepare_urdf,
+    raise_problems,
 )
 
 __all__ = [
     "BASE_CHOICES",
     "FLOATING_JOINT_TYPES",
+    "JOINT_LIMIT_CHOICES",
     "LEG_DROP_FRACTION",
     "MASSLESS_FRACTION",
     "MOVING_JOINT_TYPES",
@@ -136,6 +143,8 @@ class RobotModel(JointSpaceDynamics):
         lower, upper: Position limits, shape (n,) [m or rad]; ±inf for continuous joints.
         armature: Rotor inertia added to M's diagonal, shape (n,) [kg m² or kg].
         path: The URDF path the model was built from, or ``None``.
+        notices: One line each: what the loader tolerated or changed in the description
+            (a welded floating base, a clipped inertia); empty for most robots.
     """
 
     def __init__(
@@ -155,7 +164,8 @@ class RobotModel(JointSpaceDynamics):
             full_model: The same robot with every mimic joint as an independent joint
                 (needed, with ``mimics``, for the Coriolis matrix and R(q̇)).
             mimics: The couplings of ``full_model``'s extra joints.
-            continuous: Names of the joints that are unbounded (their limits become ±inf).
+            continuous: Names of the joints that are unbounded (their limits become ±inf):
+                revolute ones are ``"continuous"`` in :attr:`joint_types`.
         """
         if model.nq != model.nv:
             raise StateShapeError("configuration (nq vs nv)", model.nv, (model.nq,))
@@ -164,10 +174,8 @@ class RobotModel(JointSpaceDynamics):
             j for j in range(1, model.njoints) if model.joints[j].shortname() != "JointModelMimic"
         ]
         self.mimics = list(mimics)
-        # a coupled group's coordinate may sit on a mimic joint that precedes its driver
-        # (see coupled_model); it keeps the driver's name, type and limits
-        stand_in = {m.name: m.driver for m in self.mimics}
-        self.joint_names = [stand_in.get(model.names[j], model.names[j]) for j in moving]
+        self.joint_names = [model.names[j] for j in moving]
+        self.notices: list[str] = []
         self._model_joint = dict(zip(self.joint_names, moving, strict=True))
         if self.mimics and full_model is None:
             raise ParameterError("a model with mimic joints needs full_model=")
@@ -181,10 +189,10 @@ class RobotModel(JointSpaceDynamics):
         unbounded = set(continuous)
         self.joint_types = []
         for name, j in zip(self.joint_names, ids, strict=True):
-            if name in unbounded:
+            if source.joints[j].shortname().startswith("JointModelP"):
+                self.joint_types.append("prismatic")  # unbounded ones too (Bullet limits)
+            elif name in unbounded:
                 self.joint_types.append("continuous")
-            elif source.joints[j].shortname().startswith("JointModelP"):
-                self.joint_types.append("prismatic")
             else:
                 self.joint_types.append("revolute")
         self.effort_limit = np.array(source.effortLimit, dtype=float)[rows]
@@ -205,33 +213,61 @@ class RobotModel(JointSpaceDynamics):
         cls,
         path: str | os.PathLike,
         *,
-        base: str = "auto",
+        base: str = "fixed",
         armature: float | np.ndarray | None = None,
+        joint_limits: str = "urdf",
     ) -> RobotModel:
-        """Build the model of a fixed-base URDF robot and check its mass matrix.
+        """Build the model of a URDF robot fixed to the world and check it.
 
         Args:
             path: URDF file (see the module docstring for the joints it may have).
-            base: ``"auto"``: a floating base is refused; ``"fixed"``: the root link (or
-                the child of a floating joint) is welded to the world.
+            base: ``"fixed"``: the root link (or the child of a floating joint) is welded
+                to the world, with a notice when the robot looks meant to float;
+                ``"auto"``: such a robot is refused.
             armature: Rotor inertia added to each driving joint's diagonal of M
                 [kg m² or kg], scalar or shape (n,); default none.
+            joint_limits: ``"urdf"`` or ``"bullet"`` (lower > upper, or no lower/upper:
+                unlimited), :data:`JOINT_LIMIT_CHOICES`.
 
         Raises:
-            URDFNotFoundError, URDFParseError, UnsupportedJointError, FloatingBaseError,
-            NoMovingJointError, LockedJointError: see :func:`check_urdf`.
-            FloatingBaseError: If ``base="auto"`` and two or more legs hang from the root.
-            MasslessJointError: If M is not positive definite at the check pose.
+            RobotDescriptionError: Every problem of the description at once, each with its
+                fix; a single problem is raised as itself: URDFNotFoundError,
+                URDFParseError, UnsupportedJointError, FloatingBaseError,
+                NoMovingJointError, LockedJointError (see :func:`rbc.urdf_ingest.
+                inspect_urdf`), MasslessJointError (M not positive definite at the check
+                pose).
             ParameterError: On a negative or non-finite armature, or a wrong length.
         """
         path = os.fspath(path)
-        loaded = load_urdf(path, base, armature)
-        model, full, mimics, continuous, root = loaded
-        robot = cls(model, path=path, full_model=full, mimics=mimics, continuous=continuous)
+        loaded = load_urdf(path, base, armature, joint_limits)
+        robot = cls(
+            loaded.model,
+            path=path,
+            full_model=loaded.full,
+            mimics=loaded.mimics,
+            continuous=loaded.continuous,
+        )
+        robot.notices = list(loaded.notices)
+        problems = list(loaded.problems)
         q = robot.check_pose()
-        if base == "auto":
-            robot.check_fixed_base(q, root)
-        robot.check_mass_matrix(q)
+        floating = robot.floating_base_reason(q, loaded.root)
+        if base == "auto" and any(isinstance(p, FloatingBaseError) for p in problems):
+            pass  # the floating joint is already named
+        elif floating is not None and base == "auto":
+            problems.append(FloatingBaseError(path, *floating))
+        elif floating is not None:
+            robot.notices.insert(
+                0,
+                f"{path}: {floating[0]}; simulated with {floating[1]!r} fixed to the world "
+                "(a robot on a stand; base='auto', --base auto, refuses it instead)",
+            )
+        massless = robot.massless_joint(q)
+        if massless is not None:
+            links = robot.subtree_links(massless)
+            problems.append(
+                MasslessJointError(path, massless, links, _massless_reason(loaded.root, links))
+            )
+        raise_problems(path, problems)
         return robot
 
     # ------------------------------------------------------------------ checks
@@ -253,8 +289,8 @@ class RobotModel(JointSpaceDynamics):
             if f.type == pin.FrameType.BODY and f.parentJoint in moved
         ]
 
-    def check_mass_matrix(self, q: np.ndarray | None = None) -> None:
-        """Raise :class:`~rbc.exceptions.MasslessJointError` unless M(q) is positive definite.
+    def massless_joint(self, q: np.ndarray | None = None) -> str | None:
+        """The joint that moves no inertia when M(q) is not positive definite, else None.
 
         A joint whose diagonal entry of M is below :data:`MASSLESS_FRACTION` of the largest
         one is named (its subtree has no inertia); otherwise, if a Cholesky factorisation
@@ -271,27 +307,64 @@ class RobotModel(JointSpaceDynamics):
         if light.size == 0:
             try:
                 np.linalg.cholesky(M)
-                return
+                return None
             except np.linalg.LinAlgError:
                 _, vectors = np.linalg.eigh(M)
                 light = np.array([int(np.argmax(np.abs(vectors[:, 0])))])
-        joint = self.joint_names[int(light[0])]
-        raise MasslessJointError(self.path, joint, self.subtree_links(joint))
+        return self.joint_names[int(light[0])]
 
-    def check_fixed_base(self, q: np.ndarray, root: ET.Element | None = None) -> None:
-        """Refuse a robot whose root link has mass and at least two legs hanging from it.
+    def check_mass_matrix(self, q: np.ndarray | None = None) -> None:
+        """Raise :class:`~rbc.exceptions.MasslessJointError` unless M(q) is positive definite.
 
-        A leg is a limb (a moving joint attached to the root) that reaches more than
-        :data:`LEG_DROP_FRACTION` of the robot's extent below its first joint at ``q``:
-        the shape of quadrupeds and humanoids, which URDF describes without their
-        floating base. Arms, hands and fixed torsos pass.
-
-        Raises:
-            FloatingBaseError: Naming the legs and the root link.
+        Args:
+            q: Configuration, shape (n,); default :meth:`check_pose`.
         """
+        joint = self.massless_joint(q)
+        if joint is not None:
+            raise MasslessJointError(self.path, joint, self.subtree_links(joint))
+
+    def floating_base_reason(
+        self, q: np.ndarray, root: ET.Element | None = None
+    ) -> tuple[str, str] | None:
+        """Why the robot looks meant to float, and its root link; None if it does not.
+
+        It does with a floating or planar joint in ``root``, or when its root link has mass
+        and at least two legs hang from it. A leg is a limb (a moving joint attached to the
+        root) that reaches more than :data:`LEG_DROP_FRACTION` of the robot's extent below
+        its first joint at ``q``: the shape of quadrupeds and humanoids, which URDF
+        describes without their floating base (and of arms hanging from a torso on a
+        stand, which is why it is only a notice by default). Hands and fixed torsos pass.
+
+        Args:
+            q: Configuration, shape (n,).
+            root: The URDF's ``<robot>`` element (names the root link and the floating
+                joints), or None.
+        """
+        base = self.model.frames[1].name if len(self.model.frames) > 1 else "root"
+        if root is not None:
+            children = {j.find("child").get("link") for j in root.findall("joint")}
+            roots = [x.get("name") for x in root.findall("link") if x.get("name") not in children]
+            base = roots[0] if roots else base
+            for joint in root.findall("joint"):
+                if joint.get("type") in FLOATING_JOINT_TYPES:
+                    kind = joint.get("type")
+                    return f"joint {joint.get('name')!r} is of type {kind!r} (a floating base)", (
+                        joint.find("child").get("link")
+                    )
+        legs = self._legs(q)
+        if len(legs) < 2:
+            return None
+        mass = self.model.inertias[0].mass
+        return (
+            f"looks like a floating-base robot ({len(legs)} legs {legs} hang from its root "
+            f"link {base!r}, {mass:.3g} kg)",
+            base,
+        )
+
+    def _legs(self, q: np.ndarray) -> list[str]:
         model, data = self.model, self.model.createData()
         if model.inertias[0].mass <= 0.0:
-            return
+            return []
         pin.framesForwardKinematics(model, data, self.check_vector(q))
         points = np.array([f.translation for f in data.oMf])  # (frames, 3) [m]
         extent = float(np.ptp(points, axis=0).max())
@@ -307,20 +380,13 @@ class RobotModel(JointSpaceDynamics):
             drop = data.oMi[j].translation[2] - min(below)
             if extent > 0.0 and drop > LEG_DROP_FRACTION * extent:
                 legs.append(model.names[j])
-        if len(legs) >= 2:
-            base = model.frames[1].name if len(model.frames) > 1 else "root"
-            if root is not None:
-                children = {j.find("child").get("link") for j in root.findall("joint")}
-                roots = [
-                    x.get("name") for x in root.findall("link") if x.get("name") not in children
-                ]
-                base = roots[0] if roots else base
-            raise FloatingBaseError(
-                self.path or "robot",
-                f"looks like a floating-base robot ({len(legs)} legs {legs} hang from its "
-                f"root link {base!r}, {model.inertias[0].mass:.3g} kg)",
-                base,
-            )
+        return legs
+
+    def check_fixed_base(self, q: np.ndarray, root: ET.Element | None = None) -> None:
+        """Raise :class:`~rbc.exceptions.FloatingBaseError` if :meth:`floating_base_reason`."""
+        reason = self.floating_base_reason(q, root)
+        if reason is not None:
+            raise FloatingBaseError(self.path or "robot", *reason)
 
     def set_effort_limit(self, limits, source: str = "effort_limit") -> None:
         """Replace the URDF's effort limits (e.g. from a tuning file).
@@ -398,6 +464,17 @@ class RobotModel(JointSpaceDynamics):
         """
         t = self.terms(q, v)
         return sdc_from_terms(t.M, t.C)
+
+
+def _massless_reason(root: ET.Element, links: list[str]) -> str:
+    """How the links moved by a massless joint lack mass: no ``<inertial>``, or mass 0."""
+    given = {x.get("name"): x.find("inertial") for x in root.findall("link")}
+    absent = [name for name in links if given.get(name) is None]
+    if len(absent) == len(links):
+        return "have no <inertial>"
+    if not absent:
+        return "have mass 0"
+    return "have no <inertial> or mass 0"
 
 
 def joint_kinds(robot: RobotModel) -> list[str]:

@@ -1,10 +1,13 @@
 """URDF ingestion: check a URDF file and build the Pinocchio models of a fixed-base robot.
 
-:func:`load_urdf` reads the file (:func:`check_urdf`: the joints, limits and inertias
-urdfdom would silently accept or drop), rewrites what Pinocchio should not see
-(:func:`prepare_urdf`: continuous joints as unbounded revolute ones, a welded floating
-base), has Pinocchio parse it (urdfdom's complaints on stderr become one
-:class:`~rbc.exceptions.URDFParseError`) and couples the mimic joints to their drivers
+:func:`load_urdf` reads the file (:func:`inspect_urdf`: the joints, limits and masses
+urdfdom would silently accept or drop, every problem collected), rewrites what Pinocchio
+should not see (:func:`prepare_urdf`: continuous and unlimited joints as unbounded revolute
+or prismatic ones, a welded floating base; :func:`mimic_order`: joint names that put every
+mimic joint after its driver), has Pinocchio parse it (urdfdom's complaints on stderr
+become one :class:`~rbc.exceptions.URDFParseError`), checks the inertia of the bodies the
+dynamics use (:func:`check_body_inertias`: fixed-joint subtrees merged, a tolerance
+relative to the robot's own inertias) and couples the mimic joints to their drivers
 (:func:`coupled_model`). :class:`rbc.model.RobotModel` wraps the result; see
 :mod:`rbc.model` for the joints a robot may have.
 """
@@ -26,6 +29,7 @@ from rbc.exceptions import (
     LockedJointError,
     NoMovingJointError,
     ParameterError,
+    RbcError,
     UnsupportedJointError,
     URDFNotFoundError,
     URDFParseError,
@@ -40,12 +44,26 @@ FLOATING_JOINT_TYPES = ("floating", "planar")
 #: Joint types with one coordinate.
 MOVING_JOINT_TYPES = ("revolute", "continuous", "prismatic")
 
-#: Base handling of :meth:`RobotModel.from_urdf`.
-BASE_CHOICES = ("auto", "fixed")
+#: Base handling of :meth:`RobotModel.from_urdf`: ``"fixed"`` welds the root link (or the
+#: child of a floating joint) to the world, with a notice when the robot looks meant to
+#: float; ``"auto"`` refuses such a robot.
+BASE_CHOICES = ("fixed", "auto")
 
-#: Placeholder limit written for a continuous joint before Pinocchio parses it [rad];
+#: How ``<limit lower upper>`` is read: ``"urdf"`` (lower ≥ upper: the joint cannot move)
+#: or ``"bullet"`` (as pybullet: lower > upper, or no lower/upper, is an unlimited joint).
+JOINT_LIMIT_CHOICES = ("urdf", "bullet")
+
+#: A body inertia whose smallest eigenvalue is negative by less than this fraction of the
+#: robot's largest principal inertia is a rounding defect: clipped to positive
+#: semi-definite, with a notice. A larger defect is refused.
+INERTIA_TOLERANCE = 1e-6
+
+#: Placeholder limit written for an unbounded joint before Pinocchio parses it [rad or m];
 #: the model then carries ±inf.
 _UNBOUNDED = 1.0e9
+
+#: Prefix of the temporary joint names of :func:`mimic_order`.
+_ORDER_PREFIX = "__rbc_joint_"
 
 
 class MimicJoint(NamedTuple):
@@ -64,37 +82,30 @@ class MimicJoint(NamedTuple):
     offset: float
 
 
+class UrdfCheck(NamedTuple):
+    """What :func:`inspect_urdf` found in a URDF file.
+
+    Attributes:
+        root: The parsed ``<robot>`` element.
+        problems: Every problem found, each an :class:`~rbc.exceptions.RbcError` whose
+            message names the fix (empty: the file can be loaded).
+        unbounded: Moving joints without position limits: the continuous ones and, with
+            ``joint_limits="bullet"``, the unlimited revolute and prismatic ones.
+        welded: The floating and planar joints (welded when ``base="fixed"``).
+    """
+
+    root: ET.Element
+    problems: list[RbcError]
+    unbounded: list[str]
+    welded: list[str]
+
+
 def _float_attr(path: str, element: ET.Element, key: str, default: float, where: str) -> float:
     text = element.get(key)
     return default if text is None else _number(path, f"{where} {key}", text)
 
 
-def check_urdf(path: str, base: str = "auto") -> ET.Element:
-    """Read a URDF file and check its joints and inertias before Pinocchio parses it.
-
-    Only top-level ``<joint>`` elements are joints (urdfdom ignores the ``<joint>``
-    elements of ``<gazebo>``, ``<transmission>`` and other extension blocks).
-
-    Args:
-        path: Path to the URDF file.
-        base: ``"auto"`` refuses a floating or planar joint; ``"fixed"`` accepts it (it is
-            then welded, see :func:`prepare_urdf`).
-
-    Returns:
-        The parsed ``<robot>`` element.
-
-    Raises:
-        URDFNotFoundError: If ``path`` is not a readable file.
-        URDFParseError: If the file is not well-formed XML, has no ``<robot>`` root, a
-            joint without a name or type, or a mimic tag naming no moving joint.
-        UnsupportedJointError: For a joint type outside :data:`SUPPORTED_JOINT_TYPES`
-            (and the floating ones).
-        FloatingBaseError: For a floating or planar joint when ``base="auto"``.
-        NoMovingJointError: If no joint is revolute, continuous or prismatic.
-        LockedJointError: For a revolute or prismatic joint with lower ≥ upper.
-    """
-    if base not in BASE_CHOICES:
-        raise ChoiceError("base", base, list(BASE_CHOICES))
+def _parse(path: str) -> ET.Element:
     if not os.path.isfile(path):
         raise URDFNotFoundError(path)
     try:
@@ -103,150 +114,355 @@ def check_urdf(path: str, base: str = "auto") -> ET.Element:
         raise URDFParseError(path, str(exc)) from exc
     if root.tag != "robot":
         raise URDFParseError(path, f"root element is <{root.tag}>, expected <robot>")
-    joints = root.findall("joint")
+    return root
+
+
+def _joint_types(path: str, root: ET.Element) -> dict[str, str]:
+    """Name → type of the top-level joints; a joint urdfdom cannot read is an error."""
     types: dict[str, str] = {}
-    for joint in joints:
+    for joint in root.findall("joint"):
         name = joint.get("name")
         if name is None:
             raise URDFParseError(path, "a top-level <joint> has no name attribute")
         joint_type = joint.get("type")
         if joint_type is None:
             raise URDFParseError(path, f"joint {name!r} has no type attribute")
-        if joint_type in FLOATING_JOINT_TYPES:
-            if base == "auto":
-                child = joint.find("child")
-                link = child.get("link", "?") if child is not None else "?"
-                raise FloatingBaseError(
-                    path, f"joint {name!r} is of type {joint_type!r} (a floating base)", link
-                )
-        elif joint_type not in SUPPORTED_JOINT_TYPES:
+        if joint_type not in SUPPORTED_JOINT_TYPES + FLOATING_JOINT_TYPES:
             raise UnsupportedJointError(path, name, joint_type)
         types[name] = joint_type
+    return types
+
+
+def _limit_problem(
+    path: str, joint: ET.Element, joint_limits: str
+) -> tuple[bool, LockedJointError | None]:
+    """(unbounded, problem) of a revolute or prismatic joint's ``<limit>``."""
+    name = joint.get("name")
+    limit = joint.find("limit")
+    given = limit is not None and (limit.get("lower") is not None or limit.get("upper") is not None)
+    if joint_limits == "bullet" and not given:
+        return True, None
+    if limit is None:
+        return False, None  # urdfdom refuses it (a revolute or prismatic joint needs <limit>)
+    where = f"joint {name!r} limit"
+    lower = _float_attr(path, limit, "lower", 0.0, where)
+    upper = _float_attr(path, limit, "upper", 0.0, where)
+    if lower < upper:
+        return False, None
+    if joint_limits == "bullet" and lower > upper:
+        return True, None
+    bullet = joint_limits == "urdf" and (lower > upper or not given)
+    return False, LockedJointError(path, name, lower, upper, bullet=bullet)
+
+
+def inspect_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> UrdfCheck:
+    """Read a URDF file and collect its problems before Pinocchio parses it.
+
+    Only top-level ``<joint>`` elements are joints (urdfdom ignores the ``<joint>``
+    elements of ``<gazebo>``, ``<transmission>`` and other extension blocks). A mimic
+    joint's own limits are not used.
+
+    Args:
+        path: Path to the URDF file.
+        base: One of :data:`BASE_CHOICES`: ``"auto"`` counts a floating or planar joint as
+            a problem; ``"fixed"`` welds it (see :func:`prepare_urdf`).
+        joint_limits: One of :data:`JOINT_LIMIT_CHOICES`.
+
+    Returns:
+        The parsed file, its problems, its unbounded and its welded joints.
+
+    Raises:
+        ChoiceError: On an unknown ``base`` or ``joint_limits``.
+        URDFNotFoundError: If ``path`` is not a readable file.
+        URDFParseError: If the file is not well-formed XML, has no ``<robot>`` root, a
+            joint without a name or type, or a number that is not one.
+        UnsupportedJointError: For a joint type outside :data:`SUPPORTED_JOINT_TYPES`
+            (and the floating ones).
+    """
+    if base not in BASE_CHOICES:
+        raise ChoiceError("base", base, list(BASE_CHOICES))
+    if joint_limits not in JOINT_LIMIT_CHOICES:
+        raise ChoiceError("joint_limits", joint_limits, list(JOINT_LIMIT_CHOICES))
+    root = _parse(path)
+    types = _joint_types(path, root)
+    problems: list[RbcError] = []
+    welded = [n for n, t in types.items() if t in FLOATING_JOINT_TYPES]
+    if welded and base == "auto":
+        joint = next(j for j in root.findall("joint") if j.get("name") == welded[0])
+        child = joint.find("child")
+        link = child.get("link", "?") if child is not None else "?"
+        reason = f"joint {welded[0]!r} is of type {types[welded[0]]!r} (a floating base)"
+        problems.append(FloatingBaseError(path, reason, link))
     moving = [n for n, t in types.items() if t in MOVING_JOINT_TYPES]
     if not moving:
-        raise NoMovingJointError(path, root.get("name", "?"), len(types))
-    for joint in joints:
+        problems.append(NoMovingJointError(path, root.get("name", "?"), len(types)))
+    unbounded = [n for n, t in types.items() if t == "continuous"]
+    for joint in root.findall("joint"):
         name, joint_type = joint.get("name"), joint.get("type")
-        mimic = joint.find("mimic")
-        if joint_type not in MOVING_JOINT_TYPES:
+        if joint_type not in ("revolute", "prismatic") or joint.find("mimic") is not None:
             continue
-        if mimic is not None:
-            driver = mimic.get("joint")
-            if types.get(driver) not in MOVING_JOINT_TYPES:
-                raise URDFParseError(
-                    path,
-                    f"joint {name!r} mimics {driver!r}, which is not a moving joint "
-                    f"(moving joints: {moving})",
-                )
-            continue  # a mimic joint's own limits are not used
-        limit = joint.find("limit")
-        if joint_type in ("revolute", "prismatic") and limit is not None:
-            where = f"joint {name!r} limit"
-            lower = _float_attr(path, limit, "lower", 0.0, where)
-            upper = _float_attr(path, limit, "upper", 0.0, where)
-            if not lower < upper:
-                raise LockedJointError(path, name, lower, upper)
+        free, problem = _limit_problem(path, joint, joint_limits)
+        if free:
+            unbounded.append(name)
+        if problem is not None:
+            problems.append(problem)
+    problems += _mimic_problems(path, root, types, moving)
     for link in root.findall("link"):
-        _check_inertial(path, link)
-    return root
+        problem = _mass_problem(path, link)
+        if problem is not None:
+            problems.append(problem)
+    return UrdfCheck(root, problems, unbounded, welded)
 
 
-def mimic_joints(root: ET.Element) -> list[MimicJoint]:
-    """The mimic tags of the moving top-level joints of a checked ``<robot>`` element."""
-    out = []
+def check_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> ET.Element:
+    """:func:`inspect_urdf`, its problems raised (:func:`raise_problems`); the ``<robot>``."""
+    check = inspect_urdf(path, base, joint_limits)
+    raise_problems(path, check.problems)
+    return check.root
+
+
+def raise_problems(path: str | None, problems: list[RbcError]) -> None:
+    """Raise the one problem as it is, several as one RobotDescriptionError; none: return."""
+    from rbc.exceptions import RobotDescriptionError
+
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        raise RobotDescriptionError(path or "robot", problems)
+
+
+def _mimic_problems(
+    path: str, root: ET.Element, types: dict[str, str], moving: list[str]
+) -> list[RbcError]:
+    found: list[RbcError] = []
     for joint in root.findall("joint"):
         mimic = joint.find("mimic")
         if mimic is None or joint.get("type") not in MOVING_JOINT_TYPES:
             continue
-        out.append(
-            MimicJoint(
-                joint.get("name"),
-                mimic.get("joint"),
-                float(mimic.get("multiplier", "1")),
-                float(mimic.get("offset", "0")),
+        name, driver = joint.get("name"), mimic.get("joint")
+        where = f"joint {name!r} mimic"
+        _float_attr(path, mimic, "multiplier", 1.0, where)
+        _float_attr(path, mimic, "offset", 0.0, where)
+        if types.get(driver) not in MOVING_JOINT_TYPES:
+            found.append(
+                URDFParseError(
+                    path,
+                    f"joint {name!r} mimics {driver!r}, which is not a moving joint (moving "
+                    f"joints: {moving}); name a moving joint in <mimic joint=...>",
+                )
             )
+    if not found:
+        try:
+            mimic_joints(root)
+        except ValueError as exc:
+            found.append(URDFParseError(path, f"{exc}; break the cycle"))
+    return found
+
+
+def mimic_joints(root: ET.Element) -> list[MimicJoint]:
+    """The mimic couplings of the moving top-level joints of a ``<robot>`` element.
+
+    A mimic of a mimic joint is coupled to the last driver of the chain (multipliers and
+    offsets composed exactly: q = k₁ (k₂ q_d + c₂) + c₁).
+
+    Raises:
+        ValueError: If mimic tags form a cycle.
+    """
+    direct = {}
+    for joint in root.findall("joint"):
+        mimic = joint.find("mimic")
+        if mimic is None or joint.get("type") not in MOVING_JOINT_TYPES:
+            continue
+        name = joint.get("name")
+        direct[name] = MimicJoint(
+            name,
+            mimic.get("joint"),
+            float(mimic.get("multiplier", "1")),
+            float(mimic.get("offset", "0")),
         )
+    out = []
+    for m in direct.values():
+        multiplier, offset, driver, seen = m.multiplier, m.offset, m.driver, {m.name}
+        while driver in direct:
+            if driver in seen:
+                raise ValueError(f"the mimic tags of joints {sorted(seen)} form a cycle")
+            seen.add(driver)
+            step = direct[driver]
+            offset += multiplier * step.offset
+            multiplier *= step.multiplier
+            driver = step.driver
+        out.append(MimicJoint(m.name, driver, multiplier, offset))
     return out
 
 
-def prepare_urdf(root: ET.Element) -> tuple[str, list[str]]:
-    """The URDF text Pinocchio parses, and the names of the continuous joints.
+def prepare_urdf(root: ET.Element, unbounded=None) -> tuple[str, list[str]]:
+    """The URDF text Pinocchio parses, and the names of the unbounded joints.
 
-    Continuous joints become revolute joints with placeholder limits ±1e9 rad (their
-    model limits are then set to ±inf), floating and planar joints become fixed (a
-    welded base; only reached with ``base="fixed"``), and ``<mimic>`` tags of fixed
-    joints are dropped (they couple nothing).
+    Unbounded joints (continuous ones, and those of ``unbounded``) become revolute (or
+    prismatic) joints with placeholder limits ±1e9 (their model limits are then set to
+    ±inf), floating and planar joints become fixed (a welded base), and ``<mimic>`` tags
+    are dropped (:func:`coupled_model` couples the joints).
 
     Args:
-        root: A ``<robot>`` element accepted by :func:`check_urdf` (it is not modified).
+        root: A ``<robot>`` element read by :func:`inspect_urdf` (it is not modified).
+        unbounded: The joints without limits (:attr:`UrdfCheck.unbounded`); default the
+            continuous joints.
     """
     root = ET.fromstring(ET.tostring(root))  # a copy
-    continuous = []
+    free = set(unbounded or ())
+    out = []
     for joint in root.findall("joint"):
         joint_type = joint.get("type")
+        name = joint.get("name")
         if joint_type in FLOATING_JOINT_TYPES:
             joint.set("type", "fixed")
-        elif joint_type == "continuous":
-            continuous.append(joint.get("name"))
-            joint.set("type", "revolute")
+        elif joint_type == "continuous" or name in free:
+            out.append(name)
+            joint.set("type", "revolute" if joint_type == "continuous" else joint_type)
             limit = joint.find("limit")
             if limit is None:
                 limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
             limit.set("lower", repr(-_UNBOUNDED))
             limit.set("upper", repr(_UNBOUNDED))
-        if joint.get("type") == "fixed":
-            for mimic in joint.findall("mimic"):
-                joint.remove(mimic)
-    return ET.tostring(root, encoding="unicode"), continuous
+        for mimic in joint.findall("mimic"):
+            joint.remove(mimic)
+    return ET.tostring(root, encoding="unicode"), out
+
+
+def _children(root: ET.Element) -> tuple[str | None, dict[str, list[tuple[str, str]]]]:
+    """(root link, parent link → [(joint, child link)] sorted by joint name, as urdfdom)."""
+    tree: dict[str, list[tuple[str, str]]] = {}
+    children = set()
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            continue
+        tree.setdefault(parent.get("link"), []).append((joint.get("name"), child.get("link")))
+        children.add(child.get("link"))
+    for branches in tree.values():
+        branches.sort()
+    roots = [x.get("name") for x in root.findall("link") if x.get("name") not in children]
+    return (roots[0] if len(roots) == 1 else None), tree
+
+
+def _subtree_joints(tree, link: str) -> set[str]:
+    out, stack = set(), [link]
+    while stack:
+        for joint, child in tree.get(stack.pop(), []):
+            out.add(joint)
+            stack.append(child)
+    return out
+
+
+def _ordered_branches(tree, link: str, mimics: dict[str, str]) -> list[tuple[str, str]]:
+    """The branches of ``link``, a branch holding a driver before one holding its mimic."""
+    branches = tree.get(link, [])
+    if len(branches) < 2:
+        return branches
+    held = [_subtree_joints(tree, child) | {joint} for joint, child in branches]
+    after = {i: set() for i in range(len(branches))}  # i must come before each of after[i]
+    for i, a in enumerate(held):
+        for k, b in enumerate(held):
+            if i != k and any(mimics.get(m) in a for m in b):
+                after[i].add(k)
+    indegree = {k: sum(k in s for s in after.values()) for k in after}
+    order = []
+    while len(order) < len(branches):
+        ready = [k for k in sorted(indegree) if indegree[k] == 0 and k not in order]
+        if not ready:
+            raise ValueError(f"the branches at link {link!r} hold each other's mimic drivers")
+        order.append(ready[0])
+        for k in after[ready[0]]:
+            indegree[k] -= 1
+    return [branches[k] for k in order]
+
+
+def mimic_order(root: ET.Element, mimics: list[MimicJoint]) -> dict[str, str]:
+    """Temporary joint names that make Pinocchio put every mimic joint after its driver.
+
+    Pinocchio's ``JointModelMimic`` must follow the joint it mimics in the model's joint
+    order, which is the URDF tree's depth-first order with sibling joints sorted by name
+    (NAO's ``RFinger11`` sorts before its driver ``RHand``). Renaming every joint by its
+    place in a depth-first order whose sibling branches put a driver's branch before its
+    mimics' (and otherwise keep the name order) changes the coordinates' order only;
+    :func:`load_urdf` gives the model back its names.
+
+    Args:
+        root: The ``<robot>`` element.
+        mimics: Its couplings (:func:`mimic_joints`).
+
+    Returns:
+        Original joint name → temporary name; empty when the name order already works.
+
+    Raises:
+        ValueError: If no sibling order works (a mimic joint above its driver in the tree,
+            or two branches holding each other's drivers).
+    """
+    link, tree = _children(root)
+    if link is None or not mimics:
+        return {}
+    driver_of = {m.name: m.driver for m in mimics}
+    natural = _depth_first(tree, link, lambda x: tree.get(x, []))
+    place = {name: k for k, name in enumerate(natural)}
+    if all(place[m.driver] < place[m.name] for m in mimics):
+        return {}
+    order = _depth_first(tree, link, lambda x: _ordered_branches(tree, x, driver_of))
+    place = {name: k for k, name in enumerate(order)}
+    for m in mimics:
+        if place[m.driver] > place[m.name]:
+            raise ValueError(f"mimic joint {m.name!r} is above its driver {m.driver!r}")
+    return {name: f"{_ORDER_PREFIX}{k:05d}" for k, name in enumerate(order)}
+
+
+def _depth_first(tree, link: str, branches) -> list[str]:
+    out = []
+    for joint, child in branches(link):
+        out.append(joint)
+        out += _depth_first(tree, child, branches)
+    return out
+
+
+def rename_joints(xml: str, names: dict[str, str]) -> str:
+    """``xml`` with its top-level joints renamed (``names``: old → new)."""
+    if not names:
+        return xml
+    root = ET.fromstring(xml)
+    for joint in root.findall("joint"):
+        joint.set("name", names[joint.get("name")])
+    return ET.tostring(root, encoding="unicode")
+
+
+def restore_names(model: pin.Model, names: dict[str, str]) -> None:
+    """Give the joints and joint frames of ``model`` their original names (in place)."""
+    original = {new: old for old, new in names.items()}
+    for j in range(model.njoints):
+        model.names[j] = original.get(model.names[j], model.names[j])
+    for frame in model.frames:
+        if frame.name in original:
+            frame.name = original[frame.name]
 
 
 def coupled_model(full: pin.Model, mimics: list[MimicJoint], path: str) -> pin.Model:
     """The model whose coordinates are the driving joints, mimic joints coupled to them.
 
-    Pinocchio's ``JointModelMimic`` must follow the joint it mimics in the model's joint
-    order, which is the URDF tree's depth-first order with children sorted by name, so a
-    mimic joint can come before its driver (Romeo's ``LFinger21`` before ``LHand``). The
-    first joint of each coupled group then carries the group's coordinate: with
-    multiplier 1 and offset 0 its angle is the driver's, and the driver becomes a mimic of
-    it. Each group's coordinate keeps the driver's name, limits and effort limit
-    (:class:`RobotModel` reads them from ``full``).
+    Each mimic joint becomes Pinocchio's ``JointModelMimic`` of its driver with the
+    URDF's multiplier and offset, exactly. ``full`` must put every driver before its mimic
+    joints (:func:`mimic_order`).
 
     Args:
         full: The model with every joint independent.
-        mimics: The couplings (mimic joint → driver, multiplier, offset).
+        mimics: The couplings (mimic joint → driver, multiplier, offset), chains resolved.
         path: The URDF, for error messages.
 
     Raises:
-        URDFParseError: If a mimic joint with multiplier ≠ 1 or offset ≠ 0 comes before its
-            driver, or a mimic joint's driver is itself a mimic joint.
+        URDFParseError: If a mimic joint comes before its driver in ``full``.
     """
-    mimicking = {m.name for m in mimics}
-    groups: dict[str, list[MimicJoint]] = {}
-    for m in mimics:
-        if m.driver in mimicking:
-            raise URDFParseError(
-                path, f"joint {m.name!r} mimics {m.driver!r}, which mimics another joint"
-            )
-        groups.setdefault(m.driver, []).append(m)
     model = full
-    for driver, members in groups.items():
-        first = min(members, key=lambda m: full.getJointId(m.name))
-        primary = driver
-        if full.getJointId(first.name) < full.getJointId(driver):
-            if first.multiplier != 1.0 or first.offset != 0.0:
-                raise URDFParseError(
-                    path,
-                    f"mimic joint {first.name!r} (multiplier {first.multiplier:g}, offset "
-                    f"{first.offset:g}) comes before its driver {driver!r} in the joint "
-                    "order; only multiplier 1 and offset 0 are supported there",
-                )
-            primary = first.name
-        followers = [MimicJoint(driver, primary, 1.0, 0.0)] if primary != driver else []
-        followers += [m for m in members if m.name != primary]
-        for m in followers:
-            model = pin.transformJointIntoMimic(
-                model, model.getJointId(primary), model.getJointId(m.name), m.multiplier, m.offset
-            )
+    for m in sorted(mimics, key=lambda m: full.getJointId(m.name)):
+        primary, secondary = model.getJointId(m.driver), model.getJointId(m.name)
+        if full.getJointId(m.driver) > full.getJointId(m.name):
+            raise URDFParseError(path, f"mimic joint {m.name!r} comes before its driver")
+        model = pin.transformJointIntoMimic(model, primary, secondary, m.multiplier, m.offset)
     return model
 
 
@@ -260,22 +476,16 @@ def _number(path: str, where: str, text: str | None) -> float:
     return value
 
 
-def _check_inertial(path: str, link: ET.Element) -> None:
-    """Refuse a link whose mass or inertia is missing, non-finite, negative or unphysical.
-
-    urdfdom drops a malformed ``<inertial>`` with a warning and Pinocchio then builds a
-    massless link; this check makes that an error naming the link.
-    """
+def _link_inertia(path: str, link: ET.Element) -> tuple[float, np.ndarray] | None:
+    """(mass [kg], rotational inertia (3, 3) [kg m²]) of a link's ``<inertial>``, or None."""
     inertial = link.find("inertial")
     if inertial is None:
-        return
+        return None
     name = link.get("name")
     mass = inertial.find("mass")
     if mass is None:
         raise URDFParseError(path, f"link {name!r}: <inertial> has no <mass>")
     m = _number(path, f"link {name!r} mass", mass.get("value"))
-    if m < 0.0:
-        raise URDFParseError(path, f"link {name!r}: mass {m} kg is negative")
     tensor = inertial.find("inertia")
     if tensor is None:
         raise URDFParseError(path, f"link {name!r}: <inertial> has no <inertia>")
@@ -288,11 +498,110 @@ def _check_inertial(path: str, link: ET.Element) -> None:
             [i["ixz"], i["iyz"], i["izz"]],
         ]
     )
-    eig = np.linalg.eigvalsh(inertia)
-    if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
-        raise URDFParseError(
-            path, f"link {name!r}: inertia is not positive semi-definite (eigenvalues {eig})"
+    return m, inertia
+
+
+def _mass_problem(path: str, link: ET.Element) -> RbcError | None:
+    """A link's negative mass (urdfdom would drop a malformed ``<inertial>`` silently)."""
+    found = _link_inertia(path, link)
+    if found is not None and found[0] < 0.0:
+        return URDFParseError(
+            path, f"link {link.get('name')!r}: mass {found[0]} kg is negative; give mass >= 0"
         )
+    return None
+
+
+class InertiaCheck(NamedTuple):
+    """The body inertias of a model, checked (:func:`check_body_inertias`).
+
+    Attributes:
+        problems: Bodies whose inertia is not positive semi-definite beyond the tolerance.
+        notices: One line per tolerated defect (clipped, merged away or welded).
+        clipped: Joint ids whose body inertia was clipped to positive semi-definite.
+    """
+
+    problems: list[RbcError]
+    notices: list[str]
+    clipped: list[int]
+
+
+def _body_links(model: pin.Model) -> dict[int, list[str]]:
+    out: dict[int, list[str]] = {}
+    for frame in model.frames:
+        if frame.type == pin.FrameType.BODY:
+            out.setdefault(int(frame.parentJoint), []).append(frame.name)
+    return out
+
+
+def check_body_inertias(path: str, root: ET.Element, model: pin.Model) -> InertiaCheck:
+    """Check the inertias the dynamics use: those of the bodies, fixed-joint links merged.
+
+    A link's own ``<inertia>`` may be slightly indefinite (TIAGo's 1 mg antenna: ±3.5e-8
+    kg m²); what matters is the body it is merged into, and nothing welded to the world
+    does. A body whose smallest eigenvalue is below −:data:`INERTIA_TOLERANCE` × the
+    largest principal inertia of the robot's bodies is a problem; a smaller defect is
+    clipped (eigenvalues raised to 0 in ``model``, in place) with a notice; a defect of a
+    link only, gone once merged or welded to the world, is a notice.
+
+    Args:
+        path: The URDF, for messages.
+        root: Its ``<robot>`` element.
+        model: The model built from it (every joint independent); changed in place.
+    """
+    links = _body_links(model)
+    eigen = {j: np.linalg.eigvalsh(model.inertias[j].inertia) for j in range(1, model.njoints)}
+    scale = max([float(e[-1]) for e in eigen.values()] + [0.0])
+    problems: list[RbcError] = []
+    notices, clipped, bad_bodies = [], [], set()
+    for j, e in eigen.items():
+        if e[0] >= 0.0:
+            continue
+        names = ", ".join(repr(x) for x in links.get(j, [model.names[j]]))
+        if scale <= 0.0 or -e[0] > INERTIA_TOLERANCE * scale:
+            problems.append(
+                URDFParseError(
+                    path,
+                    f"the body of joint {model.names[j]!r} (links {names}) has an inertia "
+                    f"that is not positive semi-definite (eigenvalues {e}); correct the "
+                    "<inertia> of those links",
+                )
+            )
+            continue
+        values, vectors = np.linalg.eigh(model.inertias[j].inertia)
+        fixed = vectors @ np.diag(np.clip(values, 0.0, None)) @ vectors.T
+        old = model.inertias[j]
+        model.inertias[j] = pin.Inertia(old.mass, old.lever, fixed)
+        clipped.append(j)
+        bad_bodies.add(j)
+        notices.append(
+            f"{path}: the body of joint {model.names[j]!r} (links {names}) has an inertia "
+            f"eigenvalue of {e[0]:.2g} kg m² (within {INERTIA_TOLERANCE:g} of the robot's "
+            f"largest, {scale:.3g} kg m²): clipped to 0"
+        )
+    body_of = {name: j for j, names in links.items() for name in names}
+    merged = []
+    for link in root.findall("link"):
+        found = _link_inertia(path, link)
+        if found is None:
+            continue
+        e = np.linalg.eigvalsh(found[1])
+        j = body_of.get(link.get("name"), 0)
+        if e[0] < -1e-12 * max(1.0, abs(e[-1])) and j not in bad_bodies:
+            merged.append((link.get("name"), float(e[0]), j))
+    if merged:
+        name, low, j = merged[0]
+        more = f" and {len(merged) - 1} more link(s)" if len(merged) > 1 else ""
+        where = (
+            "is welded to the world and does not enter the dynamics"
+            if j == 0
+            else f"is merged into the body of joint {model.names[j]!r}, whose inertia is "
+            "positive semi-definite"
+        )
+        notices.append(
+            f"{path}: link {name!r}{more}: <inertia> not positive semi-definite (eigenvalue "
+            f"{low:.2g} kg m²); it {where}"
+        )
+    return InertiaCheck(problems, notices, clipped)
 
 
 @contextlib.contextmanager
@@ -321,7 +630,7 @@ def _captured_stderr():
 
 
 class LoadedUrdf(NamedTuple):
-    """The Pinocchio models of a checked URDF (:func:`load_urdf`).
+    """The Pinocchio models of a URDF (:func:`load_urdf`).
 
     Attributes:
         model: The model whose coordinates are the driving joints (mimic joints as
@@ -329,8 +638,13 @@ class LoadedUrdf(NamedTuple):
         full: The same robot with every mimic joint independent (``model`` itself when
             there is no mimic joint).
         mimics: The couplings of ``full``'s extra joints.
-        continuous: Names of the continuous (unbounded) joints.
+        continuous: Names of the unbounded joints (continuous, or unlimited by
+            ``joint_limits="bullet"``).
         root: The parsed ``<robot>`` element.
+        problems: The description's problems (:func:`inspect_urdf`, the body inertias);
+            :meth:`rbc.model.RobotModel.from_urdf` adds its own and raises them all.
+        notices: One line each: what was tolerated or changed (welded base, clipped
+            inertia).
     """
 
     model: pin.Model
@@ -338,28 +652,11 @@ class LoadedUrdf(NamedTuple):
     mimics: list[MimicJoint]
     continuous: list[str]
     root: ET.Element
+    problems: list[RbcError]
+    notices: list[str]
 
 
-def load_urdf(
-    path: str, base: str = "auto", armature: float | np.ndarray | None = None
-) -> LoadedUrdf:
-    """Check a URDF file and build its Pinocchio models.
-
-    Args:
-        path: URDF file.
-        base: As :func:`check_urdf`.
-        armature: Rotor inertia added to each driving joint's diagonal of M
-            [kg m² or kg], scalar or shape (n,); default none.
-
-    Raises:
-        URDFNotFoundError, URDFParseError, UnsupportedJointError, FloatingBaseError,
-        NoMovingJointError, LockedJointError: see :func:`check_urdf`; URDFParseError also
-        when urdfdom reports an error.
-        ParameterError: On a negative or non-finite armature, or a wrong length.
-    """
-    root = check_urdf(path, base)
-    xml, continuous = prepare_urdf(root)
-    mimics = mimic_joints(root)
+def _build(path: str, xml: str) -> pin.Model:
     failure = None
     full = None
     with _captured_stderr() as messages:
@@ -372,10 +669,57 @@ def load_urdf(
     if failure is not None or errors:
         reason = errors[0] if errors else str(failure).strip().splitlines()[0]
         raise URDFParseError(path, f"urdfdom: {reason}") from failure
+    return full
+
+
+def load_urdf(
+    path: str,
+    base: str = "fixed",
+    armature: float | np.ndarray | None = None,
+    joint_limits: str = "urdf",
+) -> LoadedUrdf:
+    """Read a URDF file, collect its problems and build its Pinocchio models.
+
+    Args:
+        path: URDF file.
+        base: As :func:`inspect_urdf`.
+        armature: Rotor inertia added to each driving joint's diagonal of M
+            [kg m² or kg], scalar or shape (n,); default none.
+        joint_limits: As :func:`inspect_urdf`.
+
+    Raises:
+        ChoiceError, URDFNotFoundError, URDFParseError, UnsupportedJointError: see
+            :func:`inspect_urdf`; URDFParseError also when urdfdom reports an error.
+        RbcError: The problems found, when Pinocchio cannot be given the file (no moving
+            joint, a bad mimic tag) (:func:`raise_problems`).
+        ParameterError: On a negative or non-finite armature, or a wrong length.
+    """
+    check = inspect_urdf(path, base, joint_limits)
+    blocking = [p for p in check.problems if isinstance(p, NoMovingJointError | URDFParseError)]
+    if blocking:
+        raise_problems(path, check.problems)
+    xml, unbounded = prepare_urdf(check.root, check.unbounded)
+    mimics = mimic_joints(check.root)
+    try:
+        names = mimic_order(check.root, mimics)
+    except ValueError as exc:
+        raise_problems(path, [*check.problems, URDFParseError(path, str(exc))])
+    full = _build(path, rename_joints(xml, names))
+    restore_names(full, names)
+    inertias = check_body_inertias(path, check.root, full)
     model = coupled_model(full, mimics, path) if mimics else full
     if armature is not None:
         values = np.broadcast_to(np.asarray(armature, dtype=float), (model.nv,))
         if not np.all(np.isfinite(values)) or np.any(values < 0.0):
             raise ParameterError(f"armature must be finite and >= 0, got {values.tolist()}")
         model.armature = values.copy()
-    return LoadedUrdf(model, full, mimics, continuous, root)
+    notices = list(inertias.notices)
+    return LoadedUrdf(
+        model,
+        full,
+        mimics,
+        unbounded,
+        check.root,
+        [*check.problems, *inertias.problems],
+        notices,
+    )

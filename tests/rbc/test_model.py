@@ -323,7 +323,7 @@ def test_joints_inside_gazebo_and_transmission_blocks_are_not_joints():
 @pytest.mark.parametrize(
     ("name", "error", "needles"),
     [
-        ("solo12", FloatingBaseError, ["floating-base", "4 legs", "base_link", "--fixed-base"]),
+        ("solo12", FloatingBaseError, ["floating-base", "4 legs", "base_link", "--base fixed"]),
         ("quadrotor_base", NoMovingJointError, ["no moving joint", "continuous"]),
         ("romeo_left_arm", MasslessJointError, ["'LHand'", "LFinger", "--armature"]),
     ],
@@ -331,7 +331,7 @@ def test_joints_inside_gazebo_and_transmission_blocks_are_not_joints():
 def test_public_robots_are_refused_with_the_reason(name, error, needles):
     """Floating base, no moving joint, massless hand: one line naming what and how to fix."""
     with pytest.raises(error) as info:
-        _public(name)
+        _public(name, base="auto")
     message = str(info.value)
     assert "\n" not in message
     for needle in needles:
@@ -365,7 +365,7 @@ def test_floating_joint_is_refused_or_welded(tmp_path):
     path = tmp_path / "floating.urdf"
     path.write_text(text)
     with pytest.raises(FloatingBaseError, match="'hip_vertical' is of type 'floating'"):
-        RobotModel.from_urdf(path)
+        RobotModel.from_urdf(path, base="auto")
     assert RobotModel.from_urdf(path, base="fixed").joint_names == ["thigh", "knee"]
 
 
