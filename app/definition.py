@@ -28,6 +28,7 @@ from rbc.auto_reference import auto_reference
 from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
+from rbc.urdf_ingest import raise_problems
 from rbc.simulation import Plant, RigidBodyPlant
 from rbc.trajectory import Trajectory, load_csv
 
@@ -41,22 +42,37 @@ ITERATIONS = 3
 DEFAULT_CONTROLLER = "ilc-pd-sdre-smc"
 
 
-def check_effort_limits(robot: RobotModel) -> None:
-    """Refuse a robot with a moving joint whose URDF effort limit is not > 0 (and finite).
+def effort_limit_problems(robot: RobotModel) -> list[ParameterError]:
+    """The moving joints whose effort limit is not > 0 (and finite), as one problem.
 
     The simulated actuators saturate at the URDF's ``<limit effort=...>``; a limit of 0
     would silently switch the joint's actuator off.
+    """
+    bad = [
+        (name, limit)
+        for name, limit in zip(robot.joint_names, robot.effort_limit, strict=True)
+        if not (math.isfinite(limit) and limit > 0.0)
+    ]
+    if not bad:
+        return []
+    listed = ", ".join(f"joint {name!r} has effort limit {limit:g}" for name, limit in bad)
+    return [
+        ParameterError(
+            f"{robot.path}: {listed}; give <limit effort=...> > 0 (N or N m) for every moving "
+            "joint, or effort_limit in a --tuning TOML file (the actuators saturate at the "
+            "effort limits)"
+        )
+    ]
+
+
+def check_effort_limits(robot: RobotModel) -> None:
+    """Refuse a robot with a moving joint whose effort limit is not > 0 (and finite).
 
     Raises:
-        ParameterError: Naming the first such joint and its URDF.
+        ParameterError: Naming every such joint and its URDF.
     """
-    for name, limit in zip(robot.joint_names, robot.effort_limit, strict=True):
-        if not (math.isfinite(limit) and limit > 0.0):
-            raise ParameterError(
-                f"{robot.path}: joint {name!r} has effort limit {limit:g}; give "
-                f"<limit effort=...> > 0 (N or N m) for every moving joint, or effort_limit "
-                "in a --tuning TOML file (the actuators saturate at the effort limits)"
-            )
+    for problem in effort_limit_problems(robot):
+        raise problem
 
 
 def initial_state(reference: Trajectory, n: int, q0) -> np.ndarray:
@@ -126,6 +142,7 @@ class RobotDefinition:
         strict_metrics: Refuse metrics with a NaN or Inf (NonFiniteError) before a report.
         belt_speed: Speed of the contact plane along its belt direction in MuJoCo's own
             contact [m/s] (0: a ground at rest).
+        needs_effort_limits: Refuse a model with an effort limit that is not > 0.
     """
 
     name = "urdf"
@@ -136,6 +153,7 @@ class RobotDefinition:
     nominal_label = "the tuning rule"
     strict_metrics = True
     belt_speed = 0.0
+    needs_effort_limits = True
 
     # ------------------------------------------------------------ checks
     def problems(self, spec: ExperimentSpec) -> list[str]:
@@ -164,20 +182,37 @@ class RobotDefinition:
 
     # ------------------------------------------------------------ models
     def urdf_path(self, spec: ExperimentSpec) -> str | os.PathLike:
-        """The plant's URDF."""
+        """The plant's URDF (of ``robot.name``: the public robot's, :mod:`app.public_robots`)."""
+        if spec.robot.urdf is None and spec.robot.name is not None:
+            from app.public_robots import public_robot
+
+            return public_robot(spec.robot.name).urdf
         return spec.robot.urdf
 
     def load(self, spec: ExperimentSpec, path: str | os.PathLike | None = None) -> RobotModel:
-        """A model of the robot from ``path`` (default :meth:`urdf_path`), limits applied."""
+        """A model of the robot from ``path`` (default :meth:`urdf_path`), limits applied.
+
+        Every problem of the description is reported at once (those of
+        :meth:`rbc.model.RobotModel.from_urdf` and the effort limits, after the tuning
+        file's ``effort_limit``), each with the option or TOML entry that fixes it.
+
+        Raises:
+            RbcError: The one problem, or a RobotDescriptionError listing them all.
+        """
         r = spec.robot
         armature = r.armature
         if isinstance(armature, list | tuple) and len(armature) == 1:
             armature = armature[0]
-        robot = RobotModel.from_urdf(path or self.urdf_path(spec), base=r.base, armature=armature)
+        path = os.fspath(path or self.urdf_path(spec))
+        options = {"base": r.base, "armature": armature, "joint_limits": r.joint_limits}
+        robot, problems = RobotModel.inspect_urdf(path, **options)
         tuning = spec.controller.tuning
         limits = effort_limit_override(None if isinstance(tuning, Tuning) else tuning, robot)
         if limits is not None:
             robot.set_effort_limit(limits)
+        if self.needs_effort_limits:
+            problems += effort_limit_problems(robot)
+        raise_problems(path, problems)
         return robot
 
     def models(self, spec: ExperimentSpec) -> tuple[RobotModel, RobotModel]:
@@ -192,7 +227,6 @@ class RobotDefinition:
                     f"robot.controller_urdf {spec.robot.controller_urdf}: joints "
                     f"{robot.joint_names} do not match the plant's {plant_robot.joint_names}"
                 )
-        check_effort_limits(robot)
         return robot, plant_robot
 
     def contact(self, spec: ExperimentSpec, robot: RobotModel) -> PlaneContact | None:

@@ -33,7 +33,8 @@ from rbc.contact import PlaneContact
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError
 from rbc.faults import Push
-from rbc.model import RobotModel
+from rbc.exceptions import RbcError
+from rbc.model import BASE_CHOICES, JOINT_LIMIT_CHOICES, RobotModel
 from rbc.simulation import INTEGRATORS, MAX_STEP
 from rbc.trajectory import Trajectory
 
@@ -96,8 +97,12 @@ class RobotSpec:
             nominal tuning, default reference and initial state); None: the generic
             definition of ``urdf``.
         contact: A plane contact under one frame (URDF robots; a definition has its own).
-        base: ``"auto"`` refuses a floating base, ``"fixed"`` welds it to the world.
+        base: ``"fixed"`` welds a floating base to the world (a notice says so), ``"auto"``
+            refuses it (:data:`rbc.model.BASE_CHOICES`).
         armature: Rotor inertia added to M's diagonal [kg m² or kg], one value or n.
+        name: A public robot by name instead of ``urdf`` (:mod:`app.public_robots`).
+        joint_limits: ``"urdf"`` or ``"bullet"`` (lower > upper, or none: unlimited),
+            :data:`rbc.model.JOINT_LIMIT_CHOICES`.
         controller_urdf: The controller's model from another URDF (a wrong model).
         pushes: Force impulses on the plant's frames.
         perturbation: Factors of the plant's parameters that the definition knows (the
@@ -107,11 +112,13 @@ class RobotSpec:
     urdf: str | os.PathLike | None = None
     definition: RobotDefinition | None = None
     contact: ContactSpec | None = None
-    base: str = "auto"
+    base: str = "fixed"
     armature: float | tuple[float, ...] | None = None
     controller_urdf: str | os.PathLike | None = None
     pushes: tuple[Push, ...] = ()
     perturbation: Mapping[str, float] = field(default_factory=dict)
+    name: str | None = None
+    joint_limits: str = "urdf"
 
 
 @dataclass(frozen=True)
@@ -398,11 +405,14 @@ def _choice(problems: list[str], where: str, value, valid) -> None:
 
 def _robot_problems(r: RobotSpec) -> list[str]:
     problems = []
-    if r.urdf is None and r.definition is None:
+    if r.urdf is None and r.definition is None and r.name is None:
         problems.append(
-            "robot: give a urdf, a definition, or both (the definition's robot from the urdf)"
+            "robot: give a urdf, a name, a definition, or both (the definition's robot from "
+            "the urdf)"
         )
-    _choice(problems, "robot.base", r.base, ("auto", "fixed"))
+    problems += _name_problems(r)
+    _choice(problems, "robot.base", r.base, BASE_CHOICES)
+    _choice(problems, "robot.joint_limits", r.joint_limits, JOINT_LIMIT_CHOICES)
     arm = r.armature
     values = () if arm is None else (arm,) if isinstance(arm, int | float) else tuple(arm)
     if not all(_finite(x, 0.0) for x in values):
@@ -419,6 +429,20 @@ def _robot_problems(r: RobotSpec) -> list[str]:
                     + f", got {getattr(c, name)}"
                 )
     return problems
+
+
+def _name_problems(r: RobotSpec) -> list[str]:
+    if r.name is None:
+        return []
+    if r.urdf is not None or r.definition is not None:
+        return ["robot.name is instead of robot.urdf and robot.definition: give one"]
+    from app.public_robots import public_robot  # the package is looked up only when named
+
+    try:
+        public_robot(r.name)
+    except RbcError as exc:
+        return [f"robot.name: {exc}"]
+    return []
 
 
 def _reference_problems(ref: ReferenceSpec, learning: LearningSpec) -> list[str]:

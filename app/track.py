@@ -56,7 +56,7 @@ def track(
     on_report: Callable[[FeasibilityReport], None] | None = None,
     on_integrator: Callable[[IntegratorChoice], None] | None = None,
     method: str = "auto",
-    base: str = "auto",
+    base: str = "fixed",
     armature: float | list[float] | None = None,
     learning: str = "paper",
     walk: int | None = None,
@@ -90,7 +90,7 @@ def track(
         on_integrator: Called with the integrator choice before the trials.
         method: Integrator (:data:`rbc.simulation.INTEGRATORS`; ``"auto"`` takes Radau for a
             stiff plant).
-        base: ``"auto"`` refuses a floating base, ``"fixed"`` welds it to the world.
+        base: ``"fixed"`` welds a floating base to the world, ``"auto"`` refuses it.
         armature: Rotor inertia added to M's diagonal [kg m² or kg], one value or n.
         learning: ``"paper"`` (rule (27)) or ``"error"`` (error-driven ILC across strides).
         walk: Continuous walking: one run of this many periods of a periodic reference.

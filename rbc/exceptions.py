@@ -137,6 +137,19 @@ class RobotDescriptionError(RbcError):
         super().__init__(f"{path}: {len(parts)} problems: {listed}")
 
 
+class MissingPackageError(RbcError):
+    """An optional package a feature needs is not installed."""
+
+    def __init__(self, package: str, extra: str, what: str) -> None:
+        self.package = package
+        self.extra = extra
+        super().__init__(
+            f"{what} need(s) the {package!r} package, which is not installed; install "
+            f"the {extra!r} extra: pip install \"rbc-prosthesis[{extra}]\" (or pip install "
+            f"{package})"
+        )
+
+
 class FrameNotFoundError(RbcError):
     """A frame name that is not a frame of the robot model."""
 

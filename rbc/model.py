@@ -63,6 +63,7 @@ from rbc.exceptions import (
     JointNotFoundError,
     MasslessJointError,
     ParameterError,
+    RbcError,
     StateShapeError,
 )
 from rbc.sdc import sdc_from_terms
@@ -238,6 +239,30 @@ class RobotModel(JointSpaceDynamics):
                 pose).
             ParameterError: On a negative or non-finite armature, or a wrong length.
         """
+        robot, problems = cls.inspect_urdf(
+            path, base=base, armature=armature, joint_limits=joint_limits
+        )
+        raise_problems(robot.path, problems)
+        return robot
+
+    @classmethod
+    def inspect_urdf(
+        cls,
+        path: str | os.PathLike,
+        *,
+        base: str = "fixed",
+        armature: float | np.ndarray | None = None,
+        joint_limits: str = "urdf",
+    ) -> tuple[RobotModel, list[RbcError]]:
+        """:meth:`from_urdf` that returns the problems it would raise with the model.
+
+        For a caller with checks of its own to report with these (the effort limits after
+        a tuning file's override: :meth:`app.definition.RobotDefinition.load`). Problems
+        that leave no model to build (no moving joint, a malformed file) are raised.
+
+        Returns:
+            (the model, its problems: empty when :meth:`from_urdf` would accept it).
+        """
         path = os.fspath(path)
         loaded = load_urdf(path, base, armature, joint_limits)
         robot = cls(
@@ -267,8 +292,7 @@ class RobotModel(JointSpaceDynamics):
             problems.append(
                 MasslessJointError(path, massless, links, _massless_reason(loaded.root, links))
             )
-        raise_problems(path, problems)
-        return robot
+        return robot, problems
 
     # ------------------------------------------------------------------ checks
     def check_pose(self) -> np.ndarray:

@@ -28,6 +28,9 @@ FLAGS = {
     "reference.blend": "--blend",
     "reference.q0": "--q0",
     "robot.armature": "--armature",
+    "robot.name": "--robot",
+    "robot.base": "--base",
+    "robot.joint_limits": "--joint-limits",
     "robot.contact.height": "--plane-height",
     "robot.contact.stiffness": "--stiffness",
     "robot.contact.friction": "--friction",
@@ -144,6 +147,8 @@ def run_command(args: argparse.Namespace, spec: ExperimentSpec, presenter: Prese
     say = (lambda *a, **k: None) if quiet else print
     check_output_options(args)
     experiment = build_checked(spec)
+    for line in experiment.plant_robot.notices:  # what the loader tolerated, one line each
+        print(f"notice: {line}", file=sys.stderr)
     say(presenter.feasibility)
     say(experiment.feasibility.summary())
     if not experiment.feasibility.within_limits:

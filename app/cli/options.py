@@ -28,6 +28,7 @@ from app.spec import ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
 from estimators import NAMES as ESTIMATORS
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError
+from rbc.model import BASE_CHOICES, JOINT_LIMIT_CHOICES
 
 
 class Defaults(NamedTuple):
@@ -78,6 +79,37 @@ def parse_spike(text: str) -> Spike:
 def parse_stuck(text: str) -> StuckEncoder:
     """``JOINT,T,DUR`` → :class:`rbc.device.StuckEncoder` (argparse ``type``)."""
     return _triple(text, StuckEncoder, "JOINT,T,DUR", "stuck encoder")
+
+
+def add_description_options(parser) -> None:
+    """``--robot NAME``, ``--base fixed|auto`` and ``--joint-limits urdf|bullet``.
+
+    Read by :func:`app.cli.track.robot_spec` into :class:`app.spec.RobotSpec` (``name``,
+    ``base``, ``joint_limits``).
+    """
+    parser.add_argument(
+        "--robot",
+        default=None,
+        metavar="NAME",
+        help="a public robot by name instead of --urdf (e.g. ur5, panda, talos_arm; needs "
+        "the 'robots' extra: example-robot-data); its meshes are found for --html/--viz",
+    )
+    parser.add_argument(
+        "--base",
+        default="fixed",
+        choices=BASE_CHOICES,
+        help="'fixed' welds the root link (or a floating joint) to the world, with a notice "
+        "when the robot looks meant to float; 'auto' refuses such a robot (default: "
+        "%(default)s)",
+    )
+    parser.add_argument(
+        "--joint-limits",
+        default="urdf",
+        choices=JOINT_LIMIT_CHOICES,
+        help="how <limit lower upper> is read: 'urdf' (lower >= upper: the joint cannot "
+        "move) or 'bullet' (lower > upper, or none: unlimited, as pybullet) (default: "
+        "%(default)s)",
+    )
 
 
 def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own tuning") -> None:

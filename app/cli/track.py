@@ -21,6 +21,7 @@ from app.cli.common import OneLineParser
 from app.cli.experiment import Presenter, run_command
 from app.cli.options import (
     OFFLINE,
+    add_description_options,
     add_experiment_options,
     add_learning_options,
     add_viewer_options,
@@ -109,10 +110,10 @@ def add_robot_options(
         "--urdf",
         metavar="PATH",
         default=urdf_default,
-        required=urdf_default is None,
         help="fixed-base URDF (revolute, continuous, prismatic, fixed and mimic "
-        "joints)" + (" (default: the shipped one)" if urdf_default else ""),
+        "joints)" + (" (default: the shipped one)" if urdf_default else " (or --robot)"),
     )
+    add_description_options(p)
     p.add_argument(
         "--reference",
         metavar="{auto}|CSV",
@@ -124,8 +125,10 @@ def add_robot_options(
     )
     p.add_argument(
         "--fixed-base",
-        action="store_true",
-        help="weld a floating base (floating joint, or legs) to the world",
+        dest="base",
+        action="store_const",
+        const="fixed",
+        help="the same as --base fixed",
     )
     p.add_argument(
         "--armature",
@@ -263,6 +266,8 @@ def results_table(result: ExperimentResult) -> str:
 def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     """``parser.error`` for options that only make sense together (the spec checks values)."""
     check_contact_args(parser, args)
+    if (args.urdf is None) == (args.robot is None):
+        parser.error("give one of --urdf PATH or --robot NAME")
     for folder in args.package_dir or []:
         if not os.path.isdir(folder):
             parser.error(f"--package-dir {folder!r} is not a folder")
@@ -278,8 +283,10 @@ def robot_spec(args: argparse.Namespace) -> RobotSpec:
     return RobotSpec(
         urdf=args.urdf,
         contact=contact_spec(args),
-        base="fixed" if args.fixed_base else "auto",
+        base=args.base,
         armature=None if args.armature is None else tuple(args.armature),
+        name=args.robot,
+        joint_limits=args.joint_limits,
     )
 
 
@@ -318,6 +325,10 @@ PRESENTER = Presenter(curve_line, stride_line, summary)
 
 def run(args: argparse.Namespace) -> int:
     """Run the experiment of parsed ``args``; returns the exit status."""
+    if args.robot is not None:  # the public robot's meshes for --html / --viz
+        from app.public_robots import public_robot
+
+        args.package_dir = [*(args.package_dir or []), *public_robot(args.robot).package_dirs]
     return run_command(args, spec_from_args(args), PRESENTER)
 
 
