@@ -244,11 +244,12 @@ def _mimic_problems(
         _float_attr(path, mimic, "multiplier", 1.0, where)
         _float_attr(path, mimic, "offset", 0.0, where)
         if types.get(driver) not in MOVING_JOINT_TYPES:
+            what = "no joint of the file" if driver not in types else f"a {types[driver]} joint"
             found.append(
                 URDFParseError(
                     path,
-                    f"joint {name!r} mimics {driver!r}, which is not a moving joint (moving "
-                    f"joints: {moving}); name a moving joint in <mimic joint=...>",
+                    f"joint {name!r} mimics {driver!r}, which is {what}; name one of its "
+                    f"{len(moving)} moving joints in <mimic joint=...>",
                 )
             )
     if not found:
