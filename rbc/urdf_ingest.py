@@ -92,12 +92,15 @@ class UrdfCheck(NamedTuple):
         unbounded: Moving joints without position limits: the continuous ones and, with
             ``joint_limits="bullet"``, the unlimited revolute and prismatic ones.
         welded: The floating and planar joints (welded when ``base="fixed"``).
+        blocking: The problems that leave no model to build (no moving joint, a mimic tag
+            naming no moving joint or in a cycle), also in ``problems``.
     """
 
     root: ET.Element
     problems: list[RbcError]
     unbounded: list[str]
     welded: list[str]
+    blocking: list[RbcError]
 
 
 def _float_attr(path: str, element: ET.Element, key: str, default: float, where: str) -> float:
@@ -186,6 +189,7 @@ def inspect_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> 
     root = _parse(path)
     types = _joint_types(path, root)
     problems: list[RbcError] = []
+    blocking: list[RbcError] = []
     welded = [n for n, t in types.items() if t in FLOATING_JOINT_TYPES]
     if welded and base == "auto":
         joint = next(j for j in root.findall("joint") if j.get("name") == welded[0])
@@ -195,7 +199,7 @@ def inspect_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> 
         problems.append(FloatingBaseError(path, reason, link))
     moving = [n for n, t in types.items() if t in MOVING_JOINT_TYPES]
     if not moving:
-        problems.append(NoMovingJointError(path, root.get("name", "?"), len(types)))
+        blocking.append(NoMovingJointError(path, root.get("name", "?"), len(types)))
     unbounded = [n for n, t in types.items() if t == "continuous"]
     for joint in root.findall("joint"):
         name, joint_type = joint.get("name"), joint.get("type")
@@ -206,12 +210,12 @@ def inspect_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> 
             unbounded.append(name)
         if problem is not None:
             problems.append(problem)
-    problems += _mimic_problems(path, root, types, moving)
+    blocking += _mimic_problems(path, root, types, moving)
     for link in root.findall("link"):
         problem = _mass_problem(path, link)
         if problem is not None:
             problems.append(problem)
-    return UrdfCheck(root, problems, unbounded, welded)
+    return UrdfCheck(root, [*blocking, *problems], unbounded, welded, blocking)
 
 
 def check_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> ET.Element:
@@ -696,8 +700,7 @@ def load_urdf(
         ParameterError: On a negative or non-finite armature, or a wrong length.
     """
     check = inspect_urdf(path, base, joint_limits)
-    blocking = [p for p in check.problems if isinstance(p, NoMovingJointError | URDFParseError)]
-    if blocking:
+    if check.blocking:
         raise_problems(path, check.problems)
     xml, unbounded = prepare_urdf(check.root, check.unbounded)
     mimics = mimic_joints(check.root)
