@@ -446,14 +446,14 @@ def test_effort_limits_from_the_tuning_file(capsys):
 @pytest.mark.parametrize(
     ("name", "needles"),
     [
-        ("solo12.urdf", ["floating-base", "--fixed-base"]),
+        ("solo12.urdf", ["floating-base", "--base fixed"]),
         ("quadrotor_base.urdf", ["no moving joint"]),
         ("romeo_left_arm.urdf", ["'LHand' moves no inertia", "--armature"]),
     ],
 )
 def test_refused_public_robots_are_one_line(capsys, name, needles):
     """A floating base, no moving joint, a massless hand: one line, no traceback, exit 2."""
-    code, _, err = _main(["--urdf", _public(name), "--reference", "auto"], capsys)
+    code, _, err = _main(["--urdf", _public(name), "--reference", "auto", "--base", "auto"], capsys)
     _assert_one_line_error(code, err, *needles)
 
 

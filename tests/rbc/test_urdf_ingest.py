@@ -129,7 +129,9 @@ def _arm_with_link_inertia(tmp_path, ixy: float, fixed: bool) -> str:
 def test_body_inertias_are_checked_after_merging_with_a_relative_tolerance(tmp_path):
     """Merged into a sound body: a notice; a moving body's tiny defect: clipped; a big one: refused."""
     merged = RobotModel.from_urdf(_arm_with_link_inertia(tmp_path, 3.5e-8, fixed=True))
-    assert len(merged.notices) == 1 and "merged into the body of joint 'b_drive'" in merged.notices[0]
+    assert (
+        len(merged.notices) == 1 and "merged into the body of joint 'b_drive'" in merged.notices[0]
+    )
     scale = float(np.linalg.eigvalsh(_load("mimic_order").model.inertias[1].inertia)[-1])
     tiny = 0.1 * INERTIA_TOLERANCE * scale
     clipped = RobotModel.from_urdf(_arm_with_link_inertia(tmp_path, tiny, fixed=False))
