@@ -28,9 +28,9 @@ from rbc.auto_reference import auto_reference
 from rbc.contact import PlaneContact
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
-from rbc.urdf_ingest import raise_problems
 from rbc.simulation import Plant, RigidBodyPlant
 from rbc.trajectory import Trajectory, load_csv
+from rbc.urdf_ingest import raise_problems
 
 if TYPE_CHECKING:
     from app.spec import ExperimentSpec, PlantSpec

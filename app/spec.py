@@ -31,9 +31,8 @@ from app.trials import CONTROL_PERIOD
 from estimators import NAMES as ESTIMATORS
 from rbc.contact import PlaneContact
 from rbc.device import PRESETS, Spike, StuckEncoder
-from rbc.exceptions import ParameterError
+from rbc.exceptions import ParameterError, RbcError
 from rbc.faults import Push
-from rbc.exceptions import RbcError
 from rbc.model import BASE_CHOICES, JOINT_LIMIT_CHOICES, RobotModel
 from rbc.simulation import INTEGRATORS, MAX_STEP
 from rbc.trajectory import Trajectory

@@ -145,7 +145,7 @@ class MissingPackageError(RbcError):
         self.extra = extra
         super().__init__(
             f"{what} need(s) the {package!r} package, which is not installed; install "
-            f"the {extra!r} extra: pip install \"rbc-prosthesis[{extra}]\" (or pip install "
+            f'the {extra!r} extra: pip install "rbc-prosthesis[{extra}]" (or pip install '
             f"{package})"
         )
 

@@ -116,7 +116,7 @@ def test_both_problems_of_a_bravo_like_arm_are_named_with_both_fixes(capsys):
 
 
 def test_bullet_limits_option_is_named_and_works(capsys):
-    """lower > upper refused naming --joint-limits bullet; with it the arm runs."""
+    """Lower > upper refused naming --joint-limits bullet; with it the arm runs."""
     argv = ["--urdf", str(PUBLIC_URDF / "bullet_limits.urdf"), "--reference", "auto"]
     assert "--joint-limits bullet" in _one_line(*_main(argv, capsys)[::2])
     code, out, err = _main(

@@ -127,7 +127,7 @@ def _arm_with_link_inertia(tmp_path, ixy: float, fixed: bool) -> str:
 
 
 def test_body_inertias_are_checked_after_merging_with_a_relative_tolerance(tmp_path):
-    """Merged into a sound body: a notice; a moving body's tiny defect: clipped; a big one: refused."""
+    """Merged into a sound body: a notice; a body's tiny defect clipped, a big one refused."""
     merged = RobotModel.from_urdf(_arm_with_link_inertia(tmp_path, 3.5e-8, fixed=True))
     assert (
         len(merged.notices) == 1 and "merged into the body of joint 'b_drive'" in merged.notices[0]
@@ -143,7 +143,7 @@ def test_body_inertias_are_checked_after_merging_with_a_relative_tolerance(tmp_p
 
 
 def test_bullet_limits_are_named_and_read_as_unlimited_on_request():
-    """lower > upper and no lower/upper: both named at once with the option; unlimited with it."""
+    """Lower > upper and no lower/upper: both named at once with the option; unlimited with it."""
     with pytest.raises(RobotDescriptionError) as info:
         _load("bullet_limits")
     message = str(info.value)
@@ -156,7 +156,7 @@ def test_bullet_limits_are_named_and_read_as_unlimited_on_request():
 
 
 def test_equal_limits_stay_locked_with_bullet_limits(tmp_path):
-    """lower = upper given explicitly: Bullet locks the joint too; no Bullet hint."""
+    """Lower = upper given explicitly: Bullet locks the joint too; no Bullet hint."""
     text = (PUBLIC_URDF / "bullet_limits.urdf").read_text()
     path = tmp_path / "locked.urdf"
     path.write_text(text.replace('lower="1" upper="0"', 'lower="0.5" upper="0.5"'))
