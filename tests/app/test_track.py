@@ -254,6 +254,8 @@ def test_floating_joint_via_subprocess_has_no_traceback(tmp_path):
         "--reference",
         str(PENDULUM_CSV),
         "--json",
+        "--base",
+        "auto",
         timeout=60,
     )
     assert proc.stdout == ""
