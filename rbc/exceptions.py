@@ -79,10 +79,17 @@ class LockedJointError(RbcError):
     """A revolute or prismatic joint whose lower and upper limits leave it no motion."""
 
     def __init__(
-        self, path: str, joint: str, lower: float, upper: float, bullet: bool = False
+        self,
+        path: str,
+        joint: str,
+        lower: float,
+        upper: float,
+        bullet: bool = False,
+        others: Iterable[str] = (),
     ) -> None:
         self.path = path
         self.joint = joint
+        self.others = list(others)
         if lower == upper:
             what = f"lower = upper = {lower:g}"
             if lower == 0.0:
@@ -96,9 +103,10 @@ class LockedJointError(RbcError):
             if bullet
             else ""
         )
+        also = f" (and {_choices(self.others)}, the same)" if self.others else ""
         super().__init__(
-            f"{path}: joint {joint!r} has position limits {what}, so it cannot move; give its "
-            "range in <limit lower=... upper=...>, or make it type='continuous' (unbounded) "
+            f"{path}: joint {joint!r}{also} has position limits {what}, so it cannot move; give "
+            "its range in <limit lower=... upper=...>, or make it type='continuous' (unbounded) "
             f"or type='fixed'{hint}"
         )
 

@@ -148,8 +148,8 @@ def _joint_types(path: str, root: ET.Element) -> dict[str, str]:
 
 def _limit_problem(
     path: str, joint: ET.Element, joint_limits: str
-) -> tuple[bool, LockedJointError | None]:
-    """(unbounded, problem) of a revolute or prismatic joint's ``<limit>``."""
+) -> tuple[bool, tuple[float, float, bool] | None]:
+    """(unbounded, None) or (False, (lower, upper, Bullet hint)) of a locking ``<limit>``."""
     name = joint.get("name")
     limit = joint.find("limit")
     given = limit is not None and (limit.get("lower") is not None or limit.get("upper") is not None)
@@ -164,8 +164,7 @@ def _limit_problem(
         return False, None
     if joint_limits == "bullet" and lower > upper:
         return True, None
-    bullet = joint_limits == "urdf" and (lower > upper or not given)
-    return False, LockedJointError(path, name, lower, upper, bullet=bullet)
+    return False, (lower, upper, joint_limits == "urdf" and (lower > upper or not given))
 
 
 def inspect_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> UrdfCheck:
@@ -211,15 +210,18 @@ def inspect_urdf(path: str, base: str = "fixed", joint_limits: str = "urdf") -> 
     if not moving:
         blocking.append(NoMovingJointError(path, root.get("name", "?"), len(types)))
     unbounded = [n for n, t in types.items() if t == "continuous"]
+    locked: dict[tuple, list[str]] = {}  # (lower, upper, bullet) → joints
     for joint in root.findall("joint"):
         name, joint_type = joint.get("name"), joint.get("type")
         if joint_type not in ("revolute", "prismatic") or joint.find("mimic") is not None:
             continue
-        free, problem = _limit_problem(path, joint, joint_limits)
+        free, limits = _limit_problem(path, joint, joint_limits)
         if free:
             unbounded.append(name)
-        if problem is not None:
-            problems.append(problem)
+        if limits is not None:
+            locked.setdefault(limits, []).append(name)
+    for (lower, upper, bullet), names in locked.items():  # one line per kind of limits
+        problems.append(LockedJointError(path, names[0], lower, upper, bullet, names[1:]))
     blocking += _mimic_problems(path, root, types, moving)
     for link in root.findall("link"):
         problem = _mass_problem(path, link)
