@@ -234,9 +234,9 @@ class RobotModel(JointSpaceDynamics):
             RobotDescriptionError: Every problem of the description at once, each with its
                 fix; a single problem is raised as itself: URDFNotFoundError,
                 URDFParseError, UnsupportedJointError, FloatingBaseError,
-                NoMovingJointError, LockedJointError (see :func:`rbc.urdf_ingest.
-                inspect_urdf`), MasslessJointError (M not positive definite at the check
-                pose).
+                NoMovingJointError, LockedJointError (see
+                :func:`rbc.urdf_ingest.inspect_urdf`), MasslessJointError (M not positive
+                definite at the check pose).
             ParameterError: On a negative or non-finite armature, or a wrong length.
         """
         robot, problems = cls.inspect_urdf(
