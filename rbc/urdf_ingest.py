@@ -87,6 +87,9 @@ JOINT_LIMIT_CHOICES = ("urdf", "bullet")
 #: semi-definite, with a notice. A larger defect is refused.
 INERTIA_TOLERANCE = 1e-6
 
+#: Eigenvalues above −this × the largest are rounding of a merged or rotated inertia [-].
+_ROUNDING = 1e-12
+
 #: Placeholder limit written for an unbounded joint before Pinocchio parses it [rad or m];
 #: the model then carries ±inf.
 _UNBOUNDED = 1.0e9
@@ -398,7 +401,7 @@ def check_body_inertias(path: str, root: ET.Element, model: pin.Model) -> Inerti
     problems: list[RbcError] = []
     notices, clipped, bad_bodies = [], [], set()
     for j, e in eigen.items():
-        if e[0] >= 0.0:
+        if e[0] >= -_ROUNDING * scale:  # PSD, or PSD but for the eigen solver's rounding
             continue
         names = ", ".join(repr(x) for x in links.get(j, [model.names[j]]))
         if scale <= 0.0 or -e[0] > INERTIA_TOLERANCE * scale:
