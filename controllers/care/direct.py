@@ -8,6 +8,8 @@ Hamiltonian's eigenvectors and its matrix sign function, tried in the order of
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.linalg
 
@@ -26,13 +28,24 @@ def unscale(X_s: np.ndarray, t: np.ndarray) -> np.ndarray:
     return symmetrised(X_s / t[:, None] / t[None, :])
 
 
+def scipy_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Scipy's balanced QZ solve, its conditioning warnings silenced, (m, m).
+
+    Every candidate is judged by its residual in the Newton polish, which says why a
+    method failed; scipy's RuntimeWarning would only add lines to a one-line error.
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return scipy.linalg.solve_continuous_are(A, B, Q, R, balanced=True)
+
+
 # Each start takes (A, B, Q, R, S, t): the problem, S = B R⁻¹ Bᵀ and the scaling t, and
 # returns a symmetric candidate X (m, m) or raises LinAlgError / ValueError.
 def start_scipy(
     A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray, t: np.ndarray
 ) -> np.ndarray:
     """Scipy's ``solve_continuous_are`` (balanced QZ) on the unscaled problem, (m, m)."""
-    return symmetrised(scipy.linalg.solve_continuous_are(A, B, Q, R, balanced=True))
+    return symmetrised(scipy_care(A, B, Q, R))
 
 
 def start_schur_scaled(
@@ -40,7 +53,7 @@ def start_schur_scaled(
 ) -> np.ndarray:
     """Scipy's ``solve_continuous_are`` (balanced QZ) on the scaled problem, unscaled, (m, m)."""
     As, Bs, Qs = scaled_problem(A, B, Q, t)
-    return unscale(scipy.linalg.solve_continuous_are(As, Bs, Qs, R, balanced=True), t)
+    return unscale(scipy_care(As, Bs, Qs, R), t)
 
 
 def hamiltonian(A: np.ndarray, S: np.ndarray, Q: np.ndarray, t: np.ndarray) -> np.ndarray:
