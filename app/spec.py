@@ -431,6 +431,10 @@ def _reference_problems(ref: ReferenceSpec, learning: LearningSpec) -> list[str]
         problems.append(f"reference.blend must be a finite number >= 0 s, got {ref.blend}")
     if ref.q0 is not None and not all(_finite(x) for x in ref.q0):
         problems.append(f"reference.q0 values must be finite numbers, got {ref.q0}")
+    if ref.periodic and (isinstance(ref.source, Trajectory) or ref.source == AUTO_REFERENCE):
+        problems.append(
+            "reference.periodic is for a CSV file (a trajectory or 'auto' says it itself)"
+        )
     if learning.walk is not None and ref.duration is not None:
         problems.append("reference.duration: a walk sets the run's length (N periods)")
     return problems

@@ -12,15 +12,23 @@ from app.output import ResultsWritten
 from rbc.exceptions import ChoiceError, ParameterError, RbcError
 
 
-class StatedDefaults(argparse.HelpFormatter):
-    """Help that states each value option's default, unless its text already says it."""
+#: Title of the option group of the timing knobs (``app.cli.options.advanced_group``).
+ADVANCED = "advanced: timing"
+
+
+class StatedDefaults(argparse.RawDescriptionHelpFormatter):
+    """Help that states each value option's default, unless its text already says it.
+
+    The description and the epilog (the examples, :func:`examples_epilog`) keep their lines.
+    """
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         default = action.default
-        takes_value = action.nargs != 0 and action.option_strings
-        if takes_value and default not in (None, argparse.SUPPRESS) and "default" not in text:
-            text += " (default: %(default)s)"
+        takes_value = action.nargs != 0 and action.option_strings and not action.required
+        if takes_value and default is not argparse.SUPPRESS and "default" not in text:
+            unset = default is None or (isinstance(default, list | tuple) and not default)
+            text += " (default: none)" if unset else " (default: %(default)s)"
         return text
 
 
@@ -36,6 +44,17 @@ class OneLineParser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
         self.add_argument("--version", action="version", version=version_line())
 
+    def format_help(self) -> str:
+        """The help, the timing knobs' group (:data:`ADVANCED`) after every other group."""
+        groups = self._action_groups
+        self._action_groups = [g for g in groups if g.title != ADVANCED] + [
+            g for g in groups if g.title == ADVANCED
+        ]
+        try:
+            return super().format_help()
+        finally:
+            self._action_groups = groups
+
     def error(self, message: str) -> None:  # type: ignore[override]
         """Print ``prog: error: message`` and exit with status 2."""
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
@@ -46,9 +65,32 @@ def version_line() -> str:
     return f"rbc-prosthesis {rbc.__version__}"
 
 
-def command_parser(module: str, description: str) -> OneLineParser:
-    """The parser of ``python -m module`` (``prog`` says how the command is run)."""
-    return OneLineParser(prog=f"python -m {module}", description=description)
+def command_parser(
+    module: str, description: str, examples: Sequence[tuple[str, str]] = ()
+) -> OneLineParser:
+    """The parser of ``python -m module`` (``prog`` says how the command is run).
+
+    Args:
+        module: The command's module.
+        description: One line: what the command does.
+        examples: (options, what they do) pairs shown under ``--help`` (:func:`examples_epilog`).
+    """
+    return OneLineParser(
+        prog=f"python -m {module}",
+        description=description,
+        epilog=examples_epilog(module, examples) if examples else None,
+    )
+
+
+def examples_epilog(module: str, examples: Sequence[tuple[str, str]]) -> str:
+    """``--help``'s examples: each a runnable ``python -m module OPTIONS`` under what it does.
+
+    tests/app/test_cli_examples.py parses every example with the command's own parser.
+    """
+    lines = ["examples:"]
+    for options, what in examples:
+        lines += [f"  # {what}", f"  python -m {module} {options}".rstrip()]
+    return "\n".join(lines)
 
 
 def add_cluster_options(parser: argparse.ArgumentParser) -> None:

@@ -13,16 +13,21 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from pathlib import Path
+
 from app.build import Experiment, build
-from app.output import check_output_dir, check_output_file, json_text
+from app.output import check_output_dir, check_output_file, json_text, write_results
 from app.result import ExperimentResult
 from app.spec import ExperimentSpec
 from app.trials import Trial
 from app.viewer import show
 from rbc.exceptions import ParameterError
+from rbc.trajectory import BlendedTrajectory, Trajectory, write_csv
 
 #: Spec field → the option that sets it, longest first (errors name the option).
 FLAGS = {
+    "reference.source": "--reference",
+    "reference.periodic": "--periodic",
     "reference.duration": "--duration",
     "reference.strides": "--strides",
     "reference.blend": "--blend",
@@ -72,6 +77,35 @@ def flag_names(message: str) -> str:
     return message
 
 
+#: The file ``--out`` writes the reference used into (every command reads it back).
+REFERENCE_FILE = "reference.csv"
+
+#: Sampling step of :data:`REFERENCE_FILE` [s].
+REFERENCE_DT = 1e-3
+
+
+def base_reference(reference: Trajectory) -> Trajectory:
+    """The reference as a command reads it: a blend from the initial state taken off.
+
+    The leg's commands blend every reference from x_initial (``--blend``); the file holds
+    the reference before that, so reading it back blends it the same way.
+    """
+    return reference.base if isinstance(reference, BlendedTrajectory) else reference
+
+
+def reference_files(reference: Trajectory) -> dict[str, Callable[[Path], None]]:
+    """``--out``'s :data:`REFERENCE_FILE`: the reference's positions every 1 ms (t, joints)."""
+    base = base_reference(reference)
+    return {REFERENCE_FILE: lambda p: write_csv(p, base, REFERENCE_DT)}
+
+
+def reference_note(reference: Trajectory, out: str) -> str:
+    """How to read ``--out``'s reference back."""
+    periodic = " --periodic" if base_reference(reference).periodic else ""
+    path = f"{out}/{REFERENCE_FILE}"
+    return f"reference used: {path} (read it back with --reference {path}{periodic})"
+
+
 def build_checked(spec: ExperimentSpec) -> Experiment:
     """:func:`app.build.build`, its ParameterError naming the options instead of the fields."""
     try:
@@ -80,14 +114,19 @@ def build_checked(spec: ExperimentSpec) -> Experiment:
         raise ParameterError(flag_names(str(exc))) from None
 
 
-def check_output_options(args: argparse.Namespace) -> None:
-    """Refuse, before any work, bad ``--out``, ``--html``, ``--viz-iteration``, ``--port``."""
+def check_output_options(args: argparse.Namespace, trials: int | None = None) -> None:
+    """Refuse, before any work, bad ``--out``, ``--html``, ``--viz-iteration``, ``--port``.
+
+    Args:
+        args: The parsed options.
+        trials: The trials the run will have (None: ``--iterations``, or 1).
+    """
     if getattr(args, "out", None) is not None:
         check_output_dir(args.out)
     if getattr(args, "html", None) is not None:
         check_output_file(args.html, "--html")
     shown = getattr(args, "viz_iteration", None)
-    trials = getattr(args, "iterations", None) or 1
+    trials = trials or getattr(args, "iterations", None) or 1
     if shown is not None and (getattr(args, "walk", None) is not None or not 1 <= shown <= trials):
         raise ParameterError(f"--viz-iteration must be in 1..{trials} (and no --walk), got {shown}")
     port = getattr(args, "port", None)
@@ -142,8 +181,10 @@ def run_command(args: argparse.Namespace, spec: ExperimentSpec, presenter: Prese
     """Build and run ``spec``, print what ``presenter`` says, write ``--out``, show; exit 0."""
     quiet = bool(getattr(args, "json", False))
     say = (lambda *a, **k: None) if quiet else print
-    check_output_options(args)
     experiment = build_checked(spec)
+    check_output_options(
+        args, spec.learning.iterations or experiment.definition.default_iterations
+    )
     say(presenter.feasibility)
     say(experiment.feasibility.summary())
     if not experiment.feasibility.within_limits:
@@ -155,7 +196,7 @@ def run_command(args: argparse.Namespace, spec: ExperimentSpec, presenter: Prese
             say(line)
     metrics = result.metrics()
     if getattr(args, "out", None) is not None:
-        result.write(args.out)
+        write_results(args.out, {**result.files(), **reference_files(experiment.reference)})
     if quiet:
         print(json_text(metrics))
     else:
@@ -163,6 +204,7 @@ def run_command(args: argparse.Namespace, spec: ExperimentSpec, presenter: Prese
         print(presenter.summary(result, metrics))
         if args.out is not None:
             print(f"results written to {args.out}/")
+            print(reference_note(experiment.reference, args.out))
     if getattr(args, "html", None) is not None or getattr(args, "viz", False):
         viz_trial = getattr(args, "viz_iteration", None)
         show(

@@ -20,11 +20,17 @@ The defaults are per kind of command (:data:`OFFLINE`, :data:`REALTIME`) and are
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
-from app.cli.common import add_cluster_options, add_noise_options, add_output_options
+from app.cli.common import (
+    ADVANCED,
+    add_cluster_options,
+    add_noise_options,
+    add_output_options,
+)
 from app.learning import LEARNING_KINDS, STARTS, STRIKES
-from app.spec import ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
+from app.spec import AUTO_REFERENCE, ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
 from estimators import NAMES as ESTIMATORS
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError
@@ -80,14 +86,18 @@ def parse_stuck(text: str) -> StuckEncoder:
     return _triple(text, StuckEncoder, "JOINT,T,DUR", "stuck encoder")
 
 
-def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own tuning") -> None:
+def add_gain_options(
+    parser, defaults: Defaults, nominal: str = "the robot's own tuning", advanced=None
+) -> None:
     """``--gains``, ``--gain-timing`` and ``--gain-hold``.
 
     Args:
         parser: A parser or option group.
         defaults: The command's kind.
         nominal: What ``nominal`` is for this command's robot(s).
+        advanced: Where the timing knobs go (:func:`advanced_group`); None: ``parser``.
     """
+    advanced = parser if advanced is None else advanced
     parser.add_argument(
         "--gains",
         default=defaults.gains,
@@ -96,7 +106,7 @@ def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own
         "bandwidths by the device's delay, actuator bandwidth and resolution (default for "
         f"{defaults.kind} commands: %(default)s)",
     )
-    parser.add_argument(
+    advanced.add_argument(
         "--gain-timing",
         default=defaults.gain_timing,
         choices=GAIN_TIMINGS,
@@ -104,7 +114,7 @@ def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own
         "command, 'deferred' after the command, for the next tick (default for "
         f"{defaults.kind} commands: %(default)s)",
     )
-    parser.add_argument(
+    advanced.add_argument(
         "--gain-hold",
         type=int,
         default=1,
@@ -241,6 +251,96 @@ def add_viewer_options(
     )
 
 
+def advanced_group(parser: argparse.ArgumentParser):
+    """The parser's one group of timing knobs (controller period, gain timing, scheduling).
+
+    Created on first use; every later call returns the same group, so each command lists
+    its timing knobs together, after the options a user sets first.
+    """
+    group = getattr(parser, "advanced_options", None)
+    if group is None:
+        group = parser.add_argument_group(
+            ADVANCED, "when things run: the defaults suit almost every use"
+        )
+        parser.advanced_options = group
+    return group
+
+
+def reference_metavar(gaits: Sequence[str] = ()) -> str:
+    """``{designed,human,auto}|CSV``: the named references a ``--reference`` takes, or a file."""
+    return "{" + ",".join((*gaits, AUTO_REFERENCE)) + "}|CSV"
+
+
+def add_reference_options(
+    parser: argparse.ArgumentParser,
+    gaits: Mapping[str, str] | None = None,
+    *,
+    columns: str = "one column per driving URDF joint (m or rad)",
+    default: str | None = None,
+    required: bool = False,
+    strides: int | None = None,
+    strides_help: str = "strides of a gait by name",
+    blend: float | None = None,
+) -> None:
+    """``--reference``, ``--periodic`` and (given their defaults) ``--strides``, ``--blend``.
+
+    The one definition of the reference's options: a named gait of the robot (``gaits``),
+    ``auto`` (a smooth motion built from the robot, :mod:`rbc.auto_reference`) or a CSV
+    file (``--periodic``: it holds one period). :func:`app.cli.spec.experiment_spec` reads
+    them into :class:`app.spec.ReferenceSpec`.
+
+    Args:
+        parser: The command's parser.
+        gaits: Name → what it is, of the robot's gaits (the leg: designed, human).
+        columns: The CSV's joint columns, for the help.
+        default: The reference when none is given (None: the robot's default).
+        required: ``--reference`` must be given.
+        strides: Default of ``--strides`` (None: no such option).
+        strides_help: What ``--strides`` counts for this command.
+        blend: Default of ``--blend`` [s] (None: no such option).
+    """
+    gaits = dict(gaits or {})
+    named = [f"'{name}' ({what})" for name, what in gaits.items()]
+    named.append(f"'{AUTO_REFERENCE}' (a smooth motion around a pose the effort limits hold)")
+    if default is None and not required:
+        stated = " (default: " + (f"'{next(iter(gaits))}'" if gaits else "none") + ")"
+    else:
+        stated = "" if required else " (default: %(default)s)"
+    parser.add_argument(
+        "--reference",
+        metavar=reference_metavar(tuple(gaits)),
+        default=default,
+        required=required,
+        help="the trajectory to track: " + ", ".join(named) + f", or a CSV file: column t "
+        f"[s] and {columns}; a command's --out writes the reference it used as "
+        f"reference.csv, which every command reads back{stated}",
+    )
+    parser.add_argument(
+        "--periodic",
+        action="store_true",
+        help="the CSV holds one period to repeat (last row = first row); needed to walk "
+        "or run longer than the file",
+    )
+    if strides is not None:
+        parser.add_argument(
+            "--strides",
+            type=int,
+            default=strides,
+            metavar="N",
+            help=f"{strides_help} (default: %(default)s)",
+        )
+    if blend is not None:
+        parser.add_argument(
+            "--blend",
+            type=float,
+            default=blend,
+            metavar="S",
+            help="start the reference at the robot's initial state and join it over this "
+            "many seconds (quintic blend of position and velocity; 0: no blend) "
+            "(default: %(default)s)",
+        )
+
+
 def add_experiment_options(
     parser: argparse.ArgumentParser,
     defaults: Defaults = OFFLINE,
@@ -257,7 +357,7 @@ def add_experiment_options(
     """
     g = add_device_options(parser, defaults)
     add_estimator_option(g, defaults)
-    add_gain_options(g, defaults, nominal)
+    add_gain_options(g, defaults, nominal, advanced_group(parser))
     if plant:
         add_plant_options(parser)
 

@@ -19,6 +19,7 @@ import urdf
 from app.definition import RobotDefinition, initial_state
 from app.figures import stride_curve_figure
 from app.registry import ControllerSetup
+from app.spec import AUTO_REFERENCE
 from rbc.exceptions import ParameterError
 from rbc.model import RobotModel
 from rbc.trajectory import BlendedTrajectory, Trajectory, load_csv
@@ -65,9 +66,6 @@ class LegDefinition(RobotDefinition):
         """The generic checks, minus the perturbation and controller URDF the leg has."""
         found = super().problems(spec)
         found = [p for p in found if not p.startswith(("robot.perturbation", "robot.controller"))]
-        source = spec.reference.source
-        if isinstance(source, str) and source == "auto":
-            found.append("reference.source 'auto' is for URDF robots; the leg has its gaits")
         if isinstance(spec.controller.tuning, str | os.PathLike):
             found.append("controller.tuning files are for URDF robots; give the leg a Tuning")
         return found
@@ -100,9 +98,11 @@ class LegDefinition(RobotDefinition):
         return spec.learning.walk or spec.reference.strides
 
     def reference(self, spec, robot: RobotModel) -> tuple[Trajectory, str]:
-        """A gait by name or a CSV, blended from x_initial (``blend``, default 0.2 s)."""
+        """A gait by name, ``auto`` or a CSV, blended from x_initial (``blend``, default 0.2 s)."""
         source = spec.reference.source
-        if source is None or (isinstance(source, str) and source in REFERENCES):
+        if isinstance(source, str) and source == AUTO_REFERENCE:
+            gait, where = super().reference(spec, robot)
+        elif source is None or (isinstance(source, str) and source in REFERENCES):
             gait = REFERENCES[source or "designed"](strides=self._strides(spec))
             where = "the default reference" if source is None else f"the {source} gait"
         elif isinstance(source, Trajectory):

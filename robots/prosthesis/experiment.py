@@ -69,6 +69,16 @@ PAPER_TABLE3: dict[str, dict[str, float]] = {
 }
 
 
+#: The leg's gaits by name (``ReferenceSpec.source``, ``--reference``): what each is.
+GAITS = {
+    "designed": "the paper's gait, 1.2 s strides",
+    "human": "OpenSim's subject01 walking converted onto the leg, 1.23 s strides",
+}
+
+#: The joint columns of a leg reference CSV, for ``--reference``'s help.
+CSV_COLUMNS = "hip_vertical [m], thigh [rad], knee [rad] (paper coordinates)"
+
+
 #: The controllers the leg has tuned values for: Table 3's rows, in order.
 LEG_CONTROLLERS = CONTROLLERS.subset(
     (

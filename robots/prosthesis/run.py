@@ -12,12 +12,15 @@ the paper's x_initial, prints the learning curve and the final metrics beside Ta
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 from app.cli import common as cli
 from app.cli.experiment import Presenter, run_command
 from app.cli.options import (
     OFFLINE,
     add_experiment_options,
+    add_reference_options,
+    advanced_group,
     add_learning_options,
     add_viewer_options,
     estimation_line,
@@ -30,67 +33,46 @@ from rbc.exceptions import RbcError
 from rbc.faults import Push
 from rbc.simulation import MAX_STEP, OUTPUT_DT
 from robots.prosthesis.definition import FEEDBACK_NOTE, LEG
-from robots.prosthesis.experiment import PAPER_TABLE3
-from robots.prosthesis.gains import TABLE2_ITERATIONS
+from robots.prosthesis.experiment import CSV_COLUMNS, GAITS, PAPER_TABLE3
 from robots.prosthesis.reference import BLEND_TIME
-from robots.prosthesis.table3 import parse_perturbation
+from robots.prosthesis.table3 import add_perturb_option, parse_perturbation
 from robots.prosthesis.walking import stride_line
+
+
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("", "section 4.1: 10 ILC trials of the designed gait beside Table 3"),
+    ("--reference human --iterations 3 --out out/human", "the human gait; writes reference.csv"),
+    (
+        "--device osl --estimator ekf --gains device --iterations 3",
+        "the OSL-class device with the EKF and device-aware gains",
+    ),
+    ("--reference out/human/reference.csv --periodic --no-learning", "a CSV, one trial, no ILC"),
+    ("--walk 10 --learning error", "10 strides in one run, error-driven learning per stride"),
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser("robots.prosthesis.run", __doc__.splitlines()[0])
+    p = cli.command_parser("robots.prosthesis.run", __doc__.splitlines()[0], EXAMPLES)
     cli.add_iterations_option(
-        p, TABLE2_ITERATIONS, "ILC trials (default: %(default)s, Table 2)", metavar="N"
+        p,
+        None,
+        "ILC trials (default: 10, Table 2; 1 with --no-learning)",
+        metavar="N",
     )
     cli.add_duration_option(p, None, "trial length in seconds (default: the reference's length)")
-    p.add_argument(
-        "--reference",
-        metavar="{designed,human}|CSV",
-        default=None,
-        help="reference: 'designed' (the default gait), 'human' (OpenSim's subject01 "
-        "walking, converted onto the leg; see robots/prosthesis/human_gait.py), or a CSV "
-        "with column t [s] and one column per joint (hip_vertical [m], thigh [rad], "
-        "knee [rad])",
-    )
-    p.add_argument(
-        "--periodic",
-        action="store_true",
-        help="the CSV holds one gait cycle to repeat (last row = first row)",
-    )
-    cli.add_strides_option(p)
-    p.add_argument(
-        "--blend",
-        type=float,
-        default=BLEND_TIME,
-        metavar="S",
-        help="start the reference at x_initial and join the gait over this "
-        "many seconds (quintic blend of position and velocity; 0: no blend, "
-        "the run starts with the reference's own initial error; "
-        "default: %(default)s)",
-    )
+    add_reference_options(p, GAITS, columns=CSV_COLUMNS, strides=4, blend=BLEND_TIME)
     cli.add_output_options(
-        p, "metrics.json, timeseries.csv and PNG figures", json="the metrics JSON on stdout"
-    )
-    p.add_argument("--no-learning", action="store_true", help="PD-SDRE + SMC without ILC")
-    p.add_argument(
-        "--max-step",
-        type=float,
-        default=MAX_STEP,
-        metavar="S",
-        help="largest integrator step [s] (default: %(default)s)",
+        p,
+        "metrics.json, timeseries.csv, reference.csv and PNG figures",
+        json="the metrics JSON on stdout",
     )
     p.add_argument(
-        "--control-period",
-        type=float,
-        default=CONTROL_PERIOD,
-        metavar="S",
-        help="controller period [s], command held between ticks (default: %(default)s, i.e. 1 kHz)",
-    )
-    p.add_argument(
-        "--continuous",
+        "--no-learning",
         action="store_true",
-        help="run the controller inside the integrator instead of sampled",
+        help="PD-SDRE + SMC without ILC (Table 3's second row): one trial unless --iterations "
+        "asks for more",
     )
     walking = add_learning_options(
         p,
@@ -98,13 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
         "learning at every heel strike; per-stride metrics (--iterations does not apply)",
         "heel strikes from the belt model's contact force",
     )
-    walking.add_argument(
-        "--perturb",
-        metavar="P1=1.3,...",
-        default="",
-        help="the plant's P_i scaled ('all=1.3' scales P1…P8); the controller keeps the "
-        "nominal model",
-    )
+    add_perturb_option(walking)
     faults = p.add_argument_group("plant faults and model error")
     faults.add_argument(
         "--push",
@@ -123,7 +99,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_experiment_options(p, OFFLINE, "Table 2", plant=True)
     add_viewer_options(p)
+    add_timing_options(p)
     return p
+
+
+def add_timing_options(p: argparse.ArgumentParser) -> None:
+    """``--control-period``, ``--continuous`` and ``--max-step``, in the advanced group."""
+    a = advanced_group(p)
+    a.add_argument(
+        "--control-period",
+        type=float,
+        default=CONTROL_PERIOD,
+        metavar="S",
+        help="controller period [s], command held between ticks (default: %(default)s, i.e. 1 kHz)",
+    )
+    a.add_argument(
+        "--continuous",
+        action="store_true",
+        help="run the controller inside the integrator instead of sampled",
+    )
+    a.add_argument(
+        "--max-step",
+        type=float,
+        default=MAX_STEP,
+        metavar="S",
+        help="largest integrator step [s] (default: %(default)s)",
+    )
 
 
 def parse_push(text: str) -> Push:
@@ -222,7 +223,10 @@ def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
         pushes=tuple(args.push),
         perturbation=parse_perturbation(args.perturb),
     )
-    return experiment_spec(args, robot, controller="pd-sdre-smc" if args.no_learning else None)
+    spec = experiment_spec(args, robot, controller="pd-sdre-smc" if args.no_learning else None)
+    if args.no_learning and args.iterations is None:  # one trial: nothing learns
+        spec = replace(spec, learning=replace(spec.learning, iterations=1))
+    return spec
 
 
 def summary(result: ExperimentResult, metrics: dict) -> str:

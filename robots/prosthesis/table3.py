@@ -115,6 +115,17 @@ def parse_perturbation(text: str) -> dict[str, float]:
     return out
 
 
+def add_perturb_option(parser, what: str = "the plant") -> None:
+    """``--perturb P1=1.3,...``: the plant's parameters scaled (:func:`parse_perturbation`)."""
+    parser.add_argument(
+        "--perturb",
+        metavar="P1=1.3,...",
+        default="",
+        help=f"{what} with P_i scaled by these factors ('all=1.3' scales P1…P8); the "
+        "controller keeps the nominal model (default: none)",
+    )
+
+
 def run_table(
     names: list[str] | tuple[str, ...] = LEG_CONTROLLERS.names,
     duration: float | None = None,
