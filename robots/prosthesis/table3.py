@@ -16,12 +16,19 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from operator import attrgetter
 
+from app.build import build
 from app.cli import common as cli
-from app.cli.options import add_plant_options, refuse_plant
-from app.cli.spec import plant_spec
+from app.cli.experiment import build_checked, reference_files, reference_note
+from app.cli.options import (
+    OFFLINE,
+    add_experiment_options,
+    add_reference_options,
+    refuse_plant,
+)
+from app.cli.spec import experiment_spec
 from app.output import (
     CsvColumn,
     check_output_dir,
@@ -30,14 +37,16 @@ from app.output import (
     write_results,
 )
 from app.registry import display_label
-from app.spec import PINOCCHIO, PlantSpec
+from app.spec import PINOCCHIO, ExperimentSpec, PlantSpec, ReferenceSpec, RobotSpec
 from rbc.exceptions import ChoiceError, ParameterError
-from robots.prosthesis.experiment import LEG_CONTROLLERS, PAPER_TABLE3, run_controller
+from robots.prosthesis.definition import LEG
+from robots.prosthesis.experiment import CSV_COLUMNS as LEG_CSV_COLUMNS
+from robots.prosthesis.experiment import GAITS, LEG_CONTROLLERS, PAPER_TABLE3
 from robots.prosthesis.gains import GAINS, GAINS_SOURCE, TABLE2_ITERATIONS
 from robots.prosthesis.metrics import OUTCOME_COLUMNS, flat_metrics
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PLANT_REFUSAL
-from robots.prosthesis.reference import blended_reference
+from robots.prosthesis.reference import BLEND_TIME
 
 #: Table 3's metrics: (our key, paper key, label).
 PAPER_METRICS = (
@@ -126,6 +135,38 @@ def add_perturb_option(parser, what: str = "the plant") -> None:
     )
 
 
+def table_spec(
+    duration: float | None = None,
+    strides: int = 4,
+    perturbation: dict[str, float] | None = None,
+    plant: PlantSpec = PINOCCHIO,
+) -> ExperimentSpec:
+    """The table's experiment before each row picks its law: the leg from x_initial.
+
+    Args:
+        duration: Trial length [s] (default: the reference's).
+        strides: Strides of the designed gait.
+        perturbation: Plant parameter factors, e.g. ``{"P1": 1.3}``
+            (:class:`~robots.prosthesis.plant.PerturbedLegPlant`); None: the URDF leg.
+        plant: The simulated leg's engine (Pinocchio or MuJoCo).
+    """
+    return ExperimentSpec(
+        RobotSpec(definition=LEG, perturbation=dict(perturbation or {})),
+        ReferenceSpec(duration=duration, strides=strides),
+        plant=plant,
+    )
+
+
+def row_spec(base: ExperimentSpec, name: str, iterations: int) -> ExperimentSpec:
+    """``base`` for the law ``name``: ``iterations`` trials if it learns, else one."""
+    learns = LEG_CONTROLLERS.entry(name).learns
+    return replace(
+        base,
+        controller=replace(base.controller, name=name, law_gains=GAINS),
+        learning=replace(base.learning, iterations=iterations if learns else 1),
+    )
+
+
 def run_table(
     names: list[str] | tuple[str, ...] = LEG_CONTROLLERS.names,
     duration: float | None = None,
@@ -135,6 +176,8 @@ def run_table(
     log=None,
     perturbation: dict[str, float] | None = None,
     plant: PlantSpec = PINOCCHIO,
+    *,
+    base: ExperimentSpec | None = None,
 ) -> list[Table3Row]:
     """Run every controller in ``names`` and collect the rows (in order).
 
@@ -149,23 +192,20 @@ def run_table(
             then runs on :class:`~robots.prosthesis.plant.PerturbedLegPlant` (equation (2)
             with the perturbed P) while keeping the nominal model. None: nominal URDF plant.
         plant: The simulated leg's engine (Pinocchio or MuJoCo).
+        base: The experiment every row shares (reference, device, estimator, gains,
+            plant: e.g. the command's options); given, it replaces ``duration``,
+            ``strides``, ``perturbation`` and ``plant``.
     """
-    reference = blended_reference(strides)
-    duration = reference.duration if duration is None else duration
+    if base is None:
+        base = table_spec(duration, strides, perturbation, plant)
+    base = replace(base, output=replace(base.output, progress=progress))
+    device_gains = base.controller.gains == "device"
     rows = []
     for name in names:
         e = LEG_CONTROLLERS.entry(name)
-        run = run_controller(
-            name,
-            reference,
-            duration,
-            iterations,
-            gains=GAINS,
-            progress=progress,
-            perturbation=perturbation,
-            plant=plant,
-        )
+        run = build(row_spec(base, name, iterations)).run().run
         m = run.final.metrics
+        source = GAINS_SOURCE[name]
         rows.append(
             Table3Row(
                 name,
@@ -175,7 +215,7 @@ def run_table(
                 dict(PAPER_TABLE3[e.label]) if e.label in PAPER_TABLE3 else None,
                 float(max(m.saturation_fraction)),
                 int(sum(tr.metrics.recoveries for tr in run.trials)),
-                GAINS_SOURCE[name],
+                source.replace("Table 2", "device-aware") if device_gains else source,
             )
         )
         if log is not None:
@@ -242,28 +282,45 @@ CSV_COLUMNS = (
 )
 
 
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("", "Table 3: every controller on the designed gait, 10 ILC trials"),
+    (
+        "--reference human --device osl --estimator ekf --gains device",
+        "the human gait on the OSL-class device, EKF, device-aware gains",
+    ),
+    ("--perturb all=1.3 --controllers ilc-pd-sdre-smc,lqr", "two laws on a plant 30 % heavier"),
+    ("--reference my_gait.csv --periodic --out out/table3", "your gait CSV; writes the tables"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser("robots.prosthesis.table3", __doc__.splitlines()[0])
+    p = cli.command_parser("robots.prosthesis.table3", __doc__.splitlines()[0], EXAMPLES)
     names = LEG_CONTROLLERS.names
     cli.add_names_option(p, "--controllers", names, names, "controllers")
     cli.add_duration_option(p, None, "trial length [s] (default: the reference's, 4.8 s)")
     cli.add_iterations_option(
         p, TABLE2_ITERATIONS, "ILC trials of the learning controller (default: %(default)s)"
     )
-    cli.add_strides_option(p)
-    p.add_argument(
-        "--perturb",
-        metavar="P1=1.3,...",
-        default="",
-        help="run every controller on a plant whose P_i are scaled by these factors "
-        "('all=1.3' scales P1…P8); the controllers keep the nominal model",
-    )
-    add_plant_options(p)
+    add_reference_options(p, GAITS, columns=LEG_CSV_COLUMNS, strides=4, blend=BLEND_TIME)
+    add_perturb_option(p, "run every controller on a plant")
     cli.add_output_options(
-        p, "table3.csv, table3.json and table3.md", quiet="no progress lines on stderr"
+        p,
+        "table3.csv, table3.json, table3.md and reference.csv",
+        quiet="no progress lines on stderr",
     )
+    add_experiment_options(p, OFFLINE, "Table 2 (each law's tuned gains)", plant=True)
     return p
+
+
+def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
+    """The experiment every row shares, of the parsed options."""
+    perturbation = parse_perturbation(args.perturb)
+    if perturbation:
+        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
+    robot = RobotSpec(definition=LEG, perturbation=perturbation)
+    return experiment_spec(args, robot, controller=PROPOSED)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -277,18 +334,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:  # before any run
         check_output_dir(args.out)
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    perturbation = parse_perturbation(args.perturb)
-    if perturbation:
-        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
-    rows = run_table(
-        names,
-        args.duration,
-        args.iterations,
-        args.strides,
-        log=log,
-        perturbation=perturbation,
-        plant=plant_spec(args),
-    )
+    base = spec_from_args(args)
+    reference = build_checked(base).reference  # every bad option, before any run
+    rows = run_table(names, iterations=args.iterations, log=log, base=base)
     text = markdown(rows)
     print(text)
     print()
@@ -306,9 +354,11 @@ def run(args: argparse.Namespace) -> int:
                 "table3.csv": lambda p: write_columns(p, CSV_COLUMNS, rows),
                 "table3.json": lambda p: write_json(p, data),
                 "table3.md": lambda p: p.write_text(text + "\n\n" + NOTE + "\n", encoding="utf-8"),
+                **reference_files(reference),
             },
             announce=print,
         )
+        print(reference_note(reference, args.out))
     return 0
 
 
