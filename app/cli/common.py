@@ -11,7 +11,6 @@ import rbc
 from app.output import ResultsWritten
 from rbc.exceptions import ChoiceError, ParameterError, RbcError
 
-
 #: Title of the option group of the timing knobs (``app.cli.options.advanced_group``).
 ADVANCED = "advanced: timing"
 

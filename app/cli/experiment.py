@@ -12,7 +12,6 @@ import argparse
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
-
 from pathlib import Path
 
 from app.build import Experiment, build
@@ -182,9 +181,7 @@ def run_command(args: argparse.Namespace, spec: ExperimentSpec, presenter: Prese
     quiet = bool(getattr(args, "json", False))
     say = (lambda *a, **k: None) if quiet else print
     experiment = build_checked(spec)
-    check_output_options(
-        args, spec.learning.iterations or experiment.definition.default_iterations
-    )
+    check_output_options(args, spec.learning.iterations or experiment.definition.default_iterations)
     say(presenter.feasibility)
     say(experiment.feasibility.summary())
     if not experiment.feasibility.within_limits:

@@ -19,10 +19,10 @@ from app.cli.experiment import Presenter, run_command
 from app.cli.options import (
     OFFLINE,
     add_experiment_options,
-    add_reference_options,
-    advanced_group,
     add_learning_options,
+    add_reference_options,
     add_viewer_options,
+    advanced_group,
     estimation_line,
 )
 from app.cli.spec import experiment_spec
@@ -37,7 +37,6 @@ from robots.prosthesis.experiment import CSV_COLUMNS, GAITS, PAPER_TABLE3
 from robots.prosthesis.reference import BLEND_TIME
 from robots.prosthesis.table3 import add_perturb_option, parse_perturbation
 from robots.prosthesis.walking import stride_line
-
 
 #: ``--help``'s examples: (options, what they do).
 EXAMPLES = (

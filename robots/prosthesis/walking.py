@@ -20,27 +20,40 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 
 from app.build import run as run_spec
 from app.cli import common as cli
-from app.cli.options import add_plant_options, refuse_plant
-from app.cli.spec import plant_spec
+from app.cli.experiment import build_checked, reference_files, reference_note
+from app.cli.options import (
+    OFFLINE,
+    add_experiment_options,
+    add_reference_options,
+    refuse_plant,
+)
+from app.cli.spec import experiment_spec
 from app.figures import stride_curve_figure
 from app.learning import LEARNING_DEFAULTS, LEARNING_KINDS, STARTS, LearningOptions
 from app.output import check_output_dir, write_json, write_results
-from app.spec import PINOCCHIO, ExperimentSpec, LearningSpec, PlantSpec
+from app.spec import PINOCCHIO, ExperimentSpec, LearningSpec, PlantSpec, RobotSpec
 from app.trials import CONTROL_PERIOD
 from app.tuning import Tuning
 from app.walking import WalkRun
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.faults import Push, SensorModel
 from rbc.trajectory import Trajectory
-from robots.prosthesis.definition import JOINTS, LEARNING_LABELS
-from robots.prosthesis.experiment import LEG_CONTROLLERS, leg_spec, pd_sdre_name
+from robots.prosthesis.definition import JOINTS, LEARNING_LABELS, LEG
+from robots.prosthesis.experiment import (
+    CSV_COLUMNS,
+    GAITS,
+    LEG_CONTROLLERS,
+    leg_spec,
+    pd_sdre_name,
+)
 from robots.prosthesis.gains import TABLE2
 from robots.prosthesis.plant import PLANT_REFUSAL
 from robots.prosthesis.reference import BLEND_TIME
-from robots.prosthesis.table3 import parse_perturbation
+from robots.prosthesis.table3 import add_perturb_option, parse_perturbation
 
 #: Laws that can walk: the learning ones and the registry's non-learning ones.
 LAWS = (*LEARNING_KINDS, *(name for name, e in LEG_CONTROLLERS.items() if not e.learns))
@@ -111,6 +124,20 @@ def walk_spec(
     )
 
 
+def law_walk_spec(base: ExperimentSpec, law: str, strides: int) -> ExperimentSpec:
+    """``base`` (reference, device, estimator, gains, plant) walking ``strides`` under ``law``.
+
+    Raises:
+        ChoiceError: An unknown law (the message lists :data:`LAWS`).
+    """
+    if law not in LAWS:
+        raise ChoiceError("walking law", law, LAWS)
+    learns = law in LEARNING_KINDS
+    learning = replace(base.learning, kind=law if learns else "paper", walk=strides)
+    name = pd_sdre_name(True) if learns else law
+    return replace(base, controller=replace(base.controller, name=name), learning=learning)
+
+
 def leg_walk(law: str, strides: int, **kwargs) -> WalkRun:
     """Walk the leg ``strides`` strides under ``law`` in one run from x_initial.
 
@@ -174,24 +201,50 @@ def comparison_table(runs: dict[str, WalkRun]) -> str:
     return "\n".join(lines)
 
 
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("--strides 20 --perturb all=1.3", "every default law, 20 strides, a plant 30 % heavier"),
+    (
+        "--reference human --laws error,paper --strides 10",
+        "the two learning laws on the human gait",
+    ),
+    (
+        "--device osl --estimator ekf --gains device --laws error --strides 10",
+        "error-driven learning on the OSL-class device with the EKF",
+    ),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser("robots.prosthesis.walking", __doc__.splitlines()[0])
+    p = cli.command_parser("robots.prosthesis.walking", __doc__.splitlines()[0], EXAMPLES)
     cli.add_names_option(p, "--laws", LAWS, DEFAULT_LAWS, "laws")
-    p.add_argument("--strides", type=int, default=20, help="strides (default: %(default)s)")
-    p.add_argument(
-        "--perturb",
-        metavar="P1=1.3,...",
-        default="",
-        help="plant with P_i scaled ('all=1.3' scales P1…P8); controllers keep the nominal model",
+    add_reference_options(
+        p,
+        GAITS,
+        columns=CSV_COLUMNS + "; one stride, with --periodic",
+        strides=20,
+        strides_help="strides walked, each one period of the reference",
+        blend=BLEND_TIME,
     )
-    cli.add_noise_options(p)
+    add_perturb_option(p)
     p.add_argument("--ilc-start", choices=STARTS, default="zero",
                    help="error-driven memory before stride 1: zero, or the model's D_d "
                    "(default: %(default)s)")  # fmt: skip
-    add_plant_options(p)
-    cli.add_output_options(p, "walking.json and learning_curve_strides.png", "no progress lines")
+    cli.add_output_options(
+        p, "walking.json, learning_curve_strides.png and reference.csv", "no progress lines"
+    )
+    add_experiment_options(p, OFFLINE, "Table 2", plant=True)
     return p
+
+
+def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
+    """The experiment every law walks, of the parsed options (the first law's)."""
+    perturbation = parse_perturbation(args.perturb)
+    if perturbation:
+        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
+    base = experiment_spec(args, RobotSpec(definition=LEG, perturbation=perturbation))
+    return law_walk_spec(base, DEFAULT_LAWS[0], args.strides)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -201,20 +254,11 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--strides must be >= 1, got {args.strides}")
     if args.out is not None:
         check_output_dir(args.out)
-    perturbation = parse_perturbation(args.perturb)
-    if perturbation:
-        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
-    sensor = SensorModel(args.noise_q, args.noise_v, seed=args.seed)
+    base = spec_from_args(args)
+    reference = build_checked(base).reference  # every bad option, before any walk
     runs: dict[str, WalkRun] = {}
     for name in names:
-        runs[name] = leg_walk(
-            name,
-            args.strides,
-            perturbation=perturbation,
-            sensor=sensor,
-            learning_options=LearningOptions(start=args.ilc_start),
-            plant=plant_spec(args),
-        )
+        runs[name] = run_spec(law_walk_spec(base, name, args.strides)).run
         if not args.quiet:
             print(f"{law_label(name)}: {args.strides} strides walked", file=sys.stderr, flush=True)
     print(comparison_table(runs))
@@ -239,9 +283,11 @@ def run(args: argparse.Namespace) -> int:
                 "learning_curve_strides.png": lambda p: stride_curve_figure(
                     curves, p, JOINTS, normalised_first=True
                 ),
+                **reference_files(reference),
             },
             announce=print,
         )
+        print(reference_note(reference, args.out))
     return 0
 
 
