@@ -18,11 +18,20 @@ LocalCluster (``--workers``), an existing one (``--scheduler``), or serial (``--
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from operator import attrgetter
 
+from app.build import build
 from app.cli import common as cli
-from app.cli.options import add_sweep_options, refuse_plant
+from app.cli.experiment import build_checked, reference_files, reference_note
+from app.cli.options import (
+    OFFLINE,
+    add_experiment_options,
+    add_reference_options,
+    add_sweep_options,
+    refuse_plant,
+)
+from app.cli.spec import experiment_spec
 from app.output import (
     CsvColumn,
     check_output_dir,
@@ -30,12 +39,17 @@ from app.output import (
     write_json,
     write_results,
 )
+from app.spec import ExperimentSpec, ReferenceSpec, RobotSpec
 from rbc.exceptions import ParameterError
 from rbc.simulation import SimulationResult
+from robots.prosthesis.definition import LEG
+from robots.prosthesis.experiment import CSV_COLUMNS as LEG_CSV_COLUMNS
+from robots.prosthesis.experiment import GAITS
 from robots.prosthesis.gains import TABLE2_ITERATIONS
 from robots.prosthesis.metrics import METRICS, OUTCOME_COLUMNS, flat_metrics, fmt
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PLANT_REFUSAL
+from robots.prosthesis.reference import BLEND_TIME
 
 #: Controller of section 4.2.
 CONTROLLER = "ilc-pd-sdre-smc"
@@ -52,14 +66,31 @@ class RobustnessSpec:
         duration: Trial length [s].
         strides: Strides of the default reference.
         keep_series: Return the final trial's time series (for the figures).
+        base: The experiment every run shares (reference, device, estimator, gains: the
+            command's options); None: the designed gait of ``strides`` strides on the
+            ideal device with Table 2's gains.
     """
 
     label: str
     scales: tuple[tuple[str, float], ...]
     iterations: int
-    duration: float
+    duration: float | None
     strides: int = 4
     keep_series: bool = False
+    base: ExperimentSpec | None = None
+
+    def experiment(self) -> ExperimentSpec:
+        """The run's spec: the base on the changed plant, ILC + PD-SDRE + SMC."""
+        base = self.base or ExperimentSpec(
+            RobotSpec(definition=LEG), ReferenceSpec(strides=self.strides)
+        )
+        return replace(
+            base,
+            robot=replace(base.robot, perturbation=dict(self.scales)),
+            reference=replace(base.reference, duration=self.duration),
+            controller=replace(base.controller, name=CONTROLLER),
+            learning=replace(base.learning, iterations=self.iterations),
+        )
 
 
 @dataclass(frozen=True)
@@ -89,16 +120,7 @@ class RobustnessRow:
 
 def run_one(spec: RobustnessSpec) -> RobustnessRow:
     """Run one perturbed plant under ILC + PD-SDRE + SMC (a Dask task)."""
-    from robots.prosthesis.experiment import run_controller
-    from robots.prosthesis.reference import blended_reference
-
-    run = run_controller(
-        CONTROLLER,
-        blended_reference(spec.strides),
-        spec.duration,
-        spec.iterations,
-        perturbation=dict(spec.scales),
-    )
+    run = build(spec.experiment()).run().run
     m = run.final.metrics
     return RobustnessRow(
         spec.label,
@@ -113,13 +135,22 @@ def run_one(spec: RobustnessSpec) -> RobustnessRow:
 
 
 def plan(
-    duration: float,
+    duration: float | None,
     iterations: int = TABLE2_ITERATIONS,
     single_iterations: int = 5,
     change: float = 0.3,
     parameters: tuple[str, ...] = P_NAMES,
+    base: ExperimentSpec | None = None,
 ) -> list[RobustnessSpec]:
     """Nominal, all ±change, and each of ``parameters`` ±change alone.
+
+    Args:
+        duration: Trial length [s] (None: the reference's).
+        iterations: ILC trials of the nominal and all-at-once runs.
+        single_iterations: ILC trials of the one-at-a-time runs.
+        change: The relative change, in (0, 1).
+        parameters: The parameters changed one at a time.
+        base: The experiment every run shares (:attr:`RobustnessSpec.base`).
 
     Raises:
         ChoiceError: A parameter name that is not one of P1 … P8.
@@ -132,13 +163,14 @@ def plan(
     scaled_p({name: 1.0 for name in parameters})  # ChoiceError on an unknown name
     pct = round(100 * change)
     out = [
-        RobustnessSpec("nominal", (), iterations, duration, keep_series=True),
+        RobustnessSpec("nominal", (), iterations, duration, keep_series=True, base=base),
         RobustnessSpec(
             f"all +{pct} %",
             tuple((p, 1 + change) for p in P_NAMES),
             iterations,
             duration,
             keep_series=True,
+            base=base,
         ),
         RobustnessSpec(
             f"all −{pct} %",
@@ -146,13 +178,18 @@ def plan(
             iterations,
             duration,
             keep_series=True,
+            base=base,
         ),
     ]
     for name in parameters:
         for sign, factor in (("+", 1 + change), ("−", 1 - change)):
             out.append(
                 RobustnessSpec(
-                    f"{name} {sign}{pct} %", ((name, factor),), single_iterations, duration
+                    f"{name} {sign}{pct} %",
+                    ((name, factor),),
+                    single_iterations,
+                    duration,
+                    base=base,
                 )
             )
     return out
@@ -214,11 +251,22 @@ CSV_COLUMNS = (
 )
 
 
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("", "section 4.2: nominal, all P ±30 %, each P_i ±30 % (19 runs on 2 workers)"),
+    (
+        "--reference human --device osl --estimator ekf --gains device --parameters P1,P2",
+        "the human gait on the OSL-class device, P1 and P2 one at a time",
+    ),
+    ("--serial --iterations 3 --single-iterations 2 --out out/robustness", "short, in-process"),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser("robots.prosthesis.robustness", __doc__.splitlines()[0])
+    p = cli.command_parser("robots.prosthesis.robustness", __doc__.splitlines()[0], EXAMPLES)
     cli.add_duration_option(
-        p, 4.8, "trial length [s] (default: %(default)s, the 4-stride reference)"
+        p, None, "trial length [s] (default: the reference's, 4.8 s for the designed gait)"
     )
     cli.add_iterations_option(
         p,
@@ -242,7 +290,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=",".join(P_NAMES),
         help="comma-separated parameters to change one at a time (default: all of P1…P8)",
     )
-    add_sweep_options(p, "robustness.csv, robustness.json and fig3–5 PNGs", PLANT_REFUSAL)
+    add_reference_options(p, GAITS, columns=LEG_CSV_COLUMNS, strides=4, blend=BLEND_TIME)
+    add_sweep_options(
+        p, "robustness.csv, robustness.json, fig3–5 PNGs and reference.csv", PLANT_REFUSAL
+    )
+    add_experiment_options(p, OFFLINE, "Table 2")
     return p
 
 
@@ -257,13 +309,17 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:  # before any run
         check_output_dir(args.out)
     names = tuple(s.strip() for s in args.parameters.split(",") if s.strip())
-    specs = plan(args.duration, args.iterations, args.single_iterations, args.change, names)
+    base = experiment_spec(args, RobotSpec(definition=LEG), controller=CONTROLLER)
+    specs = plan(args.duration, args.iterations, args.single_iterations, args.change, names, base)
+    checked = build_checked(specs[1].experiment())  # every bad option, before any run
+    reference = checked.reference
     rows = cli.run_cluster_tasks(run_one, specs, args)
     print(
-        f"ILC + PD-SDRE + SMC (Table 2), nominal model in the controller, plant = "
-        f"equation (2) with P changed; {args.duration:g} s trials; metrics of the final "
-        "trial. RMSE1 is divided by 0.02 m; RMSU fb = feedback + SMC part, RMSU total = "
-        "the saturated command (includes u_add and the learned H)."
+        f"ILC + PD-SDRE + SMC ({describe_gains(base)}), nominal model in the controller, "
+        f"plant = equation (2) with P changed; {checked.duration:g} s trials of "
+        f"{checked.definition.describe_reference(base)}; metrics of the final trial. RMSE1 "
+        "is divided by 0.02 m; RMSU fb = feedback + SMC part, RMSU total = the saturated "
+        "command (includes u_add and the learned H)."
     )
     print()
     print(table(rows))
@@ -281,10 +337,20 @@ def run(args: argparse.Namespace) -> int:
                 "fig3_grf.png": lambda p: figures.grf_figure(runs, p),
                 "fig4_tracking.png": lambda p: figures.tracking_figure(runs, p),
                 "fig5_control.png": lambda p: figures.control_figure(runs, p),
+                **reference_files(reference),
             },
             announce=print,
         )
+        print(reference_note(reference, args.out))
     return 0
+
+
+def describe_gains(spec: ExperimentSpec) -> str:
+    """``Table 2``, or the device-aware gains, device model and estimator of ``spec``."""
+    gains = "Table 2" if spec.controller.gains == "nominal" else "device-aware gains"
+    if spec.device.model == "ideal" and spec.estimator.name == "ideal":
+        return gains
+    return f"{gains}, device {spec.device.model}, estimator {spec.estimator.name}"
 
 
 #: Entry point: parse, run, and turn framework errors into one line on stderr.

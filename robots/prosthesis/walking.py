@@ -240,11 +240,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
     """The experiment every law walks, of the parsed options (the first law's)."""
+    first = cli.parse_names(args.laws, "--laws", LAWS, "walking law")[0]
     perturbation = parse_perturbation(args.perturb)
     if perturbation:
         refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
     base = experiment_spec(args, RobotSpec(definition=LEG, perturbation=perturbation))
-    return law_walk_spec(base, DEFAULT_LAWS[0], args.strides)
+    return law_walk_spec(base, first, args.strides)
 
 
 def run(args: argparse.Namespace) -> int:
