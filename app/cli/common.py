@@ -156,12 +156,13 @@ def parse_names(text: str, flag: str, choices: Sequence[str], what: str) -> list
     return names
 
 
-def add_noise_options(parser) -> None:
+def add_noise_options(parser, seed: str = "seed of the sensor noise") -> None:
     """Add ``--noise-q``, ``--noise-v`` (Gaussian sensor noise) and ``--seed`` to ``parser``.
 
     Args:
         parser: An argparse parser or argument group; check the values with
             :func:`check_noise_options`.
+        seed: What ``--seed`` seeds, for its help (a command may seed more with it).
     """
     parser.add_argument(
         "--noise-q",
@@ -177,7 +178,7 @@ def add_noise_options(parser) -> None:
         metavar="STD",
         help="Gaussian noise on the measured velocities [m/s or rad/s]",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument("--seed", type=int, default=0, help=seed)
 
 
 def check_noise_options(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:

@@ -136,8 +136,18 @@ def add_estimator_option(parser, defaults: Defaults) -> None:
     )
 
 
-def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFFLINE):
-    """``--device`` (the device model), its knobs and the sensor faults; returns the group."""
+def add_device_options(
+    parser: argparse.ArgumentParser,
+    defaults: Defaults = OFFLINE,
+    seed: str = "seed of the sensor noise",
+):
+    """``--device`` (the device model), its knobs and the sensor faults; returns the group.
+
+    Args:
+        parser: The command's parser.
+        defaults: The command's kind.
+        seed: What ``--seed`` seeds, for its help.
+    """
     g = parser.add_argument_group("device model and sensor faults")
     g.add_argument(
         "--device",
@@ -153,7 +163,7 @@ def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFF
         metavar="K",
         help="measurement delay in controller ticks (with a device model: its delay)",
     )
-    add_noise_options(g)
+    add_noise_options(g, seed)
     g.add_argument(
         "--quantization",
         type=float,
@@ -346,6 +356,7 @@ def add_experiment_options(
     defaults: Defaults = OFFLINE,
     nominal: str = "the robot's own tuning",
     plant: bool = False,
+    seed: str = "seed of the sensor noise",
 ) -> None:
     """The device model, the estimator and the gains: every shared option of an experiment.
 
@@ -354,8 +365,9 @@ def add_experiment_options(
         defaults: The command's kind.
         nominal: What ``--gains nominal`` is for this command's robot(s).
         plant: Add ``--plant`` and ``--mujoco-contact`` (:func:`add_plant_options`).
+        seed: What ``--seed`` seeds, for its help.
     """
-    g = add_device_options(parser, defaults)
+    g = add_device_options(parser, defaults, seed)
     add_estimator_option(g, defaults)
     add_gain_options(g, defaults, nominal, advanced_group(parser))
     if plant:

@@ -15,15 +15,26 @@ from collections.abc import Sequence
 from dataclasses import asdict
 
 from app.cli import common as cli
-from app.cli.options import add_sweep_options, refuse_plant
+from app.cli.experiment import build_checked, reference_files, reference_note
+from app.cli.options import (
+    OFFLINE,
+    add_experiment_options,
+    add_reference_options,
+    add_sweep_options,
+    refuse_plant,
+)
+from app.cli.spec import experiment_spec
 from app.output import check_output_dir, write_csv, write_json, write_results
+from app.spec import RobotSpec
 from rbc.exceptions import ParameterError
-from robots.prosthesis.experiment import LEG_CONTROLLERS
+from robots.prosthesis.definition import LEG
+from robots.prosthesis.experiment import CSV_COLUMNS, GAITS, LEG_CONTROLLERS
 from robots.prosthesis.metrics import METRICS
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PLANT_REFUSAL
+from robots.prosthesis.reference import BLEND_TIME
 from robots.prosthesis.sweep.plots import histogram_figure
-from robots.prosthesis.sweep.running import SweepRow, run_batch, run_sample
+from robots.prosthesis.sweep.running import SweepRow, batch_refusal, run_batch, run_sample
 from robots.prosthesis.sweep.sampling import specs
 from robots.prosthesis.sweep.statistics import rows_table, summarise, summary_table
 
@@ -47,12 +58,22 @@ def csv_rows(rows: Sequence[SweepRow]) -> list[list]:
 CSV_HEADER = ("index", *P_NAMES, *METRICS, "saturated", "recoveries", "refused")
 
 
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("--samples 16", "16 random plants within ±30 % on 2 Dask workers"),
+    ("--samples 64 --batch", "64 plants stepped together in this process"),
+    (
+        "--samples 8 --serial --reference human --device osl --estimator ekf --gains device",
+        "the human gait on the OSL-class device with the EKF",
+    ),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser("robots.prosthesis.sweep", __doc__.splitlines()[0])
+    p = cli.command_parser("robots.prosthesis.sweep", __doc__.splitlines()[0], EXAMPLES)
     p.add_argument("--samples", "-n", type=int, default=16, metavar="N",
                    help="random plants (default: %(default)s)")  # fmt: skip
-    p.add_argument("--seed", type=int, default=0, help="base seed, >= 0 (default: %(default)s)")
     p.add_argument(
         "--spread",
         type=float,
@@ -71,9 +92,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--batch",
         action="store_true",
-        help="step all plants together in this process (vectorised; PD-SDRE controllers)",
+        help="step all plants together in this process (vectorised; PD-SDRE controllers, "
+        "the ideal device and Table 2's gains)",
     )
-    add_sweep_options(p, "sweep.csv, sweep.json and sweep_histogram.png", PLANT_REFUSAL)
+    add_reference_options(p, GAITS, columns=CSV_COLUMNS, strides=4, blend=BLEND_TIME)
+    add_sweep_options(
+        p, "sweep.csv, sweep.json, sweep_histogram.png and reference.csv", PLANT_REFUSAL
+    )
+    add_experiment_options(
+        p, OFFLINE, "Table 2", seed="base seed of the plants' draws and of the sensor noise, >= 0"
+    )
     return p
 
 
@@ -92,9 +120,20 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(f"--spread must be in [0, 1), got {args.spread}")
     if args.out is not None:  # before any run
         check_output_dir(args.out)
+    base = experiment_spec(args, RobotSpec(definition=LEG), controller=args.controller)
+    if args.batch and batch_refusal(base) is not None:
+        raise ParameterError(batch_refusal(base))
     tasks = specs(
-        args.samples, args.seed, args.spread, args.controller, args.duration, args.iterations
+        args.samples,
+        args.seed,
+        args.spread,
+        args.controller,
+        args.duration,
+        args.iterations,
+        args.strides,
+        base,
     )
+    reference = build_checked(tasks[0].experiment()).reference  # every bad option at once
     if args.batch:
         rows = run_batch(tasks, progress=not args.quiet)
     else:
@@ -122,9 +161,11 @@ def run(args: argparse.Namespace) -> int:
                 "sweep.csv": lambda p: write_csv(p, CSV_HEADER, csv_rows(rows)),
                 "sweep.json": lambda p: write_json(p, data),
                 "sweep_histogram.png": lambda p: histogram_figure(rows, p),
+                **reference_files(reference),
             },
             announce=print,
         )
+        print(reference_note(reference, args.out))
     return 0
 
 

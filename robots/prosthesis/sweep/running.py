@@ -52,22 +52,14 @@ def refused_row(spec: SweepSpec, reason: str) -> SweepRow:
 
 def run_sample(spec: SweepSpec) -> SweepRow:
     """Run one random plant (a Dask task; also called serially)."""
-    from robots.prosthesis.experiment import run_controller
-    from robots.prosthesis.parameters import P_NAMES
+    from app.build import build
     from robots.prosthesis.plant import PerturbedLegPlant
-    from robots.prosthesis.reference import blended_reference
 
     try:
         PerturbedLegPlant(spec.plant_p())  # refused before any run: an indefinite M_P
     except ParameterError as exc:
         return refused_row(spec, str(exc))
-    run = run_controller(
-        spec.controller,
-        blended_reference(spec.strides),
-        spec.duration,
-        spec.iterations,
-        perturbation=dict(zip(P_NAMES, spec.factors(), strict=True)),
-    )
+    run = build(spec.experiment()).run().run
     m = run.final.metrics
     return SweepRow(
         spec.index,
@@ -114,6 +106,38 @@ def batch_controller(name: str, reference: Trajectory, duration: float, batch: i
     )
 
 
+def batch_refusal(base) -> str | None:
+    """Why ``--batch`` cannot step the sweep's ``base`` experiment (None: it can).
+
+    The batched law and plant (:mod:`rbc.batch`) are the ideal device's, with Table 2's
+    gains, on the Pinocchio-free equation (2); the reference may be any.
+    """
+    if base is None:
+        return None
+    given = []
+    if base.device.model != "ideal" or base.device.knobs() or base.device.delay:
+        given.append(f"--device {base.device.model}")
+    if base.estimator.name != "ideal":
+        given.append(f"--estimator {base.estimator.name}")
+    if base.controller.gains != "nominal":
+        given.append(f"--gains {base.controller.gains}")
+    if base.device.noise_q or base.device.noise_v or base.device.quantization:
+        given.append("sensor noise")
+    if not given:
+        return None
+    return (
+        f"--batch steps every plant together on the ideal device with Table 2's gains; "
+        f"{', '.join(given)} need(s) the per-plant runs: drop --batch"
+    )
+
+
+def batch_reference(spec: SweepSpec) -> Trajectory:
+    """The reference of the sweep's base experiment (blended from x_initial)."""
+    from app.build import build
+
+    return build(spec.experiment()).reference
+
+
 def run_batch(tasks: Sequence[SweepSpec], progress: bool = False) -> list[SweepRow]:
     """All samples in one process, the plants stepped together (:mod:`rbc.batch`).
 
@@ -135,6 +159,9 @@ def run_batch(tasks: Sequence[SweepSpec], progress: bool = False) -> list[SweepR
     spec = tasks[0]
     if spec.controller not in BATCH_CONTROLLERS:
         raise ChoiceError("controller for --batch", spec.controller, BATCH_CONTROLLERS)
+    refusal = batch_refusal(spec.base)
+    if refusal is not None:
+        raise ParameterError(refusal)
     rows: dict[int, SweepRow] = {}
     members, Ps = [], []
     for task in tasks:
@@ -145,15 +172,16 @@ def run_batch(tasks: Sequence[SweepSpec], progress: bool = False) -> list[SweepR
             continue
         members.append(task)
     if members:
-        reference = blended_reference(spec.strides)
+        reference = blended_reference(spec.strides) if spec.base is None else batch_reference(spec)
+        duration = reference.duration if spec.duration is None else spec.duration
         B = len(members)
         trials = spec.iterations if LEG_CONTROLLERS.entry(spec.controller).learns else 1
         run = run_trials(
             BatchLeg(np.array(Ps)),
-            batch_controller(spec.controller, reference, spec.duration, B),
+            batch_controller(spec.controller, reference, duration, B),
             reference,
             np.tile(X_INITIAL, (B, 1)),
-            spec.duration,
+            duration,
             trials,
             normalisation=HIP_NORMALISATION,
             progress=progress,

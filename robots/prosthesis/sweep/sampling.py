@@ -6,10 +6,11 @@ on the number of samples or on the order in which tasks run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from app.spec import ExperimentSpec, ReferenceSpec, RobotSpec
 from rbc.exceptions import ParameterError
 from robots.prosthesis.parameters import P_NAMES
 
@@ -26,15 +27,38 @@ class SweepSpec:
         duration: Trial length [s].
         iterations: Trials of a learning controller.
         strides: Strides of the default reference.
+        base: The experiment every sample shares (reference, device, estimator, gains:
+            the command's options); None: the designed gait of ``strides`` strides on the
+            ideal device with Table 2's gains.
     """
 
     seed: int
     index: int
     spread: float
     controller: str
-    duration: float
+    duration: float | None
     iterations: int
     strides: int
+    base: ExperimentSpec | None = None
+
+    def experiment(self) -> ExperimentSpec:
+        """The sample's spec: the base on the drawn plant under :attr:`controller`."""
+        from robots.prosthesis.definition import LEG
+        from robots.prosthesis.experiment import LEG_CONTROLLERS
+
+        base = self.base or ExperimentSpec(
+            RobotSpec(definition=LEG), ReferenceSpec(strides=self.strides)
+        )
+        learns = LEG_CONTROLLERS.entry(self.controller).learns
+        return replace(
+            base,
+            robot=replace(
+                base.robot, perturbation=dict(zip(P_NAMES, self.factors().tolist(), strict=True))
+            ),
+            reference=replace(base.reference, duration=self.duration),
+            controller=replace(base.controller, name=self.controller),
+            learning=replace(base.learning, iterations=self.iterations if learns else 1),
+        )
 
     def factors(self) -> np.ndarray:
         """The eight multipliers of P1 … P8, shape (8,)."""
@@ -56,8 +80,9 @@ def specs(
     duration: float,
     iterations: int,
     strides: int = 4,
+    base: ExperimentSpec | None = None,
 ) -> list[SweepSpec]:
-    """The sweep's task inputs, one per sample.
+    """The sweep's task inputs, one per sample (``base``: :attr:`SweepSpec.base`).
 
     Raises:
         ParameterError: ``samples`` < 1, ``seed`` < 0 or ``spread`` outside [0, 1).
@@ -69,6 +94,6 @@ def specs(
     if not 0.0 <= spread < 1.0:
         raise ParameterError(f"spread must be in [0, 1), got {spread}")
     return [
-        SweepSpec(seed, k, spread, controller, duration, iterations, strides)
+        SweepSpec(seed, k, spread, controller, duration, iterations, strides, base)
         for k in range(samples)
     ]
