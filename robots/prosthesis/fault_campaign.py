@@ -16,26 +16,38 @@ push rows are skipped with the reason stated in the table instead of being run.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 import os
 import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from app.cli.common import command_parser, guarded
-from app.cli.options import add_plant_options
-from app.cli.spec import plant_spec
+from app.build import build
+from app.cli.common import add_output_options, command_parser, entry_point
+from app.cli.experiment import build_checked, reference_files, reference_note
+from app.cli.options import OFFLINE, add_experiment_options, add_reference_options
+from app.cli.spec import experiment_spec
 from app.output import check_output_dir, write_json, write_results
-from app.spec import PINOCCHIO, PlantSpec
+from app.spec import (
+    PINOCCHIO,
+    ControllerSpec,
+    ExperimentSpec,
+    LearningSpec,
+    PlantSpec,
+    ReferenceSpec,
+    RobotSpec,
+)
 from app.trials import CONTROL_PERIOD
 from rbc.exceptions import DivergenceError, NonFiniteError
 from rbc.faults import Push, SensorModel
-from robots.prosthesis.experiment import nominal_experiment
+from robots.prosthesis.definition import LEG
+from robots.prosthesis.experiment import CSV_COLUMNS, GAITS, pd_sdre_name
 from robots.prosthesis.parameters import NOMINAL
-from robots.prosthesis.reference import blended_reference
+from robots.prosthesis.reference import BLEND_TIME
 from robots.prosthesis.urdf_gen import urdf_text
 
 #: Start of the pushes on the foot [s] (swing phase of the first stride).
@@ -122,26 +134,87 @@ def faults(directory: str) -> list[Fault]:
     return out
 
 
-def run_fault(
-    fault: Fault, reference, duration: float, iterations: int, plant: PlantSpec = PINOCCHIO
-) -> FaultOutcome:
-    """Run one faulty experiment on ``plant``; a divergence or NaN is an outcome, not an error.
+def campaign_spec(
+    duration: float | None = 2.4, iterations: int = 3, plant: PlantSpec = PINOCCHIO
+) -> ExperimentSpec:
+    """The fault-free experiment: ILC + PD-SDRE + SMC on the designed gait, ideal device."""
+    return ExperimentSpec(
+        RobotSpec(definition=LEG),
+        ReferenceSpec(duration=duration),
+        ControllerSpec(pd_sdre_name(True)),
+        learning=LearningSpec(iterations=iterations),
+        plant=plant,
+    )
 
-    A fault that cannot act within ``duration`` (a push starting at or after the run's
-    end) is not run: its outcome is ``skipped`` with the reason.
+
+def fault_spec(base: ExperimentSpec, fault: Fault) -> ExperimentSpec:
+    """``base`` under ``fault``: its sensor faults on the device, its pushes, its model."""
+    k = fault.kwargs
+    spec = base
+    sensor = k.get("sensor")
+    if sensor is not None:
+        d = spec.device
+        spec = replace(
+            spec,
+            device=replace(
+                d,
+                noise_q=sensor.noise_q or d.noise_q,
+                noise_v=sensor.noise_v or d.noise_v,
+                quantization=sensor.quantization or d.quantization,
+                delay=sensor.delay_ticks or d.delay,
+            ),
+        )
+    if "control_period" in k:
+        spec = replace(spec, timing=replace(spec.timing, control_period=k["control_period"]))
+    if "pushes" in k or "controller_urdf" in k:
+        robot = replace(
+            spec.robot,
+            pushes=spec.robot.pushes + tuple(k.get("pushes", ())),
+            controller_urdf=k.get("controller_urdf", spec.robot.controller_urdf),
+        )
+        spec = replace(spec, robot=robot)
+    return spec
+
+
+def run_fault(
+    fault: Fault,
+    reference=None,
+    duration: float | None = 2.4,
+    iterations: int = 3,
+    plant: PlantSpec = PINOCCHIO,
+    *,
+    base: ExperimentSpec | None = None,
+) -> FaultOutcome:
+    """Run one faulty experiment; a divergence or NaN is an outcome, not an error.
+
+    A fault that cannot act within the run (a push starting at or after its end) is not
+    run: its outcome is ``skipped`` with the reason.
+
+    Args:
+        fault: The fault.
+        reference: The trajectory (None: the base's reference).
+        duration: Trial length [s] (None: the reference's).
+        iterations: ILC trials.
+        plant: The simulated leg's engine.
+        base: The fault-free experiment (the command's options); given, it replaces
+            ``duration``, ``iterations`` and ``plant``.
     """
-    late = [p for p in fault.kwargs.get("pushes", ()) if p.time >= duration]
+    if base is None:
+        base = campaign_spec(duration, iterations, plant)
+    if reference is not None:
+        base = replace(base, reference=replace(base.reference, source=reference, blend=0.0))
+    experiment = build(fault_spec(base, fault))
+    end = experiment.duration
+    late = [p for p in fault.kwargs.get("pushes", ()) if p.time >= end]
     if late:
         nan = [float("nan")] * 3
         reason = (
-            f"push at {late[0].time:g} s is after the run's end ({duration:g} s); "
+            f"push at {late[0].time:g} s is after the run's end ({end:g} s); "
             "give --duration > " + f"{late[0].time:g}"
         )
         return FaultOutcome(fault.name, fault.level, False, reason, nan, nan, nan, 0, True)
     try:
-        run = nominal_experiment(
-            reference, duration, iterations, progress=False, plant=plant, **fault.kwargs
-        )
+        run = experiment.run().run
     except (DivergenceError, NonFiniteError) as exc:
         nan = [float("nan")] * 3
         return FaultOutcome(fault.name, fault.level, False, str(exc), nan, nan, nan, 0)
@@ -159,17 +232,20 @@ def run_fault(
 
 
 def campaign(
-    duration: float = 2.4,
+    duration: float | None = 2.4,
     iterations: int = 3,
     on_outcome: Callable | None = None,
     plant: PlantSpec = PINOCCHIO,
+    *,
+    base: ExperimentSpec | None = None,
 ) -> list[FaultOutcome]:
-    """Every fault of :func:`faults` on the blended default reference, on ``plant``."""
-    reference = blended_reference()
+    """Every fault of :func:`faults` on ``base`` (default: the designed gait on ``plant``)."""
+    if base is None:
+        base = campaign_spec(duration, iterations, plant)
     outcomes = []
     with tempfile.TemporaryDirectory() as tmp:
         for fault in faults(tmp):
-            outcome = run_fault(fault, reference, duration, iterations, plant)
+            outcome = run_fault(fault, base=base)
             outcomes.append(outcome)
             if on_outcome is not None:
                 on_outcome(outcome)
@@ -203,47 +279,66 @@ def table(outcomes: list[FaultOutcome]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m robots.prosthesis.fault_campaign``."""
-    parser = command_parser("robots.prosthesis.fault_campaign", __doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=2.4, help="trial length [s]")
-    parser.add_argument("--iterations", type=int, default=3, help="ILC trials per run")
-    parser.add_argument(
-        "--out", metavar="DIR", default=None, help="write faults.json and faults.md here"
-    )
-    add_plant_options(parser)
-    args = parser.parse_args(argv)
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("", "every fault on the designed gait, 2.4 s, 3 ILC trials each"),
+    (
+        "--reference human --device osl --estimator ekf --gains device --out out/faults",
+        "the human gait on the OSL-class device with the EKF",
+    ),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command's options."""
+    p = command_parser("robots.prosthesis.fault_campaign", __doc__.splitlines()[0], EXAMPLES)
+    p.add_argument("--duration", type=float, default=2.4, metavar="S", help="trial length [s]")
+    p.add_argument("--iterations", type=int, default=3, metavar="N", help="ILC trials per run")
+    add_reference_options(p, GAITS, columns=CSV_COLUMNS, strides=4, blend=BLEND_TIME)
+    add_output_options(p, "faults.json, faults.md and reference.csv", quiet=None)
+    add_experiment_options(p, OFFLINE, "Table 2", plant=True)
+    return p
+
+
+def check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """``parser.error`` for a bad ``--duration`` or ``--iterations``."""
     if not (math.isfinite(args.duration) and args.duration > 0):
         parser.error(f"--duration must be a finite number > 0 s, got {args.duration}")
     if args.iterations < 1:
         parser.error(f"--iterations must be >= 1, got {args.iterations}")
 
-    def go() -> int:
-        if args.out:  # before any run
-            check_output_dir(args.out)
-        outcomes = campaign(
-            args.duration,
-            args.iterations,
-            on_outcome=lambda o: print(
-                f"{o.fault} {o.level}: {'completed' if o.completed else 'stopped'}"
-            ),
-            plant=plant_spec(args),
-        )
-        text = table(outcomes)
-        print(text)
-        if args.out:
-            write_results(
-                args.out,
-                {
-                    "faults.json": lambda p: write_json(
-                        p, {"outcomes": [dataclasses.asdict(o) for o in outcomes]}
-                    ),
-                    "faults.md": lambda p: p.write_text(text + "\n"),
-                },
-            )
-        return 0
 
-    return guarded(go)
+def run(args: argparse.Namespace) -> int:
+    """Run the campaign of parsed ``args``; returns the exit status."""
+    if args.out:  # before any run
+        check_output_dir(args.out)
+    base = experiment_spec(args, RobotSpec(definition=LEG), controller=pd_sdre_name(True))
+    reference = build_checked(base).reference  # every bad option, before any run
+    outcomes = campaign(
+        on_outcome=lambda o: print(
+            f"{o.fault} {o.level}: {'completed' if o.completed else 'stopped'}"
+        ),
+        base=base,
+    )
+    text = table(outcomes)
+    print(text)
+    if args.out:
+        write_results(
+            args.out,
+            {
+                "faults.json": lambda p: write_json(
+                    p, {"outcomes": [dataclasses.asdict(o) for o in outcomes]}
+                ),
+                "faults.md": lambda p: p.write_text(text + "\n"),
+                **reference_files(reference),
+            },
+        )
+        print(reference_note(reference, args.out))
+    return 0
+
+
+#: Entry point: parse, run, and turn framework errors into one line on stderr.
+main = entry_point(build_parser, run, check_args)
 
 
 if __name__ == "__main__":
