@@ -26,11 +26,13 @@ import numpy as np
 
 from app.build import build
 from app.cli import common as cli
-from app.cli.common import OneLineParser, guarded
-from app.cli.options import add_plant_options, refuse_plant
+from app.cli.common import guarded
+from app.cli.experiment import build_checked, reference_files, reference_note
+from app.cli.options import add_plant_options, add_reference_options, refuse_plant
 from app.device_tuning import added_delay, device_tuning, loop_margins
 from app.output import check_output_dir, json_text, write_json, write_results
 from app.spec import (
+    GAINS,
     ControllerSpec,
     DeviceSpec,
     EstimatorSpec,
@@ -40,11 +42,11 @@ from app.spec import (
     RobotSpec,
 )
 from estimators import make_estimator
-from rbc.device import OSL, Spike, StuckEncoder
-from rbc.exceptions import RbcError
+from rbc.device import OSL, PRESETS, Spike, StuckEncoder
+from rbc.exceptions import ParameterError, RbcError
 from rbc.trajectory import BlendedTrajectory
 from robots.prosthesis.definition import LEG
-from robots.prosthesis.experiment import belt, leg_model, pd_sdre_name
+from robots.prosthesis.experiment import CSV_COLUMNS, GAITS, belt, leg_model, pd_sdre_name
 from robots.prosthesis.human_gait import human_reference
 from robots.prosthesis.parameters import X_INITIAL
 from robots.prosthesis.plant import PLANT_REFUSAL
@@ -77,7 +79,7 @@ FAULTS: dict[str, dict] = {
 
 @dataclass(frozen=True)
 class Case:
-    """One row: estimator, gains, plant, gait and sensor fault."""
+    """One row: estimator, gains, plant, gait (a name or a CSV) and sensor fault."""
 
     estimator: str
     gains: str
@@ -86,6 +88,8 @@ class Case:
     fault: str = "none"
     iterations: int = 10
     strides: int = 1
+    periodic: bool = False
+    device: str = "osl"
 
 
 class _TimedLaw:
@@ -139,9 +143,9 @@ def case_spec(case: Case) -> ExperimentSpec:
     fault = FAULTS[case.fault]
     return ExperimentSpec(
         RobotSpec(definition=LEG, perturbation=PERTURBATIONS[case.plant]),
-        ReferenceSpec(case.gait, strides=case.strides),
+        ReferenceSpec(case.gait, periodic=case.periodic, strides=case.strides),
         ControllerSpec(pd_sdre_name(True), gains=GAINS_OF[case.gains]),
-        DeviceSpec(model="osl", seed=1, **fault),
+        DeviceSpec(model=case.device, seed=1, **fault),
         EstimatorSpec(case.estimator),
         LearningSpec(iterations=case.iterations),
     )
@@ -189,25 +193,46 @@ def run_case(case: Case, keep_series: bool = False) -> dict:
     return row
 
 
-def cases(iterations: int, strides: int, fault_iterations: int) -> list[Case]:
-    """The rows of the table, in order."""
+def cases(
+    iterations: int,
+    strides: int,
+    fault_iterations: int,
+    gait: str = "designed",
+    periodic: bool = False,
+    estimators: tuple[str, ...] = tuple(ESTIMATOR_LABELS),
+    gains: tuple[str, ...] = tuple(GAINS_OF),
+) -> list[Case]:
+    """The rows of the table, in order.
+
+    Args:
+        iterations: ILC trials per row.
+        strides: Strides of each trial.
+        fault_iterations: ILC trials of the fault rows.
+        gait: The main rows' gait (a name or a CSV); the designed gait adds the human
+            gait's rows.
+        periodic: The CSV holds one period.
+        estimators: The estimators' rows to keep (of :data:`ESTIMATOR_LABELS`).
+        gains: The gains' rows to keep (of :data:`GAINS_OF`).
+    """
+    ref = {"gait": gait, "periodic": periodic, "strides": strides}
     rows = [
-        Case(e, g, p, iterations=iterations, strides=strides)
+        Case(e, g, p, iterations=iterations, **ref)
         for p in ("nominal", "all P +30 %")
         for g in ("table2", "device")
         for e in ESTIMATOR_LABELS
     ]
+    if gait == "designed":
+        rows += [
+            Case(e, "device", p, "human", iterations=iterations, strides=strides)
+            for p in ("nominal", "all P +30 %")
+            for e in ("ekf", "sdre")
+        ]
     rows += [
-        Case(e, "device", p, "human", iterations=iterations, strides=strides)
-        for p in ("nominal", "all P +30 %")
-        for e in ("ekf", "sdre")
-    ]
-    rows += [
-        Case(e, "device", "nominal", "designed", f, fault_iterations, strides)
+        Case(e, "device", "nominal", fault=f, iterations=fault_iterations, **ref)
         for f in list(FAULTS)[1:]
         for e in ("difference", "ekf", "sdre")
     ]
-    return rows
+    return [r for r in rows if r.estimator in estimators and r.gains in gains]
 
 
 def _f(x: float) -> str:
@@ -297,11 +322,23 @@ def margins_text() -> str:
     return "\n".join(lines)
 
 
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("", "every estimator x both gains x nominal and all P +30 %, then the faults"),
+    ("--reference human --gains device --iterations 3", "the human gait, device-aware gains"),
+    ("--estimator ekf --iterations 3 --fault-iterations 1 --workers 1", "the EKF's rows only"),
+)
+
+#: Why ``--device ideal`` is refused.
+IDEAL_REFUSAL = (
+    "--device ideal: the table compares estimators on a device model; give --device osl "
+    "(the perfect-state rows are in the table; robots.prosthesis.run --device ideal runs one)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = OneLineParser(
-        prog="python -m robots.prosthesis.device_table", description=__doc__.splitlines()[0]
-    )
+    p = cli.command_parser("robots.prosthesis.device_table", __doc__.splitlines()[0], EXAMPLES)
     p.add_argument(
         "--iterations",
         type=int,
@@ -316,12 +353,32 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="ILC trials of the fault rows (default: %(default)s)",
     )
+    add_reference_options(
+        p,
+        GAITS,
+        columns=CSV_COLUMNS + " (the designed gait adds the human gait's rows)",
+        strides=1,
+        strides_help="strides of each trial",
+    )
     p.add_argument(
-        "--strides",
-        type=int,
-        default=1,
-        metavar="N",
-        help="strides of each trial (default: %(default)s)",
+        "--device",
+        default="osl",
+        choices=sorted(PRESETS),
+        help="the device model of every row ('ideal' is refused: the table is about a "
+        "device) (default: %(default)s)",
+    )
+    p.add_argument(
+        "--estimator",
+        default=None,
+        choices=tuple(ESTIMATOR_LABELS),
+        help="only this estimator's rows (default: every estimator)",
+    )
+    p.add_argument(
+        "--gains",
+        default=None,
+        choices=GAINS,
+        help="only the rows of these gains: 'nominal' = Table 2, 'device' = device-aware "
+        "(default: both)",
     )
     p.add_argument(
         "--workers",
@@ -332,8 +389,27 @@ def build_parser() -> argparse.ArgumentParser:
         "times are measured under that load, see bench/ for clean ones)",
     )
     add_plant_options(p, contact=False, refused=DEVICE_TABLE_REFUSAL)
-    cli.add_output_options(p, "table.md, rows.json and estimates.png", None, "the rows as JSON")
+    cli.add_output_options(
+        p, "table.md, rows.json, estimates.png and reference.csv", None, "the rows as JSON"
+    )
     return p
+
+
+def cases_of(args: argparse.Namespace) -> list[Case]:
+    """The rows the parsed options ask for."""
+    if args.device == "ideal":
+        raise ParameterError(IDEAL_REFUSAL)
+    table2 = {"nominal": "table2", "device": "device"}
+    todo = cases(
+        args.iterations,
+        args.strides,
+        args.fault_iterations,
+        gait=args.reference or "designed",
+        periodic=args.periodic,
+        estimators=tuple(ESTIMATOR_LABELS) if args.estimator is None else (args.estimator,),
+        gains=tuple(GAINS_OF) if args.gains is None else (table2[args.gains],),
+    )
+    return [replace(c, device=args.device) for c in todo]
 
 
 def _run_row(args: tuple[Case, bool]) -> dict:
@@ -345,7 +421,8 @@ def run(args: argparse.Namespace) -> int:
     refuse_plant(args, DEVICE_TABLE_REFUSAL)
     if args.out is not None:
         check_output_dir(args.out)
-    todo = cases(args.iterations, args.strides, args.fault_iterations)
+    todo = cases_of(args)
+    reference = build_checked(case_spec(todo[0])).reference  # every bad option at once
     keep = [
         c.gains == "device"
         and c.gait == "designed"
@@ -365,6 +442,7 @@ def run(args: argparse.Namespace) -> int:
             "table.md": lambda p: p.write_text(text + "\n", encoding="utf-8"),
             "rows.json": lambda p: write_json(p, public),
             "estimates.png": lambda p: estimates_figure(rows, p),
+            **reference_files(reference),
         }
         write_results(args.out, outputs)
     if args.json:
@@ -373,6 +451,7 @@ def run(args: argparse.Namespace) -> int:
         print(text)
         if args.out is not None:
             print(f"results written to {os.fspath(args.out)}/")
+            print(reference_note(reference, os.fspath(args.out)))
     return 0
 
 
