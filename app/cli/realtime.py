@@ -26,12 +26,18 @@ from dataclasses import replace
 
 from app.cli import common as cli
 from app.cli.common import OneLineParser
-from app.cli.experiment import flag_names
-from app.cli.options import REALTIME, add_experiment_options, add_viewer_options
+from app.cli.experiment import flag_names, reference_files, reference_note
+from app.cli.options import (
+    REALTIME,
+    add_experiment_options,
+    add_reference_options,
+    add_viewer_options,
+    advanced_group,
+)
 from app.cli.spec import experiment_spec
 from app.cli.track import add_contact_options, add_law_options, check_contact_args, contact_spec
 from app.live_view import start_viewer
-from app.output import json_safe
+from app.output import check_output_dir, json_safe, write_json, write_results
 from app.realtime import (
     BACKENDS,
     RealtimeSpec,
@@ -77,13 +83,6 @@ def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own
         help="length of the run [s] (default: %(default)s)",
     )
     g.add_argument(
-        "--period",
-        type=float,
-        default=None,
-        metavar="S",
-        help="loop period [s] (default: the device model's, 1 ms)",
-    )
-    g.add_argument(
         "--log",
         metavar="FILE",
         default=None,
@@ -94,9 +93,23 @@ def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own
         action="store_true",
         help="print the timing and tracking summary as JSON and nothing else",
     )
-    g.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
-    g.add_argument("--device-cpu", type=int, default=None, help="pin the device to this CPU")
     g.add_argument(
+        "--out",
+        metavar="DIR",
+        default=None,
+        help="write summary.json and reference.csv (the reference used) here",
+    )
+    a = advanced_group(parser)
+    a.add_argument(
+        "--period",
+        type=float,
+        default=None,
+        metavar="S",
+        help="loop period [s] (default: the device model's, 1 ms)",
+    )
+    a.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
+    a.add_argument("--device-cpu", type=int, default=None, help="pin the device to this CPU")
+    a.add_argument(
         "--priority",
         type=int,
         default=None,
@@ -104,7 +117,7 @@ def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own
         help="SCHED_FIFO priority 1-99 of the loop and the device (needs the "
         "privilege; default: the normal scheduler)",
     )
-    g.add_argument(
+    a.add_argument(
         "--stall",
         type=_stall,
         default=None,
@@ -207,6 +220,8 @@ def run(
         viewer: Starts the viewer on a tap file for the parts; returns (process, URL line).
         metadata: Extra footer entries of the flight log.
     """
+    if args.out is not None:  # before the run
+        check_output_dir(args.out)
     try:
         run_parts = parts(spec)
     except ParameterError as exc:
@@ -241,36 +256,45 @@ def run(
             viewer_process.wait(timeout=10)
         if tap is not None:
             tap.close()
+    out = result.summary.as_dict()
+    out["log"] = result.log_path
+    out["log_rows"] = result.log_rows
     if args.json:
-        out = result.summary.as_dict()
-        out["log"] = result.log_path
-        out["log_rows"] = result.log_rows
         print(json.dumps(json_safe(out), indent=2, allow_nan=False))
     else:
         print(report(result))
+    if args.out is not None:
+        files = {"summary.json": lambda p: write_json(p, out)}
+        write_results(args.out, {**files, **reference_files(run_parts.reference)})
+        say(f"results written to {args.out}/")
+        say(reference_note(run_parts.reference, args.out))
     return exit_status(result)
 
 
 # ------------------------------------------------------------ python -m app.realtime
+#: ``--help``'s examples of ``python -m app.realtime``: (options, what they do).
+EXAMPLES = (
+    (
+        "--urdf urdf/arm6.urdf --reference auto --duration 5",
+        "the shipped arm, an automatic reference, 5 s at 1 kHz",
+    ),
+    (
+        "--urdf urdf/double_pendulum.urdf --reference auto --estimator ekf --json",
+        "the double pendulum with the EKF; the summary as JSON",
+    ),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The options of ``python -m app.realtime``: any URDF robot in the real-time loop."""
     p = OneLineParser(
         prog="python -m app.realtime",
         description="Any fixed-base URDF robot in the soft real-time loop, its plant in "
         "another process.",
+        epilog=cli.examples_epilog("app.realtime", EXAMPLES),
     )
     p.add_argument("--urdf", required=True, metavar="PATH", help="fixed-base URDF")
-    p.add_argument(
-        "--reference",
-        required=True,
-        metavar="CSV",
-        help="reference CSV: column t [s] and one column per URDF joint",
-    )
-    p.add_argument(
-        "--periodic",
-        action="store_true",
-        help="the CSV holds one period to repeat (last row = first row)",
-    )
+    add_reference_options(p, required=True)
     add_law_options(p)
     add_contact_options(p)
     add_options(p, "the tuning rule of app/tuning.py")

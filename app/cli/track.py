@@ -23,7 +23,9 @@ from app.cli.options import (
     OFFLINE,
     add_experiment_options,
     add_learning_options,
+    add_reference_options,
     add_viewer_options,
+    advanced_group,
     estimation_line,
 )
 from app.cli.spec import experiment_spec
@@ -43,7 +45,12 @@ def build_parser(
     reference_default: str | None = None,
 ) -> argparse.ArgumentParser:
     """The command's options; a robot's ``run`` module passes its shipped files as defaults."""
-    p = OneLineParser(prog=prog, description=description or __doc__.splitlines()[0])
+    module = prog.removeprefix("python -m ")
+    p = OneLineParser(
+        prog=prog,
+        description=description or __doc__.splitlines()[0],
+        epilog=cli.examples_epilog(module, examples_of(module, urdf_default)),
+    )
     add_robot_options(p, urdf_default, reference_default)
     add_law_options(p)
     p.add_argument(
@@ -69,25 +76,22 @@ def build_parser(
         help="trial length [s] (default: the reference's length)",
     )
     p.add_argument(
-        "--periodic",
-        action="store_true",
-        help="the CSV holds one period to repeat (last row = first row)",
-    )
-    p.add_argument(
         "--normalisation",
         type=float,
         default=1.0,
         metavar="X",
         help="divisor of RMSE_1 for rmse1_normalized (default: %(default)s)",
     )
-    p.add_argument(
+    advanced_group(p).add_argument(
         "--control-period",
         type=float,
         default=CONTROL_PERIOD,
         metavar="S",
         help="controller period [s], command held between ticks (default: %(default)s)",
     )
-    cli.add_output_options(p, "metrics.json and timeseries.csv", json="the metrics JSON on stdout")
+    cli.add_output_options(
+        p, "metrics.json, timeseries.csv and reference.csv", json="the metrics JSON on stdout"
+    )
     add_learning_options(
         p,
         "continuous walking: one run of STRIDES periods of a periodic reference "
@@ -99,6 +103,23 @@ def build_parser(
     add_viewer_options(p)
     add_contact_options(p)
     return p
+
+
+def examples_of(module: str, urdf_default: str | None) -> tuple[tuple[str, str], ...]:
+    """``--help``'s examples of ``python -m module`` (a robot's own command has its URDF)."""
+    urdf = "" if urdf_default else "--urdf urdf/arm6.urdf "
+    return (
+        (f"{urdf}--reference auto", "an automatic reference, 3 ILC trials"),
+        (
+            f"{urdf}--reference auto --device osl --estimator ekf --gains device",
+            "the OSL-class device with the EKF and device-aware gains",
+        ),
+        (
+            f"{urdf}--reference auto --out out/track",
+            "writes metrics.json, timeseries.csv and reference.csv (read it back with "
+            "--reference out/track/reference.csv --periodic)",
+        ),
+    )
 
 
 def add_robot_options(
@@ -113,15 +134,7 @@ def add_robot_options(
         help="fixed-base URDF (revolute, continuous, prismatic, fixed and mimic "
         "joints)" + (" (default: the shipped one)" if urdf_default else ""),
     )
-    p.add_argument(
-        "--reference",
-        metavar="{auto}|CSV",
-        default=reference_default,
-        required=reference_default is None,
-        help="reference CSV: column t [s] and one column per driving URDF joint (m or "
-        "rad), or 'auto': a smooth motion around a pose the effort limits hold"
-        + (" (default: the shipped one)" if reference_default else ""),
-    )
+    add_reference_options(p, default=reference_default, required=reference_default is None)
     p.add_argument(
         "--fixed-base",
         action="store_true",
@@ -135,7 +148,7 @@ def add_robot_options(
         metavar="X",
         help="rotor inertia added to M's diagonal [kg m² or kg], one value or n",
     )
-    p.add_argument(
+    advanced_group(p).add_argument(
         "--integrator",
         default="auto",
         metavar="NAME",

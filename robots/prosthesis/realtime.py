@@ -22,19 +22,27 @@ import math
 import urdf
 from app.cli import common as cli
 from app.cli import realtime as command
-from app.cli.common import OneLineParser
+from app.cli.options import add_reference_options
 from app.live_view import start_viewer
 from app.spec import ExperimentSpec, RobotSpec
 from robots.prosthesis.definition import LEG
+from robots.prosthesis.experiment import CSV_COLUMNS, GAITS
 from robots.prosthesis.parameters import NOMINAL, X_INITIAL
 from robots.prosthesis.playback import BELT_SPEED, STRIDE
+from robots.prosthesis.reference import BLEND_TIME
+
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("--duration 10", "10 s of the designed gait: OSL-class device, EKF, device-aware gains"),
+    ("--reference human --duration 30 --estimator sdre", "the human gait with the SDRE filter"),
+    ("--reference auto --duration 5 --out out/rt", "an automatic motion; writes reference.csv"),
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = OneLineParser(
-        prog="python -m robots.prosthesis.realtime", description=__doc__.splitlines()[0]
-    )
+    p = cli.command_parser("robots.prosthesis.realtime", __doc__.splitlines()[0], EXAMPLES)
+    add_reference_options(p, GAITS, columns=CSV_COLUMNS, blend=BLEND_TIME)
     command.add_options(p, "Table 2")
     return p
 
