@@ -1,0 +1,267 @@
+"""Every leg command on every input: gait × device and estimator → completed or refused.
+
+``python bench/command_matrix.py [--out docs/_data/command_matrix.md] [--jobs 2]`` runs each
+command of the leg (:data:`COMMANDS`, small settings so the whole matrix takes minutes) on
+each reference (:data:`REFERENCES`: the designed gait, the human gait, OpenSim's source CSV
+as shipped, and the converted human stride as a user's CSV) and each device setting
+(:data:`DEVICES`: the ideal device with the true state; the OSL-class device with the EKF,
+the filtered difference and the SDRE filter, all with device-aware gains), each as a
+subprocess with one BLAS thread. A cell is ``completed`` with the command's headline
+number (knee RMSE of ILC + PD-SDRE + SMC's last trial, or what the command reports), or
+``refused`` / ``stopped`` with the command's own one-line message; a traceback anywhere is
+reported as ``TRACEBACK`` (none is expected). It prints one Markdown table and the machine,
+BLAS threads and date.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: Reference column → the options that give it.
+REFERENCES = {
+    "designed": ["--reference", "designed"],
+    "human": ["--reference", "human"],
+    "CSV (OpenSim source)": ["--reference", "robots/prosthesis/data/opensim_subject01_walk1.csv"],
+    "CSV (human stride)": ["--reference", "robots/prosthesis/data/human_gait.csv", "--periodic"],
+}
+
+#: Device row → the options that give it.
+DEVICES = {
+    "ideal": ["--device", "ideal", "--estimator", "ideal", "--gains", "nominal"],
+    "OSL + EKF": ["--device", "osl", "--estimator", "ekf", "--gains", "device"],
+    "OSL + difference": ["--device", "osl", "--estimator", "difference", "--gains", "device"],
+    "OSL + SDRE filter": ["--device", "osl", "--estimator", "sdre", "--gains", "device"],
+}
+
+
+def _knee(rmse) -> str:
+    return f"knee RMSE {rmse[2]:.3g} rad"
+
+
+def _run(out: Path, stdout: str) -> str:
+    m = json.loads((out / "metrics.json").read_text())
+    return f"{_knee(m['rmse'])} (trial {len(m['iterations'])})"
+
+
+def _table3(out: Path, stdout: str) -> str:
+    rows = json.loads((out / "table3.json").read_text())["rows"]
+    return "; ".join(f"{r['name']} knee {r['metrics']['rmse3']:.3g}" for r in rows)
+
+
+def _walking(out: Path, stdout: str) -> str:
+    laws = json.loads((out / "walking.json").read_text())["laws"]
+    cells = []
+    for name, m in laws.items():
+        last = m["strides"][-1]
+        cells.append(f"{name} stride {len(m['strides'])} knee {last['rmse'][2]:.3g}")
+    return "; ".join(cells)
+
+
+def _robustness(out: Path, stdout: str) -> str:
+    rows = json.loads((out / "robustness.json").read_text())["rows"]
+    return "; ".join(f"{r['label']} knee {r['final']['rmse3']:.3g}" for r in rows[:2])
+
+
+def _sweep(out: Path, stdout: str) -> str:
+    rows = json.loads((out / "sweep.json").read_text())["rows"]
+    done = [r for r in rows if not r["refused"]]
+    worst = max(r["metrics"]["rmse3"] for r in done) if done else float("nan")
+    return f"{len(done)}/{len(rows)} plants, worst knee {worst:.3g}"
+
+
+def _faults(out: Path, stdout: str) -> str:
+    outcomes = json.loads((out / "faults.json").read_text())["outcomes"]
+    ran = [o for o in outcomes if not o["skipped"]]
+    done = [o for o in ran if o["completed"]]
+    return f"{len(done)}/{len(ran)} faults completed, fault-free knee {outcomes[0]['rmse'][2]:.3g}"
+
+
+def _device_table(out: Path, stdout: str) -> str:
+    rows = json.loads((out / "rows.json").read_text())
+    done = [r for r in rows if r["completed"]]
+    first = done[0]["rmse"][2] if done else float("nan")
+    return f"{len(done)}/{len(rows)} rows completed, first row knee {first:.3g}"
+
+
+def _realtime(out: Path, stdout: str) -> str:
+    s = json.loads((out / "summary.json").read_text())
+    trips = s["trips"]
+    end = "no trip" if not trips or trips[0]["rule"] == "end" else f"trip {trips[0]['rule']}"
+    return (
+        f"{_knee(s['rmse'])}; {s['missed']} missed / {s['late']} late of {s['ticks']} ticks; " + end
+    )
+
+
+#: Command → (module, small settings, headline of its --out folder and stdout).
+COMMANDS = {
+    "run": ("robots.prosthesis.run", ["--iterations", "2", "--duration", "1.2", "--quiet"], _run),
+    "table3": (
+        "robots.prosthesis.table3",
+        [
+            "--iterations",
+            "2",
+            "--duration",
+            "1.2",
+            "--quiet",
+            "--controllers",
+            "ilc-pd-sdre-smc,computed-torque",
+        ],
+        _table3,
+    ),
+    "walking": (
+        "robots.prosthesis.walking",
+        ["--strides", "2", "--laws", "paper,computed-torque", "--quiet"],
+        _walking,
+    ),
+    "robustness": (
+        "robots.prosthesis.robustness",
+        [
+            "--duration",
+            "1.2",
+            "--iterations",
+            "1",
+            "--single-iterations",
+            "1",
+            "--parameters",
+            "P1",
+            "--serial",
+            "--quiet",
+        ],
+        _robustness,
+    ),
+    "sweep": (
+        "robots.prosthesis.sweep",
+        ["--samples", "2", "--duration", "1.2", "--iterations", "1", "--serial", "--quiet"],
+        _sweep,
+    ),
+    "fault_campaign": (
+        "robots.prosthesis.fault_campaign",
+        ["--duration", "0.6", "--iterations", "1"],
+        _faults,
+    ),
+    "device_table": (
+        "robots.prosthesis.device_table",
+        ["--iterations", "1", "--fault-iterations", "1", "--workers", "1"],
+        _device_table,
+    ),
+    "realtime": ("robots.prosthesis.realtime", ["--duration", "3"], _realtime),
+}
+
+
+def device_options(command: str, device: str) -> list[str]:
+    """The device row's options for ``command`` (the device table filters its rows by them)."""
+    return list(DEVICES[device])
+
+
+def run_cell(command: str, reference: str, device: str, timeout: float) -> dict:
+    """One cell: the command as a subprocess; its outcome, headline or one-line reason."""
+    module, small, headline = COMMANDS[command]
+    with tempfile.TemporaryDirectory(prefix="matrix-") as tmp:
+        out = Path(tmp) / "out"
+        argv = [sys.executable, "-m", module, *small, *REFERENCES[reference]]
+        argv += [*device_options(command, device), "--out", str(out)]
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+        env["MPLBACKEND"] = "Agg"
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+        start = time.perf_counter()
+        try:
+            done = subprocess.run(
+                argv, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout
+            )
+        except subprocess.TimeoutExpired:
+            return {"outcome": "timeout", "text": f"over {timeout:g} s", "seconds": timeout}
+        seconds = time.perf_counter() - start
+        err = done.stderr
+        if "Traceback (most recent call last)" in err:
+            return {
+                "outcome": "TRACEBACK",
+                "text": err.strip().splitlines()[-1],
+                "seconds": seconds,
+            }
+        lines = [ln for ln in err.strip().splitlines() if ln.startswith(("error:", "python -m"))]
+        if done.returncode == 2 or (done.returncode != 0 and not out.exists()):
+            reason = lines[-1] if lines else err.strip().splitlines()[-1:]
+            return {"outcome": "refused", "text": str(reason), "seconds": seconds}
+        text = headline(out, done.stdout)
+        outcome = "completed" if done.returncode == 0 else f"stopped (exit {done.returncode})"
+        return {"outcome": outcome, "text": text, "seconds": seconds}
+
+
+def _cell(result: dict) -> str:
+    text = result["text"].replace("|", "/")
+    return f"**{result['outcome']}**: {text}"
+
+
+def markdown(results: dict, commands, references, devices) -> str:
+    """One table per command: devices down, references across."""
+    parts = []
+    for command in commands:
+        head = ["device \\ reference", *references]
+        lines = [
+            f"**{command}** (`python -m {COMMANDS[command][0]} "
+            + " ".join(COMMANDS[command][1])
+            + " ...`)",
+            "",
+            "| " + " | ".join(head) + " |",
+            "| --- |" + " --- |" * len(references),
+        ]
+        for device in devices:
+            cells = [_cell(results[command, reference, device]) for reference in references]
+            lines.append(f"| {device} | " + " | ".join(cells) + " |")
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts)
+
+
+def machine_line(seconds: float) -> str:
+    """The machine, BLAS threads, date and wall time of the matrix."""
+    today = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    return (
+        f"Machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}, 1 BLAS thread per command; {today}; "
+        f"{seconds / 60:.1f} min wall time."
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the matrix, print (and with ``--out`` write) its tables."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default=None, help="also write the Markdown here")
+    p.add_argument("--jobs", type=int, default=2, help="cells run side by side (default: 2)")
+    p.add_argument("--timeout", type=float, default=600.0, help="seconds per cell (default: 600)")
+    p.add_argument("--commands", default=",".join(COMMANDS), help="comma-separated commands")
+    args = p.parse_args(argv)
+    commands = [c for c in args.commands.split(",") if c]
+    cells = [(c, r, d) for c in commands for r in REFERENCES for d in DEVICES]
+    start = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+        outcomes = pool.map(lambda cell: run_cell(*cell, args.timeout), cells)
+        results = {}
+        for cell, result in zip(cells, outcomes, strict=True):
+            results[cell] = result
+            print(f"{' / '.join(cell)}: {result['outcome']} ({result['seconds']:.0f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+    text = markdown(results, commands, list(REFERENCES), list(DEVICES))
+    text += "\n\n" + machine_line(time.perf_counter() - start)
+    print(text)
+    if args.out is not None:
+        Path(args.out).write_text(text + "\n", encoding="utf-8")
+        Path(args.out).with_suffix(".json").write_text(
+            json.dumps({" / ".join(k): v for k, v in results.items()}, indent=1)
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
