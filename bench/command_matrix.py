@@ -6,7 +6,8 @@ each reference (:data:`REFERENCES`: the designed gait, the human gait, OpenSim's
 as shipped, and the converted human stride as a user's CSV) and each device setting
 (:data:`DEVICES`: the ideal device with the true state; the OSL-class device with the EKF,
 the filtered difference and the SDRE filter, all with device-aware gains), each as a
-subprocess with one BLAS thread. A cell is ``completed`` with the command's headline
+subprocess per command and reference (the four device rows in it, one after the other)
+with one BLAS thread. A cell is ``completed`` with the command's headline
 number (knee RMSE of ILC + PD-SDRE + SMC's last trial, or what the command reports), or
 ``refused`` / ``stopped`` with the command's own one-line message; a traceback anywhere is
 reported as ``TRACEBACK`` (none is expected). It prints one Markdown table and the machine,
@@ -165,38 +166,64 @@ def device_options(command: str, device: str) -> list[str]:
     return list(DEVICES[device])
 
 
-def run_cell(command: str, reference: str, device: str, timeout: float) -> dict:
-    """One cell: the command as a subprocess; its outcome, headline or one-line reason."""
-    module, small, headline = COMMANDS[command]
+def cell_argv(command: str, reference: str, device: str, out: Path) -> list[str]:
+    """The command's options in one cell."""
+    small = COMMANDS[command][1]
+    return [*small, *REFERENCES[reference], *device_options(command, device), "--out", str(out)]
+
+
+def run_in_process(command: str, reference: str, device: str) -> dict:
+    """One cell in this process: the command's ``main``, its output captured."""
+    import contextlib
+    import importlib
+    import io
+    import traceback
+
+    module, _, headline = COMMANDS[command]
+    if module == "robots.prosthesis.sweep":
+        module = "robots.prosthesis.sweep.cli"
+    main = importlib.import_module(module).main
     with tempfile.TemporaryDirectory(prefix="matrix-") as tmp:
         out = Path(tmp) / "out"
-        argv = [sys.executable, "-m", module, *small, *REFERENCES[reference]]
-        argv += [*device_options(command, device), "--out", str(out)]
-        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-        env["MPLBACKEND"] = "Agg"
-        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+        stdout, stderr = io.StringIO(), io.StringIO()
         start = time.perf_counter()
         try:
-            done = subprocess.run(
-                argv, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout
-            )
-        except subprocess.TimeoutExpired:
-            return {"outcome": "timeout", "text": f"over {timeout:g} s", "seconds": timeout}
+            with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+                status = main(cell_argv(command, reference, device, out))
+        except SystemExit as exc:  # the parser's one-line error
+            status = exc.code if isinstance(exc.code, int) else 2
+        except Exception:  # a traceback is what the matrix reports
+            last = traceback.format_exc().strip().splitlines()[-1]
+            return {"outcome": "TRACEBACK", "text": last, "seconds": time.perf_counter() - start}
         seconds = time.perf_counter() - start
-        err = done.stderr
-        if "Traceback (most recent call last)" in err:
-            return {
-                "outcome": "TRACEBACK",
-                "text": err.strip().splitlines()[-1],
-                "seconds": seconds,
-            }
+        err = stderr.getvalue()
         lines = [ln for ln in err.strip().splitlines() if ln.startswith(("error:", "python -m"))]
-        if done.returncode == 2 or (done.returncode != 0 and not out.exists()):
-            reason = lines[-1] if lines else err.strip().splitlines()[-1:]
-            return {"outcome": "refused", "text": str(reason), "seconds": seconds}
-        text = headline(out, done.stdout)
-        outcome = "completed" if done.returncode == 0 else f"stopped (exit {done.returncode})"
+        if status == 2 or (status != 0 and not out.exists()):
+            reason = lines[-1] if lines else (err.strip().splitlines() or ["(no message)"])[-1]
+            return {"outcome": "refused", "text": reason, "seconds": seconds}
+        text = headline(out, stdout.getvalue())
+        outcome = "completed" if status == 0 else f"stopped (exit {status})"
         return {"outcome": outcome, "text": text, "seconds": seconds}
+
+
+def run_batch(command: str, reference: str, timeout: float) -> dict[str, dict]:
+    """Every device row of one command and reference, in one subprocess (one import)."""
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    env["MPLBACKEND"] = "Agg"
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    argv = [sys.executable, str(Path(__file__).resolve()), "--batch", command, reference]
+    try:
+        done = subprocess.run(
+            argv, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout
+        )
+    except subprocess.TimeoutExpired:
+        return {
+            d: {"outcome": "timeout", "text": f"over {timeout:g} s", "seconds": 0} for d in DEVICES
+        }
+    if done.returncode != 0:
+        last = (done.stderr.strip().splitlines() or ["(no output)"])[-1]
+        return {d: {"outcome": "TRACEBACK", "text": last, "seconds": 0} for d in DEVICES}
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def _cell(result: dict) -> str:
@@ -241,17 +268,43 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=2, help="cells run side by side (default: 2)")
     p.add_argument("--timeout", type=float, default=600.0, help="seconds per cell (default: 600)")
     p.add_argument("--commands", default=",".join(COMMANDS), help="comma-separated commands")
+    p.add_argument(
+        "--cache",
+        default=None,
+        help="folder keeping each finished cell (a rerun reuses them; default: none)",
+    )
+    p.add_argument("--batch", nargs=2, metavar=("COMMAND", "REFERENCE"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.batch is not None:  # the subprocess of one command and reference
+        command, reference = args.batch
+        rows = {d: run_in_process(command, reference, d) for d in DEVICES}
+        print(json.dumps(rows))
+        return 0
     commands = [c for c in args.commands.split(",") if c]
-    cells = [(c, r, d) for c in commands for r in REFERENCES for d in DEVICES]
+    batches = [(c, r) for c in commands for r in REFERENCES]
     start = time.perf_counter()
+
+    def batch_result(batch) -> dict:
+        path = None
+        if args.cache is not None:
+            path = Path(args.cache) / (
+                "_".join(batch).replace("/", "_").replace(" ", "_") + ".json"
+            )
+            if path.exists():
+                return json.loads(path.read_text())
+        rows = run_batch(*batch, args.timeout)
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(rows))
+        return rows
+
+    results = {}
     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        outcomes = pool.map(lambda cell: run_cell(*cell, args.timeout), cells)
-        results = {}
-        for cell, result in zip(cells, outcomes, strict=True):
-            results[cell] = result
-            print(f"{' / '.join(cell)}: {result['outcome']} ({result['seconds']:.0f} s)",
-                  file=sys.stderr, flush=True)  # fmt: skip
+        for batch, rows in zip(batches, pool.map(batch_result, batches), strict=True):
+            for device, result in rows.items():
+                results[(*batch, device)] = result
+                print(f"{' / '.join((*batch, device))}: {result['outcome']} "
+                      f"({result['seconds']:.0f} s)", file=sys.stderr, flush=True)  # fmt: skip
     text = markdown(results, commands, list(REFERENCES), list(DEVICES))
     text += "\n\n" + machine_line(time.perf_counter() - start)
     print(text)

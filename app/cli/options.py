@@ -1,5 +1,8 @@
 """The options every experiment command shares, each defined once, with one meaning.
 
+* ``--reference {designed,human,auto}|CSV`` and ``--periodic`` (:func:`add_reference_options`):
+  a gait the robot names, a motion built from the robot, or a CSV file (``--out`` of any
+  command writes the reference it used as ``reference.csv``, which every command reads).
 * ``--device ideal|osl``: the device *model* between plant and law (encoders, delay,
   actuators; :data:`rbc.device.PRESETS`), in every command. The real-time commands start a
   device *process* too: that is ``--backend sim|osl`` (:mod:`app.cli.realtime`).
@@ -13,7 +16,7 @@
   the engine of the simulated robot (:class:`app.spec.PlantSpec`).
 
 The defaults are per kind of command (:data:`OFFLINE`, :data:`REALTIME`) and are stated in
-``--help``. :mod:`app.cli.spec` turns the parsed values into an
+``--help``; the timing knobs go in one group listed last (:func:`advanced_group`). :mod:`app.cli.spec` turns the parsed values into an
 :class:`app.spec.ExperimentSpec`; the spec checks them (:func:`app.spec.validate`).
 """
 

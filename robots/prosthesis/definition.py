@@ -66,6 +66,9 @@ class LegDefinition(RobotDefinition):
         """The generic checks, minus the perturbation and controller URDF the leg has."""
         found = super().problems(spec)
         found = [p for p in found if not p.startswith(("robot.perturbation", "robot.controller"))]
+        source = spec.reference.source
+        if spec.reference.periodic and isinstance(source, str) and source in REFERENCES:
+            found.append(f"reference.periodic is for a CSV file (the {source} gait repeats itself)")
         if isinstance(spec.controller.tuning, str | os.PathLike):
             found.append("controller.tuning files are for URDF robots; give the leg a Tuning")
         return found

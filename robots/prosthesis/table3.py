@@ -290,7 +290,10 @@ EXAMPLES = (
         "the human gait on the OSL-class device, EKF, device-aware gains",
     ),
     ("--perturb all=1.3 --controllers ilc-pd-sdre-smc,lqr", "two laws on a plant 30 % heavier"),
-    ("--reference my_gait.csv --periodic --out out/table3", "your gait CSV; writes the tables"),
+    (
+        "--reference robots/prosthesis/data/human_gait.csv --periodic --out out/table3",
+        "a gait CSV (one stride, repeated); writes the tables and reference.csv",
+    ),
 )
 
 
