@@ -107,7 +107,7 @@ def _realtime(out: Path, stdout: str) -> str:
 
 #: Command → (module, small settings, headline of its --out folder and stdout).
 COMMANDS = {
-    "run": ("robots.prosthesis.run", ["--iterations", "2", "--duration", "1.2", "--quiet"], _run),
+    "run": ("robots.prosthesis.run", ["--iterations", "2", "--duration", "0.6", "--quiet"], _run),
     "table3": (
         "robots.prosthesis.table3",
         [
@@ -144,12 +144,12 @@ COMMANDS = {
     ),
     "sweep": (
         "robots.prosthesis.sweep",
-        ["--samples", "2", "--duration", "1.2", "--iterations", "1", "--serial", "--quiet"],
+        ["--samples", "2", "--duration", "0.6", "--iterations", "1", "--serial", "--quiet"],
         _sweep,
     ),
     "fault_campaign": (
         "robots.prosthesis.fault_campaign",
-        ["--duration", "0.6", "--iterations", "1"],
+        ["--duration", "0.3", "--iterations", "1"],
         _faults,
     ),
     "device_table": (
@@ -157,7 +157,7 @@ COMMANDS = {
         ["--iterations", "1", "--fault-iterations", "1", "--workers", "1"],
         _device_table,
     ),
-    "realtime": ("robots.prosthesis.realtime", ["--duration", "3"], _realtime),
+    "realtime": ("robots.prosthesis.realtime", ["--duration", "2"], _realtime),
 }
 
 
@@ -266,12 +266,19 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default=None, help="also write the Markdown here")
     p.add_argument("--jobs", type=int, default=2, help="cells run side by side (default: 2)")
-    p.add_argument("--timeout", type=float, default=600.0, help="seconds per cell (default: 600)")
+    p.add_argument(
+        "--timeout", type=float, default=3600.0, help="seconds per command and reference"
+    )
     p.add_argument("--commands", default=",".join(COMMANDS), help="comma-separated commands")
     p.add_argument(
         "--cache",
         default=None,
         help="folder keeping each finished cell (a rerun reuses them; default: none)",
+    )
+    p.add_argument(
+        "--render",
+        action="store_true",
+        help="run nothing: the tables of the cells in --cache (others: 'not run')",
     )
     p.add_argument("--batch", nargs=2, metavar=("COMMAND", "REFERENCE"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -281,11 +288,18 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(rows))
         return 0
     commands = [c for c in args.commands.split(",") if c]
-    batches = [(c, r) for c in commands for r in REFERENCES]
+    batches = [(c, r) for r in REFERENCES for c in commands]
     start = time.perf_counter()
 
     def batch_result(batch) -> dict:
         path = None
+        if args.render:
+            path = Path(args.cache) / (
+                "_".join(batch).replace("/", "_").replace(" ", "_") + ".json"
+            )
+            if path.exists():
+                return json.loads(path.read_text())
+            return {d: {"outcome": "not run", "text": "", "seconds": 0} for d in DEVICES}
         if args.cache is not None:
             path = Path(args.cache) / (
                 "_".join(batch).replace("/", "_").replace(" ", "_") + ".json"

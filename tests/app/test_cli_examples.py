@@ -104,10 +104,12 @@ def test_timing_knobs_are_in_the_advanced_group_listed_last(name):
     """The timing knobs sit in one group, after every other group of the help."""
     parser = parser_of(name)
     text = parser.format_help()
-    assert f"\n{ADVANCED}:\n" in text
+    knobs = ("--gain-timing", "--control-period", "--period", "--priority", "--max-step")
+    given = [knob for knob in knobs if re.search(rf"\[{knob}\b", text)]
+    if not given:  # the device table: each row's timing is the table's
+        return
     advanced = text.split(f"\n{ADVANCED}:\n")[1].split("\nexamples:\n")[0]
-    for knob in ("--gain-timing", "--control-period", "--period", "--priority", "--max-step"):
-        if re.search(rf"\[{knob}\b", text):
-            assert re.search(rf"^  {knob}\b", advanced, flags=re.M), (name, knob)
+    for knob in given:
+        assert re.search(rf"^  {knob}\b", advanced, flags=re.M), (name, knob)
     # nothing but the examples follows the group
     assert not re.search(r"^\S.*:$", advanced, flags=re.M), advanced
