@@ -54,6 +54,27 @@ def write_timeseries(path: str | os.PathLike, result: SimulationResult) -> None:
     np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
 
 
+def write_reference(path: str | os.PathLike, trajectory, dt: float) -> None:
+    """A reference CSV of ``trajectory``'s positions from t = 0 to its duration, ends included.
+
+    The samples are evenly spaced, at most ``dt`` apart, the last at exactly the duration, so
+    a periodic reference's last row repeats its first and the file loads with ``periodic``
+    (:func:`rbc.trajectory.load_csv`).
+
+    Args:
+        path: Output CSV file (overwritten); columns ``t`` and ``trajectory.joint_names``.
+        trajectory: The reference (an :class:`rbc.trajectory.Trajectory`).
+        dt: Largest step between samples [s].
+    """
+    steps = max(math.ceil(trajectory.duration / dt - 1e-9), 3)
+    t = np.linspace(0.0, trajectory.duration, steps + 1)
+    q = trajectory.evaluate(t)[0]
+    with open(os.fspath(path), "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["t", *trajectory.joint_names])
+        w.writerows([f"{ti:.12g}", *(f"{x:.12g}" for x in qi)] for ti, qi in zip(t, q, strict=True))
+
+
 class CsvColumn(NamedTuple):
     """One column of a results CSV: its header and how a row object gives its cell."""
 

@@ -15,13 +15,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from app.build import Experiment, build
-from app.output import check_output_dir, check_output_file, json_text, write_results
+from app.output import (
+    check_output_dir,
+    check_output_file,
+    json_text,
+    write_reference,
+    write_results,
+)
 from app.result import ExperimentResult
 from app.spec import ExperimentSpec
 from app.trials import Trial
 from app.viewer import show
 from rbc.exceptions import ParameterError
-from rbc.trajectory import BlendedTrajectory, Trajectory, write_csv
+from rbc.trajectory import BlendedTrajectory, Trajectory
 
 #: Spec field → the option that sets it, longest first (errors name the option).
 FLAGS = {
@@ -93,9 +99,9 @@ def base_reference(reference: Trajectory) -> Trajectory:
 
 
 def reference_files(reference: Trajectory) -> dict[str, Callable[[Path], None]]:
-    """``--out``'s :data:`REFERENCE_FILE`: the reference's positions every 1 ms (t, joints)."""
+    """``--out``'s :data:`REFERENCE_FILE`: the reference's positions every ≤ 1 ms (t, joints)."""
     base = base_reference(reference)
-    return {REFERENCE_FILE: lambda p: write_csv(p, base, REFERENCE_DT)}
+    return {REFERENCE_FILE: lambda p: write_reference(p, base, REFERENCE_DT)}
 
 
 def reference_note(reference: Trajectory, out: str) -> str:

@@ -356,7 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_reference_options(
         p,
         GAITS,
-        columns=CSV_COLUMNS + " (the designed gait adds the human gait's rows)",
+        columns=CSV_COLUMNS,
         strides=1,
         strides_help="strides of each trial",
     )

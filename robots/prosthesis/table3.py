@@ -38,7 +38,7 @@ from app.output import (
 )
 from app.registry import display_label
 from app.spec import PINOCCHIO, ExperimentSpec, PlantSpec, ReferenceSpec, RobotSpec
-from rbc.exceptions import ChoiceError, ParameterError
+from rbc.exceptions import ChoiceError, DivergenceError, NonFiniteError, ParameterError
 from robots.prosthesis.definition import LEG
 from robots.prosthesis.experiment import CSV_COLUMNS as LEG_CSV_COLUMNS
 from robots.prosthesis.experiment import GAITS, LEG_CONTROLLERS, PAPER_TABLE3
@@ -91,6 +91,7 @@ class Table3Row:
         saturation: Largest fraction of the run an actuator was saturated.
         recoveries: Riccati recoveries, all trials.
         gains: Where the gains come from.
+        stopped: Why the run stopped before its end (a divergence), or "" (its metrics NaN).
     """
 
     name: str
@@ -101,6 +102,7 @@ class Table3Row:
     saturation: float
     recoveries: int
     gains: str
+    stopped: str = ""
 
 
 def parse_perturbation(text: str) -> dict[str, float]:
@@ -203,19 +205,29 @@ def run_table(
     rows = []
     for name in names:
         e = LEG_CONTROLLERS.entry(name)
-        run = build(row_spec(base, name, iterations)).run().run
-        m = run.final.metrics
         source = GAINS_SOURCE[name]
+        paper = dict(PAPER_TABLE3[e.label]) if e.label in PAPER_TABLE3 else None
+        gains = source.replace("Table 2", "device-aware") if device_gains else source
+        try:
+            run = build(row_spec(base, name, iterations)).run().run
+        except (DivergenceError, NonFiniteError) as exc:  # an outcome of this row, not an error
+            nan = dict.fromkeys(CSV_METRICS, float("nan"))
+            label = display_label(name, GAINS)
+            rows.append(Table3Row(name, label, 0, nan, paper, float("nan"), 0, gains, str(exc)))
+            if log is not None:
+                log(f"{name}: stopped ({exc})")
+            continue
+        m = run.final.metrics
         rows.append(
             Table3Row(
                 name,
                 display_label(name, GAINS),
                 len(run.trials),
                 flat_metrics(m),
-                dict(PAPER_TABLE3[e.label]) if e.label in PAPER_TABLE3 else None,
+                paper,
                 float(max(m.saturation_fraction)),
                 int(sum(tr.metrics.recoveries for tr in run.trials)),
-                source.replace("Table 2", "device-aware") if device_gains else source,
+                gains,
             )
         )
         if log is not None:
@@ -237,7 +249,7 @@ def _reduction(row_value: float, proposed_value: float) -> str:
 
 def markdown(rows: list[Table3Row]) -> str:
     """The side-by-side markdown table (see :data:`NOTE`)."""
-    ours0 = next((r for r in rows if r.name == PROPOSED), None)
+    ours0 = next((r for r in rows if r.name == PROPOSED and not r.stopped), None)
     paper0 = PAPER_TABLE3["ILC + PD-SDRE + SMC"]
     head = ["controller", "trials"]
     for _, _, label in PAPER_METRICS:
@@ -245,6 +257,10 @@ def markdown(rows: list[Table3Row]) -> str:
     head += [label for _, label in TOTAL_METRICS] + ["max saturated", "recoveries"]
     lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
     for r in rows:
+        if r.stopped:
+            cells = [r.label, f"stopped: {r.stopped}"] + ["—"] * (len(head) - 2)
+            lines.append("| " + " | ".join(cells) + " |")
+            continue
         cells = [r.label, str(r.trials)]
         for key, pkey, _ in PAPER_METRICS:
             ours = _fmt(r.metrics[key])
@@ -313,7 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
         "table3.csv, table3.json, table3.md and reference.csv",
         quiet="no progress lines on stderr",
     )
-    add_experiment_options(p, OFFLINE, "Table 2 (each law's tuned gains)", plant=True)
+    add_experiment_options(p, OFFLINE, "Table 2", plant=True)
     return p
 
 

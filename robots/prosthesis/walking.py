@@ -222,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_reference_options(
         p,
         GAITS,
-        columns=CSV_COLUMNS + "; one stride, with --periodic",
+        columns=CSV_COLUMNS,
         strides=20,
         strides_help="strides walked, each one period of the reference",
         blend=BLEND_TIME,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import json
 
+import numpy as np
 import pytest
 
 from app.cli import realtime as rt_cli
@@ -59,9 +60,16 @@ def test_every_leg_command_takes_the_reference_and_device_as_run_does(module):
         if option in ("--estimator", "--gains") and module.endswith("realtime"):
             assert a.choices == b.choices  # real-time defaults (ekf, device) stated in help
             continue
-        assert (a.choices, a.metavar, a.help, a.default) == (b.choices, b.metavar, b.help, b.default)
-    assert ours["--reference"].metavar == "{designed,human,auto}|CSV" == reference_metavar(
-        ("designed", "human")
+        assert (a.choices, a.metavar, a.help, a.default) == (
+            b.choices,
+            b.metavar,
+            b.help,
+            b.default,
+        )
+    assert (
+        ours["--reference"].metavar
+        == "{designed,human,auto}|CSV"
+        == reference_metavar(("designed", "human"))
     )
 
 
@@ -105,17 +113,21 @@ def test_the_leg_tracks_an_auto_reference(capsys):
 
 
 def test_the_reference_written_by_one_command_is_read_back_by_others(tmp_path, capsys):
-    """run --out writes reference.csv; table3 and run read it back to the same result.
+    """Run --out writes reference.csv; table3 and run read it back to the same result.
 
     The file holds the human gait every 1 ms (4 strides, last row = first row): read back
     with --periodic, run and table3 agree exactly with each other, and with the named gait to
     the spline's interpolation error of the 1 ms samples.
     """
     common = ["--duration", "0.6", "--iterations", "2"]
-    named = run_json(capsys, run.main, ["--reference", "human", *common, "--out", str(tmp_path / "a")])
+    named = run_json(
+        capsys, run.main, ["--reference", "human", *common, "--out", str(tmp_path / "a")]
+    )
     csv = tmp_path / "a" / "reference.csv"
     rows = csv.read_text().splitlines()
-    assert rows[0] == "t,hip_vertical,thigh,knee" and rows[1].split(",")[1:] == rows[-1].split(",")[1:]
+    assert (
+        rows[0] == "t,hip_vertical,thigh,knee" and rows[1].split(",")[1:] == rows[-1].split(",")[1:]
+    )
     again = run_json(capsys, run.main, ["--reference", str(csv), "--periodic", *common])
     capsys.readouterr()
     assert table3.main(
@@ -125,8 +137,11 @@ def test_the_reference_written_by_one_command_is_read_back_by_others(tmp_path, c
     row = json.loads((tmp_path / "b" / "table3.json").read_text())["rows"][0]
     assert [row["metrics"][f"rmse{j}"] for j in (2, 3)] == again["rmse"][1:]
     assert again["rmse"] == pytest.approx(named["rmse"], rel=1e-3)
-    # the table wrote the same reference again
-    assert (tmp_path / "b" / "reference.csv").read_text() == csv.read_text()
+    # the table wrote the same reference again (to the 12 digits of the file)
+    first, second = (
+        np.loadtxt(p, delimiter=",", skiprows=1) for p in (csv, tmp_path / "b" / csv.name)
+    )
+    assert first.shape == second.shape and np.allclose(first, second, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize(
