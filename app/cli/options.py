@@ -17,7 +17,8 @@
 
 The defaults are per kind of command (:data:`OFFLINE`, :data:`REALTIME`) and are stated in
 ``--help``; the timing knobs go in one group listed last (:func:`advanced_group`).
-:mod:`app.cli.spec` turns the parsed values into an :class:`app.spec.ExperimentSpec`; the spec checks them (:func:`app.spec.validate`).
+:mod:`app.cli.spec` turns the parsed values into an :class:`app.spec.ExperimentSpec`; the
+spec checks them (:func:`app.spec.validate`).
 """
 
 from __future__ import annotations
