@@ -227,8 +227,11 @@ def run_batch(command: str, reference: str, timeout: float) -> dict[str, dict]:
 
 
 def _cell(result: dict) -> str:
-    text = result["text"].replace("|", "/")
-    return f"**{result['outcome']}**: {text}"
+    text = result["text"].replace("|", "/").removeprefix("error: ")
+    outcome = result["outcome"]
+    if outcome == "refused" and "diverged" in text:  # the run started, and stopped
+        outcome = "stopped"
+    return f"**{outcome}**: {text}" if text else f"**{outcome}**"
 
 
 def markdown(results: dict, commands, references, devices) -> str:

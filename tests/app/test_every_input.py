@@ -137,11 +137,12 @@ def test_the_reference_written_by_one_command_is_read_back_by_others(tmp_path, c
     row = json.loads((tmp_path / "b" / "table3.json").read_text())["rows"][0]
     assert [row["metrics"][f"rmse{j}"] for j in (2, 3)] == again["rmse"][1:]
     assert again["rmse"] == pytest.approx(named["rmse"], rel=1e-3)
-    # the table wrote the same reference again (to the 12 digits of the file)
+    # the table wrote the same reference again, to the file's 12 digits through the spline
+    # re-fitted to them (differences measured at 6e-11 rad)
     first, second = (
         np.loadtxt(p, delimiter=",", skiprows=1) for p in (csv, tmp_path / "b" / csv.name)
     )
-    assert first.shape == second.shape and np.allclose(first, second, rtol=1e-9, atol=1e-12)
+    assert first.shape == second.shape and np.allclose(first, second, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize(
