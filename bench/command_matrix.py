@@ -48,7 +48,8 @@ DEVICES = {
 
 
 def _knee(rmse) -> str:
-    return f"knee RMSE {rmse[2]:.3g} rad"
+    knee = rmse[2]
+    return "knee RMSE n/a (no tick tracked)" if knee is None else f"knee RMSE {knee:.3g} rad"
 
 
 def _run(out: Path, stdout: str) -> str:
@@ -238,7 +239,7 @@ def markdown(results: dict, commands, references, devices) -> str:
     """One table per command: devices down, references across."""
     parts = []
     for command in commands:
-        head = ["device \\ reference", *references]
+        head = ["device ↓ reference →", *references]
         lines = [
             f"**{command}** (`python -m {COMMANDS[command][0]} "
             + " ".join(COMMANDS[command][1])
