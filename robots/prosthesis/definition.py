@@ -111,7 +111,9 @@ class LegDefinition(RobotDefinition):
         elif isinstance(source, Trajectory):
             gait, where = source, "reference"
         else:
-            gait = load_csv(source, robot.joint_names, periodic=spec.reference.periodic)
+            periodic = spec.reference.periodic  # a periodic CSV repeats for the whole run
+            run = spec.reference.duration if periodic else None
+            gait = load_csv(source, robot.joint_names, periodic=periodic, duration=run)
             where = str(source)
         blend = BLEND_TIME if spec.reference.blend is None else spec.reference.blend
         if blend > 0:

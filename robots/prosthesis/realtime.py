@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 
 import urdf
 from app.cli import common as cli
@@ -50,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
 def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
     """The leg's experiment of ``args``: the blended gait of ≥ ``--duration``, x_initial."""
     strides = max(math.ceil(args.duration / STRIDE), 1)
-    return command.spec_from_args(args, RobotSpec(definition=LEG), strides=strides)
+    spec = command.spec_from_args(args, RobotSpec(definition=LEG), strides=strides)
+    return replace(spec, reference=replace(spec.reference, duration=args.duration))
 
 
 def run(args: argparse.Namespace) -> int:
