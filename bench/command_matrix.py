@@ -59,7 +59,11 @@ def _run(out: Path, stdout: str) -> str:
 
 def _table3(out: Path, stdout: str) -> str:
     rows = json.loads((out / "table3.json").read_text())["rows"]
-    return "; ".join(f"{r['name']} knee {r['metrics']['rmse3']:.3g}" for r in rows)
+    cells = []
+    for r in rows:
+        knee = r["metrics"]["rmse3"]
+        cells.append(f"{r['name']} " + ("diverged" if knee is None else f"knee {knee:.3g}"))
+    return "; ".join(cells)
 
 
 def _walking(out: Path, stdout: str) -> str:
