@@ -1,5 +1,8 @@
 """The options every experiment command shares, each defined once, with one meaning.
 
+* ``--reference {designed,human,auto}|CSV`` and ``--periodic`` (:func:`add_reference_options`):
+  a gait the robot names, a motion built from the robot, or a CSV file (``--out`` of any
+  command writes the reference it used as ``reference.csv``, which every command reads).
 * ``--device ideal|osl``: the device *model* between plant and law (encoders, delay,
   actuators; :data:`rbc.device.PRESETS`), in every command. The real-time commands start a
   device *process* too: that is ``--backend sim|osl`` (:mod:`app.cli.realtime`).
@@ -13,18 +16,25 @@
   the engine of the simulated robot (:class:`app.spec.PlantSpec`).
 
 The defaults are per kind of command (:data:`OFFLINE`, :data:`REALTIME`) and are stated in
-``--help``. :mod:`app.cli.spec` turns the parsed values into an
-:class:`app.spec.ExperimentSpec`; the spec checks them (:func:`app.spec.validate`).
+``--help``; the timing knobs go in one group listed last (:func:`advanced_group`).
+:mod:`app.cli.spec` turns the parsed values into an :class:`app.spec.ExperimentSpec`; the
+spec checks them (:func:`app.spec.validate`).
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
-from app.cli.common import add_cluster_options, add_noise_options, add_output_options
+from app.cli.common import (
+    ADVANCED,
+    add_cluster_options,
+    add_noise_options,
+    add_output_options,
+)
 from app.learning import LEARNING_KINDS, STARTS, STRIKES
-from app.spec import ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
+from app.spec import AUTO_REFERENCE, ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
 from estimators import NAMES as ESTIMATORS
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError
@@ -112,14 +122,18 @@ def add_description_options(parser) -> None:
     )
 
 
-def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own tuning") -> None:
+def add_gain_options(
+    parser, defaults: Defaults, nominal: str = "the robot's own tuning", advanced=None
+) -> None:
     """``--gains``, ``--gain-timing`` and ``--gain-hold``.
 
     Args:
         parser: A parser or option group.
         defaults: The command's kind.
         nominal: What ``nominal`` is for this command's robot(s).
+        advanced: Where the timing knobs go (:func:`advanced_group`); None: ``parser``.
     """
+    advanced = parser if advanced is None else advanced
     parser.add_argument(
         "--gains",
         default=defaults.gains,
@@ -128,7 +142,7 @@ def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own
         "bandwidths by the device's delay, actuator bandwidth and resolution (default for "
         f"{defaults.kind} commands: %(default)s)",
     )
-    parser.add_argument(
+    advanced.add_argument(
         "--gain-timing",
         default=defaults.gain_timing,
         choices=GAIN_TIMINGS,
@@ -136,7 +150,7 @@ def add_gain_options(parser, defaults: Defaults, nominal: str = "the robot's own
         "command, 'deferred' after the command, for the next tick (default for "
         f"{defaults.kind} commands: %(default)s)",
     )
-    parser.add_argument(
+    advanced.add_argument(
         "--gain-hold",
         type=int,
         default=1,
@@ -158,8 +172,18 @@ def add_estimator_option(parser, defaults: Defaults) -> None:
     )
 
 
-def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFFLINE):
-    """``--device`` (the device model), its knobs and the sensor faults; returns the group."""
+def add_device_options(
+    parser: argparse.ArgumentParser,
+    defaults: Defaults = OFFLINE,
+    seed: str = "seed of the sensor noise",
+):
+    """``--device`` (the device model), its knobs and the sensor faults; returns the group.
+
+    Args:
+        parser: The command's parser.
+        defaults: The command's kind.
+        seed: What ``--seed`` seeds, for its help.
+    """
     g = parser.add_argument_group("device model and sensor faults")
     g.add_argument(
         "--device",
@@ -175,7 +199,7 @@ def add_device_options(parser: argparse.ArgumentParser, defaults: Defaults = OFF
         metavar="K",
         help="measurement delay in controller ticks (with a device model: its delay)",
     )
-    add_noise_options(g)
+    add_noise_options(g, seed)
     g.add_argument(
         "--quantization",
         type=float,
@@ -273,11 +297,102 @@ def add_viewer_options(
     )
 
 
+def advanced_group(parser: argparse.ArgumentParser):
+    """The parser's one group of timing knobs (controller period, gain timing, scheduling).
+
+    Created on first use; every later call returns the same group, so each command lists
+    its timing knobs together, after the options a user sets first.
+    """
+    group = getattr(parser, "advanced_options", None)
+    if group is None:
+        group = parser.add_argument_group(
+            ADVANCED, "when things run: the defaults suit almost every use"
+        )
+        parser.advanced_options = group
+    return group
+
+
+def reference_metavar(gaits: Sequence[str] = ()) -> str:
+    """``{designed,human,auto}|CSV``: the named references a ``--reference`` takes, or a file."""
+    return "{" + ",".join((*gaits, AUTO_REFERENCE)) + "}|CSV"
+
+
+def add_reference_options(
+    parser: argparse.ArgumentParser,
+    gaits: Mapping[str, str] | None = None,
+    *,
+    columns: str = "one column per driving URDF joint (m or rad)",
+    default: str | None = None,
+    required: bool = False,
+    strides: int | None = None,
+    strides_help: str = "strides of a gait by name",
+    blend: float | None = None,
+) -> None:
+    """``--reference``, ``--periodic`` and (given their defaults) ``--strides``, ``--blend``.
+
+    The one definition of the reference's options: a named gait of the robot (``gaits``),
+    ``auto`` (a smooth motion built from the robot, :mod:`rbc.auto_reference`) or a CSV
+    file (``--periodic``: it holds one period). :func:`app.cli.spec.experiment_spec` reads
+    them into :class:`app.spec.ReferenceSpec`.
+
+    Args:
+        parser: The command's parser.
+        gaits: Name → what it is, of the robot's gaits (the leg: designed, human).
+        columns: The CSV's joint columns, for the help.
+        default: The reference when none is given (None: the robot's default).
+        required: ``--reference`` must be given.
+        strides: Default of ``--strides`` (None: no such option).
+        strides_help: What ``--strides`` counts for this command.
+        blend: Default of ``--blend`` [s] (None: no such option).
+    """
+    gaits = dict(gaits or {})
+    named = [f"'{name}' ({what})" for name, what in gaits.items()]
+    named.append(f"'{AUTO_REFERENCE}' (a smooth motion around a pose the effort limits hold)")
+    if default is None and not required:
+        stated = " (default: " + (f"'{next(iter(gaits))}'" if gaits else "none") + ")"
+    else:
+        stated = "" if required else " (default: %(default)s)"
+    parser.add_argument(
+        "--reference",
+        metavar=reference_metavar(tuple(gaits)),
+        default=default,
+        required=required,
+        help="the trajectory to track: " + ", ".join(named) + f", or a CSV file: column t "
+        f"[s] and {columns}; a command's --out writes the reference it used as "
+        f"reference.csv, which every command reads back{stated}",
+    )
+    parser.add_argument(
+        "--periodic",
+        action="store_true",
+        help="the CSV holds one period to repeat (last row = first row); needed to walk "
+        "or run longer than the file",
+    )
+    if strides is not None:
+        parser.add_argument(
+            "--strides",
+            type=int,
+            default=strides,
+            metavar="N",
+            help=f"{strides_help} (default: %(default)s)",
+        )
+    if blend is not None:
+        parser.add_argument(
+            "--blend",
+            type=float,
+            default=blend,
+            metavar="S",
+            help="start the reference at the robot's initial state and join it over this "
+            "many seconds (quintic blend of position and velocity; 0: no blend) "
+            "(default: %(default)s)",
+        )
+
+
 def add_experiment_options(
     parser: argparse.ArgumentParser,
     defaults: Defaults = OFFLINE,
     nominal: str = "the robot's own tuning",
     plant: bool = False,
+    seed: str = "seed of the sensor noise",
 ) -> None:
     """The device model, the estimator and the gains: every shared option of an experiment.
 
@@ -286,10 +401,11 @@ def add_experiment_options(
         defaults: The command's kind.
         nominal: What ``--gains nominal`` is for this command's robot(s).
         plant: Add ``--plant`` and ``--mujoco-contact`` (:func:`add_plant_options`).
+        seed: What ``--seed`` seeds, for its help.
     """
-    g = add_device_options(parser, defaults)
+    g = add_device_options(parser, defaults, seed)
     add_estimator_option(g, defaults)
-    add_gain_options(g, defaults, nominal)
+    add_gain_options(g, defaults, nominal, advanced_group(parser))
     if plant:
         add_plant_options(parser)
 

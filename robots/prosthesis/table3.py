@@ -16,12 +16,19 @@ from __future__ import annotations
 
 import argparse
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from operator import attrgetter
 
+from app.build import build
 from app.cli import common as cli
-from app.cli.options import add_plant_options, refuse_plant
-from app.cli.spec import plant_spec
+from app.cli.experiment import build_checked, reference_files, reference_note
+from app.cli.options import (
+    OFFLINE,
+    add_experiment_options,
+    add_reference_options,
+    refuse_plant,
+)
+from app.cli.spec import experiment_spec
 from app.output import (
     CsvColumn,
     check_output_dir,
@@ -30,14 +37,16 @@ from app.output import (
     write_results,
 )
 from app.registry import display_label
-from app.spec import PINOCCHIO, PlantSpec
-from rbc.exceptions import ChoiceError, ParameterError
-from robots.prosthesis.experiment import LEG_CONTROLLERS, PAPER_TABLE3, run_controller
+from app.spec import PINOCCHIO, ExperimentSpec, PlantSpec, ReferenceSpec, RobotSpec
+from rbc.exceptions import ChoiceError, DivergenceError, NonFiniteError, ParameterError
+from robots.prosthesis.definition import LEG
+from robots.prosthesis.experiment import CSV_COLUMNS as LEG_CSV_COLUMNS
+from robots.prosthesis.experiment import GAITS, LEG_CONTROLLERS, PAPER_TABLE3
 from robots.prosthesis.gains import GAINS, GAINS_SOURCE, TABLE2_ITERATIONS
 from robots.prosthesis.metrics import OUTCOME_COLUMNS, flat_metrics
 from robots.prosthesis.parameters import P_NAMES
 from robots.prosthesis.plant import PLANT_REFUSAL
-from robots.prosthesis.reference import blended_reference
+from robots.prosthesis.reference import BLEND_TIME
 
 #: Table 3's metrics: (our key, paper key, label).
 PAPER_METRICS = (
@@ -82,6 +91,7 @@ class Table3Row:
         saturation: Largest fraction of the run an actuator was saturated.
         recoveries: Riccati recoveries, all trials.
         gains: Where the gains come from.
+        stopped: Why the run stopped before its end (a divergence), or "" (its metrics NaN).
     """
 
     name: str
@@ -92,6 +102,7 @@ class Table3Row:
     saturation: float
     recoveries: int
     gains: str
+    stopped: str = ""
 
 
 def parse_perturbation(text: str) -> dict[str, float]:
@@ -115,6 +126,49 @@ def parse_perturbation(text: str) -> dict[str, float]:
     return out
 
 
+def add_perturb_option(parser, what: str = "the plant") -> None:
+    """``--perturb P1=1.3,...``: the plant's parameters scaled (:func:`parse_perturbation`)."""
+    parser.add_argument(
+        "--perturb",
+        metavar="P1=1.3,...",
+        default="",
+        help=f"{what} with P_i scaled by these factors ('all=1.3' scales P1…P8); the "
+        "controller keeps the nominal model (default: none)",
+    )
+
+
+def table_spec(
+    duration: float | None = None,
+    strides: int = 4,
+    perturbation: dict[str, float] | None = None,
+    plant: PlantSpec = PINOCCHIO,
+) -> ExperimentSpec:
+    """The table's experiment before each row picks its law: the leg from x_initial.
+
+    Args:
+        duration: Trial length [s] (default: the reference's).
+        strides: Strides of the designed gait.
+        perturbation: Plant parameter factors, e.g. ``{"P1": 1.3}``
+            (:class:`~robots.prosthesis.plant.PerturbedLegPlant`); None: the URDF leg.
+        plant: The simulated leg's engine (Pinocchio or MuJoCo).
+    """
+    return ExperimentSpec(
+        RobotSpec(definition=LEG, perturbation=dict(perturbation or {})),
+        ReferenceSpec(duration=duration, strides=strides),
+        plant=plant,
+    )
+
+
+def row_spec(base: ExperimentSpec, name: str, iterations: int) -> ExperimentSpec:
+    """``base`` for the law ``name``: ``iterations`` trials if it learns, else one."""
+    learns = LEG_CONTROLLERS.entry(name).learns
+    return replace(
+        base,
+        controller=replace(base.controller, name=name, law_gains=GAINS),
+        learning=replace(base.learning, iterations=iterations if learns else 1),
+    )
+
+
 def run_table(
     names: list[str] | tuple[str, ...] = LEG_CONTROLLERS.names,
     duration: float | None = None,
@@ -124,6 +178,8 @@ def run_table(
     log=None,
     perturbation: dict[str, float] | None = None,
     plant: PlantSpec = PINOCCHIO,
+    *,
+    base: ExperimentSpec | None = None,
 ) -> list[Table3Row]:
     """Run every controller in ``names`` and collect the rows (in order).
 
@@ -138,22 +194,29 @@ def run_table(
             then runs on :class:`~robots.prosthesis.plant.PerturbedLegPlant` (equation (2)
             with the perturbed P) while keeping the nominal model. None: nominal URDF plant.
         plant: The simulated leg's engine (Pinocchio or MuJoCo).
+        base: The experiment every row shares (reference, device, estimator, gains,
+            plant: e.g. the command's options); given, it replaces ``duration``,
+            ``strides``, ``perturbation`` and ``plant``.
     """
-    reference = blended_reference(strides)
-    duration = reference.duration if duration is None else duration
+    if base is None:
+        base = table_spec(duration, strides, perturbation, plant)
+    base = replace(base, output=replace(base.output, progress=progress))
+    device_gains = base.controller.gains == "device"
     rows = []
     for name in names:
         e = LEG_CONTROLLERS.entry(name)
-        run = run_controller(
-            name,
-            reference,
-            duration,
-            iterations,
-            gains=GAINS,
-            progress=progress,
-            perturbation=perturbation,
-            plant=plant,
-        )
+        source = GAINS_SOURCE[name]
+        paper = dict(PAPER_TABLE3[e.label]) if e.label in PAPER_TABLE3 else None
+        gains = source.replace("Table 2", "device-aware") if device_gains else source
+        try:
+            run = build(row_spec(base, name, iterations)).run().run
+        except (DivergenceError, NonFiniteError) as exc:  # an outcome of this row, not an error
+            nan = dict.fromkeys(CSV_METRICS, float("nan"))
+            label = display_label(name, GAINS)
+            rows.append(Table3Row(name, label, 0, nan, paper, float("nan"), 0, gains, str(exc)))
+            if log is not None:
+                log(f"{name}: stopped ({exc})")
+            continue
         m = run.final.metrics
         rows.append(
             Table3Row(
@@ -161,10 +224,10 @@ def run_table(
                 display_label(name, GAINS),
                 len(run.trials),
                 flat_metrics(m),
-                dict(PAPER_TABLE3[e.label]) if e.label in PAPER_TABLE3 else None,
+                paper,
                 float(max(m.saturation_fraction)),
                 int(sum(tr.metrics.recoveries for tr in run.trials)),
-                GAINS_SOURCE[name],
+                gains,
             )
         )
         if log is not None:
@@ -186,7 +249,7 @@ def _reduction(row_value: float, proposed_value: float) -> str:
 
 def markdown(rows: list[Table3Row]) -> str:
     """The side-by-side markdown table (see :data:`NOTE`)."""
-    ours0 = next((r for r in rows if r.name == PROPOSED), None)
+    ours0 = next((r for r in rows if r.name == PROPOSED and not r.stopped), None)
     paper0 = PAPER_TABLE3["ILC + PD-SDRE + SMC"]
     head = ["controller", "trials"]
     for _, _, label in PAPER_METRICS:
@@ -194,6 +257,10 @@ def markdown(rows: list[Table3Row]) -> str:
     head += [label for _, label in TOTAL_METRICS] + ["max saturated", "recoveries"]
     lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
     for r in rows:
+        if r.stopped:
+            cells = [r.label, f"stopped: {r.stopped}"] + ["—"] * (len(head) - 2)
+            lines.append("| " + " | ".join(cells) + " |")
+            continue
         cells = [r.label, str(r.trials)]
         for key, pkey, _ in PAPER_METRICS:
             ours = _fmt(r.metrics[key])
@@ -231,28 +298,48 @@ CSV_COLUMNS = (
 )
 
 
+#: ``--help``'s examples: (options, what they do).
+EXAMPLES = (
+    ("", "Table 3: every controller on the designed gait, 10 ILC trials"),
+    (
+        "--reference human --device osl --estimator ekf --gains device",
+        "the human gait on the OSL-class device, EKF, device-aware gains",
+    ),
+    ("--perturb all=1.3 --controllers ilc-pd-sdre-smc,lqr", "two laws on a plant 30 % heavier"),
+    (
+        "--reference robots/prosthesis/data/human_gait.csv --periodic --out out/table3",
+        "a gait CSV (one stride, repeated); writes the tables and reference.csv",
+    ),
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command's options."""
-    p = cli.command_parser("robots.prosthesis.table3", __doc__.splitlines()[0])
+    p = cli.command_parser("robots.prosthesis.table3", __doc__.splitlines()[0], EXAMPLES)
     names = LEG_CONTROLLERS.names
     cli.add_names_option(p, "--controllers", names, names, "controllers")
     cli.add_duration_option(p, None, "trial length [s] (default: the reference's, 4.8 s)")
     cli.add_iterations_option(
         p, TABLE2_ITERATIONS, "ILC trials of the learning controller (default: %(default)s)"
     )
-    cli.add_strides_option(p)
-    p.add_argument(
-        "--perturb",
-        metavar="P1=1.3,...",
-        default="",
-        help="run every controller on a plant whose P_i are scaled by these factors "
-        "('all=1.3' scales P1…P8); the controllers keep the nominal model",
-    )
-    add_plant_options(p)
+    add_reference_options(p, GAITS, columns=LEG_CSV_COLUMNS, strides=4, blend=BLEND_TIME)
+    add_perturb_option(p, "run every controller on a plant")
     cli.add_output_options(
-        p, "table3.csv, table3.json and table3.md", quiet="no progress lines on stderr"
+        p,
+        "table3.csv, table3.json, table3.md and reference.csv",
+        quiet="no progress lines on stderr",
     )
+    add_experiment_options(p, OFFLINE, "Table 2", plant=True)
     return p
+
+
+def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
+    """The experiment every row shares, of the parsed options."""
+    perturbation = parse_perturbation(args.perturb)
+    if perturbation:
+        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
+    robot = RobotSpec(definition=LEG, perturbation=perturbation)
+    return experiment_spec(args, robot, controller=PROPOSED)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -266,18 +353,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:  # before any run
         check_output_dir(args.out)
     log = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    perturbation = parse_perturbation(args.perturb)
-    if perturbation:
-        refuse_plant(args, "--perturb: " + PLANT_REFUSAL)
-    rows = run_table(
-        names,
-        args.duration,
-        args.iterations,
-        args.strides,
-        log=log,
-        perturbation=perturbation,
-        plant=plant_spec(args),
-    )
+    base = spec_from_args(args)
+    reference = build_checked(base).reference  # every bad option, before any run
+    rows = run_table(names, iterations=args.iterations, log=log, base=base)
     text = markdown(rows)
     print(text)
     print()
@@ -295,9 +373,11 @@ def run(args: argparse.Namespace) -> int:
                 "table3.csv": lambda p: write_columns(p, CSV_COLUMNS, rows),
                 "table3.json": lambda p: write_json(p, data),
                 "table3.md": lambda p: p.write_text(text + "\n\n" + NOTE + "\n", encoding="utf-8"),
+                **reference_files(reference),
             },
             announce=print,
         )
+        print(reference_note(reference, args.out))
     return 0
 
 
