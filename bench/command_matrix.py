@@ -67,11 +67,12 @@ def _table3(out: Path, stdout: str) -> str:
 
 
 def _walking(out: Path, stdout: str) -> str:
-    laws = json.loads((out / "walking.json").read_text())["laws"]
+    data = json.loads((out / "walking.json").read_text())
     cells = []
-    for name, m in laws.items():
+    for name, m in data["laws"].items():
         last = m["strides"][-1]
         cells.append(f"{name} stride {len(m['strides'])} knee {last['rmse'][2]:.3g}")
+    cells += [f"{name} diverged" for name in data.get("stopped", {})]
     return "; ".join(cells)
 
 

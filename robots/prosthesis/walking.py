@@ -39,7 +39,7 @@ from app.spec import PINOCCHIO, ExperimentSpec, LearningSpec, PlantSpec, RobotSp
 from app.trials import CONTROL_PERIOD
 from app.tuning import Tuning
 from app.walking import WalkRun
-from rbc.exceptions import ChoiceError, ParameterError
+from rbc.exceptions import ChoiceError, DivergenceError, NonFiniteError, ParameterError
 from rbc.faults import Push, SensorModel
 from rbc.trajectory import Trajectory
 from robots.prosthesis.definition import JOINTS, LEARNING_LABELS, LEG
@@ -258,11 +258,19 @@ def run(args: argparse.Namespace) -> int:
     base = spec_from_args(args)
     reference = build_checked(base).reference  # every bad option, before any walk
     runs: dict[str, WalkRun] = {}
+    stopped: dict[str, str] = {}  # a law whose walk diverged: an outcome, not an error
     for name in names:
-        runs[name] = run_spec(law_walk_spec(base, name, args.strides)).run
+        try:
+            runs[name] = run_spec(law_walk_spec(base, name, args.strides)).run
+        except (DivergenceError, NonFiniteError) as exc:
+            stopped[name] = str(exc)
+            print(f"{law_label(name)}: stopped ({exc})", file=sys.stderr, flush=True)
+            continue
         if not args.quiet:
             print(f"{law_label(name)}: {args.strides} strides walked", file=sys.stderr, flush=True)
     print(comparison_table(runs))
+    for name, why in stopped.items():
+        print(f"{law_label(name)}: stopped: {why}")
     for run_ in runs.values():
         for event in [] if run_.learning is None else run_.learning.events:
             print(f"{run_.label}: {event.describe()}")
@@ -272,6 +280,7 @@ def run(args: argparse.Namespace) -> int:
         data = {
             "settings": vars(args),
             "laws": {name: run_.metrics_dict() for name, run_ in runs.items()},
+            "stopped": stopped,
         }
         curves = {run_.label: run_.metrics_dict()["strides"] for run_ in runs.values()}
         write_results(

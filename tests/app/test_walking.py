@@ -187,3 +187,16 @@ def test_comparison_table_puts_stride_n_beside_rule_27():
     paper_last, error_last = table[3], table[5]
     assert paper_last.endswith("| 0.5x, 0.5x, 0.5x | — |")  # its error doubled
     assert error_last.endswith("| 2x, 2x, 2x | 2x, 2x, 2x |")  # halved; half rule (27)'s
+
+
+def test_a_law_that_diverges_is_a_stopped_row_not_a_failed_command(capsys, tmp_path):
+    """Computed torque on the OSL device with the difference estimator diverges early; the
+    walk of the other law still completes and the command says which law stopped and why."""
+    argv = ["--laws", "paper,computed-torque", "--strides", "1", "--device", "osl"]
+    argv += ["--estimator", "difference", "--gains", "device", "--quiet"]
+    code = leg_walking.main([*argv, "--out", str(tmp_path / "w")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "stopped:" in out and "diverged" in out
+    data = json.loads((tmp_path / "w" / "walking.json").read_text())
+    assert list(data["laws"]) == ["paper"] and list(data["stopped"]) == ["computed-torque"]
