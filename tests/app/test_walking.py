@@ -190,8 +190,11 @@ def test_comparison_table_puts_stride_n_beside_rule_27():
 
 
 def test_a_law_that_diverges_is_a_stopped_row_not_a_failed_command(capsys, tmp_path):
-    """Computed torque on the OSL device with the difference estimator diverges early; the
-    walk of the other law still completes and the command says which law stopped and why."""
+    """A diverging law is reported, and the other law's walk still completes.
+
+    Computed torque on the OSL device with the difference estimator diverges early; the
+    command says which law stopped and why.
+    """
     argv = ["--laws", "paper,computed-torque", "--strides", "1", "--device", "osl"]
     argv += ["--estimator", "difference", "--gains", "device", "--quiet"]
     code = leg_walking.main([*argv, "--out", str(tmp_path / "w")])
