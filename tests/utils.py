@@ -138,3 +138,15 @@ class HeldEffort:
 
     def update(self, t, q, v, ref, out) -> None:
         """No state."""
+
+
+def track_main(argv: list[str], capsys) -> tuple[int, str, str]:
+    """Run ``python -m app.track`` in-process: (exit status, stdout, stderr)."""
+    from app import track as track_cli
+
+    try:
+        code = track_cli.main(argv)
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err

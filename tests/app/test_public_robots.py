@@ -13,10 +13,9 @@ import numpy as np
 import pytest
 
 from app import public_robots
-from app import track as track_cli
 from app.public_robots import load, public_robot, robot_names
 from rbc.exceptions import ChoiceError, MissingPackageError
-from tests.utils import PUBLIC_URDF
+from tests.utils import PUBLIC_URDF, track_main
 from viz.geometry import mesh_candidates
 
 REPO = Path(__file__).resolve().parents[2]
@@ -29,16 +28,6 @@ except importlib.metadata.PackageNotFoundError:
     INSTALLED = False
 
 needs_package = pytest.mark.skipif(not INSTALLED, reason="the 'robots' extra is not installed")
-
-
-def _main(argv, capsys):
-    """Run ``python -m app.track`` in-process: (exit status, stdout, stderr)."""
-    try:
-        code = track_cli.main(argv)
-    except SystemExit as exc:  # argparse errors
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def _one_line(code, err: str) -> str:
@@ -78,7 +67,7 @@ def test_unknown_name_lists_the_valid_names(capsys):
     """A wrong name: ChoiceError listing the names; from the command line, one line."""
     with pytest.raises(ChoiceError, match=r"'ur55'.*'ur5'"):
         public_robot("ur55")
-    line = _one_line(*_main(["--robot", "ur55", "--reference", "auto"], capsys)[::2])
+    line = _one_line(*track_main(["--robot", "ur55", "--reference", "auto"], capsys)[::2])
     assert "'ur55'" in line and "'panda'" in line
 
 
@@ -91,7 +80,7 @@ def test_missing_package_names_the_extra(monkeypatch, capsys):
     monkeypatch.setattr(public_robots.importlib.metadata, "distribution", absent)
     with pytest.raises(MissingPackageError, match=r"example-robot-data.*'robots' extra"):
         public_robot("ur5")
-    line = _one_line(*_main(["--robot", "ur5", "--reference", "auto"], capsys)[::2])
+    line = _one_line(*track_main(["--robot", "ur5", "--reference", "auto"], capsys)[::2])
     assert "rbc-prosthesis[robots]" in line
 
 
@@ -101,14 +90,14 @@ def test_urdf_or_robot_is_required_but_not_both(capsys):
         ["--reference", "auto"],
         ["--robot", "ur5", "--urdf", str(PUBLIC_URDF / "ur5.urdf"), "--reference", "auto"],
     ):
-        line = _one_line(*_main(argv, capsys)[::2])
+        line = _one_line(*track_main(argv, capsys)[::2])
         assert "--urdf PATH or --robot NAME" in line
 
 
 def test_both_problems_of_a_bravo_like_arm_are_named_with_both_fixes(capsys):
     """A massless jaw with effort 0: one line, both problems, --armature and effort_limit."""
     argv = ["--urdf", str(PUBLIC_URDF / "bravo7_like.urdf"), "--reference", "auto"]
-    line = _one_line(*_main(argv, capsys)[::2])
+    line = _one_line(*track_main(argv, capsys)[::2])
     assert "2 problems" in line
     assert "'jaw_joint' moves no inertia" in line and "have mass 0" in line
     assert "'jaw_joint' has effort limit 0" in line
@@ -118,8 +107,8 @@ def test_both_problems_of_a_bravo_like_arm_are_named_with_both_fixes(capsys):
 def test_bullet_limits_option_is_named_and_works(capsys):
     """Lower > upper refused naming --joint-limits bullet; with it the arm runs."""
     argv = ["--urdf", str(PUBLIC_URDF / "bullet_limits.urdf"), "--reference", "auto"]
-    assert "--joint-limits bullet" in _one_line(*_main(argv, capsys)[::2])
-    code, out, err = _main(
+    assert "--joint-limits bullet" in _one_line(*track_main(argv, capsys)[::2])
+    code, out, err = track_main(
         [*argv, "--joint-limits", "bullet", "--iterations", "1", "--duration", "0.3", "--json"],
         capsys,
     )
@@ -172,7 +161,7 @@ def test_named_robot_page_draws_its_meshes_in_chromium(tmp_path, capsys):
 
     page = tmp_path / "page.html"
     argv = ["--robot", "ur5", "--reference", "auto", "--iterations", "1", "--duration", "0.2"]
-    code, out, err = _main([*argv, "--html", str(page)], capsys)
+    code, out, err = track_main([*argv, "--html", str(page)], capsys)
     assert code == 0, err
     assert "not found" not in out + err
     html = page.read_text(encoding="utf-8")

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import urdf
-from app import track as track_cli
 from app.registry import TRACK_CONTROLLERS
 from app.track import ContactSpec, check_finite_metrics, initial_state, track
 from controllers.pd_sdre import PdSdre
@@ -17,22 +16,12 @@ from controllers.sdre import Sdre
 from rbc.exceptions import ChoiceError, NonFiniteError
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM_FILES
 from robots.prr_mixed.urdf_gen import SHIPPED as ARM_FILES
-from tests.utils import PUBLIC_URDF, run_module
+from tests.utils import PUBLIC_URDF, run_module, track_main
 
 KEYS = {"rmse", "rmse1_normalized", "rmsu", "rmsu_feedback", "iterations", "recoveries", "peak_grf"}
 PENDULUM = str(PENDULUM_FILES.urdf_path)
 PENDULUM_CSV = PENDULUM_FILES.reference_path
 BASE = ["--urdf", PENDULUM, "--reference", str(PENDULUM_CSV)]
-
-
-def _main(argv, capsys):
-    """Run the command in-process: (exit status, stdout, stderr)."""
-    try:
-        code = track_cli.main(argv)
-    except SystemExit as exc:  # argparse errors
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def _assert_one_line_error(code, err, *needles):
@@ -46,7 +35,7 @@ def _assert_one_line_error(code, err, *needles):
 
 def test_json_prints_only_the_metrics(tmp_path, capsys):
     """--json prints one JSON document with the leg's keys; --out writes the same metrics."""
-    code, out, err = _main(
+    code, out, err = track_main(
         [*BASE, "--iterations", "2", "--duration", "0.2", "--json", "--out", str(tmp_path)], capsys
     )
     assert code == 0, err
@@ -133,7 +122,7 @@ def test_every_listed_controller_runs(name):
 
 def test_unknown_controller_lists_the_choices(capsys):
     """An unknown --controller is a one-line error listing the valid names."""
-    code, _, err = _main([*BASE, "--controller", "mpc"], capsys)
+    code, _, err = track_main([*BASE, "--controller", "mpc"], capsys)
     _assert_one_line_error(code, err, "mpc", *TRACK_CONTROLLERS)
     with pytest.raises(ChoiceError):
         track(PENDULUM, PENDULUM_CSV, controller="mpc")
@@ -165,7 +154,7 @@ def test_missing_meshes_do_not_matter(tmp_path, capsys):
     assert "package://missing/x.stl" in broken
     path = tmp_path / "with_mesh.urdf"
     path.write_text(broken, encoding="utf-8")
-    code, out, err = _main(
+    code, out, err = track_main(
         [
             "--urdf",
             str(path),
@@ -197,7 +186,7 @@ def _urdf_with_joint(tmp_path, joint_type):
 @pytest.mark.parametrize("joint_type", ["spherical", "bogus"])
 def test_unsupported_joint_is_one_line(tmp_path, capsys, joint_type):
     """A spherical or unknown joint: one line naming the joint and the valid types."""
-    code, _, err = _main(
+    code, _, err = track_main(
         ["--urdf", _urdf_with_joint(tmp_path, joint_type), "--reference", str(PENDULUM_CSV)], capsys
     )
     _assert_one_line_error(code, err, "elbow", joint_type, "revolute", "prismatic")
@@ -218,7 +207,7 @@ def test_bad_reference_is_one_line(tmp_path, capsys, name, text, needles):
     """Columns that are not the URDF's joints (names listed), NaN, non-monotonic time (row)."""
     path = tmp_path / name
     path.write_text(text)
-    code, _, err = _main(["--urdf", PENDULUM, "--reference", str(path)], capsys)
+    code, _, err = track_main(["--urdf", PENDULUM, "--reference", str(path)], capsys)
     _assert_one_line_error(code, err, *needles)
 
 
@@ -233,7 +222,7 @@ def test_bad_reference_is_one_line(tmp_path, capsys, name, text, needles):
 )
 def test_bad_options_are_one_line(capsys, extra, needles):
     """Wrong --q0 length, contact options without a frame, an unknown frame, 0 iterations."""
-    code, _, err = _main([*BASE, "--duration", "0.05", *extra], capsys)
+    code, _, err = track_main([*BASE, "--duration", "0.05", *extra], capsys)
     _assert_one_line_error(code, err, *needles)
 
 
@@ -241,7 +230,7 @@ def test_bad_tuning_file_is_one_line(tmp_path, capsys):
     """An unknown tuning key is one line listing the valid keys."""
     path = tmp_path / "t.toml"
     path.write_text("Kp = 1\n")
-    code, _, err = _main([*BASE, "--tuning", str(path)], capsys)
+    code, _, err = track_main([*BASE, "--tuning", str(path)], capsys)
     _assert_one_line_error(code, err, "Kp", "omega", "k_d")
 
 
@@ -288,7 +277,7 @@ def test_diverging_run_stops_with_a_divergence_error(capsys):
     Before position limits were passed to the simulator, this run exited 0 with an RMSE
     of about 99 rad.
     """
-    code, out, err = _main([*BASE, "--q0", "100", "100", "--json"], capsys)
+    code, out, err = track_main([*BASE, "--q0", "100", "100", "--json"], capsys)
     assert out == ""
     _assert_one_line_error(code, err, "diverged", "shoulder", "limits")
     assert code == 2
@@ -296,7 +285,7 @@ def test_diverging_run_stops_with_a_divergence_error(capsys):
 
 def test_reference_in_degrees_is_refused(tmp_path, capsys):
     """A reference outside the URDF limits names the column and says SI units (m, rad)."""
-    code, out, err = _main(
+    code, out, err = track_main(
         ["--urdf", PENDULUM, "--reference", _degrees_csv(tmp_path), "--json"], capsys
     )
     assert out == ""
@@ -305,7 +294,7 @@ def test_reference_in_degrees_is_refused(tmp_path, capsys):
 
 def test_zero_effort_limit_is_refused_naming_the_joint(tmp_path, capsys):
     """A moving joint with effort limit 0 (actuator off under saturation) is one line."""
-    code, _, err = _main(
+    code, _, err = track_main(
         ["--urdf", _urdf_with_effort(tmp_path, 0), "--reference", str(PENDULUM_CSV), "--json"],
         capsys,
     )
@@ -326,7 +315,7 @@ def test_zero_effort_limit_is_refused_naming_the_joint(tmp_path, capsys):
 )
 def test_non_finite_or_too_long_options_are_one_line(capsys, extra, needles):
     """NaN/Inf numbers, negative friction, a run longer than the reference: no JSON."""
-    code, out, err = _main([*BASE, "--json", *extra], capsys)
+    code, out, err = track_main([*BASE, "--json", *extra], capsys)
     assert out == ""
     _assert_one_line_error(code, err, *needles)
 
@@ -337,7 +326,7 @@ def test_out_is_checked_before_the_run(tmp_path, capsys, monkeypatch):
     file.write_text("keep\n")
     building = importlib.import_module("app.build")  # the module (app.build is also a function)
     monkeypatch.setattr(building, "run_trials", _must_not_run)  # where the trials run
-    code, _, err = _main([*BASE, "--out", str(file), "--quiet"], capsys)
+    code, _, err = track_main([*BASE, "--out", str(file), "--quiet"], capsys)
     _assert_one_line_error(code, err, "--out", "is a file")
     assert file.read_text() == "keep\n"
 
@@ -348,7 +337,7 @@ def _must_not_run(*args, **kwargs):
 
 def test_json_output_is_strict_json(capsys):
     """The printed metrics parse with a parser that refuses NaN and Infinity."""
-    code, out, err = _main([*BASE, "--iterations", "1", "--duration", "0.1", "--json"], capsys)
+    code, out, err = track_main([*BASE, "--iterations", "1", "--duration", "0.1", "--json"], capsys)
     assert code == 0, err
 
     def refuse(token):
@@ -399,7 +388,7 @@ def _public(name: str) -> str:
 
 def test_auto_reference_json_carries_the_feasibility_verdict(capsys):
     """--reference auto --json: metrics plus within-limits, worst joint and % of its limit."""
-    code, out, err = _main(
+    code, out, err = track_main(
         [
             "--urdf",
             _public("twodofs.urdf"),
@@ -437,10 +426,10 @@ def test_effort_limits_from_the_tuning_file(capsys):
         "1",
         "--json",
     ]
-    code, _, err = _main(base, capsys)
+    code, _, err = track_main(base, capsys)
     _assert_one_line_error(code, err, "joint1", "effort limit 0", "effort_limit", "--tuning")
     toml = str(PUBLIC_URDF / "double_pendulum_continuous.toml")
-    code, out, err = _main([*base, "--tuning", toml], capsys)
+    code, out, err = track_main([*base, "--tuning", toml], capsys)
     assert code == 0, err
     assert json.loads(out)["feasibility"]["effort_limit"] == [5.0, 5.0]
 
@@ -455,13 +444,15 @@ def test_effort_limits_from_the_tuning_file(capsys):
 )
 def test_refused_public_robots_are_one_line(capsys, name, needles):
     """A floating base, no moving joint, a massless hand: one line, no traceback, exit 2."""
-    code, _, err = _main(["--urdf", _public(name), "--reference", "auto", "--base", "auto"], capsys)
+    code, _, err = track_main(
+        ["--urdf", _public(name), "--reference", "auto", "--base", "auto"], capsys
+    )
     _assert_one_line_error(code, err, *needles)
 
 
 def test_missing_package_dir_is_refused_before_the_run(tmp_path, capsys):
     """--package-dir that is not a folder: one line before anything runs."""
-    code, _, err = _main(
+    code, _, err = track_main(
         [*BASE, "--package-dir", str(tmp_path / "nowhere"), "--html", str(tmp_path / "page.html")],
         capsys,
     )
