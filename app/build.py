@@ -34,9 +34,10 @@ from app.trials import CONTROL_PERIOD, Trial, run_trials
 from app.tuning import Tuning
 from app.walking import walk
 from estimators import make_estimator
-from rbc.contact import PlaneContact
-from rbc.control import ControlLaw
+from rbc.contact import MeasuredContact, PlaneContact
+from rbc.control import ContactSensing, ControlLaw
 from rbc.device import IDEAL, PRESETS, DeviceModel, preset
+from rbc.exceptions import ParameterError
 from rbc.faults import SensorModel, push_disturbance
 from rbc.feasibility import FeasibilityReport, check_position_limits, feasibility_report
 from rbc.model import RobotModel
@@ -204,6 +205,26 @@ def _learning(spec, definition, name, setup, device):
     return replace(setup, learning_law=law), design
 
 
+def _law_setup(spec: ExperimentSpec, setup: ControllerSetup) -> ControllerSetup:
+    """The law's setup: under ``contact_force`` 'measured' its contact is the load cell's."""
+    if spec.controller.contact_force == "model":
+        return setup
+    if setup.contact is None:
+        raise ParameterError(
+            "controller.contact_force 'measured': the robot has no contact for a load cell to read"
+        )
+    return replace(setup, contact=MeasuredContact(setup.robot, setup.contact.frame))
+
+
+def _check_sensing(spec: ExperimentSpec, name: str, law: ControlLaw) -> None:
+    """ParameterError when 'measured' contact force is asked of a law that cannot read it."""
+    if spec.controller.contact_force == "measured" and not isinstance(law, ContactSensing):
+        raise ParameterError(
+            f"controller.contact_force 'measured' needs a law that reads the load cell (the "
+            f"PD-SDRE and SDRE laws, with or without ILC and SMC), not {name!r}"
+        )
+
+
 def build(spec: ExperimentSpec) -> Experiment:
     """The experiment ``spec`` describes, validated and assembled (nothing run yet).
 
@@ -232,7 +253,8 @@ def build(spec: ExperimentSpec) -> Experiment:
     tuning, margins = _gains(spec, definition, robot, reference(0.0)[0], device, estimator)
     setup = definition.setup(spec, robot, reference, duration, tuning, contact)
     setup, design = _learning(spec, definition, name, setup, device)
-    law = build_controller(name, setup, definition.controllers)
+    law = build_controller(name, _law_setup(spec, setup), definition.controllers)
+    _check_sensing(spec, name, law)
     plant = definition.plant(spec, plant_robot)
     # a run leaving the URDF's position limits by more than half their range stops with
     # a DivergenceError instead of reporting the RMSE of a diverged robot

@@ -48,6 +48,10 @@ GAINS = ("nominal", "device")
 #: ``ControllerSpec.gain_timing``: inside the command (offline default) or after it.
 GAIN_TIMINGS = ("tick", "deferred")
 
+#: ``ControllerSpec.contact_force``: T_e in u_add from the contact model (the belt spring)
+#: or from the device's foot load cell (``rbc.contact.MeasuredContact``).
+CONTACT_FORCES = ("model", "measured")
+
 #: ``ReferenceSpec.source`` that builds a reference from the robot (rbc.auto_reference).
 AUTO_REFERENCE = "auto"
 
@@ -164,6 +168,9 @@ class ControllerSpec:
         law_gains: The comparison laws' gains (PD + gravity, computed torque, the
             adaptive and integral laws, LQR); None: the robot's tuned ones (the leg's
             ``robots.prosthesis.gains.GAINS``; a URDF robot's from the tuning rule).
+        contact_force: One of :data:`CONTACT_FORCES`: the contact force the law
+            compensates (T_e in u_add), the model's or the device's load cell's (a PD-SDRE
+            or SDRE law, a device with a load cell, a sampled controller).
     """
 
     name: str | None = None
@@ -172,6 +179,7 @@ class ControllerSpec:
     gain_timing: str = "tick"
     gain_hold: int = 1
     law_gains: ComparisonGains | None = None
+    contact_force: str = "model"
 
 
 @dataclass(frozen=True)
@@ -478,6 +486,12 @@ def _controller_problems(c: ControllerSpec, timing: TimingSpec, learning: Learni
     problems = []
     _choice(problems, "controller.gains", c.gains, GAINS)
     _choice(problems, "controller.gain_timing", c.gain_timing, GAIN_TIMINGS)
+    _choice(problems, "controller.contact_force", c.contact_force, CONTACT_FORCES)
+    if c.contact_force == "measured" and timing.control_period is None:
+        problems.append(
+            "controller.contact_force 'measured' needs a sampled controller (a "
+            "timing.control_period)"
+        )
     if int(c.gain_hold) != c.gain_hold or c.gain_hold < 1:
         problems.append(f"controller.gain_hold must be a whole number >= 1, got {c.gain_hold}")
     if c.gains == "device" and c.tuning is not None:
@@ -495,7 +509,9 @@ def _controller_problems(c: ControllerSpec, timing: TimingSpec, learning: Learni
     return problems
 
 
-def _device_problems(d: DeviceSpec, estimator: EstimatorSpec, timing: TimingSpec):
+def _device_problems(
+    d: DeviceSpec, estimator: EstimatorSpec, timing: TimingSpec, contact_force: str = "model"
+):
     problems = []
     _choice(problems, "device.model", d.model, sorted(PRESETS))
     _choice(problems, "estimator.name", estimator.name, ESTIMATORS)
@@ -514,6 +530,12 @@ def _device_problems(d: DeviceSpec, estimator: EstimatorSpec, timing: TimingSpec
     if d.knobs() and d.model == "ideal":
         knobs = ", ".join(f"device.{k}" for k in d.knobs())
         problems.append(f"{knobs} change a device: give device.model 'osl'")
+    if contact_force == "measured" and d.model in PRESETS and not PRESETS[d.model].load_cell:
+        problems.append(
+            f"controller.contact_force 'measured' needs a device with a load cell: device.model "
+            f"{d.model!r} has none (with one: "
+            f"{', '.join(k for k, v in sorted(PRESETS.items()) if v.load_cell)})"
+        )
     if estimator.name == "measured" and d.model != "ideal" and not d.velocity_sensor:
         problems.append("estimator.name 'measured' needs device.velocity_sensor")
     sensing = d.noise_q or d.noise_v or d.quantization or d.delay
@@ -593,7 +615,7 @@ def problems(spec: ExperimentSpec) -> list[str]:
         *_robot_problems(spec.robot),
         *_reference_problems(spec.reference, spec.learning),
         *_controller_problems(spec.controller, spec.timing, spec.learning),
-        *_device_problems(spec.device, spec.estimator, spec.timing),
+        *_device_problems(spec.device, spec.estimator, spec.timing, spec.controller.contact_force),
         *_learning_problems(spec.learning, spec.timing),
         *_timing_problems(spec.timing, spec.output),
         *_plant_problems(spec.plant, spec.robot),

@@ -17,7 +17,8 @@ from controllers.base import Controller, LearningLaw, ReferenceSample, assemble,
 from controllers.compensation import ModelCompensation
 from controllers.riccati import CareSolution, CareSolver
 from controllers.sliding_mode import SlidingMode, sliding_term_into
-from rbc.contact import PlaneContact
+from rbc.contact import MeasuredContact, PlaneContact
+from rbc.control import Measurement
 from rbc.exceptions import ParameterError, RiccatiError
 from rbc.jit import IN_VECTOR, MATRIX, VECTOR, jit
 from rbc.model import DynamicsTerms, RobotModel
@@ -339,7 +340,9 @@ class RiccatiController(Controller):
         robot: The controller's model.
         Q: State weight (2n, 2n) or its diagonal; Table 2 for the leg.
         R: Input weight (n, n), diagonal or scalar.
-        contact: The modelled contact for T_e in u_add, or ``None``.
+        contact: The contact for T_e in u_add: the modelled one (a
+            :class:`rbc.contact.PlaneContact`), the load cell's
+            (:class:`rbc.contact.MeasuredContact`, fed by :meth:`sense`), or ``None``.
         sliding_mode: Optional robust term added to the command.
         learning: Optional learned feedforward (a LearningLaw, e.g. the ILC H(t)).
         effort_limit: Saturation limits (n,); default the URDF's.
@@ -355,7 +358,7 @@ class RiccatiController(Controller):
         Q,
         R,
         *,
-        contact: PlaneContact | None = None,
+        contact: PlaneContact | MeasuredContact | None = None,
         sliding_mode: SlidingMode | None = None,
         learning: LearningLaw | None = None,
         effort_limit: np.ndarray | None = None,
@@ -391,6 +394,17 @@ class RiccatiController(Controller):
         self.gain.reset()
         self._reset_hold()
         self._gain_cache = None
+        if isinstance(self.compensation.contact, MeasuredContact):
+            self.compensation.contact.reset()
+
+    def sense(self, measurement: Measurement) -> None:
+        """Hold the load cell's force for T_e when the contact is measured (else nothing).
+
+        :class:`rbc.control.ContactSensing`: the tick calls it before :meth:`command`.
+        """
+        contact = self.compensation.contact
+        if isinstance(contact, MeasuredContact):
+            contact.hold(measurement.force)
 
     @property
     def recoveries(self) -> int:

@@ -7,6 +7,12 @@ belt's direction of travel. The world force f = F_X · t̂ + F_Z · ẑ acts at 
 origin and maps to generalized forces τ_ext = Jᵀ f (J: linear part of the frame
 Jacobian, LOCAL_WORLD_ALIGNED). For the prosthesis, τ_ext = −T_e of the paper's
 equation (2).
+
+:class:`MeasuredContact` is the same interface fed by a sensor instead of a law: the force a
+foot load cell measured (``rbc.control.Measurement.force``), held from tick to tick, mapped
+by the frame's Jacobian at the controller's configuration. A law compensates with it what
+the plant's contact actually did rather than what the spring model says
+(``--contact-force measured``).
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from rbc.exceptions import ParameterError
+from rbc.exceptions import ParameterError, StateShapeError
 from rbc.model import RobotModel
 
 
@@ -103,4 +109,77 @@ class PlaneContact:
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
         """Jᵀf of the contact at ``q``, shape (n,) [N or N m] (see :meth:`force`)."""
+        return self.force(q).generalized
+
+
+class MeasuredContact:
+    """The contact as a load cell measured it: a held world force at one frame.
+
+    Quacks like :class:`PlaneContact` for a law's compensation (``force(q)``,
+    ``generalized_force(q)``): the held force f (world axes, on the robot) at the frame's
+    origin, τ_ext = J(q)ᵀ f with J the frame's linear Jacobian (LOCAL_WORLD_ALIGNED) at the
+    configuration the law acts on. The force is what the sensor said at the last
+    :meth:`hold` (zero-order hold between samples).
+
+    Args:
+        robot: The controller's model.
+        frame: Name of the frame the load cell reads the contact at (the contact frame).
+
+    Attributes:
+        measured: The held force, shape (3,) [N], or None before the first sample.
+        samples: Forces held since construction or :meth:`reset`.
+    """
+
+    def __init__(self, robot: RobotModel, frame: str) -> None:
+        self.robot = robot
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the held force (a new run starts without a sample)."""
+        self.measured: np.ndarray | None = None
+        self.samples = 0
+
+    def hold(self, force: np.ndarray | None) -> None:
+        """Hold the sensor's world force ``force`` (3,) [N] until the next sample.
+
+        Raises:
+            ParameterError: ``force`` is None (the measurement carries no load-cell
+                reading: the device has no load cell, or the loop does not read the plant's
+                contact force).
+            StateShapeError: ``force`` is not a 3-vector.
+        """
+        if force is None:
+            raise ParameterError(
+                "the measured contact force needs a load-cell reading in the measurement: "
+                "a device with a load cell (DeviceModel.load_cell, e.g. the 'osl' preset) in "
+                "a sampled simulation; or use the model's contact force"
+            )
+        f = np.asarray(force, dtype=float)
+        if f.shape != (3,):
+            raise StateShapeError("measured contact force", (3,), f.shape)
+        self.measured = f.copy()
+        self.samples += 1
+
+    def force(self, q: np.ndarray) -> ContactForce:
+        """The held force at configuration ``q`` as a :class:`ContactForce` (no penetration)."""
+        if self.measured is None:
+            self.hold(None)
+        robot = self.robot
+        q = robot.check_vector(q)
+        model, data = robot.model, robot.data
+        pin.framesForwardKinematics(model, data, q)
+        position = np.array(data.oMf[self.frame_id].translation)
+        f = self.measured
+        if not np.any(f):
+            return ContactForce(0.0, 0.0, 0.0, f.copy(), np.zeros(robot.n), position)
+        J = pin.computeFrameJacobian(
+            model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )[:3]
+        tangential = float(np.hypot(f[0], f[1]))
+        return ContactForce(0.0, float(f[2]), tangential, f.copy(), J.T @ f, position, J)
+
+    def generalized_force(self, q: np.ndarray) -> np.ndarray:
+        """J(q)ᵀ f of the held force, shape (n,) [N or N m]."""
         return self.force(q).generalized

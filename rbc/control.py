@@ -23,6 +23,12 @@ sliding-mode or integral states, adaptive estimates, learning memory) advances i
 ``update`` only, once per accepted tick. Around whole trials the caller calls
 ``reset()``, ``start_trial(i)`` before and ``end_trial(i)`` after (trial-wise learning).
 
+A law may also read a measured input that is not the state: the foot load cell's force
+(:attr:`Measurement.force`). Such a law is :class:`ContactSensing`: ``ControlTick.estimate``
+hands it the tick's measurement (``sense``) before ``command``; the law holds what it read
+until the next tick, a sampled input like the reference, and ``command`` stays pure for a
+given held input.
+
 Shapes: serial laws take q, q̇ of shape (n,) and return parts of shape (n,); batched laws
 (``controllers.batch``) take (B, n) and return (B, n) — the same contract, a leading axis.
 """
@@ -37,6 +43,7 @@ from rbc.trajectory import ReferenceSample
 
 __all__ = [
     "PARTS",
+    "ContactSensing",
     "ControlLaw",
     "ControlOutput",
     "Estimate",
@@ -146,12 +153,16 @@ class Measurement(NamedTuple):
         v: Measured joint velocities, shape (n,), or None when the device has no
             velocity sensing.
         valid: Per-joint flags, shape (n,) bool: False where the sample is missing.
+        force: The foot load cell's reading: the contact force on the robot at its contact
+            frame, world axes (z up), shape (3,) [N]; None when the device has no load
+            cell (:attr:`rbc.device.DeviceModel.load_cell`).
     """
 
     t: float
     q: np.ndarray
     v: np.ndarray | None
     valid: np.ndarray
+    force: np.ndarray | None = None
 
 
 class Estimate(NamedTuple):
@@ -182,3 +193,11 @@ class StateEstimator(Protocol):
             measurement: The device's sample at this tick.
             u_applied: The command in force since the previous tick, shape (n,) [N or N m].
         """
+
+
+@runtime_checkable
+class ContactSensing(Protocol):
+    """A law that reads the tick's measurement besides the state (the module docstring)."""
+
+    def sense(self, measurement: Measurement) -> None:
+        """Hold what the law reads from this tick's ``measurement`` (before ``command``)."""

@@ -112,6 +112,9 @@ class DeviceModel:
         drop_rate: Probability that a joint's sample is lost at a tick, in [0, 1).
         spikes: Corrupted samples (:class:`Spike`).
         stuck: Stuck encoders (:class:`StuckEncoder`).
+        load_cell: The device measures the contact force at the foot (module docstring).
+        force_noise: Standard deviation of the load cell's noise per axis [N].
+        force_step: The load cell's resolution per axis [N]; 0: none.
         seed: Seed of the noise and fault generators.
         name: Label for reports.
     """
@@ -128,6 +131,9 @@ class DeviceModel:
     drop_rate: float = 0.0
     spikes: tuple[Spike, ...] = ()
     stuck: tuple[StuckEncoder, ...] = ()
+    load_cell: bool = False
+    force_noise: float = 0.0
+    force_step: float = 0.0
     seed: int = 0
     name: str = "custom"
 
@@ -148,6 +154,9 @@ class DeviceModel:
             raise ParameterError(f"device period must be > 0 s, got {self.period}")
         if not (0.0 <= self.drop_rate < 1.0):
             raise ParameterError(f"drop rate must be in [0, 1), got {self.drop_rate}")
+        for what, value in (("noise", self.force_noise), ("step", self.force_step)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ParameterError(f"load-cell {what} must be >= 0 N, got {value}")
         for stuck in self.stuck:
             if not stuck.duration > 0.0:
                 raise ParameterError(f"stuck-encoder duration must be > 0 s, got {stuck.duration}")
@@ -223,6 +232,9 @@ class DeviceModel:
             "drop_rate": self.drop_rate,
             "spikes": [vars(s) for s in self.spikes],
             "stuck": [vars(s) for s in self.stuck],
+            "load_cell": self.load_cell,
+            "force_noise_n": self.force_noise,
+            "force_step_n": self.force_step,
             "seed": self.seed,
         }
 
@@ -260,6 +272,7 @@ class Device:
         """Start a new run: generators re-seeded, delay line and held samples emptied."""
         self.rng = np.random.default_rng(self.model.seed)
         self.fault_rng = np.random.default_rng([self.model.seed, 1])
+        self.force_rng = np.random.default_rng([self.model.seed, 2])
         self.line: deque[Measurement] = deque(maxlen=self.model.delay_ticks + 1)
         self.held: np.ndarray | None = None  # last delivered positions (n,)
         self.stuck_at: dict[int, float] = {}
@@ -272,11 +285,31 @@ class Device:
         step = self.step
         return np.where(step > 0, np.round(q / np.where(step > 0, step, 1.0)) * step, q)
 
-    def sample(self, t: float, x: np.ndarray) -> Measurement:
+    def read_force(self, force: np.ndarray | None) -> np.ndarray | None:
+        """The load cell's reading of the true force (3,) [N]: noise, then its resolution.
+
+        None without a load cell or without a true force (the caller has none).
+        """
+        if not self.model.load_cell or force is None:
+            return None
+        f = np.asarray(
+            force, dtype=float
+        ) + self.model.force_noise * self.force_rng.standard_normal(3)
+        step = self.model.force_step
+        return np.round(f / step) * step if step > 0.0 else f
+
+    def sample(self, t: float, x: np.ndarray, force: np.ndarray | None = None) -> Measurement:
         """The measurement delivered at the tick at time ``t`` [s] for true state x (2n,).
 
         Call once per tick, in order. The returned sample is the one taken ``delay_ticks``
         ticks ago (early on, the oldest one taken), stamped with its own time.
+
+        Args:
+            t: Time of the tick [s].
+            x: The true state (q, q̇), shape (2n,).
+            force: The plant's true contact force on the robot at the contact frame, world
+                axes, shape (3,) [N] (:func:`rbc.plant.foot_force`), read by the load cell;
+                None: no reading (``Measurement.force`` None).
         """
         n, model = self.n, self.model
         q = x[:n] + self.noise_q * self.rng.standard_normal(n)
@@ -301,7 +334,8 @@ class Device:
                 valid = ~drop
                 self.faults += int(drop.sum())
         self.held = q
-        self.line.append(Measurement(t, q, v if model.velocity_sensor else None, valid))
+        reading = self.read_force(force)
+        self.line.append(Measurement(t, q, v if model.velocity_sensor else None, valid, reading))
         return self.line[0]
 
 
@@ -446,12 +480,25 @@ class Actuator:
 #:   loops of the BLDC drives (torque = 0.14 N m/A × 41.5:1, opensourceleg.org hardware
 #:   specs). ``actuator_bandwidth`` changes it.
 #: * No velocity sensing and no added noise: the encoders' own error is the quantisation.
+#: * A foot load cell: the OSL carries a six-axis load cell (SRI M3564F) read by Dephy's
+#:   strain amplifier, a 12-bit ADC at gain 125 and 5 V excitation (the OSL SDK's
+#:   ``DephyLoadcellAmplifier``: ``ADC_RANGE = 2**12 - 1``, ``amp_gain=125``; its tutorial's
+#:   M3564F calibration matrix, neurobionics/opensourceleg ``opensourceleg/sensors/loadcell.py``
+#:   and ``tutorials/sensors/reading_loadcell_data.py``). One count is
+#:   5 V / 4095 · 1000 / (5 · 125) = 1.95e-3 mV/V, times the matrix's ≈ 1050 N per mV/V of a
+#:   channel in F_z: ≈ 2 N, the resolution taken here per axis; the noise, σ = 2 N (one
+#:   count), is an assumption (no noise figure in the sources available here). The reading
+#:   is in world axes (the real cell reads in the shank's frame; the rotation by the
+#:   measured joint angles is left out) and shares the encoders' one-tick delay.
 OSL = DeviceModel(
     encoder_bits=14,
     linear_step=5e-6,
     delay_ticks=1,
     period=1e-3,
     actuator_bandwidth=2.0 * math.pi * 50.0,
+    load_cell=True,
+    force_noise=2.0,
+    force_step=2.0,
     name="osl",
 )
 

@@ -15,7 +15,7 @@ import numpy as np
 from rbc.contact import ContactForce, PlaneContact
 from rbc.model import RobotModel
 
-__all__ = ["Plant", "RigidBodyPlant"]
+__all__ = ["Plant", "RigidBodyPlant", "foot_force"]
 
 
 class Plant(Protocol):
@@ -28,6 +28,17 @@ class Plant(Protocol):
 
     def contact_force(self, q: np.ndarray) -> ContactForce | None:
         """The contact at ``q`` (None without contact)."""
+
+
+def foot_force(plant: Plant, q: np.ndarray) -> np.ndarray:
+    """The plant's true contact force on the robot at ``q``: world axes, shape (3,) [N].
+
+    What a foot load cell reads (:class:`rbc.device.Device`): the belt spring and its
+    friction on :class:`RigidBodyPlant`, MuJoCo's contact (``mj_contactForce``) on
+    :class:`rbc.mujoco_plant.MujocoPlant`; zeros out of contact or without a contact.
+    """
+    contact = plant.contact_force(q)
+    return np.zeros(3) if contact is None else np.array(contact.force_world, dtype=float)
 
 
 class RigidBodyPlant:

@@ -54,7 +54,7 @@ from rbc.hold import (
     state_jacobian,
     tolerances,
 )
-from rbc.plant import Plant, RigidBodyPlant
+from rbc.plant import Plant, RigidBodyPlant, foot_force
 from rbc.tick import ControlTick, check_finite
 from rbc.trajectory import ReferenceSample
 from rbc.validation import outside_limits
@@ -460,7 +460,8 @@ class _Loop:
             self.check_state(t0, x, k)
             ref = ReferenceSample(ticks[0][k], ticks[1][k], ticks[2][k])
             if device is not None:  # without an estimator the law gets the true state
-                measurement, truth = device.sample(t0, x), x
+                force = foot_force(self.plant, x[:n]) if device.model.load_cell else None
+                measurement, truth = device.sample(t0, x, force), x
             else:
                 y = x if measure is None else measure(x)
                 measurement, truth = Measurement(t0, y[:n], y[n:], valid), None

@@ -15,7 +15,9 @@ The caller's own step between command and update is what only it has: the real-t
 supervisor checks and clips the command and writes it to the device; the simulators have
 nothing there and call :meth:`ControlTick.run` for the three stages at once. Without an
 estimator the law acts on the true state when the caller has it (a simulated device; the
-offline "ideal" estimator), else on the measurement.
+offline "ideal" estimator), else on the measurement. A law that reads more of the
+measurement than the state (:class:`rbc.control.ContactSensing`: the foot load cell's force)
+is handed it in ``estimate``, before the command.
 """
 
 from __future__ import annotations
@@ -24,7 +26,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rbc.control import ControlLaw, ControlOutput, Estimate, Measurement, StateEstimator
+from rbc.control import (
+    ContactSensing,
+    ControlLaw,
+    ControlOutput,
+    Estimate,
+    Measurement,
+    StateEstimator,
+)
 from rbc.exceptions import NonFiniteError
 from rbc.trajectory import ReferenceSample
 
@@ -77,6 +86,7 @@ class ControlTick:
         self, law: ControlLaw, estimator: StateEstimator | None = None, *, check: bool = True
     ) -> None:
         self.law = law
+        self.sensing = law if isinstance(law, ContactSensing) else None
         self.estimator = estimator
         self.check = check
         self.evaluations = 0
@@ -103,6 +113,8 @@ class ControlTick:
             truth: The true state (q, q̇), (2n,), when the caller has it: the law's state
                 without an estimator. None: the measurement's (q, q̇).
         """
+        if self.sensing is not None:
+            self.sensing.sense(measurement)
         if self.estimator is not None:
             estimate = self.estimator.step(measurement, u_applied)
             self.flagged += estimate.flagged

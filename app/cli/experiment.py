@@ -52,6 +52,7 @@ FLAGS = {
     "controller.tuning": "--tuning",
     "controller.gain_timing": "--gain-timing",
     "controller.gain_hold": "--gain-hold",
+    "controller.contact_force": "--contact-force",
     "device.model": "--device",
     "device.delay": "--delay",
     "device.encoder_bits": "--encoder-bits",

@@ -34,7 +34,7 @@ from app.cli.common import (
     add_output_options,
 )
 from app.learning import LEARNING_KINDS, STARTS, STRIKES
-from app.spec import AUTO_REFERENCE, ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
+from app.spec import AUTO_REFERENCE, CONTACT_FORCES, ENGINES, GAIN_TIMINGS, GAINS, MUJOCO_CONTACTS
 from estimators import NAMES as ESTIMATORS
 from rbc.device import PRESETS, Spike, StuckEncoder
 from rbc.exceptions import ParameterError
@@ -125,7 +125,7 @@ def add_description_options(parser) -> None:
 def add_gain_options(
     parser, defaults: Defaults, nominal: str = "the robot's own tuning", advanced=None
 ) -> None:
-    """``--gains``, ``--gain-timing`` and ``--gain-hold``.
+    """``--gains``, ``--gain-timing``, ``--gain-hold`` and ``--contact-force``.
 
     Args:
         parser: A parser or option group.
@@ -157,6 +157,14 @@ def add_gain_options(
         metavar="K",
         help="ticks between the Riccati solves, the gain held in between (default: "
         "%(default)s, every tick)",
+    )
+    advanced.add_argument(
+        "--contact-force",
+        default="model",
+        choices=CONTACT_FORCES,
+        help="the contact force the PD-SDRE / SDRE laws compensate: 'model' the belt "
+        "spring at the estimated state, 'measured' the device's foot load cell (--device "
+        "osl) (default: %(default)s)",
     )
 
 

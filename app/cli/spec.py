@@ -92,6 +92,7 @@ def experiment_spec(
             tuning=_get(args, "tuning"),
             gain_timing=_get(args, "gain_timing", "tick"),
             gain_hold=_get(args, "gain_hold", 1),
+            contact_force=_get(args, "contact_force", "model"),
         ),
         device=device_spec(args),
         estimator=specs.EstimatorSpec(_get(args, "estimator", "ideal")),
