@@ -9,7 +9,9 @@ MuJoCo plant compiled from the same URDF with MuJoCo's own contact (``PlantSpec(
   proposed ILC + PD-SDRE + SMC row is the nominal experiment of section 4.1): ``--iterations``
   trials of a learning law, ``--strides`` strides of the designed gait blended from x_initial.
 * The OSL-class device with the EKF and the device-aware gains (the device table's row,
-  :func:`robots.prosthesis.device_table.case_spec`), ``--iterations`` trials of one stride.
+  :func:`robots.prosthesis.device_table.case_spec`), ``--iterations`` trials of one stride;
+  twice: the law compensating the model's contact force (the spring) and the device's foot
+  load cell's reading (``contact_force="measured"``, :class:`rbc.contact.MeasuredContact`).
 * Error-driven learning while walking ``--walk-strides`` strides
   (:func:`robots.prosthesis.walking.walk_spec`, law ``error``): first and last stride.
 * All P +30 % under ILC + PD-SDRE + SMC: on Pinocchio equation (2) with the scaled P
@@ -21,7 +23,8 @@ MuJoCo plant compiled from the same URDF with MuJoCo's own contact (``PlantSpec(
 Prints one markdown table: per row and plant the RMSE of hip [m], thigh and knee [rad],
 the largest saturated fraction, the peak ground reaction force and the wall time, and the
 MuJoCo / Pinocchio ratio of each RMSE (``**`` marks a ratio beyond 2×); then the command's
-wall time. ``--out FILE`` writes the rows as JSON too.
+wall time. ``--out FILE`` writes the rows as JSON too; ``--only TEXT`` runs the rows whose
+label contains TEXT.
 """
 
 from __future__ import annotations
@@ -101,10 +104,18 @@ def table3_row(name: str, plant: str, iterations: int, strides: int) -> dict:
     }
 
 
-def device_row(plant: str, iterations: int) -> dict:
-    """The OSL-class device, the EKF and the device-aware gains on ``plant``."""
+def device_row(plant: str, iterations: int, contact_force: str = "model") -> dict:
+    """The OSL-class device, the EKF and the device-aware gains on ``plant``.
+
+    Args:
+        plant: A key of :data:`PLANTS`.
+        iterations: Trials of one stride.
+        contact_force: What the law compensates, ``"model"`` or ``"measured"`` (the load cell).
+    """
     started = time.perf_counter()
-    spec = replace(case_spec(Case("ekf", "device", iterations=iterations)), plant=PLANTS[plant])
+    spec = case_spec(Case("ekf", "device", iterations=iterations))
+    controller = replace(spec.controller, contact_force=contact_force)
+    spec = replace(spec, plant=PLANTS[plant], controller=controller)
     run = build(spec).run().run
     return _outcome(run.final.metrics, started, trials=len(run.trials))
 
@@ -147,10 +158,14 @@ def tasks(args, directory: str) -> list[tuple[str, str, tuple]]:
                 label = f"{label} (nominal experiment)"
             out.append((label, plant, (table3_row, name, plant, args.iterations, args.strides)))
         out.append(("OSL device, EKF, device gains", plant, (device_row, plant, args.iterations)))
+        out.append(("OSL device, EKF, device gains, measured GRF", plant,
+                    (device_row, plant, args.iterations, "measured")))  # fmt: skip
         out.append((f"error-driven walk, stride {args.walk_strides}", plant,
                     (walking_row, plant, args.walk_strides)))  # fmt: skip
         out.append(("all P +30 %, ILC + PD-SDRE + SMC", plant,
                     (perturbed_row, plant, args.iterations, args.strides, directory)))  # fmt: skip
+    if args.only:
+        out = [task for task in out if args.only in task[0]]
     return out
 
 
@@ -195,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
         "--jobs", type=int, default=2, help="worker processes (default: %(default)s)"
     )
     parser.add_argument("--out", default=None, help="write the rows as JSON to this file")
+    parser.add_argument("--only", default=None, metavar="TEXT",
+                        help="run only the rows whose label contains TEXT")  # fmt: skip
     args = parser.parse_args(argv)
     started = time.perf_counter()
     with tempfile.TemporaryDirectory() as directory:
