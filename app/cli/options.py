@@ -125,7 +125,7 @@ def add_description_options(parser) -> None:
 def add_gain_options(
     parser, defaults: Defaults, nominal: str = "the robot's own tuning", advanced=None
 ) -> None:
-    """``--gains``, ``--gain-timing``, ``--gain-hold`` and ``--contact-force``.
+    """``--gains``, ``--gain-timing``, ``--gain-hold`` and (offline) ``--contact-force``.
 
     Args:
         parser: A parser or option group.
@@ -158,6 +158,8 @@ def add_gain_options(
         help="ticks between the Riccati solves, the gain held in between (default: "
         "%(default)s, every tick)",
     )
+    if defaults is REALTIME:  # the real-time device sends no load-cell reading
+        return
     advanced.add_argument(
         "--contact-force",
         default="model",
