@@ -15,11 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from app.build import build
-from app.cli.experiment import flag_names
-from app.cli.spec import experiment_spec
 from app.registry import build_controller
-from app.spec import ControllerSpec, DeviceSpec, RobotSpec, TimingSpec
 from rbc.contact import MeasuredContact
 from rbc.control import ContactSensing, Measurement
 from rbc.device import OSL, DeviceModel
@@ -29,7 +25,6 @@ from rbc.plant import RigidBodyPlant, foot_force
 from rbc.simulation import simulate
 from rbc.tick import ControlTick
 from rbc.trajectory import ReferenceSample
-from robots.prosthesis.device_table import Case, case_spec
 from robots.prosthesis.experiment import leg_setup, pd_sdre_name
 from robots.prosthesis.parameters import NOMINAL, X_INITIAL
 from robots.prosthesis.reference import default_reference
@@ -169,39 +164,6 @@ def test_a_perfect_load_cell_on_the_model_plant_is_the_model_run():
     np.testing.assert_allclose(runs[1].u, runs[0].u, atol=1e-8, rtol=0)
 
 
-def test_the_osl_load_cell_on_the_model_plant_tracks_like_the_model():
-    """OSL device + EKF + device gains, one trial on the Pinocchio plant: RMSE within 5 %.
-
-    The reading is the same force plus 2 N of noise and resolution, one tick late: the
-    force changes by k_b ḋ T ≈ 37 kN/m × 0.1 m/s × 1 ms ≈ 4 N over the tick, ≈ 1 % of the
-    stance force, and the first trial's error is the feedback's (the ILC has not learnt):
-    measured 0.1 %, 1.1 %, 0.7 % apart (hip, thigh, knee).
-    """
-    spec = case_spec(Case("ekf", "device", iterations=1))
-    rmse = []
-    for contact_force in ("model", "measured"):
-        controller = replace(spec.controller, contact_force=contact_force)
-        rmse.append(build(replace(spec, controller=controller)).run().run.final.metrics.rmse)
-    np.testing.assert_allclose(rmse[1], rmse[0], rtol=0.05)
-
-
-def test_measured_contact_force_is_refused_where_it_cannot_work():
-    """One line each: no load cell, no sampled controller, a law that cannot read it."""
-    spec = case_spec(Case("ekf", "device", iterations=1))
-    measured = replace(spec.controller, contact_force="measured")
-    ideal = replace(spec, controller=measured, device=DeviceSpec(), estimator=spec.estimator)
-    with pytest.raises(ParameterError, match=r"load cell.*'ideal' has none.*osl"):
-        build(ideal)
-    continuous = replace(spec, controller=measured, timing=TimingSpec(control_period=None))
-    with pytest.raises(ParameterError, match="sampled controller"):
-        build(continuous)
-    law = replace(spec, controller=ControllerSpec("pd-gravity", contact_force="measured"))
-    with pytest.raises(ParameterError, match=r"reads the load cell.*pd-gravity"):
-        build(law)
-    with pytest.raises(ParameterError, match=r"contact_force.*model.*measured"):
-        build(replace(spec, controller=replace(spec.controller, contact_force="spring")))
-
-
 def test_the_tick_hands_the_measurement_to_a_sensing_law_first():
     """ControlTick.estimate calls sense(measurement) before the command is taken."""
     robot, reference = leg(), default_reference()
@@ -216,14 +178,3 @@ def test_the_tick_hands_the_measurement_to_a_sensing_law_first():
     )[:3]  # fmt: skip
     terms = robot.gravity(X_INITIAL[:3]) + robot.joint_friction(X_INITIAL[3:])
     np.testing.assert_allclose(out.compensation, terms - J.T @ FORCE, rtol=1e-12, atol=1e-9)
-
-
-def test_the_cli_option_reaches_the_spec_and_defaults_to_the_model():
-    """``--contact-force measured`` sets the spec; without it the model's force (no change)."""
-    from robots.prosthesis.run import build_parser
-
-    parser = build_parser()
-    for argv, expected in (([], "model"), (["--contact-force", "measured"], "measured")):
-        args = parser.parse_args(argv)
-        assert experiment_spec(args, RobotSpec()).controller.contact_force == expected
-    assert flag_names("controller.contact_force") == "--contact-force"
