@@ -205,15 +205,21 @@ def _learning(spec, definition, name, setup, device):
     return replace(setup, learning_law=law), design
 
 
-def _law_setup(spec: ExperimentSpec, setup: ControllerSetup) -> ControllerSetup:
-    """The law's setup: under ``contact_force`` 'measured' its contact is the load cell's."""
+def measured_contact(spec: ExperimentSpec, contact: PlaneContact | None):
+    """The load cell's contact for the law and the estimator, or None (the model's force).
+
+    Under ``contact_force`` 'measured' the law's u_add and the estimator's prediction use
+    the device's reading (one :class:`rbc.contact.MeasuredContact`, which the law's ``sense``
+    feeds each tick before the estimator steps), with the model's stiffness for the
+    estimator's linearisation.
+    """
     if spec.controller.contact_force == "model":
-        return setup
-    if setup.contact is None:
+        return None
+    if contact is None:
         raise ParameterError(
             "controller.contact_force 'measured': the robot has no contact for a load cell to read"
         )
-    return replace(setup, contact=MeasuredContact(setup.robot, setup.contact.frame))
+    return MeasuredContact(contact.robot, contact.frame, model=contact)
 
 
 def _check_sensing(spec: ExperimentSpec, name: str, law: ControlLaw) -> None:
@@ -245,15 +251,20 @@ def build(spec: ExperimentSpec) -> Experiment:
         check_duration(reference, duration, source)
     x0 = definition.initial_state(spec, reference, robot)
     contact = definition.contact(spec, robot)
+    measured = measured_contact(spec, contact)
     period = spec.timing.control_period or CONTROL_PERIOD
     device = device_model(spec.device, period)
     estimator = make_estimator(
-        spec.estimator.name, robot, device if device is not None else PRESETS["ideal"], contact
+        spec.estimator.name,
+        robot,
+        device if device is not None else PRESETS["ideal"],
+        contact if measured is None else measured,
     )
     tuning, margins = _gains(spec, definition, robot, reference(0.0)[0], device, estimator)
     setup = definition.setup(spec, robot, reference, duration, tuning, contact)
     setup, design = _learning(spec, definition, name, setup, device)
-    law = build_controller(name, _law_setup(spec, setup), definition.controllers)
+    law_setup = setup if measured is None else replace(setup, contact=measured)
+    law = build_controller(name, law_setup, definition.controllers)
     _check_sensing(spec, name, law)
     plant = definition.plant(spec, plant_robot)
     # a run leaving the URDF's position limits by more than half their range stops with

@@ -115,25 +115,42 @@ class PlaneContact:
 class MeasuredContact:
     """The contact as a load cell measured it: a held world force at one frame.
 
-    Quacks like :class:`PlaneContact` for a law's compensation (``force(q)``,
-    ``generalized_force(q)``): the held force f (world axes, on the robot) at the frame's
-    origin, τ_ext = J(q)ᵀ f with J the frame's linear Jacobian (LOCAL_WORLD_ALIGNED) at the
-    configuration the law acts on. The force is what the sensor said at the last
-    :meth:`hold` (zero-order hold between samples).
+    Quacks like :class:`PlaneContact` for a law's compensation and an estimator's prediction
+    (``force(q)``, ``generalized_force(q)``): the held force f (world axes, on the robot) at
+    the frame's origin, τ_ext = J(q)ᵀ f with J the frame's linear Jacobian
+    (LOCAL_WORLD_ALIGNED) at the configuration asked for. The force is what the sensor said at
+    the last :meth:`hold` (zero-order hold between samples).
+
+    With a ``model`` (the belt the controller models) the contact also carries what a
+    linearisation needs of it: the model's ``stiffness``, ``friction_coefficient``,
+    ``belt_direction`` and ``height``, and in :meth:`force` the model's penetration and
+    Jacobian at q (an estimator's linearised contact stiffness); before the first reading
+    :meth:`force` is the model's (an estimator's start, before the first tick).
 
     Args:
         robot: The controller's model.
         frame: Name of the frame the load cell reads the contact at (the contact frame).
+        model: The modelled contact at that frame, or None.
 
     Attributes:
         measured: The held force, shape (3,) [N], or None before the first sample.
         samples: Forces held since construction or :meth:`reset`.
     """
 
-    def __init__(self, robot: RobotModel, frame: str) -> None:
+    def __init__(self, robot: RobotModel, frame: str, model: PlaneContact | None = None) -> None:
         self.robot = robot
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
+        self.model = model
+        if model is not None:
+            if model.frame != frame:
+                raise ParameterError(
+                    f"the load cell reads frame {frame!r}, the contact model is at {model.frame!r}"
+                )
+            self.stiffness = model.stiffness
+            self.friction_coefficient = model.friction_coefficient
+            self.belt_direction = model.belt_direction
+            self.height = model.height
         self.reset()
 
     def reset(self) -> None:
@@ -163,22 +180,29 @@ class MeasuredContact:
         self.samples += 1
 
     def force(self, q: np.ndarray) -> ContactForce:
-        """The held force at configuration ``q`` as a :class:`ContactForce` (no penetration)."""
+        """The held force at configuration ``q`` as a :class:`ContactForce` (see the class)."""
         if self.measured is None:
+            if self.model is not None:
+                return self.model.force(q)
             self.hold(None)
         robot = self.robot
         q = robot.check_vector(q)
         model, data = robot.model, robot.data
+        f = self.measured
+        modelled = None if self.model is None else self.model.force(q)
         pin.framesForwardKinematics(model, data, q)
         position = np.array(data.oMf[self.frame_id].translation)
-        f = self.measured
+        depth = 0.0 if modelled is None else modelled.penetration
+        J = None if modelled is None else modelled.jacobian
         if not np.any(f):
-            return ContactForce(0.0, 0.0, 0.0, f.copy(), np.zeros(robot.n), position)
-        J = pin.computeFrameJacobian(
+            return ContactForce(depth, 0.0, 0.0, f.copy(), np.zeros(robot.n), position, J)
+        frame_jacobian = pin.computeFrameJacobian(
             model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )[:3]
+        J = frame_jacobian if modelled is None else J
         tangential = float(np.hypot(f[0], f[1]))
-        return ContactForce(0.0, float(f[2]), tangential, f.copy(), J.T @ f, position, J)
+        generalized = frame_jacobian.T @ f
+        return ContactForce(depth, float(f[2]), tangential, f.copy(), generalized, position, J)
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
         """J(q)ᵀ f of the held force, shape (n,) [N or N m]."""

@@ -11,6 +11,7 @@ from app.build import build
 from app.cli.experiment import flag_names
 from app.cli.spec import experiment_spec
 from app.spec import ControllerSpec, DeviceSpec, RobotSpec, TimingSpec
+from rbc.contact import MeasuredContact
 from rbc.exceptions import ParameterError
 from robots.prosthesis.device_table import Case, case_spec
 
@@ -21,7 +22,7 @@ def test_the_osl_load_cell_on_the_model_plant_tracks_like_the_model():
     The reading is the same force plus 2 N of noise and resolution, one tick late: the
     force changes by k_b ḋ T ≈ 37 kN/m × 0.1 m/s × 1 ms ≈ 4 N over the tick, ≈ 1 % of the
     stance force, and the first trial's error is the feedback's (the ILC has not learnt):
-    measured 0.1 %, 1.1 %, 0.7 % apart (hip, thigh, knee).
+    measured 0.1 %, 1.0 %, 0.7 % apart (hip, thigh, knee).
     """
     spec = case_spec(Case("ekf", "device", iterations=1))
     rmse = []
@@ -57,3 +58,20 @@ def test_the_cli_option_reaches_the_spec_and_defaults_to_the_model():
         args = parser.parse_args(argv)
         assert experiment_spec(args, RobotSpec()).controller.contact_force == expected
     assert flag_names("controller.contact_force") == "--contact-force"
+
+
+def test_the_law_and_the_estimator_share_the_load_cells_contact():
+    """Under 'measured' the law's u_add and the EKF's prediction read one MeasuredContact.
+
+    It carries the belt model for the EKF's linearised stiffness; under 'model' both keep
+    the belt model itself.
+    """
+    spec = case_spec(Case("ekf", "device", iterations=1))
+    experiment = build(replace(spec, controller=replace(spec.controller, contact_force="measured")))
+    contact = experiment.law.compensation.contact
+    assert isinstance(contact, MeasuredContact) and contact.model is not None
+    assert experiment.estimator.dynamics.contact is contact
+    assert contact.stiffness == experiment.contact.stiffness
+    default = build(spec)
+    assert default.estimator.dynamics.contact is default.contact
+    assert default.law.compensation.contact is default.contact

@@ -135,6 +135,30 @@ def test_a_measured_contact_needs_a_reading():
         contact.hold(np.zeros(2))
 
 
+def test_a_measured_contact_with_a_model_keeps_the_models_linearisation():
+    """A MeasuredContact with the belt model keeps what an estimator linearises.
+
+    The model's force before a reading; then the reading mapped by J(q)ᵀ, with the model's
+    penetration, Jacobian and stiffness.
+    """
+    robot = leg()
+    model = belt(robot)
+    q = X_INITIAL[:3].copy()
+    q[0] += model.force(q).position[2] + NOMINAL.S_z + 0.01  # the foot 1 cm in the belt
+    contact = MeasuredContact(robot, "foot", model=model)
+    before, expected = contact.force(q), model.force(q)
+    np.testing.assert_array_equal(before.generalized, expected.generalized)
+    contact.hold(FORCE)
+    after = contact.force(q)
+    np.testing.assert_allclose(after.generalized, expected.jacobian.T @ FORCE, rtol=1e-12)
+    np.testing.assert_array_equal(after.force_world, FORCE)
+    assert after.penetration == expected.penetration and after.normal == FORCE[2]
+    np.testing.assert_array_equal(after.jacobian, expected.jacobian)
+    assert contact.stiffness == model.stiffness and contact.height == model.height
+    with pytest.raises(ParameterError, match="frame"):
+        MeasuredContact(robot, "shank", model=model)
+
+
 def measured_law(robot, reference, duration):
     """Table 2's PD-SDRE + SMC compensating the load cell's force (MeasuredContact)."""
     setup = replace(leg_setup(robot, reference, duration), contact=MeasuredContact(robot, "foot"))
