@@ -48,8 +48,9 @@ GAINS = ("nominal", "device")
 #: ``ControllerSpec.gain_timing``: inside the command (offline default) or after it.
 GAIN_TIMINGS = ("tick", "deferred")
 
-#: ``ControllerSpec.contact_force``: T_e in u_add from the contact model (the belt spring)
-#: or from the device's foot load cell (``rbc.contact.MeasuredContact``).
+#: ``ControllerSpec.contact_force``: the contact force of the law's u_add (T_e) and the
+#: estimator's prediction, from the contact model (the belt spring) or from the device's foot
+#: load cell (``rbc.contact.MeasuredContact``).
 CONTACT_FORCES = ("model", "measured")
 
 #: ``ReferenceSpec.source`` that builds a reference from the robot (rbc.auto_reference).
@@ -169,8 +170,9 @@ class ControllerSpec:
             adaptive and integral laws, LQR); None: the robot's tuned ones (the leg's
             ``robots.prosthesis.gains.GAINS``; a URDF robot's from the tuning rule).
         contact_force: One of :data:`CONTACT_FORCES`: the contact force the law
-            compensates (T_e in u_add), the model's or the device's load cell's (a PD-SDRE
-            or SDRE law, a device with a load cell, a sampled controller).
+            compensates (T_e in u_add) and the estimator predicts with, the model's or the
+            device's load cell's (a PD-SDRE or SDRE law, a device with a load cell, a
+            sampled controller).
     """
 
     name: str | None = None

@@ -10,8 +10,9 @@ MuJoCo plant compiled from the same URDF with MuJoCo's own contact (``PlantSpec(
   trials of a learning law, ``--strides`` strides of the designed gait blended from x_initial.
 * The OSL-class device with the EKF and the device-aware gains (the device table's row,
   :func:`robots.prosthesis.device_table.case_spec`), ``--iterations`` trials of one stride;
-  twice: the law compensating the model's contact force (the spring) and the device's foot
-  load cell's reading (``contact_force="measured"``, :class:`rbc.contact.MeasuredContact`).
+  twice: the law and the EKF with the model's contact force (the spring), and with the
+  device's foot load cell's reading (``contact_force="measured"``,
+  :class:`rbc.contact.MeasuredContact`).
 * Error-driven learning while walking ``--walk-strides`` strides
   (:func:`robots.prosthesis.walking.walk_spec`, law ``error``): first and last stride.
 * All P +30 % under ILC + PD-SDRE + SMC: on Pinocchio equation (2) with the scaled P

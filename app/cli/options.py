@@ -164,9 +164,9 @@ def add_gain_options(
         "--contact-force",
         default="model",
         choices=CONTACT_FORCES,
-        help="the contact force the PD-SDRE / SDRE laws compensate: 'model' the belt "
-        "spring at the estimated state, 'measured' the device's foot load cell (--device "
-        "osl) (default: %(default)s)",
+        help="the contact force the PD-SDRE / SDRE laws compensate and the estimator "
+        "predicts with: 'model' the belt spring at the estimated state, 'measured' the "
+        "device's foot load cell (--device osl) (default: %(default)s)",
     )
 
 
