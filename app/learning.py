@@ -212,6 +212,11 @@ def build_learning(
     When no error-driven design converges (ρ ≥ 1 everywhere the search looked), the
     learning is rule (27) per stride, and the design says so (``fallback``,
     :meth:`LearningDesign.describe`).
+
+    A reference whose strides differ in length (:func:`controllers.error_ilc.stride_events`)
+    gets a pace-aware memory (:class:`controllers.error_ilc.PacedMemory`, its scale δ the
+    RMS pace deviation of the reference's strides, :func:`reference_pace_scale`), both
+    laws; a periodic one the phase-only memory.
     """
     if kind not in LEARNING_KINDS:
         raise ChoiceError("learning", kind, LEARNING_KINDS)
@@ -224,7 +229,13 @@ def build_learning(
         if by_contact
         else error_ilc.PhaseStrikes(period, events=events)
     )
-    common = {"period": period, "bins": bins, "detector": detector, "limit": robot.effort_limit}
+    common = {
+        "period": period,
+        "bins": bins,
+        "detector": detector,
+        "limit": robot.effort_limit,
+        "pace_scale": reference_pace_scale(reference, period),
+    }
     if kind == "paper":
         return error_ilc.StrideLearning(robot.n, error_ilc.PaperRule(robot, alpha), **common), None
     if design_law is None:
@@ -267,6 +278,14 @@ def build_learning(
     return law, result
 
 
+def reference_pace_scale(reference, period: float) -> float | None:
+    """Pace scale δ of a reference whose strides differ: RMS of (T / T_k)² − 1, else None."""
+    events = error_ilc.stride_events(reference)
+    if events is None or events.size < 2:
+        return None
+    return error_ilc.pace_scale(period, np.diff(events))
+
+
 def design_loops(robot, reference, design_law, contact, period, phases, dt, device):
     """The law's loop linearised on its own model at ``phases`` phases of the second stride.
 
@@ -297,7 +316,10 @@ def model_feedforward(
 
     Phase 0 is the heel strike as the learning detects it: the reference's own foot
     touching the modelled contact (found with the same detector on r(t) at the tick
-    ``dt``), or the reference's phase zero without a contact model.
+    ``dt``), or the reference's phase zero without a contact model. For a reference whose
+    strides differ, D_d at the nominal pace: its second stride's (length T_1) times
+    (T_1 / T)², exact for a stride that is the cycle at constant pace (ṙ ∝ T / T_1,
+    r̈ ∝ (T / T_1)²; D_d has no gravity).
     """
     start, span = period, period  # one stride in: past any blend into the gait
     events = error_ilc.stride_events(reference)
@@ -313,4 +335,7 @@ def model_feedforward(
                 offset = strike - start
                 break
     r, rd, rdd = reference.evaluate(start + offset + span * np.arange(bins) / bins)
-    return desired_dynamics(robot, r, rd, rdd)
+    nominal = desired_dynamics(robot, r, rd, rdd)
+    if events is not None and events.size >= 3:
+        nominal = nominal * (span / period) ** 2
+    return nominal

@@ -29,6 +29,13 @@ Strides of any length: every closed stride is resampled onto the same N phases o
 own span, so a stride 3 % longer than the last lands its errors at the same phases. T̂ is
 the reference's own stride length when the detector knows it (``stride_after``, the
 reference's phase events), else the last accepted stride's.
+
+Strides of different pace (``pace_scale``): the memory is
+:class:`~controllers.error_ilc.pace.PacedMemory`, a base A and a pace component B per
+phase bin; a stride of expected length T̂ plays A + d B + (1 + d) × prior with
+d = (T / T̂)² − 1, and the rule's update of that played feedforward is shared between A
+and B by the projected step of :mod:`controllers.error_ilc.pace` (the played stride sees
+the rule itself; ρ is the rule's). Without it d = 0 at every stride.
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ import numpy as np
 
 from controllers.error_ilc.memory import PhaseMemory, to_phase_grid
 from controllers.error_ilc.monitor import ConvergenceMonitor, MonitorEvent
+from controllers.error_ilc.pace import PacedMemory, pace_deviation
 from controllers.error_ilc.rules import StrideSignals
 from controllers.error_ilc.strikes import PhaseStrikes
 from rbc.exceptions import ParameterError, StateShapeError
@@ -66,6 +74,10 @@ class StrideRecord(NamedTuple):
             :class:`StrideLearning`), per joint [N or N m]; empty before it. Noise that
             accumulated would make it grow like √k × the step; converged learning keeps it
             at the step's size.
+        pace: The stride's pace deviation d = (T / T̂)² − 1 as played (T̂ its expected
+            length; 0 without a pace component).
+        pace_rms: RMS of the memory's pace component B after this stride, per joint
+            [N or N m] (empty without one).
     """
 
     index: int
@@ -77,6 +89,8 @@ class StrideRecord(NamedTuple):
     feedforward_rms: tuple[float, ...] = ()
     change_rms: tuple[float, ...] = ()
     drift_rms: tuple[float, ...] = ()
+    pace: float = 0.0
+    pace_rms: tuple[float, ...] = ()
 
 
 class StrideLearning:
@@ -100,9 +114,15 @@ class StrideLearning:
         duration_range: Stride durations learned from, as fractions of ``period``.
         anchor: Closed-stride index (0-based) whose memory the later strides' drift is
             measured from (:attr:`StrideRecord.drift_rms`).
+        pace_scale: Pace scale δ of a pace-aware memory
+            (:class:`~controllers.error_ilc.pace.PacedMemory`: the stride of expected
+            length T̂ is played as A + d B with d = (T / T̂)² − 1, and the prior as
+            (1 + d) × prior, the model's D_d scaling with the pace squared); None: the
+            memory is indexed by phase alone (d = 0 for every stride).
 
     Attributes:
-        memory: The learned feedforward on the phase grid.
+        memory: The learned feedforward on the phase grid (the base A of a paced memory).
+        paced: The whole memory (:class:`~controllers.error_ilc.pace.PacedMemory`).
         history: Every closed stride, in order (:class:`StrideRecord`).
         frozen: True once the monitor stopped learning.
     """
@@ -121,6 +141,7 @@ class StrideLearning:
         prior: np.ndarray | None = None,
         duration_range: tuple[float, float] = (0.7, 1.3),
         anchor: int = 10,
+        pace_scale: float | None = None,
     ) -> None:
         if not (math.isfinite(period) and period > 0.0):
             raise ParameterError(f"stride period must be a finite number > 0 s, got {period}")
@@ -140,7 +161,8 @@ class StrideLearning:
         self.n = int(n)
         self.rule = rule
         self.period = float(period)
-        self.memory = PhaseMemory(bins, self.n)
+        self.paced = PacedMemory(bins, self.n, pace_scale)
+        self.memory = self.paced.base
         self.bins = self.memory.bins
         self.detector = PhaseStrikes(period) if detector is None else detector
         self.limit = None if limit is None else np.asarray(limit, dtype=float)
@@ -166,12 +188,13 @@ class StrideLearning:
     # ------------------------------------------------------------------ protocol
     def reset(self) -> None:
         """Forget what was learned: the initial memory, no history, learning on."""
-        self.memory.values = self.initial.copy()
+        self.paced.restore(self._initial_state())
         self.history: list[StrideRecord] = []
         self.frozen = False
-        self._best = self.initial.copy()
+        self._best = self._initial_state()
         self._learned = 0
         self._expected = self.period
+        self._pace = 0.0
         self._anchor_memory: np.ndarray | None = None
         if self.monitor is not None:
             self.monitor.reset()
@@ -182,8 +205,10 @@ class StrideLearning:
     ) -> np.ndarray:
         """The learned feedforward now, shape (n,) [N or N m]; pure."""
         del q, v, ref
-        phase = self.phase(t)
-        return self.memory.at(phase) + self.prior.at(phase)
+        phase, d = self.phase(t), self._pace
+        if d == 0.0:
+            return self.memory.at(phase) + self.prior.at(phase)
+        return self.paced.at(phase, d) + (1.0 + d) * self.prior.at(phase)
 
     def observe(
         self, t: float, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, out=None
@@ -191,6 +216,7 @@ class StrideLearning:
         """One accepted tick: detect a heel strike, store the errors, learn at a strike."""
         del out
         t = float(t)
+        played = self._pace  # the pace this tick's feedforward was read at
         strike = self.detector.step(t, q)
         if self._start is None:
             if strike is None and not getattr(self.detector, "starts_at_strike", True):
@@ -205,6 +231,8 @@ class StrideLearning:
         extra = self.rule.extra(t, q, v, ref)
         if extra is not None:
             self._extra.append(extra)
+        if self.paced.paced:
+            self._paces.append(played)
 
     def end_trial(self) -> None:
         """Close the stride in progress at the trial's end; the clock restarts next trial."""
@@ -235,6 +263,7 @@ class StrideLearning:
         self._times: list[float] = []
         self._errors: list[np.ndarray] = []
         self._extra: list[np.ndarray] = []
+        self._paces: list[float] = []
         self.detector.reset()
 
     def _set_expected(self, start: float) -> None:
@@ -242,6 +271,11 @@ class StrideLearning:
         known = getattr(self.detector, "stride_after", None)
         if known is not None:
             self._expected = float(known(start))
+        if self.paced.paced:
+            self._pace = pace_deviation(self.period, self._expected)
+
+    def _initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.initial.copy(), np.zeros_like(self.initial)
 
     def _bounded(self, H: np.ndarray) -> np.ndarray:
         """H such that H + prior lies within the effort limits, shape (N, n)."""
@@ -250,6 +284,19 @@ class StrideLearning:
         prior = self.prior.values
         return np.clip(H + prior, -self.limit, self.limit) - prior
 
+    def _learn(self, stride: StrideSignals, d) -> None:
+        """The rule on the played memory, shared by the paced memory, then bounded.
+
+        ``d``: the pace deviation each bin was played at (0, or shape (N,)).
+
+        The pace component is bounded to ±limit / δ (±limit at d = ±δ).
+        """
+        self.paced.learn(d, self.rule.update(self.paced.played(d), stride))
+        self.memory.values = self._bounded(self.memory.values)
+        if self.limit is not None and self.paced.paced:
+            bound = self.limit / self.paced.scale
+            self.paced.pace.values = np.clip(self.paced.pace.values, -bound, bound)
+
     def _close(self, end: float) -> None:
         """The stride [start, end) is over: learn from it if its duration is plausible."""
         start = self._start
@@ -257,15 +304,19 @@ class StrideLearning:
         keep = times < end
         errors = np.array(self._errors).reshape(-1, 2 * self.n)[keep]
         extra = np.array(self._extra)[keep] if self._extra else None
+        paces = np.array(self._paces)[keep] if self._paces else None
         times = times[keep]
-        self._times, self._errors, self._extra = [], [], []
+        self._times, self._errors, self._extra, self._paces = [], [], [], []
         duration = end - start
         index = len(self.history)
         rmse = tuple(np.sqrt(np.mean(errors[:, : self.n] ** 2, axis=0))) if len(times) else ()
         low, high = self.duration_range
-        before = self.memory.values
+        before, played = self.memory.values, self._pace
 
         def record(norm: float, action: str) -> None:
+            pace_rms = ()
+            if self.paced.paced:
+                pace_rms = tuple(np.sqrt(np.mean(self.paced.pace.values**2, axis=0)))
             after = self.memory.values
             if index == self.anchor:
                 self._anchor_memory = after.copy()
@@ -275,7 +326,8 @@ class StrideLearning:
             self.history.append(
                 StrideRecord(index, start, duration, rmse, norm, action,
                              tuple(np.sqrt(np.mean(after**2, axis=0))),
-                             tuple(np.sqrt(np.mean((after - before) ** 2, axis=0))), drift)
+                             tuple(np.sqrt(np.mean((after - before) ** 2, axis=0))), drift,
+                             played, pace_rms)
             )  # fmt: skip
 
         if times.size < 4 or not low <= duration / self.period <= high:
@@ -296,10 +348,13 @@ class StrideLearning:
         if event is not None:
             self.frozen = True
             action = event.action
-            self.memory.values = (self._best if action == "freeze" else self.initial).copy()
+            self.paced.restore(self._best if action == "freeze" else self._initial_state())
         else:
             if self.monitor is None or self.monitor.best_stride == self._learned:
-                self._best = self.memory.values.copy()  # the memory that gave this stride
-            self.memory.values = self._bounded(self.rule.update(self.memory.values, stride))
+                self._best = self.paced.state()  # the memory that gave this stride
+            bins_played = 0.0
+            if paces is not None:
+                bins_played = to_phase_grid(times, paces[:, None], start, end, self.bins)[:, 0]
+            self._learn(stride, bins_played)
         self._learned += 1
         record(norm, action)
