@@ -181,6 +181,7 @@ def learning_report(law: error_ilc.StrideLearning, design: LearningDesign | None
     """The learning law's rule, design, heel strikes and monitor events, JSON-ready."""
     report = {
         "rule": law.rule.name,
+        "pace_scale": law.paced.scale,
         "learned_strides": law.learned_strides,
         "frozen": law.frozen,
         "events": [e.describe() for e in law.events],
@@ -193,6 +194,8 @@ def learning_report(law: error_ilc.StrideLearning, design: LearningDesign | None
                 "feedforward_rms": list(h.feedforward_rms),
                 "change_rms": list(h.change_rms),
                 "drift_rms": list(h.drift_rms),
+                "pace": h.pace,
+                "pace_rms": list(h.pace_rms),
             }
             for h in law.history
         ],

@@ -25,6 +25,16 @@ weighted norm; lower cutoffs and gains, a longer lead) and says when nothing con
 for the caller to fall back to a safe law. The linearisation uses only what the
 controller knows (its own model as the plant), so the margin 1 − ρ is what covers the
 real plant's difference.
+
+**Strides of different pace.** With the pace-aware memory
+(:class:`~controllers.error_ilc.pace.PacedMemory`: stride k played as A + d_k B) the rule
+above acts on the played feedforward H_k = A + d_k B and its step is shared between A and
+B by a projection, so A + d_k B after the update is exactly the rule's H_{k+1}. For a
+stride the condition is unchanged: the played stride's learning error contracts by E(ω),
+ρ as above. Over strides of different pace the error of (A, B) from a correction
+A* + d B* is non-increasing in the norm ‖A‖² + δ² ‖B‖² at every stride (the step is
+orthogonal there to what it does not play) and falls by ρ along each played (1, d_k), so
+it converges when the strides' paces differ; the ρ reported is the rule's.
 """
 
 from __future__ import annotations
