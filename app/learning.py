@@ -229,13 +229,9 @@ def build_learning(
         if by_contact
         else error_ilc.PhaseStrikes(period, events=events)
     )
-    common = {
-        "period": period,
-        "bins": bins,
-        "detector": detector,
-        "limit": robot.effort_limit,
-        "pace_scale": reference_pace_scale(reference, period),
-    }
+    pace = reference_pace_scale(reference, period)
+    common = {"period": period, "bins": bins, "detector": detector, "limit": robot.effort_limit,
+              "pace_scale": pace}  # fmt: skip
     if kind == "paper":
         return error_ilc.StrideLearning(robot.n, error_ilc.PaperRule(robot, alpha), **common), None
     if design_law is None:
