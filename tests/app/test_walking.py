@@ -10,6 +10,7 @@ import pytest
 from app.walking import stride_metrics, stride_windows, window
 from rbc.metrics import compute_metrics
 from rbc.simulation import SimulationResult
+from rbc.trajectory import ReferenceSample
 from robots.double_pendulum.urdf_gen import SHIPPED as PENDULUM
 from robots.prosthesis import run as run_cli
 from robots.prosthesis import walking as leg_walking
@@ -233,3 +234,28 @@ def test_model_prior_of_strides_that_differ_is_the_nominal_pace_exactly():
     assert reference_pace_scale(gait, T) is None
     d = [(1 / 1.04) ** 2 - 1, (1 / 0.97) ** 2 - 1, 0.0]
     assert reference_pace_scale(timed, T) == pytest.approx(np.sqrt(np.mean(np.square(d))))
+
+
+def test_strides_that_differ_get_the_pace_aware_memory_and_constant_ones_do_not():
+    """build_learning: a stride-timed gait's law plays each stride at its own pace.
+
+    Its pace scale δ is that of its strides; the periodic gait's law has no pace component.
+    """
+    from app.learning import build_learning, reference_pace_scale
+    from rbc.trajectory import StrideTimedTrajectory
+    from robots.prosthesis.reference import STRIDE_PERIOD, default_reference
+    from tests.utils import leg
+
+    robot, gait = leg(), default_reference(1)
+    T = STRIDE_PERIOD
+    timed = StrideTimedTrajectory(gait, [T, 0.97 * T, 1.03 * T, T])
+    constant, _ = build_learning("paper", robot, gait)
+    varying, _ = build_learning("paper", robot, timed)
+    assert not constant.paced.paced
+    assert varying.paced.scale == pytest.approx(reference_pace_scale(timed, T))
+    zero = ReferenceSample(np.zeros(3), np.zeros(3), np.zeros(3))
+    q = np.zeros(3)
+    for t in np.arange(0.0, 1.5 * T, 1e-3):  # into the second stride (0.97 T)
+        varying.observe(t, q, q, zero)
+    assert varying.history[0].pace == 0.0
+    assert varying.phase(1.5 * T) == pytest.approx(0.5 * T / (0.97 * T), abs=2e-3)
