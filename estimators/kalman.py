@@ -110,6 +110,8 @@ class ModelFilter(abc.ABC):
         self.filter_tick = 0  # the tick the state z refers to
         self.ahead_ticks = 0  # 1: z is already the prior of filter_tick (prepare)
         self.pending: list[np.ndarray] = []  # commands of the ticks after filter_tick
+        self.corrected = 0  # the tick of the last sample folded in (tick 0's may be 0)
+        self.waiting: list[tuple[int, Measurement]] = []  # samples stamped after the present
         self.z = np.concatenate([q0, v0, np.zeros(n)]).astype(float)
         self.z_parts = (self.z[:n], self.z[n : 2 * n], self.z[2 * n :])  # views: q, q̇, d
         self.P = np.diag(
@@ -118,12 +120,18 @@ class ModelFilter(abc.ABC):
         self.actuator.reset()
         self.flagged_total = 0
         self.rejections = np.zeros(n, dtype=int)  # consecutive gated ticks per joint
+        self.accepted_at = np.zeros(n, dtype=int)  # the tick of each joint's last accepted q
         self.last_reading = np.full(n, np.nan)
         self.ahead: tuple[np.ndarray, Lookahead] | None = None  # see lookahead()
         self.reset_gain()
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
         """Fold in one tick's measurement and return the estimate at the present tick.
+
+        A sample is folded in once, at its own tick: again the same sample (no new one)
+        changes nothing; one stamped after the present tick (the loop read it late, after
+        the device had ticked on) waits until the filter's present reaches its stamp —
+        folded in earlier it would be compared with the state of an earlier tick.
 
         Args:
             measurement: The device's sample (stamped with its own time).
@@ -132,19 +140,38 @@ class ModelFilter(abc.ABC):
         """
         if self.tick > 0:
             self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
-        m_tick = round((measurement.t - self.t0) / self.T)
+        present = self.filter_tick + len(self.pending)
         flagged = 0
-        last = self.filter_tick - self.ahead_ticks  # the tick of the last correction
-        if m_tick >= last and (m_tick > last or self.tick == 0):
-            while self.filter_tick < m_tick and self.pending:
-                self.predict(self.pending.pop(0))
-                self.filter_tick += 1
-            self.ahead_ticks = 0
-            flagged = self.correct(measurement)
+        waiting = self.waiting
+        while waiting and waiting[0][0] <= present:
+            flagged += self.fold_in(*waiting.pop(0))
+        m_tick = round((measurement.t - self.t0) / self.T)
+        if m_tick > self.corrected or (self.tick == 0 and m_tick == self.corrected):
+            if m_tick <= present:
+                flagged += self.fold_in(m_tick, measurement)
+            elif not waiting or m_tick > waiting[-1][0]:
+                waiting.append((m_tick, measurement))
         q, v = self.carried()
         self.tick += 1
         self.flagged_total += flagged
         return Estimate(q, v, flagged)
+
+    def fold_in(self, m_tick: int, measurement: Measurement) -> int:
+        """Predict to the sample's tick ``m_tick`` and correct; returns how many were flagged.
+
+        When samples are missing between the last one folded in and this one, the filter is
+        told after the first tick's prediction (:meth:`open_gap`): its covariance must grow
+        over the ticks without a sample.
+        """
+        gap_from = self.corrected + 1 if m_tick > self.corrected + 1 else None
+        while self.filter_tick < m_tick and self.pending:
+            if self.filter_tick == gap_from:
+                self.open_gap()
+            self.predict(self.pending.pop(0))
+            self.filter_tick += 1
+        self.ahead_ticks = 0
+        self.corrected = m_tick
+        return self.correct(measurement)
 
     def prepare(self) -> None:
         """Run the next step's first prediction now (module docstring); idempotent.
@@ -241,8 +268,12 @@ class ModelFilter(abc.ABC):
 
         Re-acquisition: a joint whose reading keeps changing but whose innovation has been
         beyond the gate for :data:`REACQUIRE` ticks in a row is taken to have an estimate
-        that drifted, not a bad encoder; its prior variance is raised by ν² and the
-        reading accepted. A frozen reading (a stuck encoder) never counts towards it.
+        that drifted, not a bad encoder. Its covariance is grown over the gap τ since its
+        last accepted sample — the position's variance by ν², the velocity's by (ν / τ)²
+        (the drift as a velocity error held over the gap) — and the reading accepted: the
+        next samples are gated on that grown covariance, so the velocity is re-estimated
+        from them instead of the joint being rejected again. A frozen reading (a stuck
+        encoder) never counts towards it.
         """
         self.ahead = None  # z changes
         index, y, r, dropped = self.rows(measurement)
@@ -255,6 +286,7 @@ class ModelFilter(abc.ABC):
             P, self.z, index, y, r, self.gate2, self.K, self.work_nn
         ):  # every position, nothing else, all within the gate: no bookkeeping
             self.rejections[:] = 0
+            self.accepted_at[:] = self.corrected
             self.last_reading[:] = y
             self.posterior(self.K, index, complete=dropped == 0)
             return dropped
@@ -268,11 +300,14 @@ class ModelFilter(abc.ABC):
                 self.rejections[j] += 1
             if self.rejections[j] >= REACQUIRE:
                 P = P.copy()
+                gap = max(self.corrected - self.accepted_at[j], 1) * self.T
                 P[j, j] += nu[row] ** 2
+                P[n + j, n + j] += (nu[row] / gap) ** 2
                 self.replace_prior(P)
                 ok[row] = True
                 self.rejections[j] = 0
         self.rejections[index[ok & pos]] = 0
+        self.accepted_at[index[ok & pos]] = self.corrected
         self.last_reading[index[pos]] = y[pos]
         index, r = index[ok], r[ok]
         K = None
@@ -285,6 +320,9 @@ class ModelFilter(abc.ABC):
     # ------------------------------------------------------------------- hooks
     def reset_gain(self) -> None:  # noqa: B027 (optional hook)
         """Forget any gain cache (called by :meth:`reset`)."""
+
+    def open_gap(self) -> None:  # noqa: B027 (optional hook)
+        """The next predictions cross ticks without a sample (the EKF's P grows anyway)."""
 
     @abc.abstractmethod
     def predict(self, u: np.ndarray) -> None:

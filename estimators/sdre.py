@@ -148,6 +148,16 @@ class SdreFilter(ModelFilter):
         step = ahead[1]
         self.ready = (step.q.copy(), step.v.copy(), self.solve_at(step.q, step.v))
 
+    def open_gap(self) -> None:
+        """No sample for a tick or more: propagate P over the gap from the algebraic prior.
+
+        The algebraic P assumes a sample every tick; over ticks without one the error
+        grows, and the sample after the gap is gated and weighed on the grown P
+        (:meth:`predict`), until a complete sample is accepted again.
+        """
+        if self.P_open is None:
+            self.P_open = self.prior().copy()
+
     def replace_prior(self, P: np.ndarray) -> None:
         """Carry P on by propagation until a complete sample is accepted."""
         self.P_open = P
