@@ -52,6 +52,7 @@ class LateReads(VirtualDevice):
         self.late_reads = sorted(late_reads)
 
     def read(self, wait_until_ns=None):
+        """As :meth:`VirtualDevice.read`, first waiting when a late read is due."""
         if self.started and self.late_reads:
             at, length = self.late_reads[0]
             if self.clock.now_ns() >= self.start_ns + round(at * 1e9):
@@ -60,8 +61,12 @@ class LateReads(VirtualDevice):
         return super().read(wait_until_ns)
 
 
-def _run(tmp_path, estimator, late_reads=(), device=OSL, duration=DURATION):
-    """The leg through the loop on the virtual clock; (loop result, flight log frame)."""
+def _run(tmp_path, estimator, late_reads=(), device=OSL, duration=DURATION, plant=None):
+    """The leg through the loop on the virtual clock; (loop result, flight log frame).
+
+    ``plant``: the simulated device's plant of the leg's model and belt, or None for the
+    controller's own model (:class:`rbc.simulation.RigidBodyPlant`).
+    """
     robot = leg_model()
     reference = blended_reference(strides=1)
     tuning = device_tuning(robot, reference(0.0)[0], OSL)
@@ -69,9 +74,8 @@ def _run(tmp_path, estimator, late_reads=(), device=OSL, duration=DURATION):
         leg_setup(robot, reference, duration, tuning=tuning), ilc_dt=PERIOD, defer_gain=True
     )
     plant_robot = leg_model()
-    spec = SimulatedDeviceSpec(
-        RigidBodyPlant(plant_robot, belt(plant_robot)), plant_robot, device, X_INITIAL
-    )
+    plant = (plant or RigidBodyPlant)(plant_robot, belt(plant_robot))
+    spec = SimulatedDeviceSpec(plant, plant_robot, device, X_INITIAL)
     clock = VirtualClock()
     dev = LateReads(SimulatedBackend(spec), PERIOD, clock, late_reads=late_reads)
     path = tmp_path / f"{estimator}.parquet"
@@ -122,6 +126,33 @@ def test_samples_read_late_do_not_trip_the_filter(tmp_path, estimator):
         _estimate_errors(calm, 50),
     )
     assert np.all(late_max <= 1.3 * calm_max) and np.all(late_rms <= 1.1 * calm_rms)
+
+
+@pytest.mark.parametrize("estimator", ["ekf", "sdre"])
+def test_the_filters_follow_mujocos_own_contact(tmp_path, estimator):
+    """The device's plant MuJoCo with its own contact (not the filters' belt spring), 0.3 s.
+
+    At the first contact the hip slide moves slower than the model predicts: its
+    innovation grows ≈ 0.13 mm a tick past the gate. Re-acquired with the position's
+    variance alone, its velocity stayed wrong and it was rejected again at once — 49 of
+    50 ticks flagged, ``estimator_divergence`` at tick 70 (0.070 s), every tick on time.
+    Now the covariance grows over the gap, the velocity is re-estimated and the run ends
+    by its duration, the gate's flags confined to the contact's first 50 ms.
+    """
+    pytest.importorskip("mujoco")
+    from app.definition import mujoco_plant
+    from app.spec import PlantSpec
+    from robots.prosthesis.playback import BELT_SPEED
+
+    spec = PlantSpec(engine="mujoco", contact="mujoco")
+    result, frame = _run(
+        tmp_path,
+        estimator,
+        plant=lambda robot, contact: mujoco_plant(spec, robot, contact, BELT_SPEED),
+    )
+    assert [t.rule for t in result.trips] == ["end"]
+    flagged = frame.loc[frame["flagged"] > 0, "tick"]
+    assert 1 <= len(flagged) <= 40 and flagged.max() <= 60
 
 
 def test_a_stuck_encoder_still_trips_the_divergence_rule(tmp_path):
