@@ -167,6 +167,23 @@ COMMANDS = {
 }
 
 
+#: (command, device row) → (the trip its cells are expected to show, why: a property of the
+#: setting, not a fault of the command). Such a cell says "expected" and the table is
+#: followed by the reason.
+EXPECTED_TRIPS = {
+    ("realtime", "ideal"): (
+        "velocity_limit",
+        "Table 2's gains have no margin for the real-time loop's one tick of delay (the "
+        "command computed from the sample of tick k − 1 acts at tick k; a late tick holds "
+        "it one more): on the virtual clock, every tick on time, the designed gait trips "
+        "velocity_limit at 0.185 s; offline, `python -m robots.prosthesis.run --device ideal "
+        "--gains nominal --iterations 1 --duration 1.2 --delay 1` tracks the knee to 0.044 rad "
+        "RMSE against 9.2e-05 rad with `--delay 0`, and `--delay 3` diverges. The OSL rows' "
+        "device-aware gains are designed for their delay.",
+    ),
+}
+
+
 def device_options(command: str, device: str) -> list[str]:
     """The device row's options for ``command`` (the device table filters its rows by them)."""
     return list(DEVICES[device])
@@ -232,11 +249,19 @@ def run_batch(command: str, reference: str, timeout: float) -> dict[str, dict]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def _cell(result: dict) -> str:
+def _expected(command: str, device: str, result: dict) -> bool:
+    """Whether the cell shows the trip :data:`EXPECTED_TRIPS` expects of its row."""
+    rule = EXPECTED_TRIPS.get((command, device), (None,))[0]
+    return rule is not None and f"trip {rule}" in result["text"]
+
+
+def _cell(result: dict, expected: bool = False) -> str:
     text = result["text"].replace("|", "/").removeprefix("error: ")
     outcome = result["outcome"]
     if outcome == "refused" and "diverged" in text:  # the run started, and stopped
         outcome = "stopped"
+    if expected:
+        text += " (expected: see below)"
     return f"**{outcome}**: {text}" if text else f"**{outcome}**"
 
 
@@ -253,10 +278,15 @@ def markdown(results: dict, commands, references, devices) -> str:
             "| " + " | ".join(head) + " |",
             "| --- |" + " --- |" * len(references),
         ]
+        notes = []
         for device in devices:
-            cells = [_cell(results[command, reference, device]) for reference in references]
+            row = [results[command, reference, device] for reference in references]
+            expected = [_expected(command, device, r) for r in row]
+            cells = [_cell(r, e) for r, e in zip(row, expected, strict=True)]
             lines.append(f"| {device} | " + " | ".join(cells) + " |")
-        parts.append("\n".join(lines))
+            if any(expected):
+                notes.append(f"Expected ({device}): {EXPECTED_TRIPS[command, device][1]}")
+        parts.append("\n".join(lines + (["", *notes] if notes else [])))
     return "\n\n".join(parts)
 
 
