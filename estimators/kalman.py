@@ -6,11 +6,14 @@ previous time to t_m with the commands that were in force (:meth:`ModelFilter.pr
 then corrected by the measurement (:meth:`ModelFilter.correct`). The estimate handed to
 the controller is that state carried on to the present, t_k = t₀ + k T, with the commands
 of the last d ticks and the actuator's known lag, so the controller acts on the current
-state, not the delayed one.
+state, not the delayed one. Each sample is folded in once, at its own tick: a sample stamped
+after the present (a real-time loop that read it late) waits until the present reaches it.
 
 The correction uses the joints whose sample is valid; a component whose innovation
 exceeds ``gate`` standard deviations of S = H P Hᵀ + R is rejected. Both count as
-flagged (dropped samples repaired by prediction, spikes and a stuck encoder rejected).
+flagged (dropped samples repaired by prediction, spikes and a stuck encoder rejected). A
+live encoder rejected :data:`~estimators.model.REACQUIRE` ticks in a row is re-acquired
+with its covariance grown over the gap (:meth:`ModelFilter.correct`).
 Subclasses say how P and the gain are obtained (:class:`estimators.ekf.RigidBodyEkf`:
 propagated covariance on the Jacobian; :class:`estimators.sdre.SdreFilter`:
 state-dependent algebraic Riccati equation).
