@@ -50,6 +50,12 @@ from rbc.device import DeviceModel
 from rbc.model import RobotModel
 
 
+def _own_copy(m: Measurement) -> Measurement:
+    """``m`` with its own arrays (kept past the tick, whatever the caller does with its own)."""
+    v = None if m.v is None else np.array(m.v, dtype=float)
+    return Measurement(m.t, np.array(m.q, dtype=float), v, np.array(m.valid, dtype=bool))
+
+
 class ModelFilter(abc.ABC):
     """A filter on z = (q, q̇, d) with the model of :class:`estimators.model.PredictionModel`.
 
@@ -153,7 +159,7 @@ class ModelFilter(abc.ABC):
             if m_tick <= present:
                 flagged += self.fold_in(m_tick, measurement)
             elif not waiting or m_tick > waiting[-1][0]:
-                waiting.append((m_tick, measurement))
+                waiting.append((m_tick, _own_copy(measurement)))
         q, v = self.carried()
         self.tick += 1
         self.flagged_total += flagged
