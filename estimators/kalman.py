@@ -153,7 +153,9 @@ class ModelFilter(abc.ABC):
         flagged = 0
         waiting = self.waiting
         while waiting and waiting[0][0] <= present:
-            flagged += self.fold_in(*waiting.pop(0))
+            m_tick, sample = waiting.pop(0)
+            if m_tick > self.corrected:  # (not overtaken by a sample stamped before it)
+                flagged += self.fold_in(m_tick, sample)
         m_tick = round((measurement.t - self.t0) / self.T)
         if m_tick > self.corrected or (self.tick == 0 and m_tick == self.corrected):
             if m_tick <= present:
