@@ -26,7 +26,9 @@ damp. The rules (:class:`Rule`), checked in this order each tick:
 * ``velocity_limit`` — an estimated velocity above the URDF's velocity limit;
 * ``estimator_divergence`` — the estimate farther from the fresh measurement than
   ``residual`` × the joint's range, or the estimator rejecting samples on
-  ``divergence_ticks`` ticks in a row;
+  ``divergence_ticks`` ticks in a row (a measurement stamped after the tick — read late,
+  the device having ticked on — is not compared with the tick's estimate: it is of a
+  later time, and the estimator folds it in at its own tick);
 * ``torque_limit`` — a joint's command at its effort limit for ``saturation_time`` in a row
   (the command is always clipped to the limit; lasting saturation means lost authority);
 * ``loop_overrun`` — the loop fell more than ``watchdog`` behind its schedule (the loop
@@ -459,7 +461,7 @@ class SafetySupervisor:
                 estimate,
             )
             return
-        if reading.fresh and flags & 4:
+        if reading.fresh and flags & 4 and reading.t <= t + 0.5 * self.period:
             off = np.abs(q_hat - q) > self.residual
             self._trip_joint(
                 tick,

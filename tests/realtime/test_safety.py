@@ -128,6 +128,21 @@ def test_velocity_divergence_and_saturation():
     assert s.first_trip.rule == "torque_limit"
 
 
+def test_a_measurement_from_after_the_tick_is_not_compared_with_its_estimate():
+    """The residual rule compares the estimate with a sample no later than its tick.
+
+    A sample read late (device tick 122 in hand at loop tick 113, the knee moving at
+    13 rad/s) is 0.17 rad from the tick's estimate because it is of a later time; the
+    estimator folds it in at its own tick. The same gap on a sample of tick 112 trips.
+    """
+    far = Q + np.array([0.0, 0.0, 0.17])
+    s = supervisor()
+    s.check_estimate(113, 0.113, Estimate(Q, np.zeros(3)), reading(122, far))
+    assert s.running
+    s.check_estimate(114, 0.114, Estimate(Q, np.zeros(3)), reading(113, far))
+    assert s.first_trip.rule == "estimator_divergence" and "knee" in s.first_trip.detail
+
+
 def test_device_lost_disables_at_once():
     """A lost device skips the damping: there is no one to damp."""
     s = supervisor()
