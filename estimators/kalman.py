@@ -278,9 +278,11 @@ class ModelFilter(abc.ABC):
         """Update z with the accepted components; returns how many were flagged.
 
         Re-acquisition: a joint whose reading keeps changing but whose innovation has been
-        beyond the gate for :data:`REACQUIRE` ticks in a row is taken to have an estimate
-        that drifted, not a bad encoder. Its covariance is grown over the gap τ since its
-        last accepted sample — the position's variance by ν², the velocity's by (ν / τ)²
+        beyond the gate for :data:`REACQUIRE` samples in a row — or on two or more in a row
+        spanning :data:`REACQUIRE` ticks, when samples come late or are dropped — is taken
+        to have an estimate that drifted, not a bad encoder (a spike is one sample). Its
+        covariance is grown over the gap τ since its last accepted sample — the position's
+        variance by ν², the velocity's by (ν / τ)²
         (the drift as a velocity error held over the gap) — and the reading accepted: the
         next samples are gated on that grown covariance, so the velocity is re-estimated
         from them instead of the joint being rejected again. A frozen reading (a stuck
@@ -309,9 +311,12 @@ class ModelFilter(abc.ABC):
             j = index[row]
             if y[row] != self.last_reading[j]:  # the encoder is alive
                 self.rejections[j] += 1
-            if self.rejections[j] >= REACQUIRE:
+            gap_ticks = self.corrected - self.accepted_at[j]
+            if self.rejections[j] >= REACQUIRE or (
+                self.rejections[j] >= 2 and gap_ticks >= REACQUIRE
+            ):
                 P = P.copy()
-                gap = max(self.corrected - self.accepted_at[j], 1) * self.T
+                gap = max(gap_ticks, 1) * self.T
                 P[j, j] += nu[row] ** 2
                 P[n + j, n + j] += (nu[row] / gap) ** 2
                 self.replace_prior(P)

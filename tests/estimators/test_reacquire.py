@@ -121,6 +121,30 @@ def test_an_unmodelled_push_is_reacquired_not_locked_out(leg, kind, push):
     assert err[PUSH_AT + 50 :].max() <= 1.5 * calm
 
 
+@pytest.mark.parametrize("kind", [RigidBodyEkf, SdreFilter])
+def test_a_push_is_reacquired_in_time_when_samples_are_sparse(leg, kind):
+    """The knee pushed by 3 rad/s while a new sample comes only every 5th tick.
+
+    (A loaded real-time loop reads most ticks late.) Two rejected samples spanning
+    :data:`REACQUIRE` ticks re-acquire the joint, not ten samples (50 ticks): the last
+    flagged sample is within 20 ticks of the push, and 50 ticks after it the velocity
+    error is back within 1.5× the filter's before the push.
+    """
+    ticks = _ticks(leg, (0.0, 0.0, 3.0))
+    f = kind(leg, OSL)
+    f.reset(0.0, ticks[0][0].q, np.array([0.09, 0.0, 1.6]))
+    flagged, err, last = [], [], ticks[0][0]
+    for k, (m, u, v) in enumerate(ticks):
+        last = m if k % 5 == 0 else last  # the other ticks: no new sample
+        e = f.step(last, u)
+        flagged.append(e.flagged)
+        err.append(np.abs(e.v - v).max())
+    flagged, err = np.array(flagged), np.array(err)
+    hits = np.nonzero(flagged)[0]
+    assert hits.size >= 1 and hits.min() > PUSH_AT and hits.max() <= PUSH_AT + 20
+    assert err[PUSH_AT + 50 :].max() <= 1.5 * err[100:PUSH_AT].max()
+
+
 def test_a_filter_told_the_wrong_commands_still_follows_its_samples(leg):
     """The EKF told 3× the commands the plant got, from tick 200: a model far off.
 
