@@ -6,11 +6,14 @@ previous time to t_m with the commands that were in force (:meth:`ModelFilter.pr
 then corrected by the measurement (:meth:`ModelFilter.correct`). The estimate handed to
 the controller is that state carried on to the present, t_k = t₀ + k T, with the commands
 of the last d ticks and the actuator's known lag, so the controller acts on the current
-state, not the delayed one.
+state, not the delayed one. Each sample is folded in once, at its own tick: a sample stamped
+after the present (a real-time loop that read it late) waits until the present reaches it.
 
 The correction uses the joints whose sample is valid; a component whose innovation
 exceeds ``gate`` standard deviations of S = H P Hᵀ + R is rejected. Both count as
-flagged (dropped samples repaired by prediction, spikes and a stuck encoder rejected).
+flagged (dropped samples repaired by prediction, spikes and a stuck encoder rejected). A
+live encoder rejected :data:`~estimators.model.REACQUIRE` ticks in a row is re-acquired
+with its covariance grown over the gap (:meth:`ModelFilter.correct`).
 Subclasses say how P and the gain are obtained (:class:`estimators.ekf.RigidBodyEkf`:
 propagated covariance on the Jacobian; :class:`estimators.sdre.SdreFilter`:
 state-dependent algebraic Riccati equation).
@@ -45,6 +48,12 @@ from rbc.contact import PlaneContact
 from rbc.control import Estimate, Measurement, saturate
 from rbc.device import DeviceModel
 from rbc.model import RobotModel
+
+
+def _own_copy(m: Measurement) -> Measurement:
+    """``m`` with its own arrays (kept past the tick, whatever the caller does with its own)."""
+    v = None if m.v is None else np.array(m.v, dtype=float)
+    return Measurement(m.t, np.array(m.q, dtype=float), v, np.array(m.valid, dtype=bool))
 
 
 class ModelFilter(abc.ABC):
@@ -110,6 +119,8 @@ class ModelFilter(abc.ABC):
         self.filter_tick = 0  # the tick the state z refers to
         self.ahead_ticks = 0  # 1: z is already the prior of filter_tick (prepare)
         self.pending: list[np.ndarray] = []  # commands of the ticks after filter_tick
+        self.corrected = 0  # the tick of the last sample folded in (tick 0's may be 0)
+        self.waiting: list[tuple[int, Measurement]] = []  # samples stamped after the present
         self.z = np.concatenate([q0, v0, np.zeros(n)]).astype(float)
         self.z_parts = (self.z[:n], self.z[n : 2 * n], self.z[2 * n :])  # views: q, q̇, d
         self.P = np.diag(
@@ -118,12 +129,18 @@ class ModelFilter(abc.ABC):
         self.actuator.reset()
         self.flagged_total = 0
         self.rejections = np.zeros(n, dtype=int)  # consecutive gated ticks per joint
+        self.accepted_at = np.zeros(n, dtype=int)  # the tick of each joint's last accepted q
         self.last_reading = np.full(n, np.nan)
         self.ahead: tuple[np.ndarray, Lookahead] | None = None  # see lookahead()
         self.reset_gain()
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
         """Fold in one tick's measurement and return the estimate at the present tick.
+
+        A sample is folded in once, at its own tick: again the same sample (no new one)
+        changes nothing; one stamped after the present tick (the loop read it late, after
+        the device had ticked on) waits until the filter's present reaches its stamp —
+        folded in earlier it would be compared with the state of an earlier tick.
 
         Args:
             measurement: The device's sample (stamped with its own time).
@@ -132,19 +149,40 @@ class ModelFilter(abc.ABC):
         """
         if self.tick > 0:
             self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
-        m_tick = round((measurement.t - self.t0) / self.T)
+        present = self.filter_tick + len(self.pending)
         flagged = 0
-        last = self.filter_tick - self.ahead_ticks  # the tick of the last correction
-        if m_tick >= last and (m_tick > last or self.tick == 0):
-            while self.filter_tick < m_tick and self.pending:
-                self.predict(self.pending.pop(0))
-                self.filter_tick += 1
-            self.ahead_ticks = 0
-            flagged = self.correct(measurement)
+        waiting = self.waiting
+        while waiting and waiting[0][0] <= present:
+            m_tick, sample = waiting.pop(0)
+            if m_tick > self.corrected:  # (not overtaken by a sample stamped before it)
+                flagged += self.fold_in(m_tick, sample)
+        m_tick = round((measurement.t - self.t0) / self.T)
+        if m_tick > self.corrected or (self.tick == 0 and m_tick == self.corrected):
+            if m_tick <= present:
+                flagged += self.fold_in(m_tick, measurement)
+            elif not waiting or m_tick > waiting[-1][0]:
+                waiting.append((m_tick, _own_copy(measurement)))
         q, v = self.carried()
         self.tick += 1
         self.flagged_total += flagged
         return Estimate(q, v, flagged)
+
+    def fold_in(self, m_tick: int, measurement: Measurement) -> int:
+        """Predict to the sample's tick ``m_tick`` and correct; returns how many were flagged.
+
+        When samples are missing between the last one folded in and this one, the filter is
+        told after the first tick's prediction (:meth:`open_gap`): its covariance must grow
+        over the ticks without a sample.
+        """
+        gap_from = self.corrected + 1 if m_tick > self.corrected + 1 else None
+        while self.filter_tick < m_tick and self.pending:
+            if self.filter_tick == gap_from:
+                self.open_gap()
+            self.predict(self.pending.pop(0))
+            self.filter_tick += 1
+        self.ahead_ticks = 0
+        self.corrected = m_tick
+        return self.correct(measurement)
 
     def prepare(self) -> None:
         """Run the next step's first prediction now (module docstring); idempotent.
@@ -240,9 +278,15 @@ class ModelFilter(abc.ABC):
         """Update z with the accepted components; returns how many were flagged.
 
         Re-acquisition: a joint whose reading keeps changing but whose innovation has been
-        beyond the gate for :data:`REACQUIRE` ticks in a row is taken to have an estimate
-        that drifted, not a bad encoder; its prior variance is raised by ν² and the
-        reading accepted. A frozen reading (a stuck encoder) never counts towards it.
+        beyond the gate for :data:`REACQUIRE` samples in a row — or on two or more in a row
+        spanning :data:`REACQUIRE` ticks, when samples come late or are dropped — is taken
+        to have an estimate that drifted, not a bad encoder (a spike is one sample). Its
+        covariance is grown over the gap τ since its last accepted sample — the position's
+        variance by ν², the velocity's by (ν / τ)²
+        (the drift as a velocity error held over the gap) — and the reading accepted: the
+        next samples are gated on that grown covariance, so the velocity is re-estimated
+        from them instead of the joint being rejected again. A frozen reading (a stuck
+        encoder) never counts towards it.
         """
         self.ahead = None  # z changes
         index, y, r, dropped = self.rows(measurement)
@@ -255,6 +299,7 @@ class ModelFilter(abc.ABC):
             P, self.z, index, y, r, self.gate2, self.K, self.work_nn
         ):  # every position, nothing else, all within the gate: no bookkeeping
             self.rejections[:] = 0
+            self.accepted_at[:] = self.corrected
             self.last_reading[:] = y
             self.posterior(self.K, index, complete=dropped == 0)
             return dropped
@@ -266,13 +311,19 @@ class ModelFilter(abc.ABC):
             j = index[row]
             if y[row] != self.last_reading[j]:  # the encoder is alive
                 self.rejections[j] += 1
-            if self.rejections[j] >= REACQUIRE:
+            gap_ticks = self.corrected - self.accepted_at[j]
+            if self.rejections[j] >= REACQUIRE or (
+                self.rejections[j] >= 2 and gap_ticks >= REACQUIRE
+            ):
                 P = P.copy()
+                gap = max(gap_ticks, 1) * self.T
                 P[j, j] += nu[row] ** 2
+                P[n + j, n + j] += (nu[row] / gap) ** 2
                 self.replace_prior(P)
                 ok[row] = True
                 self.rejections[j] = 0
         self.rejections[index[ok & pos]] = 0
+        self.accepted_at[index[ok & pos]] = self.corrected
         self.last_reading[index[pos]] = y[pos]
         index, r = index[ok], r[ok]
         K = None
@@ -285,6 +336,9 @@ class ModelFilter(abc.ABC):
     # ------------------------------------------------------------------- hooks
     def reset_gain(self) -> None:  # noqa: B027 (optional hook)
         """Forget any gain cache (called by :meth:`reset`)."""
+
+    def open_gap(self) -> None:  # noqa: B027 (optional hook)
+        """The next predictions cross ticks without a sample (the EKF's P grows anyway)."""
 
     @abc.abstractmethod
     def predict(self, u: np.ndarray) -> None:
