@@ -65,6 +65,10 @@ class RealtimeSpec:
         osl_offline: The SDK's offline mode (no hardware).
         device_integrator: The simulated device's integrator, one of
             :data:`realtime.sim_device.DEVICE_METHODS` (``backend="sim"``).
+        spin: The loop busy-waits this long before each release [s] and polls for the
+            device's sample instead of sleeping in the socket, so its CPU stays awake
+            from one tick to the next (costs that CPU); None: the loop's default wait
+            (:class:`realtime.loop.LoopConfig`).
     """
 
     backend: str = "sim"
@@ -78,6 +82,7 @@ class RealtimeSpec:
     osl_gears: tuple[float, ...] = ()
     osl_offline: bool = False
     device_integrator: str = "fixed"
+    spin: float | None = None
 
     def problems(self, estimator: str | None = None) -> list[str]:
         """Every problem of the spec (and of the estimator named, if given), one line each."""
@@ -88,6 +93,8 @@ class RealtimeSpec:
             found.append(f"duration must be in (0, {MAX_DURATION:g}] s, got {self.duration}")
         if self.priority is not None and not 1 <= self.priority <= 99:
             found.append(f"priority must be in 1..99, got {self.priority}")
+        if self.spin is not None and not (math.isfinite(self.spin) and self.spin >= 0):
+            found.append(f"spin must be >= 0 s, got {self.spin}")
         if self.stall is not None and self.backend != "sim":
             found.append("stall needs backend 'sim'")
         if self.device_integrator not in DEVICE_METHODS:
@@ -204,8 +211,18 @@ def session(
     found = rt.problems("ideal" if run.estimator is None else None)
     if found:
         raise ParameterError("invalid real-time run: " + "; ".join(found))
+    if rt.spin is not None and rt.spin >= run.model.period:
+        raise ParameterError(
+            f"invalid real-time run: spin {rt.spin:g} s must be shorter than the loop "
+            f"period {run.model.period:g} s"
+        )
     config = LoopConfig(
-        period=run.model.period, duration=rt.duration, cpu=rt.cpu, priority=rt.priority
+        period=run.model.period,
+        duration=rt.duration,
+        cpu=rt.cpu,
+        priority=rt.priority,
+        spin=rt.spin,
+        poll=rt.spin is not None and rt.spin > 0.0,
     )
     device = start_device(rt, run)
     try:

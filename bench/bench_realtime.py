@@ -72,7 +72,8 @@ def platform_floor(args) -> clock.WakeLatency:
     fifo = clock.set_fifo_priority(args.priority)
     clock.set_timer_slack()
     try:
-        return clock.wake_latency(args.probe, args.period)
+        spin_ns = round(args.spin * 1e9) if args.spin is not None else 0
+        return clock.wake_latency(args.probe, args.period, spin_ns)
     finally:
         if fifo:
             clock.set_normal_priority()
@@ -182,7 +183,7 @@ def main() -> None:
     args.period = command.loop_period(rt_args)
     args.estimator, args.priority = rt_args.estimator, rt_args.priority
     args.cpu, args.device_cpu = rt_args.cpu, rt_args.device_cpu
-    args.device_integrator = rt_args.device_integrator
+    args.device_integrator, args.spin = rt_args.device_integrator, rt_args.spin
     args.defer_gain = rt_args.gain_timing == "deferred"  # the offline run times it as the loop
     args.gain_hold = rt_args.gain_hold
     args.plant = plant_spec(rt_args)  # the simulated device's engine (--plant), offline too
@@ -231,6 +232,7 @@ def main() -> None:
     if floor is not None:
         out["platform_floor"] = dataclasses.asdict(floor)
         out["platform_floor"]["over_period_percent"] = 100.0 * floor.over_period_fraction
+        out["platform_floor"]["over_window_percent"] = 100.0 * floor.over_window_fraction
     if not args.no_offline:
         offline = offline_run(args, reference)
         # over the same span as the real-time run's (a trip ends it early)
@@ -337,7 +339,10 @@ def report(out, s, floor, args, load_before, load_after, cpu, wall, frame) -> No
             f"{floor.p999_us:.1f}  max {floor.max_us:.1f} us; {floor.over_period} wake-ups "
             f"more than a period late ({100 * floor.over_period_fraction:.3f} %) in "
             f"{floor.stalls} stalls; the loop's target: late + missed + skipped <= 2 x that "
-            f"+ 0.02 % = {2 * 100 * floor.over_period_fraction + 0.02:.3f} %"
+            f"+ 0.02 % = {2 * 100 * floor.over_period_fraction + 0.02:.3f} %; "
+            f"{floor.over_window} wake-ups ({100 * floor.over_window_fraction:.3f} %) later "
+            f"than the loop's late window ({floor.window_us:.0f} us after release): the "
+            "ticks a loop doing no work would have had late"
         )
     print("RMSE real time     " + "  ".join(f"{x:.4g}" for x in s.rmse))
     if "rmse_offline" in out:

@@ -204,6 +204,10 @@ class WakeLatency:
         over_period: Wake-ups more than one period late — deadlines that a loop with no
             work at all would have missed (one stall of s periods counts about s).
         stalls: Distinct stalls: wake-ups more than one period late after one that was not.
+        window_us: The late window the probe also counts against [µs] (the loop's: a tick
+            whose sample is not in hand this long after its release is late).
+        over_window: Wake-ups later than ``window_us`` — the ticks a loop with that window
+            and no work at all would have had late.
     """
 
     periods: int
@@ -213,21 +217,32 @@ class WakeLatency:
     max_us: float
     over_period: int
     stalls: int
+    window_us: float = 0.0
+    over_window: int = 0
 
     @property
     def over_period_fraction(self) -> float:
         """``over_period`` / ``periods``."""
         return self.over_period / self.periods if self.periods else 0.0
 
+    @property
+    def over_window_fraction(self) -> float:
+        """``over_window`` / ``periods``."""
+        return self.over_window / self.periods if self.periods else 0.0
 
-def wake_latency(duration: float, period: float = 1e-3, spin_ns: int = 0) -> WakeLatency:
+
+def wake_latency(
+    duration: float, period: float = 1e-3, spin_ns: int = 0, window: float = 0.45
+) -> WakeLatency:
     """Sleep to absolute deadlines every ``period`` [s] for ``duration`` [s], doing nothing.
 
     :func:`sleep_until` with a busy wait of ``spin_ns`` (0, as the loop under
     ``SCHED_FIFO``; the loop spins 100 µs on the normal scheduler), in this process with its
     current CPU, scheduler and timer slack (set them first, as the loop does), the collector
     paused and the CPU wake-up latency held at 0: what remains is the operating system's
-    and the machine's lateness (``cyclictest``'s measurement). Standard library only.
+    and the machine's lateness (``cyclictest``'s measurement). Wake-ups are also counted
+    against ``window`` × ``period`` (default the loop's late window: ``late_after`` −
+    ``phase`` = 0.45). Standard library only.
     """
     count = max(round(duration / period), 1)
     T = round(period * 1e9)
@@ -244,4 +259,9 @@ def wake_latency(duration: float, period: float = 1e-3, spin_ns: int = 0) -> Wak
     def pct(p: float) -> float:
         return ordered[min(int(p / 100.0 * count), count - 1)] / 1e3
 
-    return WakeLatency(count, pct(50), pct(99), pct(99.9), ordered[-1] / 1e3, sum(over), stalls)
+    window_ns = window * T
+    over_window = sum(1 for x in late if x > window_ns)
+    return WakeLatency(
+        count, pct(50), pct(99), pct(99.9), ordered[-1] / 1e3, sum(over), stalls,
+        window_ns / 1e3, over_window,
+    )  # fmt: skip

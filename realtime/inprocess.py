@@ -181,10 +181,11 @@ class VirtualDevice:
         self._run_due()
         return self.stamps.of(seq)
 
-    def read(self, wait_until_ns: int | None = None) -> DeviceReading:
+    def read(self, wait_until_ns: int | None = None, *, spin: bool = False) -> DeviceReading:
         """The newest sample due by now (fresh when not read before).
 
-        With ``wait_until_ns`` and no fresh sample, time passes until then (a socket's wait).
+        With ``wait_until_ns`` and no fresh sample, time passes until then (a socket's wait;
+        ``spin`` is the same on the virtual clock).
         """
         self._run_due()
         stale = self.latest is None or self.latest.seq == self.last_read_seq

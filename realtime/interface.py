@@ -65,8 +65,11 @@ class DeviceInterface(Protocol):
     n: int
     period: float
 
-    def read(self, wait_until_ns: int | None = None) -> DeviceReading:
+    def read(self, wait_until_ns: int | None = None, *, spin: bool = False) -> DeviceReading:
         """The newest sample; waits until ``wait_until_ns`` (shared clock) for a fresh one.
+
+        ``spin``: wait by polling, without sleeping (a sleeping process's wake-up on a
+        virtual machine costs tens to hundreds of µs; polling costs the CPU time instead).
 
         Raises:
             DeviceLostError: The device is gone (process exited, socket closed).

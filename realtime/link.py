@@ -217,10 +217,11 @@ class DeviceLink:
         self.pending = self._drain()
         return self.stamps.of(seq)
 
-    def read(self, wait_until_ns: int | None = None) -> DeviceReading:
+    def read(self, wait_until_ns: int | None = None, *, spin: bool = False) -> DeviceReading:
         """The newest sample; waits until ``wait_until_ns`` [ns] for a fresh one.
 
-        Returns the previous reading with ``fresh=False`` if none came.
+        Waits in ``select`` or, with ``spin``, by polling the socket. Returns the previous
+        reading with ``fresh=False`` if none came.
 
         Raises:
             DeviceLostError: The process exited or the socket was refused.
@@ -230,6 +231,9 @@ class DeviceLink:
             remaining = wait_until_ns - now_ns()
             if remaining <= 0:
                 break
+            if spin:
+                sample = self._drain()
+                continue
             readable, _, _ = select.select([self.sock], [], [], remaining * 1e-9)
             if readable:
                 sample = self._drain()

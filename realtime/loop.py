@@ -147,6 +147,9 @@ class LoopConfig:
         spin: Busy wait before each release [s]; None: 100 µs on the normal scheduler, 0
             under ``SCHED_FIFO`` (its wake-ups are prompt, and its throttle — 95 % of each
             second by default — counts busy waiting).
+        poll: Wait for the device's sample by polling its socket instead of sleeping in
+            it (with a long ``spin``, the loop's CPU then never idles between release and
+            write).
         start_delay: Time from enabling to the device's tick 0 [s].
         cpu: CPU to pin the loop's process to, or None.
         priority: ``SCHED_FIFO`` priority (1–99), or None for the normal scheduler.
@@ -160,6 +163,7 @@ class LoopConfig:
     phase: float = 0.05
     late_after: float = 0.5
     spin: float | None = None
+    poll: bool = False
     start_delay: float = 0.1
     cpu: int | None = None
     priority: int | None = None
@@ -548,7 +552,10 @@ class _Scheduler:
     def read(self, k: int, t: float, release: int) -> tuple[DeviceReading, int, bool]:
         """The newest sample, waited for until the late time; (reading, in hand [ns], late)."""
         try:
-            reading = self.device.read(release + self.late_ns)
+            if self.config.poll:
+                reading = self.device.read(release + self.late_ns, spin=True)
+            else:
+                reading = self.device.read(release + self.late_ns)
         except DeviceLostError as exc:
             self.supervisor.trip(k, t, Rule.DEVICE_LOST, str(exc))
             self.error = str(exc)

@@ -113,15 +113,20 @@ def start_device(urdf_path: str, x0: np.ndarray, **spec):
     )
 
 
-def run(urdf_path, law, duration, *, estimator=None, log=None, x0=None, safety=None, **spec):
-    """Start the device, run a session of ``duration`` seconds; returns its result."""
+def run(
+    urdf_path, law, duration, *, estimator=None, log=None, x0=None, safety=None, loop=None, **spec
+):
+    """Start the device, run a session of ``duration`` seconds; returns its result.
+
+    ``loop``: more :class:`realtime.loop.LoopConfig` fields; ``spec``: the device's.
+    """
     robot = RobotModel.from_urdf(urdf_path)
     traj = reference(robot)
     if x0 is None:
         r, rd, _ = traj(0.0)
         x0 = np.concatenate([r, rd])
     device = start_device(urdf_path, x0, **spec)
-    config = LoopConfig(period=PERIOD, duration=duration, priority=PRIORITY)
+    config = LoopConfig(period=PERIOD, duration=duration, priority=PRIORITY, **(loop or {}))
     return run_session(
         device,
         law,

@@ -118,6 +118,15 @@ def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own
         "privilege; default: the normal scheduler)",
     )
     a.add_argument(
+        "--spin",
+        type=float,
+        default=None,
+        metavar="S",
+        help="busy-wait the last S seconds before each release and poll for the device's "
+        "sample instead of sleeping, so the loop's CPU never idles (costs that CPU; "
+        "default: sleep, 100 us spin on the normal scheduler)",
+    )
+    a.add_argument(
         "--stall",
         type=_stall,
         default=None,
@@ -168,6 +177,7 @@ RT_FLAGS = {
     "duration": "--duration",
     "priority": "--priority",
     "stall": "--stall",
+    "spin": "--spin",
     "device_integrator": "--device-integrator",
     "osl_ports, osl_gears and osl_offline": "--osl-port, --osl-gear and --osl-offline",
     "estimator": "--estimator",
@@ -188,6 +198,7 @@ def realtime_spec(args: argparse.Namespace) -> RealtimeSpec:
         osl_gears=tuple(args.osl_gear),
         osl_offline=args.osl_offline,
         device_integrator=args.device_integrator,
+        spin=args.spin,
     )
 
 

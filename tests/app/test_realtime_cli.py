@@ -93,6 +93,8 @@ def test_bad_input_is_one_line(capsys):
         (["--period", "1"], "--period"),
         (["--gain-hold", "0"], "--gain-hold"),
         (["--gain-hold", "2.5"], "--gain-hold"),
+        (["--spin", "-1"], "--spin must be >= 0 s"),
+        (["--spin", "0.002", "--duration", "0.01"], "spin 0.002 s must be shorter"),
     ):
         try:  # the parser's errors exit; the spec's validation returns 2
             code = realtime_command.main(extra)

@@ -72,5 +72,7 @@ def test_wake_latency_counts_every_deadline_and_orders_its_percentiles():
     assert lat.periods == 50
     assert 0.0 <= lat.p50_us <= lat.p99_us <= lat.p999_us <= lat.max_us
     assert 0 <= lat.stalls <= lat.over_period <= lat.periods
+    # later than a period is later than the loop's late window (0.45 of it)
+    assert lat.window_us == 450.0 and lat.over_period <= lat.over_window <= lat.periods
     assert lat.over_period_fraction == lat.over_period / 50
     assert gc.isenabled()  # the collector is back

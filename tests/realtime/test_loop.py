@@ -285,6 +285,24 @@ def test_tracking_is_the_offline_runs(pendulum):
     np.testing.assert_allclose(ratio, 1.0, atol=RATIO_BOUND, err_msg=f"ratio {ratio}")
 
 
+def test_a_polling_loop_reads_every_sample(pendulum, tmp_path):
+    """With ``spin`` and ``poll`` the loop never sleeps in the socket, and reads as before.
+
+    Every timed tick (but a host stall's) has the device's sample of the tick before it,
+    fresh, and the run ends by its duration.
+    """
+    path, robot = pendulum
+    log = tmp_path / "poll.parquet"
+    spin = 0.8 * fx.PERIOD
+    result, _ = fx.run(path, fx.pd_law(robot), 0.3, log=log, loop={"spin": spin, "poll": True})
+    s = result.summary
+    assert [t["rule"] for t in s.trips] == ["end"], s.trips
+    frame = check_log(log, result, "end")
+    run = frame[(frame["state"] == "run") & (frame["tick"] > 0) & ~frame["late"]]
+    assert len(run) >= (1 - LATE_FRACTION) * s.ticks
+    assert run["fresh"].all() and (run["meas_seq"] == run["tick"] - 1).all()
+
+
 def test_joint_driven_past_its_limit(pendulum, tmp_path):
     """A joint driven past its URDF limit trips position_limit, naming the joint.
 
