@@ -64,6 +64,36 @@ def _stall(text: str) -> DeviceStall:
         ) from None
 
 
+def add_scheduling_options(a) -> None:
+    """The loop's period, CPUs, priority and waiting, into the argument group ``a``."""
+    a.add_argument(
+        "--period",
+        type=float,
+        default=None,
+        metavar="S",
+        help="loop period [s] (default: the device model's, 1 ms)",
+    )
+    a.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
+    a.add_argument("--device-cpu", type=int, default=None, help="pin the device to this CPU")
+    a.add_argument(
+        "--priority",
+        type=int,
+        default=None,
+        metavar="P",
+        help="SCHED_FIFO priority 1-99 of the loop and the device (needs the "
+        "privilege; default: the normal scheduler)",
+    )
+    a.add_argument(
+        "--spin",
+        type=float,
+        default=None,
+        metavar="S",
+        help="busy-wait the last S seconds before each release and poll for the device's "
+        "sample instead of sleeping, so the loop's CPU never idles (costs that CPU; "
+        "default: sleep, 100 us spin on the normal scheduler)",
+    )
+
+
 def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own tuning") -> None:
     """Add the experiment's options (real-time defaults) and the loop's to ``parser``."""
     add_experiment_options(parser, REALTIME, nominal, plant=True)
@@ -99,33 +129,8 @@ def add_options(parser: argparse.ArgumentParser, nominal: str = "the robot's own
         default=None,
         help="write summary.json and reference.csv (the reference used) here",
     )
+    add_scheduling_options(advanced_group(parser))
     a = advanced_group(parser)
-    a.add_argument(
-        "--period",
-        type=float,
-        default=None,
-        metavar="S",
-        help="loop period [s] (default: the device model's, 1 ms)",
-    )
-    a.add_argument("--cpu", type=int, default=None, help="pin the loop to this CPU")
-    a.add_argument("--device-cpu", type=int, default=None, help="pin the device to this CPU")
-    a.add_argument(
-        "--priority",
-        type=int,
-        default=None,
-        metavar="P",
-        help="SCHED_FIFO priority 1-99 of the loop and the device (needs the "
-        "privilege; default: the normal scheduler)",
-    )
-    a.add_argument(
-        "--spin",
-        type=float,
-        default=None,
-        metavar="S",
-        help="busy-wait the last S seconds before each release and poll for the device's "
-        "sample instead of sleeping, so the loop's CPU never idles (costs that CPU; "
-        "default: sleep, 100 us spin on the normal scheduler)",
-    )
     a.add_argument(
         "--stall",
         type=_stall,
