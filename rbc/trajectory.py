@@ -418,19 +418,23 @@ class BlendedTrajectory(Trajectory):
 
 
 class StrideTimedTrajectory(Trajectory):
-    """A periodic trajectory walked with strides of given lengths: one cycle, time-scaled.
+    """A periodic trajectory walked with strides of given lengths: one cycle per stride.
 
-    Stride k lasts T_k (``durations``) and covers one period T of ``base`` at a constant
-    pace: with the stride starts t_0 = 0, t_{k+1} = t_k + T_k and the stride phase
-    φ = (t − t_k) / T_k,
+    Stride k lasts T_k (``durations``) and covers one period T of ``base``; its mean pace
+    is P_k = T / T_k. With the stride starts t_0 = 0, t_{k+1} = t_k + T_k and the stride
+    phase s = (t − t_k) / T_k ∈ [0, 1), the base is read at φ(s) T,
 
-        r(t) = r_b(φ T),  ṙ = ṙ_b(φ T) T / T_k,  r̈ = r̈_b(φ T) (T / T_k)²,
+        r = r_b(φ T),  ṙ = ṙ_b(φ T) T φ' / T_k,
+        r̈ = r̈_b(φ T) (T φ' / T_k)² + ṙ_b(φ T) T φ'' / T_k²,
 
-    so every stride is the base cycle, starting at its phase zero exactly at t_k, and a
-    sample at phase φ of any stride is the base at φ T (what a learning memory indexed by
-    phase expects). r is continuous; ṙ steps by the ratio T_{k−1} / T_k at a stride start
-    (the pace changes at the heel strike). Before t_0 and after the last stride the
-    first and last paces continue.
+    φ the cubic Hermite with φ(0) = 0, φ(1) = 1, φ'(0) = a_k = m_k / P_k and
+    φ'(1) = b_k = m_{k+1} / P_k, where the pace at a stride start is the blend of its
+    neighbours' m_k = (P_{k−1} + P_k) / 2 (m_0 = P_0, m_K = P_{K−1}). So the pace T φ' / T_k
+    moves smoothly from m_k to m_{k+1} over the stride (its mean is P_k) and r and ṙ are
+    continuous at every heel strike; r̈ is bounded. Every stride is the base cycle, starting
+    at its phase zero exactly at t_k; with equal strides a = b = 1 and φ(s) = s exactly
+    (the base, time-scaled). Before t_0 and after the last stride the first and last paces
+    continue.
 
     Args:
         base: A periodic trajectory (its ``period`` is the nominal stride T).
@@ -440,6 +444,13 @@ class StrideTimedTrajectory(Trajectory):
         period: The base's period T [s] (the nominal stride).
         stride_starts: t_0 … t_K [s], shape (K + 1,).
         durations: T_0 … T_{K−1} [s], shape (K,).
+        start_slopes: a_k, shape (K,): φ'(0) of each stride.
+        end_slopes: b_k, shape (K,): φ'(1) of each stride.
+
+    Raises:
+        TrajectoryError: On a non-periodic base, no or non-positive durations, or
+            consecutive strides so different (one ≥ 5× the other) that some a_k or b_k is
+            outside (0, 3), where φ would not be monotonic.
     """
 
     def __init__(self, base: Trajectory, durations) -> None:
@@ -459,21 +470,50 @@ class StrideTimedTrajectory(Trajectory):
         self.joint_names = list(base.joint_names)
         self.duration = float(self.stride_starts[-1])
         self.periodic = False
+        pace = self.period / durations
+        blend = np.concatenate([pace[:1], (pace[:-1] + pace[1:]) / 2.0, pace[-1:]])
+        self.start_slopes = blend[:-1] / pace
+        self.end_slopes = blend[1:] / pace
+        slopes = np.concatenate([self.start_slopes, self.end_slopes])
+        if not np.all((slopes > 0.0) & (slopes < 3.0)):
+            k = int(np.argmax(~((slopes > 0.0) & (slopes < 3.0)))) % durations.size
+            raise TrajectoryError(
+                f"stride {k} ({durations[k]:g} s) differs from a neighbour by a factor of 5 or "
+                "more; the smooth pace needs each stride within 5× of the next "
+                f"(pace slopes must be in (0, 3), got {self.start_slopes[k]:g}, "
+                f"{self.end_slopes[k]:g})"
+            )
 
     def stride_phase(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stride index k (clamped to the strides) and phase φ = (t − t_k) / T_k, (N,) each."""
+        """Stride index k (clamped to the strides) and phase s = (t − t_k) / T_k, (N,) each."""
         t = np.asarray(t, dtype=float)
         k = np.searchsorted(self.stride_starts, t, side="right") - 1
         k = np.clip(k, 0, self.durations.size - 1)
         return k, (t - self.stride_starts[k]) / self.durations[k]
 
+    def cycle_phase(self, t: np.ndarray) -> np.ndarray:
+        """The base's phase φ at ``t`` (the base is read at φ T), shape (N,) [-]."""
+        return self._hermite(*self.stride_phase(t))[0]
+
+    def _hermite(self, k: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, ...]:
+        """φ(s), φ'(s), φ''(s) of strides k; outside [0, 1] slope 1 (a_0 = b_{K−1} = 1)."""
+        a, b = self.start_slopes[k] - 1.0, self.end_slopes[k] - 1.0
+        u = np.clip(s, 0.0, 1.0)
+        # φ = s + (a − 1) h₁₀(s) + (b − 1) h₁₁(s); h₁₀ = s³ − 2s² + s, h₁₁ = s³ − s²
+        phi = s + a * (u**3 - 2.0 * u**2 + u) + b * (u**3 - u**2)
+        slope = 1.0 + a * (3.0 * u**2 - 4.0 * u + 1.0) + b * (3.0 * u**2 - 2.0 * u)
+        bend = np.where(u == s, a * (6.0 * u - 4.0) + b * (6.0 * u - 2.0), 0.0)
+        return phi, slope, bend
+
     def evaluate_times(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The base at φ T, its derivatives scaled by the stride's pace T / T_k."""
-        k, phase = self.stride_phase(t)
-        T = self.period
-        r, rd, rdd = self.base.evaluate(phase * T)
-        pace = (T / self.durations[k])[:, None]
-        return r, rd * pace, rdd * pace**2
+        """The base at φ T, its derivatives by the chain rule (class docstring)."""
+        k, s = self.stride_phase(t)
+        phi, slope, bend = self._hermite(k, s)
+        T, length = self.period, self.durations[k]
+        r, rd, rdd = self.base.evaluate(phi * T)
+        rate = (T * slope / length)[:, None]
+        accel = (T * bend / length**2)[:, None]
+        return r, rd * rate, rdd * rate**2 + rd * accel
 
 
 # ------------------------------------------------------------------------- CSV files
