@@ -23,6 +23,7 @@ from rbc.device import DeviceModel
 from rbc.exceptions import ChoiceError, ParameterError
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
+from rbc.trajectory import StrideTimedTrajectory
 
 #: Learning laws of the walking commands (``--learning``).
 LEARNING_KINDS = ("paper", "error")
@@ -312,15 +313,13 @@ def model_feedforward(
 
     Phase 0 is the heel strike as the learning detects it: the reference's own foot
     touching the modelled contact (found with the same detector on r(t) at the tick
-    ``dt``), or the reference's phase zero without a contact model. For a reference whose
-    strides differ, D_d at the nominal pace: its second stride's (length T_1) times
-    (T_1 / T)², exact for a stride that is the cycle at constant pace (ṙ ∝ T / T_1,
-    r̈ ∝ (T / T_1)²; D_d has no gravity).
+    ``dt``), or the reference's phase zero without a contact model. For a stride-timed
+    reference (:class:`rbc.trajectory.StrideTimedTrajectory`), D_d of its base cycle: the
+    nominal pace.
     """
-    start, span = period, period  # one stride in: past any blend into the gait
-    events = error_ilc.stride_events(reference)
-    if events is not None and events.size >= 3:  # its second stride, of its own length
-        start, span = float(events[1]), float(events[2] - events[1])
+    if isinstance(reference, StrideTimedTrajectory):
+        reference = reference.base
+    start = span = period  # one stride in: past any blend into the gait
     offset = 0.0
     if contact is not None:
         detector = error_ilc.ContactStrikes(contact)
@@ -331,7 +330,4 @@ def model_feedforward(
                 offset = strike - start
                 break
     r, rd, rdd = reference.evaluate(start + offset + span * np.arange(bins) / bins)
-    nominal = desired_dynamics(robot, r, rd, rdd)
-    if events is not None and events.size >= 3:
-        nominal = nominal * (span / period) ** 2
-    return nominal
+    return desired_dynamics(robot, r, rd, rdd)

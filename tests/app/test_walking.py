@@ -207,11 +207,10 @@ def test_a_law_that_diverges_is_a_stopped_row_not_a_failed_command(capsys, tmp_p
 
 
 def test_model_prior_of_strides_that_differ_is_the_nominal_pace_exactly():
-    """D_d of a stride walked at pace p is p² D_d of the cycle, exactly.
+    """The prior of a stride-timed gait is the D_d of its cycle at the nominal pace.
 
-    The prior of a stride-timed gait (its second stride 4 % long) equals the constant
-    gait's; the paper rule's D_d and the paced memory's (1 + d) × prior then agree at any
-    pace.
+    The gait with its second stride 4 % long and its third 3 % short (the pace changing
+    smoothly at each strike) has the constant gait's prior, not its second stride's.
     """
     from app.learning import model_feedforward, reference_pace_scale
     from controllers.ilc import desired_dynamics
@@ -226,11 +225,11 @@ def test_model_prior_of_strides_that_differ_is_the_nominal_pace_exactly():
     nominal = model_feedforward(robot, gait, None, T, bins, 1e-3)
     prior = model_feedforward(robot, timed, None, T, bins, 1e-3)
     np.testing.assert_allclose(prior, nominal, rtol=1e-9, atol=1e-9 * np.abs(nominal).max())
-    # and the stride itself: its D_d on the grid is (T / T_1)² × the nominal one
+    # the second stride's own D_d (scaled to the nominal pace) is not it: its pace varies
     phase = np.arange(bins) / bins
     r, rd, rdd = timed.evaluate(T + 1.04 * T * phase)
-    stride = desired_dynamics(robot, r, rd, rdd)
-    np.testing.assert_allclose(stride, nominal / 1.04**2, atol=1e-9 * np.abs(nominal).max())
+    stride = desired_dynamics(robot, r, rd, rdd) * 1.04**2
+    assert np.abs(stride - nominal).max() > 1e-3 * np.abs(nominal).max()
     assert reference_pace_scale(gait, T) is None
     d = [(1 / 1.04) ** 2 - 1, (1 / 0.97) ** 2 - 1, 0.0]
     assert reference_pace_scale(timed, T) == pytest.approx(np.sqrt(np.mean(np.square(d))))

@@ -433,12 +433,12 @@ class CaptureRule:
 
 
 def test_phase_memory_is_exact_on_a_gait_resampled_at_two_stride_lengths():
-    """The gait walked at T and 1.03 T lands on one phase grid: r_b(φ_i T), to interpolation.
+    """The gait walked at T and 1.03 T lands on its strides' phase grids, to interpolation.
 
     The recorded "error" is the gait itself, ticks at 1 ms, the heel strikes the reference's
-    own stride starts (1.2 s, 1.236 s, 1.2 s): every stride's grid is the base cycle at the
-    grid's phases within the linear-interpolation bound max|r̈| Δt² / 8 of the tick, and
-    the 3 % longer stride's equals the others'.
+    own stride starts (1.2 s, 1.236 s, 1.2 s): every stride's grid is the reference at the
+    grid's stride phases (the base at φ(i / N) T) within the linear-interpolation bound
+    max|r̈| Δt² / 8 of the tick.
     """
     base = default_reference(1)
     timed = StrideTimedTrajectory(base, [STRIDE_PERIOD, 1.03 * STRIDE_PERIOD, STRIDE_PERIOD])
@@ -453,11 +453,11 @@ def test_phase_memory_is_exact_on_a_gait_resampled_at_two_stride_lengths():
         phases.append(law.phase(t))
     law.end_trial()
     assert [round(h.duration, 9) for h in law.history] == pytest.approx([1.2, 1.236, 1.2], abs=2e-3)
-    exact = base.evaluate(np.arange(BINS) / BINS * STRIDE_PERIOD)[0]
     bound = np.abs(rdd).max(axis=0) * DT**2 / 8
-    for grid in rule.grids[:2]:  # the last stride is closed one tick past its samples
+    for k, grid in enumerate(rule.grids[:2]):  # the last is closed one tick past its samples
+        at = timed.stride_starts[k] + timed.durations[k] * np.arange(BINS) / BINS
+        exact = base.evaluate(timed.cycle_phase(at) * STRIDE_PERIOD)[0]
         assert np.all(np.abs(grid - exact) <= bound + 1e-12)
-    assert np.all(np.abs(rule.grids[1] - rule.grids[0]) <= 2 * bound + 1e-12)
     # the expected stride is the reference's own: the phase runs over the 3 % longer one
     second = (times >= timed.stride_starts[1]) & (times < timed.stride_starts[2])
     expected = (times[second] - timed.stride_starts[1]) / timed.durations[1]
@@ -472,7 +472,8 @@ def test_stride_timed_reference_has_phase_events_and_a_nominal_period():
     assert reference_period(timed) == STRIDE_PERIOD and not timed.periodic
     for start, length in zip(timed.stride_starts[:-1], timed.durations, strict=True):
         np.testing.assert_allclose(timed(start)[0], base(0.0)[0], atol=1e-12)
-        np.testing.assert_allclose(timed(start + length / 3)[1], base(0.4)[1] * 1.2 / length)
+        phase = timed.cycle_phase(np.array([start + length / 3]))
+        np.testing.assert_allclose(timed(start + length / 3)[0], base(phase[0] * 1.2)[0])
     detector = PhaseStrikes(STRIDE_PERIOD, events=timed.stride_starts)
     found = [s for k in range(3700) if (s := detector.step(k * DT, ZERO.r)) is not None]
     np.testing.assert_allclose(found, [1.2, 2.45, 3.6], atol=1e-12)
