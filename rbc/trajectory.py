@@ -417,43 +417,64 @@ class BlendedTrajectory(Trajectory):
         )
 
 
+#: Each side of a heel strike over which a stride-timed reference's pace blends [s].
+PACE_BLEND = 0.1
+
+
+def _bump(u: np.ndarray) -> np.ndarray:
+    """h(u) = u (1 − u)² (a cubic Hermite basis: h(0) = h(1) = h'(1) = 0, h'(0) = 1)."""
+    return u**3 - 2.0 * u**2 + u
+
+
+def _bump_slope(u: np.ndarray) -> np.ndarray:
+    """h'(u) = 3u² − 4u + 1."""
+    return 3.0 * u**2 - 4.0 * u + 1.0
+
+
 class StrideTimedTrajectory(Trajectory):
     """A periodic trajectory walked with strides of given lengths: one cycle per stride.
 
-    Stride k lasts T_k (``durations``) and covers one period T of ``base``; its mean pace
-    is P_k = T / T_k. With the stride starts t_0 = 0, t_{k+1} = t_k + T_k and the stride
+    Stride k lasts T_k (``durations``) and covers one period T of ``base``; its pace is
+    P_k = T / T_k. With the stride starts t_0 = 0, t_{k+1} = t_k + T_k and the stride
     phase s = (t − t_k) / T_k ∈ [0, 1), the base is read at φ(s) T,
 
         r = r_b(φ T),  ṙ = ṙ_b(φ T) T φ' / T_k,
-        r̈ = r̈_b(φ T) (T φ' / T_k)² + ṙ_b(φ T) T φ'' / T_k²,
+        r̈ = r̈_b(φ T) (T φ' / T_k)² + ṙ_b(φ T) T φ'' / T_k².
 
-    φ the cubic Hermite with φ(0) = 0, φ(1) = 1, φ'(0) = a_k = m_k / P_k and
-    φ'(1) = b_k = m_{k+1} / P_k, where the pace at a stride start is the blend of its
-    neighbours' m_k = (P_{k−1} + P_k) / 2 (m_0 = P_0, m_K = P_{K−1}). So the pace T φ' / T_k
-    moves smoothly from m_k to m_{k+1} over the stride (its mean is P_k) and r and ṙ are
-    continuous at every heel strike; r̈ is bounded. Every stride is the base cycle, starting
-    at its phase zero exactly at t_k; with equal strides a = b = 1 and φ(s) = s exactly
-    (the base, time-scaled). Before t_0 and after the last stride the first and last paces
+    At a heel strike the pace is the blend of the two strides', m_k = (P_{k−1} + P_k) / 2
+    (m_0 = P_0, m_K = P_{K−1}), and it reaches the stride's own P_k ``blend`` seconds
+    later (and leaves it as long before the next strike): with ε = blend / T_k,
+
+        φ(s) = s + ε [(a_k − 1) h(s / ε) − (b_k − 1) h((1 − s) / ε)],  h(u) = u (1 − u)²
+
+    (h taken as 0 for u > 1), a_k = m_k / P_k, b_k = m_{k+1} / P_k: φ(0) = 0, φ(1) = 1,
+    φ'(0) = a_k, φ'(1) = b_k. So r and ṙ are continuous at every strike and r̈ bounded; the
+    pace is P_k, and φ = s, between the blends. Every stride is the base cycle starting at
+    its phase zero exactly at t_k; with equal strides a = b = 1 and φ(s) = s exactly (the
+    base, time-scaled). Before t_0 and after the last stride the first and last paces
     continue.
 
     Args:
         base: A periodic trajectory (its ``period`` is the nominal stride T).
         durations: Stride lengths T_k [s], shape (K,), each > 0.
+        blend: Time each side of a strike over which the pace changes [s], in
+            (0, min T_k / 2].
 
     Attributes:
         period: The base's period T [s] (the nominal stride).
         stride_starts: t_0 … t_K [s], shape (K + 1,).
         durations: T_0 … T_{K−1} [s], shape (K,).
+        blend: The pace blend [s].
         start_slopes: a_k, shape (K,): φ'(0) of each stride.
         end_slopes: b_k, shape (K,): φ'(1) of each stride.
 
     Raises:
-        TrajectoryError: On a non-periodic base, no or non-positive durations, or
-            consecutive strides so different (one ≥ 5× the other) that some a_k or b_k is
-            outside (0, 3), where φ would not be monotonic.
+        TrajectoryError: On a non-periodic base, no or non-positive durations, a blend
+            outside (0, min T_k / 2], or consecutive strides so different (one ≥ 5× the
+            other) that some a_k or b_k is outside (0, 3), where φ is not sure to rise.
     """
 
-    def __init__(self, base: Trajectory, durations) -> None:
+    def __init__(self, base: Trajectory, durations, blend: float = PACE_BLEND) -> None:
         if not getattr(base, "periodic", False):
             raise TrajectoryError("stride times need a periodic base trajectory (one cycle)")
         durations = np.asarray(durations, dtype=float)
@@ -463,9 +484,15 @@ class StrideTimedTrajectory(Trajectory):
             or not np.all(np.isfinite(durations) & (durations > 0.0))
         ):
             raise TrajectoryError("stride durations must be one or more positive times [s]")
+        if not (math.isfinite(blend) and 0.0 < blend <= durations.min() / 2.0):
+            raise TrajectoryError(
+                f"pace blend must be in (0, {durations.min() / 2.0:g}] s (half the shortest "
+                f"stride), got {blend!r}"
+            )
         self.base = base
         self.period = float(base.period)
         self.durations = durations
+        self.blend = float(blend)
         self.stride_starts = np.concatenate([[0.0], np.cumsum(durations)])
         self.joint_names = list(base.joint_names)
         self.duration = float(self.stride_starts[-1])
@@ -498,12 +525,15 @@ class StrideTimedTrajectory(Trajectory):
     def _hermite(self, k: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, ...]:
         """φ(s), φ'(s), φ''(s) of strides k; outside [0, 1] slope 1 (a_0 = b_{K−1} = 1)."""
         a, b = self.start_slopes[k] - 1.0, self.end_slopes[k] - 1.0
-        u = np.clip(s, 0.0, 1.0)
-        # φ = s + (a − 1) h₁₀(s) + (b − 1) h₁₁(s); h₁₀ = s³ − 2s² + s, h₁₁ = s³ − s²
-        phi = s + a * (u**3 - 2.0 * u**2 + u) + b * (u**3 - u**2)
-        slope = 1.0 + a * (3.0 * u**2 - 4.0 * u + 1.0) + b * (3.0 * u**2 - 2.0 * u)
-        bend = np.where(u == s, a * (6.0 * u - 4.0) + b * (6.0 * u - 2.0), 0.0)
-        return phi, slope, bend
+        width = self.blend / self.durations[k]  # ε, the blend as a fraction of the stride
+        head = np.clip(s / width, 0.0, 1.0)  # u over the stride's first ε
+        tail = np.clip((1.0 - s) / width, 0.0, 1.0)  # and its last ε, backwards
+        # h(u) = u (1 − u)²: h(0) = h(1) = h'(1) = 0, h'(0) = 1
+        phi = s + width * (a * _bump(head) - b * _bump(tail))
+        slope = 1.0 + a * _bump_slope(head) + b * _bump_slope(tail)
+        bend = a * np.where((s >= 0.0) & (s < width), 6.0 * head - 4.0, 0.0)
+        bend = bend - b * np.where((s > 1.0 - width) & (s <= 1.0), 6.0 * tail - 4.0, 0.0)
+        return phi, slope, bend / width
 
     def evaluate_times(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The base at φ T, its derivatives by the chain rule (class docstring)."""

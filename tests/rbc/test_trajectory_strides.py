@@ -58,7 +58,7 @@ def test_acceleration_is_the_derivative_of_velocity_away_from_the_stride_starts(
 
 
 def test_every_stride_starts_at_phase_zero_and_is_one_monotonic_cycle():
-    """At t_k the base's phase 0 and r = r_b(0); φ rises from 0 to 1, mean pace P_k."""
+    """At t_k the base's phase 0 and r = r_b(0); φ rises from 0 to 1, = s between blends."""
     base = cycle()
     timed = StrideTimedTrajectory(base, VARIED)
     np.testing.assert_allclose(timed.stride_starts, np.r_[0.0, np.cumsum(VARIED)], rtol=1e-15)
@@ -75,11 +75,19 @@ def test_every_stride_starts_at_phase_zero_and_is_one_monotonic_cycle():
         within = phi[k == stride]
         assert np.all(np.diff(within) > 0.0)
         assert 0.0 <= within[0] and within[-1] <= 1.0 + 1e-12  # the last: t_K itself
-    # the warp is real (a varied stride is not read at φ = s) ...
+    # between the blends the stride's own pace (φ = s); within them a warp under ε 4/27 |a − 1|
     k, s = timed.stride_phase(t)
-    assert np.abs(phi - s).max() > 1e-3
-    # ... and it keeps each stride's mean pace: ∫ φ' ds = 1
-    assert np.all(np.abs(timed.cycle_phase(timed.stride_starts[1:] - 1e-12) - 1.0) < 1e-9)
+    width = timed.blend / timed.durations[k]
+    middle = (s >= width) & (s <= 1.0 - width)
+    np.testing.assert_allclose(phi[middle], s[middle], rtol=0, atol=1e-15)
+    bound = width * 4 / 27 * np.maximum(abs(timed.start_slopes - 1), abs(timed.end_slopes - 1))[k]
+    warp = np.abs(phi - s)
+    assert np.all(warp <= bound + 1e-15) and warp.max() > 0.5 * bound.max()
+    # and the pace: the blend m_k at t_k, the stride's own P_k a blend later
+    starts = timed.stride_starts[1:-1]
+    _, rd, _ = timed.evaluate(starts + timed.blend)
+    _, rd_b, _ = base.evaluate(timed.cycle_phase(starts + timed.blend) * PERIOD)
+    np.testing.assert_allclose(rd, rd_b * (PERIOD / VARIED[1:])[:, None], rtol=1e-12)
 
 
 @pytest.mark.parametrize("length", [PERIOD, 1.1])
@@ -122,3 +130,11 @@ def test_refuses_strides_too_different_for_a_monotonic_phase():
         StrideTimedTrajectory(base, [1.0, 5.0])
     with pytest.raises(TrajectoryError, match=r"stride 0 .*within 5×"):
         StrideTimedTrajectory(base, [5.0, 1.0, 1.0])
+
+
+@pytest.mark.parametrize("blend", [0.0, -0.1, 0.61, float("nan")])
+def test_refuses_a_blend_outside_half_the_shortest_stride(blend):
+    """The pace blend must be in (0, min T_k / 2]: one line naming the range."""
+    with pytest.raises(TrajectoryError, match=r"pace blend must be in \(0, 0\.6\] s"):
+        StrideTimedTrajectory(cycle(), [1.2, 1.3], blend=blend)
+    StrideTimedTrajectory(cycle(), [1.2, 1.3], blend=0.6)  # the bound itself: accepted
