@@ -125,12 +125,16 @@ def test_stride_times_are_a_fixed_sequence_within_the_variation():
 
 
 def test_stride_timed_gait_walks_the_cycle_at_each_strides_pace():
-    """Each stride of the timed gait is the designed cycle at its own pace, from heel strike."""
+    """Each stride of the timed gait is the cycle from heel strike, at its own pace mid-stride.
+
+    Between the pace blends (0.1 s after and before a strike) the pace is the stride's own.
+    """
     gait = reference.default_reference(6)
     timed = reference.stride_timed(gait, 0.03)
     assert timed.durations.size == 6 and reference.stride_timed(gait, 0.0) is gait
     for start, length in zip(timed.stride_starts[:-1], timed.durations, strict=True):
-        for phase in (0.0, 0.3, 0.75):
+        np.testing.assert_allclose(timed(start)[0], gait(0.0)[0], atol=1e-12)
+        for phase in (0.3, 0.75):
             r, rd, _ = timed(start + phase * length)
             r0, rd0, _ = gait(phase * PERIOD)
             np.testing.assert_allclose(r, r0, atol=1e-12)
