@@ -417,32 +417,64 @@ class BlendedTrajectory(Trajectory):
         )
 
 
+#: Each side of a heel strike over which a stride-timed reference's pace blends [s].
+PACE_BLEND = 0.1
+
+
+def _bump(u: np.ndarray) -> np.ndarray:
+    """h(u) = u (1 − u)² (a cubic Hermite basis: h(0) = h(1) = h'(1) = 0, h'(0) = 1)."""
+    return u**3 - 2.0 * u**2 + u
+
+
+def _bump_slope(u: np.ndarray) -> np.ndarray:
+    """h'(u) = 3u² − 4u + 1."""
+    return 3.0 * u**2 - 4.0 * u + 1.0
+
+
 class StrideTimedTrajectory(Trajectory):
-    """A periodic trajectory walked with strides of given lengths: one cycle, time-scaled.
+    """A periodic trajectory walked with strides of given lengths: one cycle per stride.
 
-    Stride k lasts T_k (``durations``) and covers one period T of ``base`` at a constant
-    pace: with the stride starts t_0 = 0, t_{k+1} = t_k + T_k and the stride phase
-    φ = (t − t_k) / T_k,
+    Stride k lasts T_k (``durations``) and covers one period T of ``base``; its pace is
+    P_k = T / T_k. With the stride starts t_0 = 0, t_{k+1} = t_k + T_k and the stride
+    phase s = (t − t_k) / T_k ∈ [0, 1), the base is read at φ(s) T,
 
-        r(t) = r_b(φ T),  ṙ = ṙ_b(φ T) T / T_k,  r̈ = r̈_b(φ T) (T / T_k)²,
+        r = r_b(φ T),  ṙ = ṙ_b(φ T) T φ' / T_k,
+        r̈ = r̈_b(φ T) (T φ' / T_k)² + ṙ_b(φ T) T φ'' / T_k².
 
-    so every stride is the base cycle, starting at its phase zero exactly at t_k, and a
-    sample at phase φ of any stride is the base at φ T (what a learning memory indexed by
-    phase expects). r is continuous; ṙ steps by the ratio T_{k−1} / T_k at a stride start
-    (the pace changes at the heel strike). Before t_0 and after the last stride the
-    first and last paces continue.
+    At a heel strike the pace is the blend of the two strides', m_k = (P_{k−1} + P_k) / 2
+    (m_0 = P_0, m_K = P_{K−1}), and it reaches the stride's own P_k ``blend`` seconds
+    later (and leaves it as long before the next strike): with ε = blend / T_k,
+
+        φ(s) = s + ε [(a_k − 1) h(s / ε) − (b_k − 1) h((1 − s) / ε)],  h(u) = u (1 − u)²
+
+    (h taken as 0 for u > 1), a_k = m_k / P_k, b_k = m_{k+1} / P_k: φ(0) = 0, φ(1) = 1,
+    φ'(0) = a_k, φ'(1) = b_k. So r and ṙ are continuous at every strike and r̈ bounded; the
+    pace is P_k, and φ = s, between the blends. Every stride is the base cycle starting at
+    its phase zero exactly at t_k; with equal strides a = b = 1 and φ(s) = s exactly (the
+    base, time-scaled). Before t_0 and after the last stride the first and last paces
+    continue.
 
     Args:
         base: A periodic trajectory (its ``period`` is the nominal stride T).
         durations: Stride lengths T_k [s], shape (K,), each > 0.
+        blend: Time each side of a strike over which the pace changes [s], in
+            (0, min T_k / 2].
 
     Attributes:
         period: The base's period T [s] (the nominal stride).
         stride_starts: t_0 … t_K [s], shape (K + 1,).
         durations: T_0 … T_{K−1} [s], shape (K,).
+        blend: The pace blend [s].
+        start_slopes: a_k, shape (K,): φ'(0) of each stride.
+        end_slopes: b_k, shape (K,): φ'(1) of each stride.
+
+    Raises:
+        TrajectoryError: On a non-periodic base, no or non-positive durations, a blend
+            outside (0, min T_k / 2], or consecutive strides so different (one ≥ 5× the
+            other) that some a_k or b_k is outside (0, 3), where φ is not sure to rise.
     """
 
-    def __init__(self, base: Trajectory, durations) -> None:
+    def __init__(self, base: Trajectory, durations, blend: float = PACE_BLEND) -> None:
         if not getattr(base, "periodic", False):
             raise TrajectoryError("stride times need a periodic base trajectory (one cycle)")
         durations = np.asarray(durations, dtype=float)
@@ -452,28 +484,66 @@ class StrideTimedTrajectory(Trajectory):
             or not np.all(np.isfinite(durations) & (durations > 0.0))
         ):
             raise TrajectoryError("stride durations must be one or more positive times [s]")
+        if not (math.isfinite(blend) and 0.0 < blend <= durations.min() / 2.0):
+            raise TrajectoryError(
+                f"pace blend must be in (0, {durations.min() / 2.0:g}] s (half the shortest "
+                f"stride), got {blend!r}"
+            )
         self.base = base
         self.period = float(base.period)
         self.durations = durations
+        self.blend = float(blend)
         self.stride_starts = np.concatenate([[0.0], np.cumsum(durations)])
         self.joint_names = list(base.joint_names)
         self.duration = float(self.stride_starts[-1])
         self.periodic = False
+        pace = self.period / durations
+        blend = np.concatenate([pace[:1], (pace[:-1] + pace[1:]) / 2.0, pace[-1:]])
+        self.start_slopes = blend[:-1] / pace
+        self.end_slopes = blend[1:] / pace
+        slopes = np.concatenate([self.start_slopes, self.end_slopes])
+        if not np.all((slopes > 0.0) & (slopes < 3.0)):
+            k = int(np.argmax(~((slopes > 0.0) & (slopes < 3.0)))) % durations.size
+            raise TrajectoryError(
+                f"stride {k} ({durations[k]:g} s) differs from a neighbour by a factor of 5 or "
+                "more; the smooth pace needs each stride within 5× of the next "
+                f"(pace slopes must be in (0, 3), got {self.start_slopes[k]:g}, "
+                f"{self.end_slopes[k]:g})"
+            )
 
     def stride_phase(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Stride index k (clamped to the strides) and phase φ = (t − t_k) / T_k, (N,) each."""
+        """Stride index k (clamped to the strides) and phase s = (t − t_k) / T_k, (N,) each."""
         t = np.asarray(t, dtype=float)
         k = np.searchsorted(self.stride_starts, t, side="right") - 1
         k = np.clip(k, 0, self.durations.size - 1)
         return k, (t - self.stride_starts[k]) / self.durations[k]
 
+    def cycle_phase(self, t: np.ndarray) -> np.ndarray:
+        """The base's phase φ at ``t`` (the base is read at φ T), shape (N,) [-]."""
+        return self._hermite(*self.stride_phase(t))[0]
+
+    def _hermite(self, k: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, ...]:
+        """φ(s), φ'(s), φ''(s) of strides k; outside [0, 1] slope 1 (a_0 = b_{K−1} = 1)."""
+        a, b = self.start_slopes[k] - 1.0, self.end_slopes[k] - 1.0
+        width = self.blend / self.durations[k]  # ε, the blend as a fraction of the stride
+        head = np.clip(s / width, 0.0, 1.0)  # u over the stride's first ε
+        tail = np.clip((1.0 - s) / width, 0.0, 1.0)  # and its last ε, backwards
+        # h(u) = u (1 − u)²: h(0) = h(1) = h'(1) = 0, h'(0) = 1
+        phi = s + width * (a * _bump(head) - b * _bump(tail))
+        slope = 1.0 + a * _bump_slope(head) + b * _bump_slope(tail)
+        bend = a * np.where((s >= 0.0) & (s < width), 6.0 * head - 4.0, 0.0)
+        bend = bend - b * np.where((s > 1.0 - width) & (s <= 1.0), 6.0 * tail - 4.0, 0.0)
+        return phi, slope, bend / width
+
     def evaluate_times(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The base at φ T, its derivatives scaled by the stride's pace T / T_k."""
-        k, phase = self.stride_phase(t)
-        T = self.period
-        r, rd, rdd = self.base.evaluate(phase * T)
-        pace = (T / self.durations[k])[:, None]
-        return r, rd * pace, rdd * pace**2
+        """The base at φ T, its derivatives by the chain rule (class docstring)."""
+        k, s = self.stride_phase(t)
+        phi, slope, bend = self._hermite(k, s)
+        T, length = self.period, self.durations[k]
+        r, rd, rdd = self.base.evaluate(phi * T)
+        rate = (T * slope / length)[:, None]
+        accel = (T * bend / length**2)[:, None]
+        return r, rd * rate, rdd * rate**2 + rd * accel
 
 
 # ------------------------------------------------------------------------- CSV files
