@@ -1,7 +1,7 @@
 """The public robot descriptions through ``app.track --reference auto``: the docs' tables.
 
-Run ``python bench/public_robots.py [--only NAME ...] [--package] [--markdown]``. Each robot
-of ``tests/fixtures/urdf`` runs as ``python -m app.track --urdf FILE --reference auto
+Run ``python bench/public_robots.py [--only NAME ...] [--package] [--markdown] [--jobs N]``.
+Each robot of ``tests/fixtures/urdf`` runs as ``python -m app.track --urdf FILE --reference auto
 --json --quiet`` (plus the options of :data:`ROBOTS`) in a subprocess, BLAS pinned to one
 thread; with ``--package``, every description of ``example-robot-data`` runs too, as
 ``--robot NAME --iterations 2`` (fixed to the world: a floating-base robot is simulated on a
@@ -10,16 +10,25 @@ trial, largest fraction of time saturated, worst share of an effort limit in the
 or the one line it was refused with, and the wall time. A run that prints a traceback, more
 than one line on stderr when refused, or runs longer than :data:`TIMEOUT`, is reported as
 such.
+
+Each row is kept as a JSON file in the ``--cache`` folder (default ``bench/out/public_robots``),
+named by the run's options and the description file's content, with the fingerprint of the
+project's code (:func:`code_fingerprint`) it ran with; a rerun runs only the rows that are
+missing, ``--jobs N`` of them at once (each a process). ``--stale`` also runs the rows that
+ran with other code, ``--rerun NAME ...`` the rows named, ``--fresh`` every row; the summary
+says how many rows ran with code other than this.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from repo_path import REPO
@@ -27,6 +36,12 @@ from repo_path import REPO
 from rbc.exceptions import RbcError
 
 FIXTURES = REPO / "tests" / "fixtures" / "urdf"
+
+#: Default folder of the per-row JSON files.
+CACHE = REPO / "bench" / "out" / "public_robots"
+
+#: The packages whose Python files make up :func:`code_fingerprint`.
+CODE = ("app", "rbc", "controllers", "estimators", "realtime", "robots", "urdf")
 
 #: Tracking verdict: the worst joint's RMSE of the last trial must be below this [rad or m].
 RMSE_TARGET = 0.01
@@ -126,6 +141,79 @@ def run_one(source: list[str], extra: list[str]) -> dict:
     return row
 
 
+def code_fingerprint() -> str:
+    """SHA-256 (16 hex digits) of the project's Python files that a run imports."""
+    digest = hashlib.sha256()
+    for package in CODE:
+        for path in sorted((REPO / package).rglob("*.py")):
+            digest.update(str(path.relative_to(REPO)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _description(source: list[str]) -> Path:
+    """The description file of a run's ``--urdf FILE`` or ``--robot NAME``."""
+    if source[0] == "--urdf":
+        return Path(source[1])
+    from app.public_robots import public_robot
+
+    return public_robot(source[1]).urdf
+
+
+def cache_path(cache: Path, label: str, source: list[str], extra: list[str]) -> Path:
+    """The JSON file of a row: its label and a hash of its options and description file."""
+    options = [source[0], shorten(source[1]), *map(shorten, extra)]
+    digest = hashlib.sha256(json.dumps(options).encode())
+    digest.update(_description(source).read_bytes())
+    for option in extra:
+        if option.endswith(".toml"):
+            digest.update(Path(option).read_bytes())
+    return cache / f"{label.removesuffix('.urdf')}-{digest.hexdigest()[:12]}.json"
+
+
+def cached_rows(
+    runs: list[tuple[str, str, list[str], list[str]]],
+    cache: Path,
+    jobs: int,
+    rerun: str | list[str] = (),
+) -> tuple[list[tuple[str, str, list[str], dict]], int]:
+    """Each run's row, from ``cache`` or run (``jobs`` at once); and how many were run.
+
+    Args:
+        runs: :func:`plan`'s runs.
+        cache: Folder of the rows' JSON files (created).
+        jobs: Rows run at once, ≥ 1.
+        rerun: Labels of the rows to run even when cached, ``"stale"`` for those that ran
+            with other code (:func:`code_fingerprint`), or ``"all"``.
+
+    Each row has a ``"code"`` field: the fingerprint of the code it ran with.
+    """
+    cache.mkdir(parents=True, exist_ok=True)
+    code = code_fingerprint()
+    paths = [cache_path(cache, label, source, extra) for label, _, source, extra in runs]
+    rows: list[dict | None] = [None] * len(runs)
+    for i, path in enumerate(paths):
+        if rerun == "all" or runs[i][0] in rerun or not path.is_file():
+            continue
+        entry = json.loads(path.read_text())
+        if rerun != "stale" or entry["code"] == code:
+            rows[i] = {**entry["row"], "code": entry["code"]}
+    todo = [i for i, row in enumerate(rows) if row is None]
+
+    def one(i: int) -> None:
+        label, _, source, extra = runs[i]
+        row = run_one(source, extra)
+        entry = {"robot": label, "code": code, "row": row, "load": os.getloadavg()[0]}
+        paths[i].write_text(json.dumps(entry, indent=1) + "\n")
+        rows[i] = {**row, "code": code}
+        print(json.dumps({"robot": label, **row}), file=sys.stderr, flush=True)
+
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        list(pool.map(one, todo))
+    table = [(r[0], r[1], r[3], row) for r, row in zip(runs, rows, strict=True)]
+    return table, len(todo)
+
+
 def shorten(text: str) -> str:
     """``text`` with the repository's and the package's folders left out."""
     text = text.replace(f"{REPO}/", "")
@@ -167,7 +255,7 @@ def markdown(rows: list[tuple[str, str, list[str], dict]]) -> str:
 
 
 def summary(rows: list[tuple[str, str, list[str], dict]]) -> str:
-    """Counts of the verdicts, tracebacks and hangs, and the total wall time."""
+    """Counts of the verdicts, tracebacks and hangs, and the sum of the rows' wall times."""
     verdicts = [row["verdict"] for *_, row in rows]
     tracks = verdicts.count("tracks")
     bad = sum(v in ("TRACEBACK", "HANG") or v.startswith("refused (") for v in verdicts)
@@ -175,7 +263,7 @@ def summary(rows: list[tuple[str, str, list[str], dict]]) -> str:
     return (
         f"{len(rows)} runs: {tracks} track, {verdicts.count('does NOT track')} do not, "
         f"{sum(v == 'refused' for v in verdicts)} refused in one line, {bad} tracebacks, hangs "
-        f"or multi-line refusals; wall time {wall / 60:.1f} min"
+        f"or multi-line refusals; the rows' wall times add up to {wall / 60:.1f} min"
     )
 
 
@@ -203,16 +291,42 @@ def main() -> int:
         "--package", action="store_true", help="also every description of example-robot-data"
     )
     parser.add_argument("--markdown", action="store_true", help="print the docs table")
+    parser.add_argument(
+        "--jobs", type=int, default=1, metavar="N", help="rows run at once (default 1)"
+    )
+    parser.add_argument(
+        "--cache",
+        type=Path,
+        default=CACHE,
+        metavar="DIR",
+        help=f"folder of the per-row JSON files (default {CACHE.relative_to(REPO)})",
+    )
+    again = parser.add_mutually_exclusive_group()
+    again.add_argument("--fresh", action="store_true", help="run every row, cached or not")
+    again.add_argument(
+        "--stale", action="store_true", help="also run the rows cached with other code"
+    )
+    again.add_argument(
+        "--rerun", nargs="+", default=(), metavar="NAME", help="run these rows, cached or not"
+    )
     args = parser.parse_args()
-    rows = []
-    for label, note, source, extra in plan(args.only, args.package):
-        row = run_one(source, extra)
-        rows.append((label, note, extra, row))
-        print(json.dumps({"robot": label, **row}), file=sys.stderr, flush=True)
+    if args.jobs < 1:
+        parser.error(f"--jobs must be >= 1, not {args.jobs}")
+    start, load = time.perf_counter(), os.getloadavg()[0]
+    rerun = "all" if args.fresh else "stale" if args.stale else args.rerun
+    rows, ran = cached_rows(plan(args.only, args.package), args.cache, args.jobs, rerun)
+    other = sum(row["code"] != code_fingerprint() for *_, row in rows)
+    elapsed = time.perf_counter() - start
     if args.markdown:
         print(markdown(rows))
         print()
         print(summary(rows))
+        print(
+            f"This command: {elapsed / 60:.1f} min with --jobs {args.jobs}, {ran} rows run, "
+            f"{len(rows) - ran} from the cache ({other} of them ran with other code); load "
+            f"average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end, "
+            f"{os.cpu_count()} cores."
+        )
     return 0
 
 
