@@ -447,9 +447,10 @@ class NewtonRun(NamedTuple):
 
     Attributes:
         solution: The accepted solution, or None when Newton–Kleinman failed.
-        factors: LU factors of the newest Kronecker-form Lyapunov operator (an opaque
-            object for the next run's first chord step), or None (no Kronecker solve,
-            e.g. m > ``KRONECKER_MAX_STATES``).
+        factors: Factors of the newest Lyapunov operator (an opaque object for the next
+            run's first chord step: LU factors of the Kronecker form, or for
+            m > ``KRONECKER_MAX_STATES`` the Schur form of Bartels–Stewart), or None (no
+            Lyapunov solve).
     """
 
     solution: CareSolution | None

@@ -134,6 +134,42 @@ class MasslessJointError(RbcError):
         )
 
 
+class SingularMotionError(MasslessJointError):
+    """Moving joints that together move no inertia: M(q) is singular at a pose."""
+
+    def __init__(
+        self,
+        path: str | None,
+        weights: Iterable[tuple[str, float]],
+        links: Iterable[str],
+        smallest: float,
+        largest: float,
+        where: str,
+    ) -> None:
+        self.path = path
+        self.weights = list(weights)
+        self.joint = self.weights[0][0]
+        self.links = list(links)
+        motion = f"{self.weights[0][1]:.2f} {self.joint}" + "".join(
+            f" {'+' if w >= 0 else '−'} {abs(w):.2f} {name}" for name, w in self.weights[1:]
+        )
+        shown = ", ".join(repr(x) for x in self.links[:4])
+        more = f" and {len(self.links) - 4} more" if len(self.links) > 4 else ""
+        why = (
+            f"links {shown}{more} it turns are point masses (<inertia> 0)"
+            if self.links
+            else "no link it moves has inertia along it"
+        )
+        RbcError.__init__(
+            self,
+            f"{path or 'robot'}: the mass matrix M(q) is singular at {where} (smallest "
+            f"eigenvalue {smallest:.1e} of {largest:.2g} [kg m² or kg]): the motion "
+            f"{motion} moves no inertia ({why}); give those links a rotational <inertia>, or "
+            "add rotor inertia with --armature X (RobotModel.from_urdf(..., armature=X)) "
+            "[kg m² or kg]",
+        )
+
+
 class RobotDescriptionError(RbcError):
     """Several problems of one robot description, reported at once, each with its fix."""
 

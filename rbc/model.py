@@ -64,6 +64,7 @@ from rbc.exceptions import (
     MasslessJointError,
     ParameterError,
     RbcError,
+    SingularMotionError,
     StateShapeError,
 )
 from rbc.sdc import sdc_from_terms
@@ -90,6 +91,7 @@ __all__ = [
     "LEG_DROP_FRACTION",
     "MASSLESS_FRACTION",
     "MOVING_JOINT_TYPES",
+    "SINGULAR_FRACTION",
     "SUPPORTED_JOINT_TYPES",
     "DynamicsTerms",
     "ForwardDerivatives",
@@ -111,6 +113,11 @@ LEG_DROP_FRACTION = 0.3
 
 #: A diagonal entry of M below this fraction of the largest one moves "no inertia".
 MASSLESS_FRACTION = 1e-10
+
+#: M is singular (to rounding) when its smallest eigenvalue is below this fraction of its
+#: largest: a motion of several joints moves no inertia. The public robots that track have
+#: at least 2e-7 at the check pose; a head that is a point mass on a three-axis neck, 6e-18.
+SINGULAR_FRACTION = 1e-12
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -292,6 +299,10 @@ class RobotModel(JointSpaceDynamics):
             problems.append(
                 MasslessJointError(path, massless, links, _massless_reason(loaded.root, links))
             )
+        else:
+            singular = robot.singular_motion(q, "q = 0 (clipped into the limits)")
+            if singular is not None:
+                problems.append(singular)
         return robot, problems
 
     # ------------------------------------------------------------------ checks
@@ -346,6 +357,56 @@ class RobotModel(JointSpaceDynamics):
         joint = self.massless_joint(q)
         if joint is not None:
             raise MasslessJointError(self.path, joint, self.subtree_links(joint))
+        singular = self.singular_motion(q)
+        if singular is not None:
+            raise singular
+
+    def singular_motion(
+        self, q: np.ndarray | None = None, where: str | None = None
+    ) -> SingularMotionError | None:
+        """The error naming a motion of several joints that moves no inertia, or None.
+
+        M(q) is positive definite yet singular to rounding (smallest eigenvalue below
+        :data:`SINGULAR_FRACTION` of the largest) when a combination of joint velocities
+        moves no mass and no rotational inertia: e.g. two intersecting axes turning a point
+        mass (a link whose ``<inertia>`` is 0) about the line through its centre of mass.
+        The error names the motion (the eigenvector's entries of at least 5 % of its
+        largest, in joint names) and the point-mass links it turns.
+
+        Args:
+            q: Configuration, shape (n,); default :meth:`check_pose`.
+            where: How the message names the pose; default the values of ``q``.
+        """
+        q = self.check_pose() if q is None else self.check_vector(q)
+        values, vectors = np.linalg.eigh(self.mass_matrix(q))
+        if self.n == 0 or values[0] > SINGULAR_FRACTION * values[-1]:
+            return None
+        v = vectors[:, 0] * np.sign(vectors[np.argmax(np.abs(vectors[:, 0])), 0])
+        order = [int(k) for k in np.argsort(-np.abs(v)) if abs(v[k]) >= 0.05 * np.abs(v).max()]
+        weights = [(self.joint_names[k], float(v[k])) for k in order]
+        model = self.model
+        scale = max(
+            (float(np.abs(model.inertias[j].inertia).max()) for j in range(1, model.njoints)),
+            default=0.0,
+        )
+        moved = {j for j in range(1, model.njoints) if model.joints[j].idx_v in order}
+        for j in range(1, model.njoints):
+            if model.parents[j] in moved:
+                moved.add(j)
+        point = {
+            j
+            for j in moved
+            if model.inertias[j].mass > 0.0
+            and float(np.abs(model.inertias[j].inertia).max()) <= MASSLESS_FRACTION * scale
+        }
+        links = [
+            f.name for f in model.frames if f.type == pin.FrameType.BODY and f.parentJoint in point
+        ]
+        if where is None:
+            where = "q = (" + ", ".join(f"{x:.4g}" for x in q) + ")"
+        return SingularMotionError(
+            self.path, weights, links, float(values[0]), float(values[-1]), where
+        )
 
     def floating_base_reason(
         self, q: np.ndarray, root: ET.Element | None = None

@@ -6,7 +6,9 @@ p × p matrix (p = m(m+1)/2) built by one gather from precomputed indices
 (:func:`kronecker_plan`, :func:`kronecker_system`, compiled, also for a stack of
 equations) and solved by LAPACK (``dgesv`` for one equation, whose LU factors a chord step
 reuses: :func:`lyapunov_resolve`; numpy's batched solve for a stack); larger systems use
-Bartels–Stewart (scipy).
+Bartels–Stewart (scipy's real Schur form and LAPACK's dtrsyl), whose Schur factors a chord
+step reuses the same way (a triangular Sylvester solve instead of a Schur decomposition:
+about a third of the cost at 86 states).
 """
 
 from __future__ import annotations
@@ -34,6 +36,16 @@ from rbc.jit import (
 #: Largest state dimension whose Lyapunov equations are solved in symmetric Kronecker form;
 #: the gather plan has (n(n+1)/2)² entries. Larger systems use Bartels–Stewart (scipy).
 KRONECKER_MAX_STATES = 12
+
+
+class SchurFactors(NamedTuple):
+    """Real Schur form Mᵀ = U T Uᵀ of a Bartels–Stewart solve, kept for chord steps."""
+
+    T: np.ndarray  # (n, n) quasi-upper-triangular
+    U: np.ndarray  # (n, n) orthogonal
+
+
+_trsyl = lapack.get_lapack_funcs("trsyl", (np.empty((1, 1)),))
 
 
 class KroneckerPlan(NamedTuple):
@@ -139,8 +151,9 @@ def solve_lyapunov(
 
     Returns:
         D, exactly symmetric; whether the solve succeeded (a bool, or a mask (b,)); and for
-        one equation in Kronecker form the LU factors of its operator (for
-        :func:`lyapunov_resolve`), else None. For one equation D is None when the
+        one equation the factors for :func:`lyapunov_resolve` (the LU factors of its
+        Kronecker-form operator, or the :class:`SchurFactors` of Bartels–Stewart), else
+        None. For one equation D is None when the
         operator is singular (M has eigenvalues with λ_i + λ_j = 0) or the solve fails.
     """
     n = rhs.shape[-1]
@@ -155,13 +168,15 @@ def solve_lyapunov(
                 return None, False, None
             return d[plan.unpack], True, (lu, piv)
         m = m_ext[:-1].reshape(n, n)
-        try:
-            d = scipy.linalg.solve_continuous_lyapunov(m.T, rhs)
+        try:  # Bartels–Stewart as scipy's solve_continuous_lyapunov(m.T, rhs), factors kept
+            T, U = scipy.linalg.schur(m.T, output="real")
         except (np.linalg.LinAlgError, ValueError):
             return None, False, None
-        if not np.all(np.isfinite(d)):
+        factors = SchurFactors(T, U)
+        d = lyapunov_resolve(factors, rhs)
+        if d is None:
             return None, False, None
-        return 0.5 * (d + d.T), True, None
+        return d, True, factors
     nb = rhs.shape[0]
     if n > KRONECKER_MAX_STATES:  # one Bartels–Stewart solve per member
         D = np.zeros_like(rhs)
@@ -190,8 +205,23 @@ def solve_lyapunov(
 
 
 def lyapunov_resolve(factors: tuple, rhs: np.ndarray) -> np.ndarray | None:
-    """D from the LU factors of an earlier Kronecker-form operator (a chord step), (n, n)."""
+    """D from the factors of an earlier operator (a chord step), (n, n); None on failure.
+
+    ``factors``: the LU factors of a Kronecker-form operator, or the :class:`SchurFactors`
+    of a Bartels–Stewart solve (then D = U Y Uᵀ with T Y + Y Tᵀ = Uᵀ rhs U, LAPACK's
+    dtrsyl, exactly symmetrised).
+    """
     n = rhs.shape[-1]
+    if isinstance(factors, SchurFactors):
+        T, U = factors
+        y, scale, info = _trsyl(T, T, U.T @ (rhs @ U), tranb="T")
+        if info < 0:
+            return None
+        y *= scale  # as scipy's solve_continuous_lyapunov (info 1: a perturbed T)
+        d = U @ y @ U.T
+        if not np.all(np.isfinite(d)):
+            return None
+        return 0.5 * (d + d.T)
     plan = kronecker_plan(n)
     d, info = lapack.dgetrs(factors[0], factors[1], rhs.ravel()[plan.upper], 0, 1)
     if info != 0:

@@ -94,7 +94,7 @@ class NewtonResult(NamedTuple):
     reason: str  # why not accepted ("" when accepted)
     stalled: bool  # stopped because the residual stopped falling (X is the best iterate)
     r: Residual  # residual at X
-    factors: tuple | None  # LU factors of the last Kronecker operator factorised (or given)
+    factors: tuple | None  # factors of the last Lyapunov operator factorised (or given)
 
 
 def newton_kleinman(
@@ -130,8 +130,9 @@ def newton_kleinman(
             stabilising certificate).
         tol: Relative residual to accept.
         max_iter: Newton (and chord) steps at most.
-        factors: LU factors of a Kronecker-form operator of this size (from an earlier
-            run's result) for a first chord step, or None.
+        factors: Factors of a Lyapunov operator of this size (from an earlier run's
+            result: LU factors of the Kronecker form, or the Schur form of Bartels–Stewart)
+            for a first chord step, or None.
     """
     Q, q_norm = w.Q, w.q_norm
     r = evaluate_residual(A, S, Q, X, q_norm)

@@ -28,6 +28,11 @@ from rbc.jit import (
 
 EPS = float(np.finfo(np.float64).eps)
 
+#: Above this state dimension one residual is evaluated by BLAS matrix products (numpy)
+#: rather than the compiled loops, which cost n³ multiply-adds each without blocking
+#: (3 ms at 86 states against 0.2 ms); the leg's 6 and the arm's 12 states keep the loops.
+BLAS_MIN_STATES = 24
+
 
 #: ``tuple.__new__``: builds a NamedTuple from a tuple without its Python-level ``__new__``
 #: (half the cost, on the per-tick path).
@@ -111,6 +116,20 @@ def residual_stack_into(out, A, S, Q, X, q_norm):  # pragma: no cover - compiled
     return norm, low
 
 
+def _blas_residual(out, A, S, Q, X, q_norm) -> Residual:
+    """:func:`residual_into` by BLAS products, for one (n, n) matrix with n large."""
+    res, sx, lyap, xsx = out
+    np.matmul(S, X, out=sx)
+    np.matmul(X, A, out=lyap)  # X A for now
+    lyap += lyap.T.copy()  # X A + Aᵀ X (X symmetric), exactly symmetric
+    np.matmul(X, sx, out=xsx)
+    np.subtract(lyap, xsx, out=res)
+    res += Q
+    norm = math.sqrt(np.vdot(res, res))
+    low = max(math.sqrt(np.vdot(xsx, xsx)), q_norm, 1e-300)
+    return _new(Residual, (res, norm, low, sx, lyap, xsx))
+
+
 def evaluate_residual(
     A: np.ndarray, S: np.ndarray, Q: np.ndarray, X: np.ndarray, q_norm: float
 ) -> Residual:
@@ -124,6 +143,8 @@ def evaluate_residual(
         q_norm: ‖Q‖_F.
     """
     out = np.empty((4, *X.shape))  # (4, [b,] n, n): each field a contiguous block
+    if X.ndim == 2 and X.shape[0] > BLAS_MIN_STATES:  # BLAS: the loops' n³ dominates
+        return _blas_residual(out, A, S, Q, X, q_norm)
     if X.ndim == 2:  # compiled: numpy's per-call overhead dominates at n = 6
         norm, low = residual_into(out, A, S, Q, X, q_norm)
         return _new(Residual, (out[0], norm, low, out[1], out[2], out[3]))

@@ -11,6 +11,7 @@ from rbc.exceptions import (
     LockedJointError,
     MasslessJointError,
     RobotDescriptionError,
+    SingularMotionError,
     URDFParseError,
 )
 from rbc.model import RobotModel
@@ -200,3 +201,45 @@ def test_every_problem_of_a_description_is_reported_at_once(tmp_path):
     assert "\n" not in message and "3 problems" in message
     for needle in ("--joint-limits bullet", "mass -1.0 kg is negative", "--armature"):
         assert needle in message
+
+
+def _point_mass_head(tmp_path) -> str:
+    """Two intersecting axes (z, then x) turning a point mass at (0.1, 0, 0.1) [m]."""
+    zero = '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>'
+    limit = '<limit lower="-1" upper="1" effort="10" velocity="5"/>'
+    text = f"""<robot name="neck">
+  <link name="base"><inertial><mass value="2"/>
+    <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>
+  <link name="neck"><inertial><mass value="0.1"/>{zero}</inertial></link>
+  <link name="head"><inertial><origin xyz="0.1 0 0.1"/><mass value="1.3"/>{zero}</inertial>
+  </link>
+  <joint name="yaw" type="revolute"><parent link="base"/><child link="neck"/>
+    <axis xyz="0 0 1"/>{limit}</joint>
+  <joint name="roll" type="revolute"><parent link="neck"/><child link="head"/>
+    <axis xyz="1 0 0"/>{limit}</joint>
+</robot>"""
+    path = tmp_path / "neck.urdf"
+    path.write_text(text)
+    return str(path)
+
+
+def test_joints_that_together_move_no_inertia_are_named_with_the_point_mass(tmp_path):
+    """Yaw and roll each move the head, yet yaw + roll turns it about its own centre.
+
+    The head is a point mass (an <inertia> of 0, as iCub's head), so M(0) is singular to
+    rounding: refused naming the motion, the point-mass links and --armature; with rotor
+    inertia the same file loads, and M is positive definite.
+    """
+    path = _point_mass_head(tmp_path)
+    with pytest.raises(SingularMotionError) as info:
+        RobotModel.from_urdf(path)
+    message = str(info.value)
+    assert "\n" not in message and "singular at q = 0" in message
+    assert "the motion 0.71 yaw + 0.71 roll moves no inertia" in message
+    assert "'head'" in message and "point masses" in message and "--armature" in message
+    assert isinstance(info.value, MasslessJointError)  # caught as a singular M
+    robot = RobotModel.from_urdf(path, armature=1e-4)
+    values = np.linalg.eigvalsh(robot.mass_matrix(np.zeros(2)))
+    assert values[0] > 1e-6 * values[-1]
+    with pytest.raises(SingularMotionError, match="singular at q = \\(0, 0\\)"):
+        RobotModel.inspect_urdf(path)[0].check_mass_matrix(np.zeros(2))
