@@ -14,9 +14,9 @@ such.
 Each row is kept as a JSON file in the ``--cache`` folder (default ``bench/out/public_robots``),
 named by the run's options and the description file's content, with the fingerprint of the
 project's code (:func:`code_fingerprint`) it ran with; a rerun runs only the rows that are
-missing, ``--jobs N`` of them at once (each a process). ``--stale`` also runs the rows that
-ran with other code, ``--rerun NAME ...`` the rows named, ``--fresh`` every row; the summary
-says how many rows ran with code other than this.
+missing, ``--jobs N`` of them at once (each a process; the longest cached ones first).
+``--stale`` also runs the rows that ran with other code, ``--rerun NAME ...`` the rows
+named, ``--fresh`` every row; the summary says how many rows ran with code other than this.
 """
 
 from __future__ import annotations
@@ -51,6 +51,19 @@ TIMEOUT = 900.0
 
 #: Options of the ``example-robot-data`` rows (``--package``).
 PACKAGE_OPTIONS = ["--iterations", "2"]
+
+#: Notes of ``example-robot-data`` rows: what is true of the file behind a refusal or a stop.
+PACKAGE_NOTES = {
+    "icub": "head a point mass on a 3-axis neck",
+    "human": "rule's ω unstable at 1 kHz near a shoulder gimbal",
+}
+
+#: Further ``example-robot-data`` rows, after the plain ones: (name, options, note) with
+#: the option that fixes what :data:`PACKAGE_NOTES` says.
+PACKAGE_FIXES = (
+    ("icub", ["--armature", "1e-4"], "rotor inertia"),
+    ("human", ["--tuning", str(FIXTURES / "human.toml")], "ω = 100 rad/s"),
+)
 
 #: (file, extra options, note) per row, in table order.
 ROBOTS = (
@@ -192,13 +205,17 @@ def cached_rows(
     code = code_fingerprint()
     paths = [cache_path(cache, label, source, extra) for label, _, source, extra in runs]
     rows: list[dict | None] = [None] * len(runs)
+    before = [0.0] * len(runs)  # the cached wall time: the longest rows start first
     for i, path in enumerate(paths):
-        if rerun == "all" or runs[i][0] in rerun or not path.is_file():
+        if not path.is_file():
             continue
         entry = json.loads(path.read_text())
+        before[i] = entry["row"]["wall"]
+        if rerun == "all" or runs[i][0] in rerun:
+            continue
         if rerun != "stale" or entry["code"] == code:
             rows[i] = {**entry["row"], "code": entry["code"]}
-    todo = [i for i, row in enumerate(rows) if row is None]
+    todo = sorted((i for i, row in enumerate(rows) if row is None), key=lambda i: -before[i])
 
     def one(i: int) -> None:
         label, _, source, extra = runs[i]
@@ -254,17 +271,44 @@ def markdown(rows: list[tuple[str, str, list[str], dict]]) -> str:
     return "\n".join(lines)
 
 
+#: Refusals that say a description is not valid by the format or has no effort limits (or
+#: nothing to move): left out of :func:`package_share`'s count.
+NOT_COUNTED = ("malformed URDF", "effort limit 0", "no moving joint", "so it cannot move")
+
+
+def package_share(rows: list[tuple[str, str, list[str], dict]]) -> tuple[int, int]:
+    """(track, counted) over the plain example-robot-data rows (no option but theirs).
+
+    A row counts unless it was refused for a reason of :data:`NOT_COUNTED`: a file that is
+    malformed, has an effort limit of 0, no moving joint or a joint whose limits lock it.
+    """
+    plain = [row for label, _, extra, row in rows if extra == PACKAGE_OPTIONS]
+    counted = [
+        row
+        for row in plain
+        if row["verdict"] != "refused" or not any(k in row["detail"] for k in NOT_COUNTED)
+    ]
+    return sum(row["verdict"] == "tracks" for row in counted), len(counted)
+
+
 def summary(rows: list[tuple[str, str, list[str], dict]]) -> str:
     """Counts of the verdicts, tracebacks and hangs, and the sum of the rows' wall times."""
     verdicts = [row["verdict"] for *_, row in rows]
     tracks = verdicts.count("tracks")
     bad = sum(v in ("TRACEBACK", "HANG") or v.startswith("refused (") for v in verdicts)
     wall = sum(row["wall"] for *_, row in rows)
-    return (
+    text = (
         f"{len(rows)} runs: {tracks} track, {verdicts.count('does NOT track')} do not, "
         f"{sum(v == 'refused' for v in verdicts)} refused in one line, {bad} tracebacks, hangs "
         f"or multi-line refusals; the rows' wall times add up to {wall / 60:.1f} min"
     )
+    track, counted = package_share(rows)
+    if counted:
+        text += (
+            f". example-robot-data: {track} of the {counted} descriptions valid by the format "
+            f"with effort limits track with the defaults ({100 * track / counted:.0f} %)"
+        )
+    return text
 
 
 def plan(only: list[str] | None, package: bool) -> list[tuple[str, str, list[str], list[str]]]:
@@ -273,7 +317,16 @@ def plan(only: list[str] | None, package: bool) -> list[tuple[str, str, list[str
     if package:
         from app.public_robots import robot_names
 
-        runs += [(name, "", ["--robot", name], PACKAGE_OPTIONS) for name in robot_names()]
+        names = robot_names()
+        runs += [
+            (name, PACKAGE_NOTES.get(name, ""), ["--robot", name], PACKAGE_OPTIONS)
+            for name in names
+        ]
+        runs += [
+            (name, note, ["--robot", name], [*PACKAGE_OPTIONS, *extra])
+            for name, extra, note in PACKAGE_FIXES
+            if name in names
+        ]
     return [r for r in runs if not only or r[0] in only]
 
 
@@ -318,8 +371,11 @@ def main() -> int:
     other = sum(row["code"] != code_fingerprint() for *_, row in rows)
     elapsed = time.perf_counter() - start
     if args.markdown:
-        print(markdown(rows))
-        print()
+        fixtures = [r for r in rows if r[0].endswith(".urdf")]
+        package = [r for r in rows if not r[0].endswith(".urdf")]
+        for title, part in (("The fixtures:", fixtures), ("example-robot-data:", package)):
+            if part:
+                print(f"{title}\n\n{markdown(part)}\n")
         print(summary(rows))
         print(
             f"This command: {elapsed / 60:.1f} min with --jobs {args.jobs}, {ran} rows run, "
