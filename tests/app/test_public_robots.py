@@ -104,6 +104,15 @@ def test_both_problems_of_a_bravo_like_arm_are_named_with_both_fixes(capsys):
     assert "--armature" in line and "effort_limit in a --tuning TOML" in line
 
 
+@needs_package
+def test_icub_is_refused_in_one_line_naming_its_point_mass_head(capsys):
+    """The neck of iCub turns a head with <inertia> 0: M singular, one line with the fix."""
+    argv = ["--robot", "icub", "--reference", "auto"]
+    line = _one_line(*track_main(argv, capsys)[::2])
+    assert "mass matrix M(q) is singular" in line and "neck_yaw" in line
+    assert "'head'" in line and "point masses" in line and "--armature X" in line
+
+
 def test_bullet_limits_option_is_named_and_works(capsys):
     """Lower > upper refused naming --joint-limits bullet; with it the arm runs."""
     argv = ["--urdf", str(PUBLIC_URDF / "bullet_limits.urdf"), "--reference", "auto"]
@@ -144,6 +153,62 @@ def test_refusals_of_the_table_are_one_line_and_true_of_the_file():
     assert bravo["verdict"] == "refused" and "2 problems" in bravo["detail"]
     rotor = bench.run_one(["--urdf", str(PUBLIC_URDF / "quadrotor_base.urdf")], [])
     assert rotor["verdict"] == "refused" and "no moving joint" in rotor["detail"]
+
+
+def test_table_rows_are_cached_and_only_missing_stale_or_named_rows_run(tmp_path, monkeypatch):
+    """A rerun runs nothing; --stale runs the rows of other code; --rerun the named ones.
+
+    ``run_one`` is replaced by a counter (the rows' content is not what is tested here),
+    and two rows run at once (``jobs=2``) write their own files.
+    """
+    ran: list[str] = []
+
+    def fake(source, extra):
+        ran.append(source[1])
+        return {"wall": 1.0, "code": 0, "notices": [], "verdict": "tracks", "rmse": 1e-5}
+
+    monkeypatch.setattr(bench, "run_one", fake)
+    runs = bench.plan(["twodofs.urdf", "ur5.urdf"], package=False)
+    rows, count = bench.cached_rows(runs, tmp_path, jobs=2)
+    assert count == 2 and sorted(ran) == sorted(r[2][1] for r in runs)
+    assert len(list(tmp_path.glob("*.json"))) == 2
+    assert all(row["code"] == bench.code_fingerprint() for *_, row in rows)
+    ran.clear()
+    assert bench.cached_rows(runs, tmp_path, jobs=2)[1] == 0 and not ran
+    assert bench.cached_rows(runs, tmp_path, jobs=1, rerun=["ur5.urdf"])[1] == 1
+    assert ran == [str(bench.FIXTURES / "ur5.urdf")]
+    stale = next(tmp_path.glob("twodofs-*.json"))
+    entry = json.loads(stale.read_text())
+    stale.write_text(json.dumps({**entry, "code": "other"}))
+    kept, count = bench.cached_rows(runs, tmp_path, jobs=1)
+    codes = {label: row["code"] for label, _, _, row in kept}
+    assert count == 0 and codes["twodofs.urdf"] == "other"  # kept, and said to be other code
+    ran.clear()
+    assert bench.cached_rows(runs, tmp_path, jobs=1, rerun="stale")[1] == 1
+    assert ran == [str(bench.FIXTURES / "twodofs.urdf")]
+    toml = bench.plan(["double_pendulum_continuous.urdf"], package=False)[0]
+    other = (toml[0], toml[1], toml[2], [])
+    assert bench.cache_path(tmp_path, *toml[::2], toml[3]) != bench.cache_path(
+        tmp_path, *other[::2], other[3]
+    )  # the options are part of a row's name
+
+
+def test_share_of_valid_descriptions_leaves_out_refusals_of_the_file_only():
+    """Effort 0 or no moving joint: left out; a CARE failure or a divergence: counted."""
+    plain = bench.PACKAGE_OPTIONS
+
+    def row(verdict, detail=""):
+        return ("x", "", plain, {"verdict": verdict, "detail": detail})
+
+    rows = [
+        row("tracks"),
+        row("refused", "f.urdf: joint 'a' has effort limit 0; give <limit effort=...>"),
+        row("refused", "f.urdf: robot 'r' has no moving joint (0 fixed joint(s))"),
+        row("refused", "simulation diverged at t = 0.7 s: ..."),
+        row("HANG"),
+        ("x", "", [*plain, "--armature", "1e-4"], {"verdict": "tracks", "detail": ""}),
+    ]
+    assert bench.package_share(rows) == (1, 3)
 
 
 # --------------------------------------------------------------- the page of a named robot
