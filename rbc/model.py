@@ -291,7 +291,7 @@ class RobotModel(JointSpaceDynamics):
             robot.notices.insert(
                 0,
                 f"{path}: {floating[0]}; simulated with {floating[1]!r} fixed to the world "
-                "(a robot on a stand; base='auto', --base auto, refuses it instead)",
+                "as a robot on a stand (base 'auto', --base auto, refuses it instead)",
             )
         massless = robot.massless_joint(q)
         if massless is not None:
