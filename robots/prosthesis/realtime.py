@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import replace
 
 import urdf
@@ -55,8 +56,18 @@ def spec_from_args(args: argparse.Namespace) -> ExperimentSpec:
     return replace(spec, reference=replace(spec.reference, duration=args.duration))
 
 
+#: Printed before a real-time run with Table 2's gains (``--gains nominal``).
+TABLE2_NOTICE = (
+    "notice: Table 2's gains have no margin for the loop's one tick of delay (offline, "
+    "--delay 1 takes the knee from 9e-5 to 0.044 rad RMSE); expect a velocity_limit trip. "
+    "--gains device designs the gains for the delay"
+)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the leg of ``args`` in the real-time loop."""
+    if args.gains == "nominal":
+        print(TABLE2_NOTICE, file=sys.stderr)
     return command.run(
         args,
         spec_from_args(args),

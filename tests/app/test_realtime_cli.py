@@ -103,3 +103,13 @@ def test_bad_input_is_one_line(capsys):
         assert code == 2
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and words in lines[0]
+
+
+def test_table2_gains_in_real_time_come_with_a_notice(monkeypatch, capsys):
+    """``--gains nominal`` (Table 2's) in real time: one notice line saying why it may trip."""
+    monkeypatch.setattr(realtime_command.command, "run", lambda *args, **kwargs: 0)
+    for gains, expected in (("nominal", 1), ("device", 0)):
+        args = realtime_command.build_parser().parse_args(["--gains", gains])
+        assert realtime_command.run(args) == 0
+        lines = [x for x in capsys.readouterr().err.splitlines() if "Table 2's gains" in x]
+        assert len(lines) == expected
