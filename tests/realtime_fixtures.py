@@ -2,22 +2,31 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 import numpy as np
+import pandas as pd
 
 import urdf
+from app.device_tuning import device_tuning
+from app.registry import build_controller
 from controllers.pd_gravity import PdGravity
+from estimators import make_estimator
 from rbc.control import ControlOutput, assemble
 from rbc.device import OSL
 from rbc.model import RobotModel
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import load_csv
-from realtime.loop import LoopConfig
-from realtime.safety import SafetyConfig
+from realtime.flight_log import FlightLog
+from realtime.loop import LoopConfig, run_loop
+from realtime.safety import SafetyConfig, SafetySupervisor
 from realtime.session import run_session
-from realtime.sim_device import SimulatedDeviceSpec, start_simulated_device
+from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec, start_simulated_device
 from robots.double_pendulum.urdf_gen import SHIPPED
+from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
+from robots.prosthesis.parameters import X_INITIAL
+from robots.prosthesis.reference import blended_reference
 
 REFERENCE_PATH = SHIPPED.reference_path
 
@@ -139,3 +148,55 @@ def run(
         initial_state=x0,
         log_path=log,
     ), device
+
+
+def leg_virtual_run(
+    log_path,
+    make_device,
+    clock,
+    *,
+    estimator: str = "ekf",
+    duration: float = 0.3,
+    device=OSL,
+    plant=None,
+    safety: SafetyConfig | None = None,
+):
+    """The leg at 1 kHz through the loop on a virtual clock, logged to ``log_path``.
+
+    The paper's law with the gain deferred, device-aware gains and ``estimator`` designed for
+    the OSL-class device; the simulated device's plant is ``plant`` (a plant class taking the
+    leg's model and belt; None: :class:`rbc.simulation.RigidBodyPlant`) behind the device
+    model ``device``, wrapped by ``make_device(backend)`` (e.g. a
+    :class:`realtime.inprocess.VirtualDevice` on ``clock``).
+
+    Returns:
+        (loop result, flight log frame, the log writer's report, the device).
+    """
+    period = 1e-3
+    robot = leg_model()
+    reference = blended_reference(strides=1)
+    tuning = device_tuning(robot, reference(0.0)[0], OSL)
+    setup = dataclasses.replace(
+        leg_setup(robot, reference, duration, tuning=tuning), ilc_dt=period, defer_gain=True
+    )
+    plant_robot = leg_model()
+    simulated = (plant or RigidBodyPlant)(plant_robot, belt(plant_robot))
+    dev = make_device(
+        SimulatedBackend(SimulatedDeviceSpec(simulated, plant_robot, device, X_INITIAL))
+    )
+    log = FlightLog(log_path, robot.joint_names)
+    try:
+        result = run_loop(
+            dev,
+            build_controller(pd_sdre_name(True), setup),
+            reference,
+            SafetySupervisor(robot, OSL, safety or SafetyConfig()),
+            LoopConfig(period=period, duration=duration, freeze_gc=False, cpu_latency=False),
+            estimator=make_estimator(estimator, robot, OSL, belt(robot)),
+            initial_state=X_INITIAL,
+            log=log,
+            clock=clock,
+        )
+    finally:
+        report = log.close()
+    return result, pd.read_parquet(log_path), report, dev

@@ -14,25 +14,13 @@ filter cannot see through) still trips the same rule.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
-import pandas as pd
 import pytest
 
-from app.device_tuning import device_tuning
-from app.registry import build_controller
-from estimators import make_estimator
 from rbc.device import OSL, StuckEncoder
-from rbc.simulation import RigidBodyPlant
-from realtime.flight_log import FlightLog
 from realtime.inprocess import VirtualClock, VirtualDevice
-from realtime.loop import LoopConfig, run_loop
-from realtime.safety import SafetyConfig, SafetySupervisor
-from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
-from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
-from robots.prosthesis.parameters import X_INITIAL
-from robots.prosthesis.reference import blended_reference
+from robots.prosthesis.experiment import leg_model
+from tests import realtime_fixtures as fx
 
 PERIOD = 1e-3
 DURATION = 0.3
@@ -67,34 +55,17 @@ def _run(tmp_path, estimator, late_reads=(), device=OSL, duration=DURATION, plan
     ``plant``: the simulated device's plant of the leg's model and belt, or None for the
     controller's own model (:class:`rbc.simulation.RigidBodyPlant`).
     """
-    robot = leg_model()
-    reference = blended_reference(strides=1)
-    tuning = device_tuning(robot, reference(0.0)[0], OSL)
-    setup = dataclasses.replace(
-        leg_setup(robot, reference, duration, tuning=tuning), ilc_dt=PERIOD, defer_gain=True
-    )
-    plant_robot = leg_model()
-    plant = (plant or RigidBodyPlant)(plant_robot, belt(plant_robot))
-    spec = SimulatedDeviceSpec(plant, plant_robot, device, X_INITIAL)
     clock = VirtualClock()
-    dev = LateReads(SimulatedBackend(spec), PERIOD, clock, late_reads=late_reads)
-    path = tmp_path / f"{estimator}.parquet"
-    log = FlightLog(path, robot.joint_names)
-    try:
-        result = run_loop(
-            dev,
-            build_controller(pd_sdre_name(True), setup),
-            reference,
-            SafetySupervisor(robot, OSL, SafetyConfig()),
-            LoopConfig(period=PERIOD, duration=duration, freeze_gc=False, cpu_latency=False),
-            estimator=make_estimator(estimator, robot, OSL, belt(robot)),
-            initial_state=X_INITIAL,
-            log=log,
-            clock=clock,
-        )
-    finally:
-        log.close()
-    return result, pd.read_parquet(path)
+    result, frame, _, _ = fx.leg_virtual_run(
+        tmp_path / f"{estimator}.parquet",
+        lambda backend: LateReads(backend, PERIOD, clock, late_reads=late_reads),
+        clock,
+        estimator=estimator,
+        duration=duration,
+        device=device,
+        plant=plant,
+    )
+    return result, frame
 
 
 def _estimate_errors(frame, since: int) -> tuple[np.ndarray, np.ndarray]:

@@ -8,28 +8,17 @@ watchdog still stops the run safely, with every tick in the flight log.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
-import pandas as pd
 import pytest
 
-from app.device_tuning import device_tuning
-from app.registry import build_controller
-from estimators import make_estimator
-from rbc.device import OSL
-from rbc.simulation import RigidBodyPlant
 from realtime.causes import CAUSE_NAMES, Cause, SampleStamps, cause_counts, tick_cause
-from realtime.flight_log import FlightLog
 from realtime.inprocess import VirtualClock, VirtualDevice
-from realtime.loop import LoopConfig, run_loop
 from realtime.protocol import Status
-from realtime.safety import SafetyConfig, SafetySupervisor
+from realtime.safety import SafetyConfig
 from realtime.session import summarize
-from realtime.sim_device import DeviceStall, SimulatedBackend, SimulatedDeviceSpec
-from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
-from robots.prosthesis.parameters import X_INITIAL
-from robots.prosthesis.reference import blended_reference
+from realtime.sim_device import DeviceStall
+from robots.prosthesis.experiment import leg_model
+from tests import realtime_fixtures as fx
 
 PERIOD = 1e-3
 DURATION = 0.3
@@ -37,35 +26,14 @@ DURATION = 0.3
 
 def _leg_run(tmp_path, *, device_stalls=(), loop_stalls=(), watchdog=0.02):
     """The leg through the loop on the virtual clock; (loop result, flight log frame)."""
-    robot = leg_model()
-    reference = blended_reference(strides=1)
-    tuning = device_tuning(robot, reference(0.0)[0], OSL)
-    setup = dataclasses.replace(
-        leg_setup(robot, reference, DURATION, tuning=tuning), ilc_dt=PERIOD, defer_gain=True
-    )
-    plant_robot = leg_model()
-    spec = SimulatedDeviceSpec(
-        RigidBodyPlant(plant_robot, belt(plant_robot)), plant_robot, OSL, X_INITIAL
-    )
     clock = VirtualClock(loop_stalls=loop_stalls)
-    device = VirtualDevice(SimulatedBackend(spec), PERIOD, clock, stalls=device_stalls)
-    path = tmp_path / "log.parquet"
-    log = FlightLog(path, robot.joint_names)
-    try:
-        result = run_loop(
-            device,
-            build_controller(pd_sdre_name(True), setup),
-            reference,
-            SafetySupervisor(robot, OSL, SafetyConfig(watchdog=watchdog)),
-            LoopConfig(period=PERIOD, duration=DURATION, freeze_gc=False, cpu_latency=False),
-            estimator=make_estimator("ekf", robot, OSL, belt(robot)),
-            initial_state=X_INITIAL,
-            log=log,
-            clock=clock,
-        )
-    finally:
-        report = log.close()
-    frame = pd.read_parquet(path)
+    result, frame, report, device = fx.leg_virtual_run(
+        tmp_path / "log.parquet",
+        lambda backend: VirtualDevice(backend, PERIOD, clock, stalls=device_stalls),
+        clock,
+        duration=DURATION,
+        safety=SafetyConfig(watchdog=watchdog),
+    )
     assert report["rows"] == result.record.count == len(frame)  # every tick in the log
     return result, frame, device
 
