@@ -26,6 +26,12 @@ import pinocchio as pin
 from rbc.exceptions import ParameterError, StateShapeError
 from rbc.model import RobotModel
 
+#: The frame Jacobian's axes: the frame's origin, world-aligned.
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+#: ``tuple.__new__``: a NamedTuple from a tuple without its Python-level ``__new__`` (per call).
+_new = tuple.__new__
+
 
 class ContactForce(NamedTuple):
     """Contact state at one instant.
@@ -87,29 +93,53 @@ class PlaneContact:
         self.belt_direction = d / np.linalg.norm(d)
 
     def force(self, q: np.ndarray) -> ContactForce:
-        """Contact force and its generalized counterpart at configuration ``q``."""
+        """Contact force and its generalized counterpart at configuration ``q`` (n,)."""
+        return self.force_unchecked(self.robot.check_vector(q))
+
+    def force_unchecked(self, q: np.ndarray) -> ContactForce:
+        """:meth:`force` of a float array q of shape (n,), not checked (per-tick callers).
+
+        The joints' forward kinematics and the one frame's placement; in contact the
+        frame's Jacobian (``computeFrameJacobian``, which computes it with the kinematics of
+        the frame's supporting joints: the same placement, bit for bit).
+        """
         robot = self.robot
-        q = robot.check_vector(q)
         model, data = robot.model, robot.data
-        pin.framesForwardKinematics(model, data, q)
-        position = np.array(data.oMf[self.frame_id].translation)  # (3,) [m]
-        penetration = max(self.height - float(position[2]), 0.0)
+        frame = self.frame_id
+        pin.forwardKinematics(model, data, q)
+        position = pin.updateFramePlacement(model, data, frame).translation.copy()  # (3,) [m]
+        depth = self.height - position.item(2)
+        penetration = 0.0 if 0.0 > depth else depth  # max(depth, 0), NaN kept
         normal = self.stiffness * penetration
         tangential = self.friction_coefficient * normal
-        f = tangential * self.belt_direction
-        f[2] += normal
+        x, y, z = self.belt_direction.tolist()
+        f = np.array((tangential * x, tangential * y, tangential * z + normal))
         if normal > 0.0:
-            J = pin.computeFrameJacobian(
-                model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )[:3]  # (3, n), world axes: the linear rows
+            J = pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)[:3]  # (3, n)
             generalized = J.T @ f
         else:
             J, generalized = None, np.zeros(robot.n)
-        return ContactForce(penetration, normal, tangential, f, generalized, position, J)
+        return _new(ContactForce, (penetration, normal, tangential, f, generalized, position, J))
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
-        """Jᵀf of the contact at ``q``, shape (n,) [N or N m] (see :meth:`force`)."""
-        return self.force(q).generalized
+        """Jᵀf of the contact at ``q``, shape (n,) [N or N m] (see :meth:`force`).
+
+        The numbers of :meth:`force`'s ``generalized``, without the rest of the contact
+        state (a law's compensation).
+        """
+        robot = self.robot
+        q = robot.check_vector(q)
+        model, data = robot.model, robot.data
+        frame = self.frame_id
+        pin.forwardKinematics(model, data, q)
+        depth = self.height - pin.updateFramePlacement(model, data, frame).translation.item(2)
+        normal = self.stiffness * (0.0 if 0.0 > depth else depth)
+        if not normal > 0.0:
+            return np.zeros(robot.n)
+        tangential = self.friction_coefficient * normal
+        x, y, z = self.belt_direction.tolist()
+        f = np.array((tangential * x, tangential * y, tangential * z + normal))
+        return pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)[:3].T @ f
 
 
 class MeasuredContact:
@@ -181,29 +211,57 @@ class MeasuredContact:
 
     def force(self, q: np.ndarray) -> ContactForce:
         """The held force at configuration ``q`` as a :class:`ContactForce` (see the class)."""
-        if self.measured is None:
-            if self.model is not None:
-                return self.model.force(q)
+        return self.force_unchecked(self.robot.check_vector(q))
+
+    def force_unchecked(self, q: np.ndarray) -> ContactForce:
+        """:meth:`force` of a float array q of shape (n,), not checked (per-tick callers).
+
+        One forward kinematics (the model's, when there is one) and at most one Jacobian.
+        """
+        f = self.measured
+        contact = self.model
+        if f is None:
+            if contact is not None:
+                return contact.force_unchecked(q)
             self.hold(None)
         robot = self.robot
-        q = robot.check_vector(q)
         model, data = robot.model, robot.data
-        f = self.measured
-        modelled = None if self.model is None else self.model.force(q)
-        pin.framesForwardKinematics(model, data, q)
-        position = np.array(data.oMf[self.frame_id].translation)
-        depth = 0.0 if modelled is None else modelled.penetration
-        J = None if modelled is None else modelled.jacobian
+        if contact is not None and contact.robot is robot:
+            modelled = contact.force_unchecked(q)  # the frame's placement (and J in contact)
+            position, depth, J = modelled.position, modelled.penetration, modelled.jacobian
+            frame_jacobian = J  # the Jacobian at q of this robot's frame
+        else:
+            modelled = None if contact is None else contact.force_unchecked(q)
+            pin.forwardKinematics(model, data, q)
+            position = pin.updateFramePlacement(model, data, self.frame_id).translation.copy()
+            depth = 0.0 if modelled is None else modelled.penetration
+            J = frame_jacobian = None if modelled is None else modelled.jacobian
+            if contact is not None:
+                frame_jacobian = None  # another robot's: this robot's is computed below
         if not np.any(f):
-            return ContactForce(depth, 0.0, 0.0, f.copy(), np.zeros(robot.n), position, J)
-        frame_jacobian = pin.computeFrameJacobian(
-            model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]
-        J = frame_jacobian if modelled is None else J
+            return _new(ContactForce, (depth, 0.0, 0.0, f.copy(), np.zeros(robot.n), position, J))
+        if frame_jacobian is None:
+            frame_jacobian = pin.computeFrameJacobian(
+                model, data, q, self.frame_id, _WORLD_ALIGNED
+            )[:3]
+        if contact is None:
+            J = frame_jacobian
         tangential = float(np.hypot(f[0], f[1]))
         generalized = frame_jacobian.T @ f
-        return ContactForce(depth, float(f[2]), tangential, f.copy(), generalized, position, J)
+        return _new(
+            ContactForce, (depth, float(f[2]), tangential, f.copy(), generalized, position, J)
+        )
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
-        """J(q)ᵀ f of the held force, shape (n,) [N or N m]."""
-        return self.force(q).generalized
+        """J(q)ᵀ f of the held force, shape (n,) [N or N m] (:meth:`force`'s numbers)."""
+        q = self.robot.check_vector(q)
+        f = self.measured
+        if f is None:
+            if self.model is not None:
+                return self.model.generalized_force(q)
+            self.hold(None)
+        robot = self.robot
+        if not np.any(f):
+            return np.zeros(robot.n)
+        J = pin.computeFrameJacobian(robot.model, robot.data, q, self.frame_id, _WORLD_ALIGNED)
+        return J[:3].T @ f
