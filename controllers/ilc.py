@@ -119,25 +119,36 @@ class IterativeLearning:
         r, rd, rdd = reference.evaluate(times)
         return cls(times, desired_dynamics(robot, r, rd, rdd), alpha, batch)
 
+    def grid_point(self, t: float) -> tuple[int, float]:
+        """Where ``t`` [s] falls on the grid: the row k at or before it and the weight w.
+
+        H(t) = (1 − w) H[k] + w H[k + 1] for 0 ≤ k < N − 1; row 0 for k < 0 and the last
+        row for k ≥ N − 1 (held beyond the grid's ends; w is then unused).
+        """
+        if self._uniform:
+            x = (t - self._t0) / self._dt
+            k = math.floor(x)
+            return k, x - k
+        times = self.times
+        k = int(np.searchsorted(times, t, side="right")) - 1
+        if k < 0 or k >= times.size - 1:
+            return k, 0.0
+        return k, (t - times[k]) / (times[k + 1] - times[k])
+
     def feedforward(self, t: float, q=None, v=None, ref=None) -> np.ndarray:
         """H(t), linearly interpolated on the grid (held beyond its ends), shape (n,) or (B, n).
 
         Only the time in the trial matters (rule (27) is indexed by t); q, v and ref
         are accepted for the :class:`~controllers.base.LearningLaw` signature.
         """
-        H, times = self.H, self.times
-        if self._uniform:
-            x = (t - self._t0) / self._dt
-            k = math.floor(x)
-        else:
-            k = int(np.searchsorted(times, t, side="right")) - 1
+        H = self.H
+        k, w = self.grid_point(t)
         if self.batch is not None:
             H = H.swapaxes(0, 1)  # (N, B, n): the grid first, as for a single run
         if k < 0:
             return H[0].copy()
-        if k >= times.size - 1:
+        if k >= self.times.size - 1:
             return H[-1].copy()
-        w = x - k if self._uniform else (t - times[k]) / (times[k + 1] - times[k])
         if H.ndim == 2:
             return interpolate_row(H, k, w)
         return (1.0 - w) * H[k] + w * H[k + 1]

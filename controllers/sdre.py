@@ -13,8 +13,18 @@ import numba
 import numpy as np
 from scipy.linalg import lapack
 
-from controllers.base import Controller, LearningLaw, ReferenceSample, assemble, same_point
+from controllers.base import (
+    Controller,
+    ControlOutput,
+    LearningLaw,
+    ReferenceSample,
+    assemble,
+    same_point,
+    saturate,
+)
+from controllers.command_kernel import WITH_SLIDING_MODE, command_into, command_plan
 from controllers.compensation import ModelCompensation
+from controllers.ilc import IterativeLearning
 from controllers.riccati import CareSolution, CareSolver
 from controllers.sliding_mode import SlidingMode, sliding_term_into
 from rbc.contact import MeasuredContact, PlaneContact
@@ -121,6 +131,9 @@ def feedback_parts_into(out, q, v, r, rd, A, B, gamma, phi, neg_k_d):  # pragma:
 
 #: An empty vector: no sliding mode in :func:`feedback_parts_into`.
 _NONE = np.empty(0)
+
+#: No learned feedforward in :func:`~controllers.command_kernel.command_into` (no grid rows).
+_NO_ROWS = np.empty((0, 0))
 
 
 class GainSolve(NamedTuple):
@@ -380,6 +393,14 @@ class RiccatiController(Controller):
             and type(self).model_terms is Controller.model_terms
             and type(self.compensation) is ModelCompensation
         )
+        # ... and then it is one compiled call (command_into) for these parts
+        self._one_call = (
+            self._light
+            and self.linear_feedback
+            and (sliding_mode is None or type(sliding_mode) is SlidingMode)
+            and robot.coupling is None
+        )
+        self._plan: list | None = None  # see _command_plan
         self._reset_hold()
 
     def _reset_hold(self) -> None:
@@ -475,7 +496,9 @@ class RiccatiController(Controller):
             self._held = (memo[2], self.gain.accept(memo[3]))
             self._age = 0
             if self.defer_gain:
-                self.cached(*self._held, self.gains)
+                gains = self.cached(*self._held, self.gains)
+                if self._one_call:
+                    self._command_plan(*gains)
         self._memo = self._terms = None
         self._age += 1
         if self.learning is not None:
@@ -490,10 +513,58 @@ class RiccatiController(Controller):
         at one state do not depend on which of them are computed).
         """
         if self.defer_gain and self._held is not None and self._light and q.ndim == 1:
+            if self._one_call:
+                return self._command_one_call(t, q, v, ref)
             robot = self.robot
             terms = _new(DynamicsTerms, (None, None, robot.gravity(q), robot.joint_friction(v)))
             return assemble(*self.parts(t, q, v, ref, terms), self.effort_limit)
         return super().command(t, q, v, ref)
+
+    def _command_one_call(self, t, q, v, ref: ReferenceSample) -> ControlOutput:
+        """The deferred command by :func:`~controllers.command_kernel.command_into`.
+
+        The numbers of :meth:`parts` and :func:`~controllers.base.assemble` at the held
+        gain, from G(q), numpy's tanh(q̇), the contact's Jᵀf and the learned feedforward's
+        grid point; its parts are the rows of one (6, n) array.
+        """
+        robot = self.robot
+        q = robot.check_vector(q)
+        v = robot.check_vector(v, "v")
+        plan = self._command_plan(*self.cached(*self._held, self.gains))
+        learning = self.learning
+        if learning is None:
+            H, k, w = _NO_ROWS, 0, 0.0
+        elif type(learning) is IterativeLearning and learning.batch is None:
+            H = learning.H
+            k, w = learning.grid_point(t)
+        else:  # any other learned feedforward: one row, held
+            H, k, w = np.asarray(learning.feedforward(t, q, v, ref), dtype=float)[None], 0, 0.0
+        contact = self.compensation.contact
+        generalized = self._zero if contact is None else contact.generalized_force(q)
+        out = np.empty((6, robot.n))
+        g = robot.gravity(q)
+        command_into(out, q, v, ref.r, ref.rd, plan[3], plan[5], H, k, w, g, np.tanh(v), generalized)
+        if not plan[4]:  # a limit <= 0: numpy's saturation (its signed zeros)
+            out[0] = saturate(out[1], self.effort_limit)
+        return _new(ControlOutput, out)
+
+    def _command_plan(self, A: np.ndarray, B: np.ndarray) -> list:
+        """[A, sliding mode, limit, plan, limits > 0, flags] of :func:`command_into`.
+
+        One plan array is kept and its gain rows rewritten when the gains are new arrays
+        (each :meth:`update` with ``defer_gain``, after the loop's write); the rest is
+        rebuilt when the sliding mode or the limits are other objects.
+        """
+        plan, smc, limit = self._plan, self.sliding_mode, self.effort_limit
+        if plan is None or plan[1] is not smc or plan[2] is not limit:
+            flags = 0 if smc is None else WITH_SLIDING_MODE
+            made = command_plan(A, B, smc, self.robot, limit)
+            plan = self._plan = [A, smc, limit, made, bool(np.all(limit > 0.0)), flags]
+        elif plan[0] is not A:
+            n = A.shape[0]
+            plan[3][:n], plan[3][n : 2 * n] = A, B
+            plan[0] = A
+        return plan
 
     def parts(self, t, q, v, ref: ReferenceSample, terms: DynamicsTerms):
         """Feedback from K(x), sliding mode, learned feedforward and u_add; pure.

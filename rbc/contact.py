@@ -56,8 +56,44 @@ class ContactForce(NamedTuple):
     jacobian: np.ndarray | None = None
 
 
+class _FrameKinematics:
+    """The contact frame's Jacobian and origin in one Pinocchio call (both contacts' base).
+
+    Needs ``robot`` and ``frame_id``; keeps a live view of the frame's origin in the
+    model's data (``_origin``, dropped when pickled or copied).
+    """
+
+    robot: RobotModel
+    frame_id: int
+    _origin: tuple | None = None  # (data, a live view of the frame's origin in it)
+
+    def __getstate__(self) -> dict:
+        """Pickle and copy without the view into the model's data (made again on use)."""
+        return {**self.__dict__, "_origin": None}
+
+    def placed(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's Jacobian and origin at q (float, shape (n,), not checked): one call.
+
+        ``computeFrameJacobian`` runs the kinematics of the frame's supporting joints and
+        places the frame on the way: the placement of the joints' forward kinematics, bit
+        for bit.
+
+        Returns:
+            The Jacobian (LOCAL_WORLD_ALIGNED: linear rows first), shape (6, n), a new
+            array; the frame's origin [m], shape (3,), a view into the model's data (valid
+            until its next kinematics).
+        """
+        robot = self.robot
+        data = robot.data
+        J = pin.computeFrameJacobian(robot.model, data, q, self.frame_id, _WORLD_ALIGNED)
+        origin = self._origin
+        if origin is None or origin[0] is not data:
+            origin = self._origin = (data, data.oMf[self.frame_id].translation)
+        return J, origin[1]
+
+
 @dataclass
-class PlaneContact:
+class PlaneContact(_FrameKinematics):
     """Spring contact of one frame against the plane z = ``height``.
 
     Attributes:
@@ -92,6 +128,21 @@ class PlaneContact:
             )
         self.belt_direction = d / np.linalg.norm(d)
 
+    def spring(self, z: float) -> tuple[float, float, float]:
+        """(penetration d [m], F_Z = k d, F_X = β F_Z [N]) with the frame's origin at height z.
+
+        d = max(height − z, 0) (a NaN stays NaN: no force is then applied).
+        """
+        depth = self.height - z
+        penetration = 0.0 if 0.0 > depth else depth
+        normal = self.stiffness * penetration
+        return penetration, normal, self.friction_coefficient * normal
+
+    def world_force(self, normal: float, tangential: float) -> np.ndarray:
+        """The world force f = F_X t̂ + F_Z ẑ, shape (3,) [N] (t̂ scaled, F_Z added to z)."""
+        x, y, z = self.belt_direction.tolist()
+        return np.array((tangential * x, tangential * y, tangential * z + normal))
+
     def force(self, q: np.ndarray) -> ContactForce:
         """Contact force and its generalized counterpart at configuration ``q`` (n,)."""
         return self.force_unchecked(self.robot.check_vector(q))
@@ -99,50 +150,33 @@ class PlaneContact:
     def force_unchecked(self, q: np.ndarray) -> ContactForce:
         """:meth:`force` of a float array q of shape (n,), not checked (per-tick callers).
 
-        The joints' forward kinematics and the one frame's placement; in contact the
-        frame's Jacobian (``computeFrameJacobian``, which computes it with the kinematics of
-        the frame's supporting joints: the same placement, bit for bit).
+        One Pinocchio call (:meth:`placed`); Jᵀf only in contact.
         """
-        robot = self.robot
-        model, data = robot.model, robot.data
-        frame = self.frame_id
-        pin.forwardKinematics(model, data, q)
-        position = pin.updateFramePlacement(model, data, frame).translation.copy()  # (3,) [m]
-        depth = self.height - position.item(2)
-        penetration = 0.0 if 0.0 > depth else depth  # max(depth, 0), NaN kept
-        normal = self.stiffness * penetration
-        tangential = self.friction_coefficient * normal
-        x, y, z = self.belt_direction.tolist()
-        f = np.array((tangential * x, tangential * y, tangential * z + normal))
+        J, origin = self.placed(q)
+        penetration, normal, tangential = self.spring(origin.item(2))
+        f = self.world_force(normal, tangential)
         if normal > 0.0:
-            J = pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)[:3]  # (3, n)
+            J = J[:3]  # (3, n), world axes: the linear rows
             generalized = J.T @ f
         else:
-            J, generalized = None, np.zeros(robot.n)
+            J, generalized = None, np.zeros(self.robot.n)
+        position = origin.copy()  # (3,) [m]
         return _new(ContactForce, (penetration, normal, tangential, f, generalized, position, J))
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
         """Jᵀf of the contact at ``q``, shape (n,) [N or N m] (see :meth:`force`).
 
-        The numbers of :meth:`force`'s ``generalized``, without the rest of the contact
-        state (a law's compensation).
+        :meth:`force`'s ``generalized``, without the rest of the contact state (a law's
+        compensation).
         """
-        robot = self.robot
-        q = robot.check_vector(q)
-        model, data = robot.model, robot.data
-        frame = self.frame_id
-        pin.forwardKinematics(model, data, q)
-        depth = self.height - pin.updateFramePlacement(model, data, frame).translation.item(2)
-        normal = self.stiffness * (0.0 if 0.0 > depth else depth)
+        J, origin = self.placed(self.robot.check_vector(q))
+        _, normal, tangential = self.spring(origin.item(2))
         if not normal > 0.0:
-            return np.zeros(robot.n)
-        tangential = self.friction_coefficient * normal
-        x, y, z = self.belt_direction.tolist()
-        f = np.array((tangential * x, tangential * y, tangential * z + normal))
-        return pin.computeFrameJacobian(model, data, q, frame, _WORLD_ALIGNED)[:3].T @ f
+            return np.zeros(self.robot.n)
+        return J[:3].T @ self.world_force(normal, tangential)
 
 
-class MeasuredContact:
+class MeasuredContact(_FrameKinematics):
     """The contact as a load cell measured it: a held world force at one frame.
 
     Quacks like :class:`PlaneContact` for a law's compensation and an estimator's prediction
@@ -187,6 +221,7 @@ class MeasuredContact:
         """Forget the held force (a new run starts without a sample)."""
         self.measured: np.ndarray | None = None
         self.samples = 0
+        self._reading: tuple = (None,)  # (measured, any(f), F_Z, |F_X|) of the held force
 
     def hold(self, force: np.ndarray | None) -> None:
         """Hold the sensor's world force ``force`` (3,) [N] until the next sample.
@@ -209,6 +244,23 @@ class MeasuredContact:
         self.measured = f.copy()
         self.samples += 1
 
+    def reading(self) -> tuple[np.ndarray, bool, float, float]:
+        """The held force f (3,) [N], whether any component is non-zero, F_Z and |F_X| [N].
+
+        Computed once per held force (the force may be asked for many times a tick).
+
+        Raises:
+            ParameterError: Nothing is held (see :meth:`hold`).
+        """
+        f = self.measured
+        if f is None:
+            self.hold(None)
+        reading = self._reading
+        if reading[0] is not f:
+            reading = (f, bool(np.any(f)), float(f[2]), float(np.hypot(f[0], f[1])))
+            self._reading = reading
+        return reading
+
     def force(self, q: np.ndarray) -> ContactForce:
         """The held force at configuration ``q`` as a :class:`ContactForce` (see the class)."""
         return self.force_unchecked(self.robot.check_vector(q))
@@ -216,52 +268,40 @@ class MeasuredContact:
     def force_unchecked(self, q: np.ndarray) -> ContactForce:
         """:meth:`force` of a float array q of shape (n,), not checked (per-tick callers).
 
-        One forward kinematics (the model's, when there is one) and at most one Jacobian.
+        One Pinocchio call for the frame's Jacobian and origin, shared with the model's
+        penetration when the model is of this robot.
         """
-        f = self.measured
         contact = self.model
-        if f is None:
-            if contact is not None:
-                return contact.force_unchecked(q)
-            self.hold(None)
+        if self.measured is None and contact is not None:
+            return contact.force_unchecked(q)
+        f, nonzero, normal, tangential = self.reading()
         robot = self.robot
-        model, data = robot.model, robot.data
-        if contact is not None and contact.robot is robot:
-            modelled = contact.force_unchecked(q)  # the frame's placement (and J in contact)
-            position, depth, J = modelled.position, modelled.penetration, modelled.jacobian
-            frame_jacobian = J  # the Jacobian at q of this robot's frame
+        J6, origin = self.placed(q)
+        if contact is None:
+            depth, J = 0.0, None
+        elif contact.robot is robot:
+            depth, model_normal, _ = contact.spring(origin.item(2))
+            J = J6[:3] if model_normal > 0.0 else None
         else:
-            modelled = None if contact is None else contact.force_unchecked(q)
-            pin.forwardKinematics(model, data, q)
-            position = pin.updateFramePlacement(model, data, self.frame_id).translation.copy()
-            depth = 0.0 if modelled is None else modelled.penetration
-            J = frame_jacobian = None if modelled is None else modelled.jacobian
-            if contact is not None:
-                frame_jacobian = None  # another robot's: this robot's is computed below
-        if not np.any(f):
+            modelled = contact.force_unchecked(q)
+            depth, J = modelled.penetration, modelled.jacobian
+        position = origin.copy()
+        if not nonzero:
             return _new(ContactForce, (depth, 0.0, 0.0, f.copy(), np.zeros(robot.n), position, J))
-        if frame_jacobian is None:
-            frame_jacobian = pin.computeFrameJacobian(
-                model, data, q, self.frame_id, _WORLD_ALIGNED
-            )[:3]
+        frame_jacobian = J6[:3]
         if contact is None:
             J = frame_jacobian
-        tangential = float(np.hypot(f[0], f[1]))
         generalized = frame_jacobian.T @ f
-        return _new(
-            ContactForce, (depth, float(f[2]), tangential, f.copy(), generalized, position, J)
-        )
+        return _new(ContactForce, (depth, normal, tangential, f.copy(), generalized, position, J))
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
         """J(q)ᵀ f of the held force, shape (n,) [N or N m] (:meth:`force`'s numbers)."""
-        q = self.robot.check_vector(q)
-        f = self.measured
-        if f is None:
-            if self.model is not None:
-                return self.model.generalized_force(q)
-            self.hold(None)
         robot = self.robot
-        if not np.any(f):
+        q = robot.check_vector(q)
+        if self.measured is None and self.model is not None:
+            return self.model.generalized_force(q)
+        f, nonzero, _, _ = self.reading()
+        if not nonzero:
             return np.zeros(robot.n)
         J = pin.computeFrameJacobian(robot.model, robot.data, q, self.frame_id, _WORLD_ALIGNED)
         return J[:3].T @ f

@@ -10,8 +10,9 @@ the robot's own coordinates — the driving joints; mimic joints follow them
 the joints, limits, checks and kinematics.
 
 The friction formula is written once (:func:`friction_terms`, summed as R by
-:func:`friction_force` and subtracted from an effort by :func:`net_effort`; its slope once,
-compiled, in :func:`friction_slope_into`); every other method and package uses them
+:func:`friction_force` and subtracted from an effort by :func:`net_effort`, compiled from
+numpy's tanh in :func:`friction_force_into`; its slope once, compiled, in
+:func:`friction_slope_into`); every other method and package uses them
 through the model.
 
 Per tick, a caller that builds its own float arrays of shape (n,) (an estimator) uses the
@@ -100,6 +101,27 @@ def friction_force(v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> 
     force, viscous = friction_terms(v, friction, damping)
     force += viscous
     return force
+
+
+@jit(numba.void(VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
+def friction_force_into(
+    out: np.ndarray, tanh_v: np.ndarray, v: np.ndarray, friction: np.ndarray, damping: np.ndarray
+) -> None:
+    """:func:`friction_force` from tanh(q̇), written into ``out`` (n,) (compiled).
+
+    The operations of :func:`friction_terms` summed, in its order: the same numbers, bit for
+    bit, given numpy's ``np.tanh(v)`` (numpy's tanh is not the C library's, so the caller
+    computes it).
+
+    Args:
+        out: Output, shape (n,) [N or N m].
+        tanh_v: ``np.tanh(v)``, shape (n,).
+        v: Velocities, shape (n,) [m/s or rad/s].
+        friction: f, shape (n,).
+        damping: b, shape (n,).
+    """
+    for j in range(v.shape[0]):
+        out[j] = tanh_v[j] * friction[j] + damping[j] * v[j]
 
 
 def net_effort(tau, v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:

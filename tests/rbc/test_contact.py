@@ -9,6 +9,9 @@ bit (signed zeros included) — the contact feeds the plant, the estimator and t
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -87,17 +90,31 @@ def test_the_spring_contact_is_the_formulas_numbers_bit_for_bit(friction):
         assert generalized.tobytes() == state.generalized.tobytes()
 
 
-@pytest.mark.parametrize("with_model", [False, True])
-def test_the_measured_contact_is_the_formulas_numbers_bit_for_bit(with_model):
+@pytest.mark.parametrize("model", ["none", "this robot's", "another robot's"])
+def test_the_measured_contact_is_the_formulas_numbers_bit_for_bit(model):
     """MeasuredContact with and without the belt model, a zero and a non-zero reading."""
     robot = leg()
-    model = belt(robot)
-    contact = MeasuredContact(robot, "foot", model=model if with_model else None)
-    for i, q in enumerate(configurations(model, 60)):
+    belt_model = {"none": None, "this robot's": belt(robot), "another robot's": belt(leg())}
+    contact = MeasuredContact(robot, "foot", model=belt_model[model])
+    for i, q in enumerate(configurations(belt(robot), 60)):
         contact.hold(np.zeros(3) if i % 3 == 0 else np.array([-80.0, 2.0, 400.0 + i]))
         state = contact.force(q)
         assert_same_bits(state, reference_measured(contact, q))
         assert contact.generalized_force(q).tobytes() == state.generalized.tobytes()
+
+
+def test_a_copied_or_pickled_contact_is_evaluated_on_its_own_model():
+    """A copy (or an unpickled contact) reads its own robot's data, not the original's."""
+    robot = leg()
+    contact = belt(robot)
+    q_in, q_out = configurations(contact, 20)[:2]
+    expected = contact.force(q_in)
+    contact.force(q_out)  # the original's data last at q_out
+    for other in (copy.deepcopy(contact), pickle.loads(pickle.dumps(contact))):
+        assert other.robot.data is not robot.data
+        assert_same_bits(other.force(q_in), expected)
+        contact.force(q_out)  # moves the original's data, not the copy's
+        assert_same_bits(other.force(q_in), expected)
 
 
 def test_the_contact_state_owns_its_arrays():
