@@ -69,7 +69,7 @@ def command_plan(
         IN_MATRIX, numba.intp, F8, IN_VECTOR, IN_VECTOR, IN_VECTOR,
     )
 )  # fmt: skip
-def command_into(out, q, v, r, rd, plan, flags, H, k, w, g, tanh_v, generalized):  # pragma: no cover
+def command_into(out, q, v, r, rd, plan, flags, H, k, w, g, tanh_v, jtf):  # pragma: no cover
     """One state's command and its parts, into ``out`` (6, n): the rows of ControlOutput.
 
     Rows: u (saturated), the unsaturated sum, feedback −(A e + B ė), the sliding mode's
@@ -79,8 +79,10 @@ def command_into(out, q, v, r, rd, plan, flags, H, k, w, g, tanh_v, generalized)
 
     Args:
         out: Output, (6, n) [N or N m].
-        q, v: The state, each (n,).
-        r, rd: The reference and its velocity, each (n,).
+        q: Positions, (n,) [m or rad].
+        v: Velocities, (n,) [m/s or rad/s].
+        r: Reference positions, (n,).
+        rd: Reference velocities, (n,).
         plan: :func:`command_plan`, (2n + 6, n).
         flags: :data:`WITH_SLIDING_MODE`, or 0.
         H: The learned feedforward's grid, (N, n) — (0, n) for none; row k and k + 1
@@ -89,7 +91,7 @@ def command_into(out, q, v, r, rd, plan, flags, H, k, w, g, tanh_v, generalized)
         w: The weight of row k + 1.
         g: G(q), (n,).
         tanh_v: numpy's tanh(q̇), (n,).
-        generalized: The contact's Jᵀf, (n,).
+        jtf: The contact's generalized force Jᵀf, (n,).
     """
     n = q.shape[0]
     e = np.empty(n)
@@ -118,7 +120,7 @@ def command_into(out, q, v, r, rd, plan, flags, H, k, w, g, tanh_v, generalized)
             learned = H[rows - 1, i]
         else:
             learned = share * H[k, i] + w * H[k + 1, i]
-        compensation = (g[i] + friction[i]) + (-generalized[i])
+        compensation = (g[i] + friction[i]) + (-jtf[i])
         total = feedback + out[3, i]
         total += learned
         total += compensation

@@ -496,9 +496,10 @@ class RiccatiController(Controller):
             self._held = (memo[2], self.gain.accept(memo[3]))
             self._age = 0
             if self.defer_gain:
-                gains = self.cached(*self._held, self.gains)
                 if self._one_call:
-                    self._command_plan(*gains)
+                    self._command_plan()  # the gains and the next command's plan
+                else:
+                    self.cached(*self._held, self.gains)
         self._memo = self._terms = None
         self._age += 1
         if self.learning is not None:
@@ -530,7 +531,7 @@ class RiccatiController(Controller):
         robot = self.robot
         q = robot.check_vector(q)
         v = robot.check_vector(v, "v")
-        plan = self._command_plan(*self.cached(*self._held, self.gains))
+        plan = self._command_plan()
         learning = self.learning
         if learning is None:
             H, k, w = _NO_ROWS, 0, 0.0
@@ -542,28 +543,31 @@ class RiccatiController(Controller):
         contact = self.compensation.contact
         generalized = self._zero if contact is None else contact.generalized_force(q)
         out = np.empty((6, robot.n))
-        g = robot.gravity(q)
-        command_into(out, q, v, ref.r, ref.rd, plan[3], plan[5], H, k, w, g, np.tanh(v), generalized)
+        g, tanh_v = robot.gravity_unchecked(q), np.tanh(v)
+        command_into(out, q, v, ref.r, ref.rd, plan[3], plan[5], H, k, w, g, tanh_v, generalized)
         if not plan[4]:  # a limit <= 0: numpy's saturation (its signed zeros)
             out[0] = saturate(out[1], self.effort_limit)
         return _new(ControlOutput, out)
 
-    def _command_plan(self, A: np.ndarray, B: np.ndarray) -> list:
-        """[A, sliding mode, limit, plan, limits > 0, flags] of :func:`command_into`.
+    def _command_plan(self) -> list:
+        """[held gain, sliding mode, limit, plan, limits > 0, flags] of :func:`command_into`.
 
-        One plan array is kept and its gain rows rewritten when the gains are new arrays
-        (each :meth:`update` with ``defer_gain``, after the loop's write); the rest is
-        rebuilt when the sliding mode or the limits are other objects.
+        One plan array is kept; its gain rows are rewritten for a new held gain (each
+        :meth:`update` with ``defer_gain``, after the loop's write), the rest rebuilt when
+        the sliding mode or the limits are other objects.
         """
-        plan, smc, limit = self._plan, self.sliding_mode, self.effort_limit
+        plan, held, smc, limit = self._plan, self._held, self.sliding_mode, self.effort_limit
+        if plan is not None and plan[0] is held and plan[1] is smc and plan[2] is limit:
+            return plan
+        A, B = self.cached(*held, self.gains)
         if plan is None or plan[1] is not smc or plan[2] is not limit:
             flags = 0 if smc is None else WITH_SLIDING_MODE
             made = command_plan(A, B, smc, self.robot, limit)
-            plan = self._plan = [A, smc, limit, made, bool(np.all(limit > 0.0)), flags]
-        elif plan[0] is not A:
+            plan = self._plan = [held, smc, limit, made, bool(np.all(limit > 0.0)), flags]
+        else:
             n = A.shape[0]
             plan[3][:n], plan[3][n : 2 * n] = A, B
-            plan[0] = A
+            plan[0] = held
         return plan
 
     def parts(self, t, q, v, ref: ReferenceSample, terms: DynamicsTerms):

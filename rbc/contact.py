@@ -157,7 +157,7 @@ class PlaneContact(_FrameKinematics):
         f = self.world_force(normal, tangential)
         if normal > 0.0:
             J = J[:3]  # (3, n), world axes: the linear rows
-            generalized = J.T @ f
+            generalized = np.dot(f, J)  # Jᵀf (J.T @ f's BLAS call, without matmul's cost)
         else:
             J, generalized = None, np.zeros(self.robot.n)
         position = origin.copy()  # (3,) [m]
@@ -173,7 +173,7 @@ class PlaneContact(_FrameKinematics):
         _, normal, tangential = self.spring(origin.item(2))
         if not normal > 0.0:
             return np.zeros(self.robot.n)
-        return J[:3].T @ self.world_force(normal, tangential)
+        return np.dot(self.world_force(normal, tangential), J[:3])  # Jᵀf
 
 
 class MeasuredContact(_FrameKinematics):
@@ -291,7 +291,7 @@ class MeasuredContact(_FrameKinematics):
         frame_jacobian = J6[:3]
         if contact is None:
             J = frame_jacobian
-        generalized = frame_jacobian.T @ f
+        generalized = np.dot(f, frame_jacobian)  # Jᵀf
         return _new(ContactForce, (depth, normal, tangential, f.copy(), generalized, position, J))
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
@@ -304,4 +304,4 @@ class MeasuredContact(_FrameKinematics):
         if not nonzero:
             return np.zeros(robot.n)
         J = pin.computeFrameJacobian(robot.model, robot.data, q, self.frame_id, _WORLD_ALIGNED)
-        return J[:3].T @ f
+        return np.dot(f, J[:3])  # Jᵀf

@@ -287,6 +287,14 @@ class JointSpaceDynamics:
         q = self.check_vector(q)
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
+    def gravity_unchecked(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`gravity` of a float array q of shape (n,), not checked (per tick).
+
+        Pinocchio's result as it returns it, without a copy: read it before the model's
+        next computation.
+        """
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
     def joint_friction(self, v: np.ndarray) -> np.ndarray:
         """R(q̇) = f · tanh(q̇) + b · q̇ from the URDF's dynamics tags, shape (n,).
 

@@ -138,3 +138,18 @@ def test_a_wrong_configuration_is_refused():
     for call in (contact.force, contact.generalized_force, measured.force):
         with pytest.raises(StateShapeError, match="q"):
             call(np.zeros(robot.n + 1))
+
+
+def test_the_generalized_force_product_is_matmuls_numbers():
+    """Jᵀf as ``np.dot(f, J)`` is ``J.T @ f`` bit for bit (the same BLAS product).
+
+    On the Jacobians' layout (Pinocchio's (6, n) rows, the first three) and forces over
+    many magnitudes, with zero components as in the belt's force.
+    """
+    rng = np.random.default_rng(3)
+    for n in (1, 3, 7):
+        for _ in range(2000):
+            J = rng.normal(0.0, 1.0, (6, n)) * 10.0 ** rng.integers(-3, 3)
+            f = rng.normal(0.0, 300.0, 3) * 10.0 ** rng.integers(-3, 3)
+            f[1] *= rng.integers(0, 2)
+            assert np.dot(f, J[:3]).tobytes() == (J[:3].T @ f).tobytes()
