@@ -547,7 +547,7 @@ class RiccatiController(Controller):
         command_into(out, q, v, ref.r, ref.rd, plan[3], plan[5], H, k, w, g, tanh_v, generalized)
         if not plan[4]:  # a limit <= 0: numpy's saturation (its signed zeros)
             out[0] = saturate(out[1], self.effort_limit)
-        return _new(ControlOutput, out)
+        return _new(ControlOutput, (out[0], out[1], out[2], out[3], out[4], out[5]))
 
     def _command_plan(self) -> list:
         """[held gain, sliding mode, limit, plan, limits > 0, flags] of :func:`command_into`.
