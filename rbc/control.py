@@ -53,6 +53,9 @@ __all__ = [
     "saturate",
 ]
 
+#: ``tuple.__new__``: a NamedTuple from a tuple without its Python-level ``__new__`` (per tick).
+_new = tuple.__new__
+
 #: Names of a command's parts, in :class:`ControlOutput` order after ``u`` and
 #: ``unsaturated``; the simulator records them and the metrics read them by these names.
 PARTS = ("feedback", "robust", "learning", "compensation")
@@ -83,7 +86,10 @@ class ControlOutput(NamedTuple):
 
 def saturate(u: np.ndarray, limit: np.ndarray) -> np.ndarray:
     """Clip ``u`` to [−limit, limit] elementwise, equation (28). Shapes (n,) or (B, n)."""
-    return np.minimum(np.maximum(u, -limit), limit)
+    out = np.maximum(u, -limit)
+    if out.__class__ is np.ndarray:  # in place (not a scalar's result)
+        return np.minimum(out, limit, out=out)
+    return np.minimum(out, limit)
 
 
 def assemble(
@@ -105,7 +111,8 @@ def assemble(
     total = feedback + robust
     total += learning
     total += compensation
-    return ControlOutput(saturate(total, limit), total, feedback, robust, learning, compensation)
+    u = saturate(total, limit)
+    return _new(ControlOutput, (u, total, feedback, robust, learning, compensation))
 
 
 @runtime_checkable
