@@ -6,7 +6,6 @@ The SDC pair is equation (7), A(x) = [[0, I], [0, −M⁻¹C]], B(x) = [[0], [M�
 
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import NamedTuple
 
 import numba
@@ -29,6 +28,7 @@ from controllers.riccati import CareSolution, CareSolver
 from controllers.sliding_mode import SlidingMode, sliding_term_into
 from rbc.contact import MeasuredContact, PlaneContact
 from rbc.control import Measurement
+from rbc.dynamics import mirror_upper_into
 from rbc.exceptions import ParameterError, RiccatiError
 from rbc.jit import IN_VECTOR, MATRIX, VECTOR, jit
 from rbc.model import DynamicsTerms, RobotModel
@@ -50,19 +50,9 @@ def inverse_spd(M: np.ndarray) -> np.ndarray:
     if info == 0:
         inv, info = lapack.dpotri(c, overwrite_c=True)  # upper triangle only
         if info == 0:
-            lower = _lower_indices(inv.shape[0])
-            inv[lower] = inv.T[lower]
+            mirror_upper_into(inv)
             return inv
     return np.linalg.inv(M)
-
-
-@lru_cache(maxsize=8)
-def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the strict lower triangle of an (n, n) matrix."""
-    rows, cols = np.tril_indices(n, -1)
-    rows.setflags(write=False)
-    cols.setflags(write=False)
-    return rows, cols
 
 
 @jit(VECTOR(IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))

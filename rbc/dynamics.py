@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from rbc.exceptions import StateShapeError
-from rbc.jit import IN_VECTOR, VECTOR, jit
+from rbc.jit import IN_VECTOR, MATRIX, VECTOR, jit
 from rbc.urdf_ingest import MimicJoint
 
 _FLOAT = np.dtype(float)
@@ -154,6 +154,18 @@ def friction_slope_into(
     for j in range(v.shape[0]):
         c = np.cosh(v[j])
         out[j] = friction[j] / (c * c) + damping[j]
+
+
+@jit(numba.void(MATRIX))
+def mirror_upper_into(M: np.ndarray) -> None:
+    """Set the strict lower triangle of the square ``M`` to its upper's mirror, in place.
+
+    CRBA computes the upper triangle of the mass matrix; this makes it full (a copy of the
+    same numbers: M exactly symmetric).
+    """
+    for i in range(1, M.shape[0]):
+        for j in range(i):
+            M[i, j] = M[j, i]
 
 
 def friction_slope(v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
@@ -347,11 +359,11 @@ class JointSpaceDynamics:
         v = self.check_vector(v, "v")
         model, data = self.model, self.data
         M = np.array(pin.crba(model, data, q))  # upper triangle is CRBA's
-        lower = self._lower
-        M[lower] = M.T[lower]
+        mirror_upper_into(M)
         if self.coupling is None:  # (joint_friction's R, without its check: once per tick)
             C = np.array(pin.computeCoriolisMatrix(model, data, q, v))
-            friction = friction_force(v, self.friction, self.damping)
+            friction = np.empty(self.n)
+            friction_force_into(friction, np.tanh(v), v, self.friction, self.damping)
         else:
             C = self.coriolis_matrix(q, v)
             friction = self.joint_friction(v)

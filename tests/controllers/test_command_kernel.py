@@ -11,6 +11,7 @@ apply — for every combination of its optional parts.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from controllers.ilc import IterativeLearning
@@ -138,3 +139,21 @@ def test_the_compiled_friction_is_numpys():
         for v in rng.normal(0.0, scale, (500, 3)):
             friction_force_into(out, np.tanh(v), v, robot.friction, robot.damping)
             assert out.tobytes() == friction_force(v, robot.friction, robot.damping).tobytes()
+
+
+def test_the_model_terms_are_the_formulas_numbers():
+    """The terms a law solves its gain with: CRBA's M mirrored, C, G and R, bit for bit."""
+    rng = np.random.default_rng(4)
+    robot = leg()
+    model, data = robot.model, robot.data
+    lower = np.tril_indices(robot.n, -1)
+    q, v = random_leg_states(rng, 200)
+    for qk, vk in zip(q, v, strict=True):
+        terms = robot.terms(qk, vk)
+        M = np.array(pin.crba(model, data, qk))
+        M[lower] = M.T[lower]
+        C = pin.computeCoriolisMatrix(model, data, qk, vk)
+        g = pin.computeGeneralizedGravity(model, data, qk)
+        R = friction_force(vk, robot.friction, robot.damping)
+        for name, a, b in zip(("M", "C", "g", "friction"), terms, (M, C, g, R), strict=True):
+            assert a.tobytes() == np.ascontiguousarray(b).tobytes(), name
