@@ -514,7 +514,7 @@ class RiccatiController(Controller):
     def _command_one_call(self, t, q, v, ref: ReferenceSample) -> ControlOutput:
         """The deferred command by :func:`~controllers.command_kernel.command_into`.
 
-        The numbers of :meth:`parts` and :func:`~controllers.base.assemble` at the held
+        The numbers of :meth:`parts` and :func:`rbc.control.assemble` at the held
         gain, from G(q), numpy's tanh(q̇), the contact's Jᵀf and the learned feedforward's
         grid point; its parts are the rows of one (6, n) array.
         """
