@@ -528,6 +528,8 @@ class RiccatiController(Controller):
         elif type(learning) is IterativeLearning and learning.batch is None:
             H = learning.H
             k, w = learning.grid_point(t)
+            if k < 0 or k >= H.shape[0]:  # held beyond the grid: any row index past it
+                k = -1 if k < 0 else H.shape[0]
         else:  # any other learned feedforward: one row, held
             H, k, w = np.asarray(learning.feedforward(t, q, v, ref), dtype=float)[None], 0, 0.0
         contact = self.compensation.contact

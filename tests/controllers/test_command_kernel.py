@@ -127,6 +127,10 @@ def test_the_compiled_command_is_the_step_by_step_command(law_class, smc, kind, 
         out = law.command(t, q[k], v[k], ref)
         if k:  # the first command solves its own gain (nothing held yet): not the kernel
             assert_same_bits(out, step_by_step(law, t, q[k], v[k], ref))
+            far = 1e25 * (-1) ** k  # a time far off the grid: its first or last row
+            assert_same_bits(
+                law.command(far, q[k], v[k], ref), step_by_step(law, far, q[k], v[k], ref)
+            )
         law.update(t, q[k], v[k], ref, out)
 
 
