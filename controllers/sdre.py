@@ -6,19 +6,29 @@ The SDC pair is equation (7), A(x) = [[0, I], [0, −M⁻¹C]], B(x) = [[0], [M�
 
 from __future__ import annotations
 
-from functools import lru_cache
 from typing import NamedTuple
 
 import numba
 import numpy as np
 from scipy.linalg import lapack
 
-from controllers.base import Controller, LearningLaw, ReferenceSample, assemble, same_point
+from controllers.base import (
+    Controller,
+    ControlOutput,
+    LearningLaw,
+    ReferenceSample,
+    assemble,
+    same_point,
+    saturate,
+)
+from controllers.command_kernel import WITH_SLIDING_MODE, command_into, command_plan
 from controllers.compensation import ModelCompensation
+from controllers.ilc import IterativeLearning
 from controllers.riccati import CareSolution, CareSolver
 from controllers.sliding_mode import SlidingMode, sliding_term_into
 from rbc.contact import MeasuredContact, PlaneContact
 from rbc.control import Measurement
+from rbc.dynamics import mirror_upper_into
 from rbc.exceptions import ParameterError, RiccatiError
 from rbc.jit import IN_VECTOR, MATRIX, VECTOR, jit
 from rbc.model import DynamicsTerms, RobotModel
@@ -40,19 +50,9 @@ def inverse_spd(M: np.ndarray) -> np.ndarray:
     if info == 0:
         inv, info = lapack.dpotri(c, overwrite_c=True)  # upper triangle only
         if info == 0:
-            lower = _lower_indices(inv.shape[0])
-            inv[lower] = inv.T[lower]
+            mirror_upper_into(inv)
             return inv
     return np.linalg.inv(M)
-
-
-@lru_cache(maxsize=8)
-def _lower_indices(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the strict lower triangle of an (n, n) matrix."""
-    rows, cols = np.tril_indices(n, -1)
-    rows.setflags(write=False)
-    cols.setflags(write=False)
-    return rows, cols
 
 
 @jit(VECTOR(IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
@@ -121,6 +121,9 @@ def feedback_parts_into(out, q, v, r, rd, A, B, gamma, phi, neg_k_d):  # pragma:
 
 #: An empty vector: no sliding mode in :func:`feedback_parts_into`.
 _NONE = np.empty(0)
+
+#: No learned feedforward in :func:`~controllers.command_kernel.command_into` (no grid rows).
+_NO_ROWS = np.empty((0, 0))
 
 
 class GainSolve(NamedTuple):
@@ -380,6 +383,14 @@ class RiccatiController(Controller):
             and type(self).model_terms is Controller.model_terms
             and type(self.compensation) is ModelCompensation
         )
+        # ... and then it is one compiled call (command_into) for these parts
+        self._one_call = (
+            self._light
+            and self.linear_feedback
+            and (sliding_mode is None or type(sliding_mode) is SlidingMode)
+            and robot.coupling is None
+        )
+        self._plan: list | None = None  # see _command_plan
         self._reset_hold()
 
     def _reset_hold(self) -> None:
@@ -475,7 +486,10 @@ class RiccatiController(Controller):
             self._held = (memo[2], self.gain.accept(memo[3]))
             self._age = 0
             if self.defer_gain:
-                self.cached(*self._held, self.gains)
+                if self._one_call:
+                    self._command_plan()  # the gains and the next command's plan
+                else:
+                    self.cached(*self._held, self.gains)
         self._memo = self._terms = None
         self._age += 1
         if self.learning is not None:
@@ -490,10 +504,63 @@ class RiccatiController(Controller):
         at one state do not depend on which of them are computed).
         """
         if self.defer_gain and self._held is not None and self._light and q.ndim == 1:
+            if self._one_call:
+                return self._command_one_call(t, q, v, ref)
             robot = self.robot
             terms = _new(DynamicsTerms, (None, None, robot.gravity(q), robot.joint_friction(v)))
             return assemble(*self.parts(t, q, v, ref, terms), self.effort_limit)
         return super().command(t, q, v, ref)
+
+    def _command_one_call(self, t, q, v, ref: ReferenceSample) -> ControlOutput:
+        """The deferred command by :func:`~controllers.command_kernel.command_into`.
+
+        The numbers of :meth:`parts` and :func:`rbc.control.assemble` at the held
+        gain, from G(q), numpy's tanh(q̇), the contact's Jᵀf and the learned feedforward's
+        grid point; its parts are the rows of one (6, n) array.
+        """
+        robot = self.robot
+        q = robot.check_vector(q)
+        v = robot.check_vector(v, "v")
+        plan = self._command_plan()
+        learning = self.learning
+        if learning is None:
+            H, k, w = _NO_ROWS, 0, 0.0
+        elif type(learning) is IterativeLearning and learning.batch is None:
+            H = learning.H
+            k, w = learning.grid_point(t)
+            if k < 0 or k >= H.shape[0]:  # held beyond the grid: any row index past it
+                k = -1 if k < 0 else H.shape[0]
+        else:  # any other learned feedforward: one row, held
+            H, k, w = np.asarray(learning.feedforward(t, q, v, ref), dtype=float)[None], 0, 0.0
+        contact = self.compensation.contact
+        generalized = self._zero if contact is None else contact.generalized_force(q)
+        out = np.empty((6, robot.n))
+        g, tanh_v = robot.gravity_unchecked(q), np.tanh(v)
+        command_into(out, q, v, ref.r, ref.rd, plan[3], plan[5], H, k, w, g, tanh_v, generalized)
+        if not plan[4]:  # a limit <= 0: numpy's saturation (its signed zeros)
+            out[0] = saturate(out[1], self.effort_limit)
+        return _new(ControlOutput, (out[0], out[1], out[2], out[3], out[4], out[5]))
+
+    def _command_plan(self) -> list:
+        """[held gain, sliding mode, limit, plan, limits > 0, flags] of :func:`command_into`.
+
+        One plan array is kept; its gain rows are rewritten for a new held gain (each
+        :meth:`update` with ``defer_gain``, after the loop's write), the rest rebuilt when
+        the sliding mode or the limits are other objects.
+        """
+        plan, held, smc, limit = self._plan, self._held, self.sliding_mode, self.effort_limit
+        if plan is not None and plan[0] is held and plan[1] is smc and plan[2] is limit:
+            return plan
+        A, B = self.cached(*held, self.gains)
+        if plan is None or plan[1] is not smc or plan[2] is not limit:
+            flags = 0 if smc is None else WITH_SLIDING_MODE
+            made = command_plan(A, B, smc, self.robot, limit)
+            plan = self._plan = [held, smc, limit, made, bool(np.all(limit > 0.0)), flags]
+        else:
+            n = A.shape[0]
+            plan[3][:n], plan[3][n : 2 * n] = A, B
+            plan[0] = held
+        return plan
 
     def parts(self, t, q, v, ref: ReferenceSample, terms: DynamicsTerms):
         """Feedback from K(x), sliding mode, learned feedforward and u_add; pure.

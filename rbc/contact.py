@@ -26,6 +26,12 @@ import pinocchio as pin
 from rbc.exceptions import ParameterError, StateShapeError
 from rbc.model import RobotModel
 
+#: The frame Jacobian's axes: the frame's origin, world-aligned.
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+#: ``tuple.__new__``: a NamedTuple from a tuple without its Python-level ``__new__`` (per call).
+_new = tuple.__new__
+
 
 class ContactForce(NamedTuple):
     """Contact state at one instant.
@@ -50,8 +56,44 @@ class ContactForce(NamedTuple):
     jacobian: np.ndarray | None = None
 
 
+class _FrameKinematics:
+    """The contact frame's Jacobian and origin in one Pinocchio call (both contacts' base).
+
+    Needs ``robot`` and ``frame_id``; keeps a live view of the frame's origin in the
+    model's data (``_origin``, dropped when pickled or copied).
+    """
+
+    robot: RobotModel
+    frame_id: int
+    _origin: tuple | None = None  # (data, a live view of the frame's origin in it)
+
+    def __getstate__(self) -> dict:
+        """Pickle and copy without the view into the model's data (made again on use)."""
+        return {**self.__dict__, "_origin": None}
+
+    def placed(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's Jacobian and origin at q (float, shape (n,), not checked): one call.
+
+        ``computeFrameJacobian`` runs the kinematics of the frame's supporting joints and
+        places the frame on the way: the placement of the joints' forward kinematics, bit
+        for bit.
+
+        Returns:
+            The Jacobian (LOCAL_WORLD_ALIGNED: linear rows first), shape (6, n), a new
+            array; the frame's origin [m], shape (3,), a view into the model's data (valid
+            until its next kinematics).
+        """
+        robot = self.robot
+        data = robot.data
+        J = pin.computeFrameJacobian(robot.model, data, q, self.frame_id, _WORLD_ALIGNED)
+        origin = self._origin
+        if origin is None or origin[0] is not data:
+            origin = self._origin = (data, data.oMf[self.frame_id].translation)
+        return J, origin[1]
+
+
 @dataclass
-class PlaneContact:
+class PlaneContact(_FrameKinematics):
     """Spring contact of one frame against the plane z = ``height``.
 
     Attributes:
@@ -86,33 +128,55 @@ class PlaneContact:
             )
         self.belt_direction = d / np.linalg.norm(d)
 
-    def force(self, q: np.ndarray) -> ContactForce:
-        """Contact force and its generalized counterpart at configuration ``q``."""
-        robot = self.robot
-        q = robot.check_vector(q)
-        model, data = robot.model, robot.data
-        pin.framesForwardKinematics(model, data, q)
-        position = np.array(data.oMf[self.frame_id].translation)  # (3,) [m]
-        penetration = max(self.height - float(position[2]), 0.0)
+    def spring(self, z: float) -> tuple[float, float, float]:
+        """(penetration d [m], F_Z = k d, F_X = β F_Z [N]) with the frame's origin at height z.
+
+        d = max(height − z, 0) (a NaN stays NaN: no force is then applied).
+        """
+        depth = self.height - z
+        penetration = 0.0 if 0.0 > depth else depth
         normal = self.stiffness * penetration
-        tangential = self.friction_coefficient * normal
-        f = tangential * self.belt_direction
-        f[2] += normal
+        return penetration, normal, self.friction_coefficient * normal
+
+    def world_force(self, normal: float, tangential: float) -> np.ndarray:
+        """The world force f = F_X t̂ + F_Z ẑ, shape (3,) [N] (t̂ scaled, F_Z added to z)."""
+        x, y, z = self.belt_direction.tolist()
+        return np.array((tangential * x, tangential * y, tangential * z + normal))
+
+    def force(self, q: np.ndarray) -> ContactForce:
+        """Contact force and its generalized counterpart at configuration ``q`` (n,)."""
+        return self.force_unchecked(self.robot.check_vector(q))
+
+    def force_unchecked(self, q: np.ndarray) -> ContactForce:
+        """:meth:`force` of a float array q of shape (n,), not checked (per-tick callers).
+
+        One Pinocchio call (:meth:`placed`); Jᵀf only in contact.
+        """
+        J, origin = self.placed(q)
+        penetration, normal, tangential = self.spring(origin.item(2))
+        f = self.world_force(normal, tangential)
         if normal > 0.0:
-            J = pin.computeFrameJacobian(
-                model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-            )[:3]  # (3, n), world axes: the linear rows
-            generalized = J.T @ f
+            J = J[:3]  # (3, n), world axes: the linear rows
+            generalized = np.dot(f, J)  # Jᵀf (J.T @ f's BLAS call, without matmul's cost)
         else:
-            J, generalized = None, np.zeros(robot.n)
-        return ContactForce(penetration, normal, tangential, f, generalized, position, J)
+            J, generalized = None, np.zeros(self.robot.n)
+        position = origin.copy()  # (3,) [m]
+        return _new(ContactForce, (penetration, normal, tangential, f, generalized, position, J))
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
-        """Jᵀf of the contact at ``q``, shape (n,) [N or N m] (see :meth:`force`)."""
-        return self.force(q).generalized
+        """Jᵀf of the contact at ``q``, shape (n,) [N or N m] (see :meth:`force`).
+
+        :meth:`force`'s ``generalized``, without the rest of the contact state (a law's
+        compensation).
+        """
+        J, origin = self.placed(self.robot.check_vector(q))
+        _, normal, tangential = self.spring(origin.item(2))
+        if not normal > 0.0:
+            return np.zeros(self.robot.n)
+        return np.dot(self.world_force(normal, tangential), J[:3])  # Jᵀf
 
 
-class MeasuredContact:
+class MeasuredContact(_FrameKinematics):
     """The contact as a load cell measured it: a held world force at one frame.
 
     Quacks like :class:`PlaneContact` for a law's compensation and an estimator's prediction
@@ -157,6 +221,7 @@ class MeasuredContact:
         """Forget the held force (a new run starts without a sample)."""
         self.measured: np.ndarray | None = None
         self.samples = 0
+        self._reading: tuple = (None,)  # (measured, any(f), F_Z, |F_X|) of the held force
 
     def hold(self, force: np.ndarray | None) -> None:
         """Hold the sensor's world force ``force`` (3,) [N] until the next sample.
@@ -179,31 +244,64 @@ class MeasuredContact:
         self.measured = f.copy()
         self.samples += 1
 
+    def reading(self) -> tuple[np.ndarray, bool, float, float]:
+        """The held force f (3,) [N], whether any component is non-zero, F_Z and |F_X| [N].
+
+        Computed once per held force (the force may be asked for many times a tick).
+
+        Raises:
+            ParameterError: Nothing is held (see :meth:`hold`).
+        """
+        f = self.measured
+        if f is None:
+            self.hold(None)
+        reading = self._reading
+        if reading[0] is not f:
+            reading = (f, bool(np.any(f)), float(f[2]), float(np.hypot(f[0], f[1])))
+            self._reading = reading
+        return reading
+
     def force(self, q: np.ndarray) -> ContactForce:
         """The held force at configuration ``q`` as a :class:`ContactForce` (see the class)."""
-        if self.measured is None:
-            if self.model is not None:
-                return self.model.force(q)
-            self.hold(None)
+        return self.force_unchecked(self.robot.check_vector(q))
+
+    def force_unchecked(self, q: np.ndarray) -> ContactForce:
+        """:meth:`force` of a float array q of shape (n,), not checked (per-tick callers).
+
+        One Pinocchio call for the frame's Jacobian and origin, shared with the model's
+        penetration when the model is of this robot.
+        """
+        contact = self.model
+        if self.measured is None and contact is not None:
+            return contact.force_unchecked(q)
+        f, nonzero, normal, tangential = self.reading()
         robot = self.robot
-        q = robot.check_vector(q)
-        model, data = robot.model, robot.data
-        f = self.measured
-        modelled = None if self.model is None else self.model.force(q)
-        pin.framesForwardKinematics(model, data, q)
-        position = np.array(data.oMf[self.frame_id].translation)
-        depth = 0.0 if modelled is None else modelled.penetration
-        J = None if modelled is None else modelled.jacobian
-        if not np.any(f):
-            return ContactForce(depth, 0.0, 0.0, f.copy(), np.zeros(robot.n), position, J)
-        frame_jacobian = pin.computeFrameJacobian(
-            model, data, q, self.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        )[:3]
-        J = frame_jacobian if modelled is None else J
-        tangential = float(np.hypot(f[0], f[1]))
-        generalized = frame_jacobian.T @ f
-        return ContactForce(depth, float(f[2]), tangential, f.copy(), generalized, position, J)
+        J6, origin = self.placed(q)
+        if contact is None:
+            depth, J = 0.0, None
+        elif contact.robot is robot:
+            depth, model_normal, _ = contact.spring(origin.item(2))
+            J = J6[:3] if model_normal > 0.0 else None
+        else:
+            modelled = contact.force_unchecked(q)
+            depth, J = modelled.penetration, modelled.jacobian
+        position = origin.copy()
+        if not nonzero:
+            return _new(ContactForce, (depth, 0.0, 0.0, f.copy(), np.zeros(robot.n), position, J))
+        frame_jacobian = J6[:3]
+        if contact is None:
+            J = frame_jacobian
+        generalized = np.dot(f, frame_jacobian)  # Jᵀf
+        return _new(ContactForce, (depth, normal, tangential, f.copy(), generalized, position, J))
 
     def generalized_force(self, q: np.ndarray) -> np.ndarray:
-        """J(q)ᵀ f of the held force, shape (n,) [N or N m]."""
-        return self.force(q).generalized
+        """J(q)ᵀ f of the held force, shape (n,) [N or N m] (:meth:`force`'s numbers)."""
+        robot = self.robot
+        q = robot.check_vector(q)
+        if self.measured is None and self.model is not None:
+            return self.model.generalized_force(q)
+        f, nonzero, _, _ = self.reading()
+        if not nonzero:
+            return np.zeros(robot.n)
+        J = pin.computeFrameJacobian(robot.model, robot.data, q, self.frame_id, _WORLD_ALIGNED)
+        return np.dot(f, J[:3])  # Jᵀf

@@ -10,8 +10,9 @@ the robot's own coordinates — the driving joints; mimic joints follow them
 the joints, limits, checks and kinematics.
 
 The friction formula is written once (:func:`friction_terms`, summed as R by
-:func:`friction_force` and subtracted from an effort by :func:`net_effort`; its slope once,
-compiled, in :func:`friction_slope_into`); every other method and package uses them
+:func:`friction_force` and subtracted from an effort by :func:`net_effort`, compiled from
+numpy's tanh in :func:`friction_force_into`; its slope once, compiled, in
+:func:`friction_slope_into`); every other method and package uses them
 through the model.
 
 Per tick, a caller that builds its own float arrays of shape (n,) (an estimator) uses the
@@ -28,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from rbc.exceptions import StateShapeError
-from rbc.jit import IN_VECTOR, VECTOR, jit
+from rbc.jit import IN_VECTOR, MATRIX, VECTOR, jit
 from rbc.urdf_ingest import MimicJoint
 
 _FLOAT = np.dtype(float)
@@ -102,6 +103,27 @@ def friction_force(v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> 
     return force
 
 
+@jit(numba.void(VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
+def friction_force_into(
+    out: np.ndarray, tanh_v: np.ndarray, v: np.ndarray, friction: np.ndarray, damping: np.ndarray
+) -> None:
+    """:func:`friction_force` from tanh(q̇), written into ``out`` (n,) (compiled).
+
+    The operations of :func:`friction_terms` summed, in its order: the same numbers, bit for
+    bit, given numpy's ``np.tanh(v)`` (numpy's tanh is not the C library's, so the caller
+    computes it).
+
+    Args:
+        out: Output, shape (n,) [N or N m].
+        tanh_v: ``np.tanh(v)``, shape (n,).
+        v: Velocities, shape (n,) [m/s or rad/s].
+        friction: f, shape (n,).
+        damping: b, shape (n,).
+    """
+    for j in range(v.shape[0]):
+        out[j] = tanh_v[j] * friction[j] + damping[j] * v[j]
+
+
 def net_effort(tau, v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
     """τ − R(q̇), computed as (τ − f · tanh(q̇)) − b · q̇ (:func:`friction_terms`), (n,).
 
@@ -132,6 +154,18 @@ def friction_slope_into(
     for j in range(v.shape[0]):
         c = np.cosh(v[j])
         out[j] = friction[j] / (c * c) + damping[j]
+
+
+@jit(numba.void(MATRIX))
+def mirror_upper_into(M: np.ndarray) -> None:
+    """Set the strict lower triangle of the square ``M`` to its upper's mirror, in place.
+
+    CRBA computes the upper triangle of the mass matrix; this makes it full (a copy of the
+    same numbers: M exactly symmetric).
+    """
+    for i in range(1, M.shape[0]):
+        for j in range(i):
+            M[i, j] = M[j, i]
 
 
 def friction_slope(v: np.ndarray, friction: np.ndarray, damping: np.ndarray) -> np.ndarray:
@@ -265,6 +299,14 @@ class JointSpaceDynamics:
         q = self.check_vector(q)
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
 
+    def gravity_unchecked(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`gravity` of a float array q of shape (n,), not checked (per tick).
+
+        Pinocchio's result as it returns it, without a copy: read it before the model's
+        next computation.
+        """
+        return pin.computeGeneralizedGravity(self.model, self.data, q)
+
     def joint_friction(self, v: np.ndarray) -> np.ndarray:
         """R(q̇) = f · tanh(q̇) + b · q̇ from the URDF's dynamics tags, shape (n,).
 
@@ -317,11 +359,11 @@ class JointSpaceDynamics:
         v = self.check_vector(v, "v")
         model, data = self.model, self.data
         M = np.array(pin.crba(model, data, q))  # upper triangle is CRBA's
-        lower = self._lower
-        M[lower] = M.T[lower]
+        mirror_upper_into(M)
         if self.coupling is None:  # (joint_friction's R, without its check: once per tick)
             C = np.array(pin.computeCoriolisMatrix(model, data, q, v))
-            friction = friction_force(v, self.friction, self.damping)
+            friction = np.empty(self.n)
+            friction_force_into(friction, np.tanh(v), v, self.friction, self.damping)
         else:
             C = self.coriolis_matrix(q, v)
             friction = self.joint_friction(v)
