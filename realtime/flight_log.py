@@ -131,12 +131,16 @@ class FlightLog:
             prefix="rbc-flight-", suffix=".ring", dir=_ring_dir()
         )
         os.close(handle)
-        self.data = np.memmap(
+        self.mapping = np.memmap(
             self.ring_path,
             dtype=np.float64,
             mode="w+",
             shape=(HEADER + self.capacity * self.width,),
         )
+        # a plain ndarray view of the mapping: a memmap's own slices run Python code
+        # (__array_finalize__) on every row, about half of the append's time
+        self.data = self.mapping.view(np.ndarray)
+        self.data[HEADER:] = 0.0  # touch every page now, not on a tick (one fault per page)
         self.data[:HEADER] = (0, self.capacity, self.width)
         self.rows = self.data[HEADER:].reshape(self.capacity, self.width)
         self.count = 0
@@ -167,12 +171,47 @@ class FlightLog:
             pass  # the writer is gone: close() reports it
 
     def append(self, scalars: Sequence[float], vectors: Sequence[np.ndarray]) -> None:
-        """Commit one row: the :data:`SCALARS` in order, then the :data:`VECTORS` (n,) each."""
-        row = self.rows[self.count % self.capacity]
+        """Commit one row: the :data:`SCALARS` in order, then the :data:`VECTORS`' values.
+
+        ``vectors``: the signals' (n,) arrays in :data:`VECTORS` order; neighbours may come
+        as one array (e.g. the true state (2n,) for ``q_true`` and ``v_true``).
+        """
+        count = self.count
+        row = self.rows[count % self.capacity]
         row[: self.scalars] = scalars
         np.concatenate(vectors, out=row[self.scalars :])
-        self.count += 1
-        self.data[0] = self.count
+        self.count = count = count + 1
+        self.data[0] = count
+
+    def avoid_cpu(self, cpu: int | None) -> set[int] | None:
+        """Keep the writer process (every thread of it) off CPU ``cpu`` — the loop's.
+
+        The writer starts with the affinity of the process that made the log, before the
+        loop pins itself; left there, it may run on the loop's CPU and delay its wake-up.
+        Nothing changes when ``cpu`` is None, or it is the only CPU the writer may use.
+
+        Returns:
+            The writer's CPUs now, or None if unchanged.
+        """
+        if cpu is None or not hasattr(os, "sched_setaffinity"):
+            return None
+        pid = self.process.pid
+        try:
+            cpus = os.sched_getaffinity(pid) - {cpu}
+            if not cpus:
+                return None
+            try:  # every thread: a thread keeps its own mask, new ones inherit theirs
+                threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
+            except OSError:
+                threads = [pid]
+            for tid in threads:
+                try:
+                    os.sched_setaffinity(tid, cpus)
+                except ProcessLookupError:  # a thread that ended meanwhile
+                    pass
+        except (ProcessLookupError, PermissionError):  # the writer is gone: close() says so
+            return None
+        return cpus
 
     def close(self, metadata: dict | None = None, timeout: float = 60.0) -> dict:
         """Send the footer's metadata, let the writer finish and wait for it.
@@ -203,7 +242,7 @@ class FlightLog:
                 f"the flight log writer did not finish {self.path} in {timeout:g} s"
             ) from None
         finally:
-            del self.rows, self.data  # unmapped when the last view goes
+            del self.rows, self.data, self.mapping  # unmapped when the last view goes
             if os.path.exists(self.ring_path):
                 os.unlink(self.ring_path)
         if self.process.returncode != 0:

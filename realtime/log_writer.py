@@ -13,6 +13,8 @@ It is a process, not a thread: the loop's process runs nothing else, so no write
 its GIL (a Python thread may keep it for the 5 ms switch interval — five ticks). And it
 outlives a loop that crashes or is killed: when its stdin ends without ``close`` it writes
 everything committed so far, adds ``"ended"`` to the metadata and closes the file cleanly.
+It runs on the normal scheduler (a real-time policy inherited from its parent is dropped),
+and the loop keeps it off its own CPU (:meth:`realtime.flight_log.FlightLog.avoid_cpu`).
 Only the rows of the tick in progress can be lost; rows the writer could not copy before
 the ring wrapped around (more than ``capacity`` behind) are counted in ``"lost_rows"``.
 
@@ -102,6 +104,19 @@ class RingReader:
         return rows
 
 
+def normal_scheduler() -> None:
+    """Put this process on the normal scheduler if it inherited a real-time one.
+
+    The writer must never compete with the loop or the device: under ``SCHED_FIFO`` it
+    would take a CPU from them for a whole row group's write.
+    """
+    if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
+        try:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:  # pragma: no cover - lowering needs no privilege
+            pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point (see the module docstring)."""
     parser = argparse.ArgumentParser(prog="python -m realtime.log_writer")
@@ -110,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--chunk", type=int, default=1000, help="rows per row group")
     parser.add_argument("--poll", type=float, default=0.2, help="seconds between polls")
     args = parser.parse_args(argv)
+    normal_scheduler()
     stdin = sys.stdin.buffer
     buffer = b""
     while b"\n" not in buffer:  # the schema line (raw reads only: no hidden read-ahead)

@@ -66,6 +66,7 @@ ticking through the damping until the device is disabled.
 from __future__ import annotations
 
 import signal
+import time
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -244,12 +245,19 @@ class TickRecord:
 
     def __post_init__(self) -> None:
         c = self.capacity
-        for name in TICK_INT_FIELDS:
-            setattr(self, name, np.zeros(c, dtype=np.int64))
-        for name in TICK_BOOL_FIELDS:
-            setattr(self, name, np.zeros(c, dtype=bool))
+        # one row per tick of each dtype, written by one assignment (the fields are its
+        # columns); filled now so that no tick takes the first touch of a page
+        self.ints = np.zeros((c, len(TICK_INT_FIELDS)), dtype=np.int64)
+        self.bools = np.zeros((c, len(TICK_BOOL_FIELDS)), dtype=bool)
+        self.ints.fill(0)
+        self.bools.fill(False)
+        for i, name in enumerate(TICK_INT_FIELDS):
+            setattr(self, name, self.ints[:, i])
+        for i, name in enumerate(TICK_BOOL_FIELDS):
+            setattr(self, name, self.bools[:, i])
         self.truth_q = np.full((c, self.n), np.nan)
         self.cause = np.zeros(c, dtype=np.int8)
+        self.cause.fill(0)
 
     def add(self, k, times, start, flags, late, running, device_late, reading) -> None:
         """Tick ``k``'s row.
@@ -261,20 +269,14 @@ class TickRecord:
         c = self.count
         if c >= self.capacity:
             return
-        self.count += 1
-        self.wake_ns[c] = times.wake - start
-        self.sample_ns[c] = times.sample - start
-        self.estimate_ns[c] = times.estimate - start
-        self.command_ns[c] = times.command - start
-        self.sent_ns[c] = times.sent - start
-        self.tick[c] = k
-        self.late[c] = late
-        self.missed[c] = flags.missed
+        self.count = c + 1
+        _, wake, sample, estimate, command, sent = times
+        self.ints[c] = (
+            wake - start, sample - start, estimate - start, command - start, sent - start, k,
+            reading.seq,
+        )  # fmt: skip
+        self.bools[c] = (late, flags.missed, running, device_late, reading.fresh)
         self.cause[c] = flags.cause
-        self.running[c] = running
-        self.device_late[c] = device_late
-        self.meas_seq[c] = reading.seq
-        self.fresh[c] = reading.fresh
         self.truth_q[c] = reading.truth[: self.n]
 
     def trimmed(self) -> TickRecord:
@@ -297,6 +299,8 @@ class LoopResult:
         reference: The reference on the tick grid, (N, n) — for the tracking error.
         start_ns: t₀ on the shared clock [ns].
         error: The exception that ended the run early (the device lost), or None.
+        cpu_ns: The loop's process CPU time over the timed ticks (enable to the last
+            tick's end, every thread of the process) [ns].
     """
 
     record: TickRecord
@@ -306,6 +310,7 @@ class LoopResult:
     reference: np.ndarray
     start_ns: int
     error: str | None = None
+    cpu_ns: int = 0
 
 
 class _Signals:
@@ -381,6 +386,8 @@ def run_loop(
     record = TickRecord(steps + round(2.0 / T) + 16, n)
     outputs = TickOutputs(record, log, tap, grid, supervisor, clock.now_ns)
     previous_cpus = pin_to_cpu(config.cpu)
+    if log is not None:  # its writer process started before the pin: off the loop's CPU
+        log.avoid_cpu(config.cpu)
     previous_scheduler = current_scheduler()
     fifo = set_fifo_priority(config.priority)
     set_timer_slack()
@@ -391,9 +398,11 @@ def run_loop(
             PausedGc() if config.freeze_gc else nullcontext(),
             CpuLatency() if config.cpu_latency else nullcontext(),
         ):
+            cpu_ns = time.process_time_ns()
             run.begin(u0, row0)
             while run.step(signals):
                 pass
+            cpu_ns = time.process_time_ns() - cpu_ns
         if not run.disabled and run.error is None:
             run.disabled = device.disable(run.k, timeout=0.2)
         if run.silent.pending and run.error is None:  # the samples that came after all
@@ -407,7 +416,7 @@ def run_loop(
         law.end_trial(0)  # trial-wise learning only after a whole, undisturbed trial
     return LoopResult(
         record.trimmed(), list(supervisor.trips), supervisor.state, run.disabled, grid.r,
-        run.start, run.error,
+        run.start, run.error, cpu_ns,
     )  # fmt: skip
 
 

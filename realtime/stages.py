@@ -28,6 +28,8 @@ from realtime.interface import DeviceReading
 from realtime.protocol import Status
 from realtime.safety import Rule, SafetySupervisor
 
+_COMMAND_LATE = int(Status.COMMAND_LATE)
+
 __all__ = [
     "TAP_EVERY",
     "LoopTick",
@@ -345,6 +347,10 @@ class LoopTick:
 class TickOutputs:
     """Where a tick's numbers go: the in-memory record, the flight log, the viewer's tap.
 
+    Everything a row needs that does not change from tick to tick is made once here: the
+    NaN vectors of the missing signals, the reference's (r, ṙ) rows side by side; a row
+    is one tuple of scalars and one concatenation of the vectors into the log's ring.
+
     Args:
         record: The loop's :class:`realtime.loop.TickRecord`.
         log: Flight log (:class:`realtime.flight_log.FlightLog`), or None.
@@ -362,39 +368,49 @@ class TickOutputs:
         self.supervisor = supervisor
         self.now_ns = now_ns
         self.start = 0
+        n = grid.r.shape[1]
+        self.last = grid.r.shape[0] - 1
+        self.r_rd = np.hstack([grid.r, grid.rd])  # the log's r and rd of a tick, (N, 2n)
+        self.nan = np.full(n, np.nan)  # the command of a tick that wrote none
+        self.nan_estimate = np.full(2 * n, np.nan)  # q̂, q̂̇ of a tick without an estimate
+        self.nan_parts = np.full(5 * n, np.nan)  # the law's parts of a tick without them
 
     def tick(self, k, t, times: TickTimes, flags: TickFlags, reading, estimate, u, out, show=True):
         """Tick ``k``'s row everywhere.
 
         ``show``: refresh the viewer's tap on its ticks (not for tick 0, before the start).
         """
-        late = flags.late
         running = self.supervisor.running
-        device_late = bool(reading.status & Status.COMMAND_LATE)
-        record = self.record
-        record.add(k, times, self.start, flags, late and running, running, device_late, reading)
+        device_late = bool(int(reading.status) & _COMMAND_LATE)
+        self.record.add(
+            k, times, self.start, flags, flags.late and running, running, device_late, reading
+        )
         if self.log is not None:
             self.log_row(k, t, times, flags, reading, estimate, u, out)
         if show and self.tap is not None and k % TAP_EVERY == 0:
             n = reading.q.shape[0]
             truth = reading.truth[:n]
             shown = truth if np.all(np.isfinite(truth)) else reading.q
-            self.tap.publish(t, shown, self.grid.at(k).r)
+            self.tap.publish(t, shown, self.grid.r[k if k < self.last else self.last])
 
     def log_row(self, k, t, times: TickTimes, flags: TickFlags, reading, estimate, u, out):
-        """Append tick ``k``'s row to the flight log."""
+        """Append tick ``k``'s row to the flight log (:data:`realtime.flight_log.SCALARS`, ...).
+
+        The vectors go as the log's neighbouring signals together: the true state (q, q̇)
+        (2n,), the estimate's (q̂, q̂̇), the reference's (r, ṙ), the law's five parts.
+        """
         start, supervisor = self.start, self.supervisor
-        n = reading.q.shape[0]
-        nan = np.full(n, np.nan)
-        est_q, est_v = (nan, nan) if estimate is None else (estimate.q, estimate.v)
-        parts = (
-            (nan,) * 5
-            if out is None
-            else (out.unsaturated, out.feedback, out.robust, out.learning, out.compensation)
-        )
         late, missed, skipped, cause, expected = flags
-        stepped, sent = (np.nan, np.nan) if expected is None else expected[:2]
-        ref = self.grid.at(k)
+        if expected is None:
+            stepped = sent = np.nan
+        else:
+            stepped, sent = expected[0] - start, expected[1] - start
+        if estimate is None:
+            estimated = (self.nan_estimate,)
+            flagged = 0
+        else:
+            estimated = (estimate.q, estimate.v)
+            flagged = estimate.flagged
         self.log.append(
             (
                 k,
@@ -406,8 +422,8 @@ class TickOutputs:
                 times.command - start,
                 times.sent - start,
                 self.now_ns() - start,
-                stepped - start,
-                sent - start,
+                stepped,
+                sent,
                 late,
                 missed,
                 skipped,
@@ -417,7 +433,7 @@ class TickOutputs:
                 reading.fresh,
                 int(reading.status),
                 reading.command_seq,
-                0 if estimate is None else estimate.flagged,
+                flagged,
                 int(supervisor.state),
                 supervisor.fired,
             ),
@@ -425,13 +441,10 @@ class TickOutputs:
                 reading.q,
                 reading.valid,
                 reading.tau,
-                reading.truth[:n],
-                reading.truth[n:],
-                est_q,
-                est_v,
-                ref.r,
-                ref.rd,
-                nan if u is None else u,
-                *parts,
+                reading.truth,
+                *estimated,
+                self.r_rd[k if k < self.last else self.last],
+                self.nan if u is None else u,
+                *((self.nan_parts,) if out is None else out[1:]),
             ),
         )

@@ -30,22 +30,24 @@ class StateTap:
         self.n = int(n)
         handle, self.path = tempfile.mkstemp(prefix="rbc-tap-", suffix=".slot", dir=_tap_dir())
         os.close(handle)
-        self.data = np.memmap(self.path, dtype=np.float64, mode="w+", shape=(2 + 2 * self.n,))
+        self.mapping = np.memmap(self.path, dtype=np.float64, mode="w+", shape=(2 + 2 * self.n,))
+        self.data = self.mapping.view(np.ndarray)  # plain slices: no memmap Python code
         self.data[:] = np.nan
         self.data[0] = 0.0
 
     def publish(self, t: float, q: np.ndarray, r: np.ndarray) -> None:
         """Write time ``t`` [s], positions ``q`` (n,) and reference ``r`` (n,)."""
         data, n = self.data, self.n
-        data[0] += 1.0
+        seq = data[0]
+        data[0] = seq + 1.0
         data[1] = t
         data[2 : 2 + n] = q
         data[2 + n :] = r
-        data[0] += 1.0
+        data[0] = seq + 2.0
 
     def close(self) -> None:
         """Remove the slot (a reader keeps its mapping until it closes)."""
-        del self.data
+        del self.data, self.mapping
         if os.path.exists(self.path):
             os.unlink(self.path)
 
