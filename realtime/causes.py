@@ -66,22 +66,24 @@ CAUSE_NAMES: tuple[str, ...] = tuple(c.name.lower() for c in Cause)
 
 
 class SampleStamps:
-    """The device's stamps of every sample a link received, by seq, in preallocated rings.
+    """The device's stamps of every sample a link received, by seq, in a preallocated ring.
 
     Args:
         capacity: Samples remembered (the newest ones).
 
     Attributes:
-        seq, stepped, sent, received: Per slot: the sample's seq (−1: empty), when the
-            device finished its step, when it sent it, when the link received it [ns].
+        rows: Per slot (seq (−1: empty), stepped, sent, received), shape (capacity, 4): the
+            sample's seq, when the device finished its step, when it sent it, when the link
+            received it [ns] — one row written per sample.
+        seq, stepped, sent, received: The columns of ``rows``.
     """
 
     def __init__(self, capacity: int = 4096) -> None:
         self.capacity = int(capacity)
-        self.seq = np.full(self.capacity, -1, dtype=np.int64)
-        self.stepped = np.zeros(self.capacity, dtype=np.int64)
-        self.sent = np.zeros(self.capacity, dtype=np.int64)
-        self.received = np.zeros(self.capacity, dtype=np.int64)
+        self.rows = np.zeros((self.capacity, 4), dtype=np.int64)
+        self.seq, self.stepped, self.sent, self.received = self.rows.T
+        self.rows[:, 1:] = 0  # every page touched now, not on a tick
+        self.seq[:] = -1
 
     def clear(self) -> None:
         """Forget every sample (the device's ticks start again)."""
@@ -91,20 +93,16 @@ class SampleStamps:
         """Remember one sample's stamps (negative seqs, before the start, are not kept)."""
         if seq < 0:
             return
-        i = seq % self.capacity
-        self.seq[i] = seq
-        self.stepped[i] = stepped_ns
-        self.sent[i] = sent_ns
-        self.received[i] = received_ns
+        self.rows[seq % self.capacity] = (seq, stepped_ns, sent_ns, received_ns)
 
     def of(self, seq: int) -> tuple[int, int, int] | None:
         """(stepped, sent, received) [ns] of sample ``seq``, or None if it never came."""
         if seq < 0:
             return None
-        i = seq % self.capacity
-        if self.seq[i] != seq:
+        kept, stepped, sent, received = self.rows[seq % self.capacity].tolist()
+        if kept != seq:
             return None
-        return int(self.stepped[i]), int(self.sent[i]), int(self.received[i])
+        return stepped, sent, received
 
 
 def tick_cause(

@@ -244,20 +244,11 @@ class DeviceLink:
                 raise self._lost("no sample yet")
             return self.last._replace(fresh=False)
         sample, received = sample
+        seq, t_ns, status, valid, command_seq, counts, tau, truth, stepped, sent = sample
         reading = DeviceReading(
-            seq=sample.seq,
-            t=sample.t_ns * 1e-9,
-            q=sample.counts * self.lsb,
-            valid=sample.valid,
-            status=sample.status,
-            fresh=True,
-            received_ns=received,
-            tau=sample.tau,
-            truth=sample.truth,
-            command_seq=sample.command_seq,
-            stepped_ns=sample.stepped_ns,
-            sent_ns=sample.sent_ns,
-        )
+            seq, t_ns * 1e-9, counts * self.lsb, valid, status, True, received, tau, truth,
+            command_seq, stepped, sent,
+        )  # fmt: skip
         self.last = reading
         return reading
 

@@ -172,6 +172,11 @@ class Codec:
             Kind.ENABLE: self._enable.size,
             Kind.CLOSE: self._close.size,
         }
+        self._sample_head = (MAGIC, VERSION, int(Kind.SAMPLE), n)
+        self._command_head = (MAGIC, VERSION, int(Kind.COMMAND), n)
+        # Status(bits) and the valid flags of a bit mask, made once per distinct value
+        self._status: dict[int, Status] = {}
+        self._valid: dict[int, np.ndarray] = {}
 
     def _head(self, kind: Kind, seq: int) -> tuple:
         return (MAGIC, VERSION, int(kind), self.n, int(seq))
@@ -216,7 +221,7 @@ class Codec:
 
     def command(self, seq: int, mode: Mode, u: np.ndarray) -> bytes:
         """A COMMAND message."""
-        return self._command.pack(*self._head(Kind.COMMAND, seq), int(mode), 0, *map(float, u))
+        return self._command.pack(*self._command_head, int(seq), int(mode), 0, *map(float, u))
 
     def enable(self, start_ns: int, period_ns: int) -> bytes:
         """An ENABLE message."""
@@ -235,6 +240,8 @@ class Codec:
         if len(data) < self._close.size:
             raise ProtocolError(f"datagram of {len(data)} bytes is shorter than a header")
         magic, version, kind, n, seq = self._close.unpack_from(data)
+        if (magic, version, kind, n) == self._sample_head and len(data) == self._sample.size:
+            return self._decode_sample(data, seq)
         if magic != MAGIC or version != VERSION:
             raise ProtocolError(f"not a version-{VERSION} message (magic {magic!r}, v{version})")
         if n != self.n:
@@ -248,18 +255,6 @@ class Codec:
                 f"{kind.name} message of {len(data)} bytes, expected {self._sizes[kind]}"
             )
         n = self.n
-        if kind is Kind.SAMPLE:
-            fields = self._sample.unpack(data)[5:]
-            t_ns, status, bits, command_seq = fields[:4]
-            counts = np.array(fields[4 : 4 + n], dtype=np.int64)
-            tau = np.array(fields[4 + n : 4 + 2 * n], dtype=float)
-            truth = np.array(fields[4 + 2 * n : 4 + 4 * n], dtype=float)
-            valid = np.array([bool(bits >> j & 1) for j in range(n)])
-            stepped_ns, sent_ns = fields[-2:]
-            return Sample(
-                seq, t_ns, Status(status), valid, command_seq, counts, tau, truth,
-                stepped_ns, sent_ns,
-            )  # fmt: skip
         if kind is Kind.COMMAND:
             fields = self._command.unpack(data)[5:]
             return Command(seq, Mode(fields[0]), np.array(fields[2:], dtype=float))
@@ -270,6 +265,31 @@ class Codec:
             fields = self._enable.unpack(data)[5:]
             return Enable(*fields)
         return Close()
+
+
+    def _decode_sample(self, data: bytes, seq: int) -> Sample:
+        """A SAMPLE datagram (its header and size checked): two arrays made from its values."""
+        n = self.n
+        fields = self._sample.unpack(data)
+        t_ns, status, bits, command_seq = fields[5:9]
+        counts = np.array(fields[9 : 9 + n], dtype=np.int64)
+        floats = np.array(fields[9 + n : 9 + 4 * n], dtype=float)  # tau, then the truth
+        flags = self._status.get(status)
+        if flags is None:
+            flags = Status(status)
+            if len(self._status) < 256:
+                self._status[status] = flags
+        valid = self._valid.get(bits)
+        if valid is None:
+            valid = np.array([bool(bits >> j & 1) for j in range(n)])
+            if len(self._valid) < 256:  # the usual few masks; never a table of every one
+                self._valid[bits] = valid.copy()
+        else:
+            valid = valid.copy()
+        return Sample(
+            seq, t_ns, flags, valid, command_seq, counts, floats[:n], floats[n:],
+            fields[-2], fields[-1],
+        )  # fmt: skip
 
 
 def peek_joints(data: bytes) -> int:

@@ -72,11 +72,17 @@ _COUNTS = numba.int64[:]
 # The per-tick tests of the rules, compiled (public for their tests): each says only
 # whether a rule may have fired (numbers compared as numpy compares them); the supervisor
 # then names the joint and part, on the rare tick that needs it. About 1 µs each instead
-# of 5–10 µs of small numpy calls. Every array is one joint vector of one length n: the
-# supervisor checks the shapes first (Numba does not check bounds).
+# of 5–10 µs of small numpy calls. Every array is one joint vector of one length n, that
+# of the limits: each kernel checks the lengths first and returns −1, having read and
+# written nothing, when one differs (Numba does not check bounds); its dispatcher refuses
+# (TypeError) anything but a 1-D float64 array. The supervisor calls a kernel with the
+# vectors as they come and converts them (:meth:`SafetySupervisor._joint_vector`: a
+# conversion, or the error naming the wrong shape) only when it refuses them.
 @jit(numba.int64(IN_VECTOR, IN_VECTOR, IN_VECTOR))
 def reading_flags(q, lower, upper):
-    """1: a NaN or Inf in q; 2: a position outside [lower, upper]; 0: neither."""
+    """1: a NaN or Inf in q; 2: a position outside [lower, upper]; 0: neither; −1: lengths."""
+    if q.size != lower.size or upper.size != lower.size:
+        return -1
     flags = 0
     for j in range(q.size):
         if not np.isfinite(q[j]):
@@ -88,7 +94,13 @@ def reading_flags(q, lower, upper):
 
 @jit(numba.int64(IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
 def estimate_flags(q_hat, v, v_limit, q, residual):
-    """1: a NaN or Inf in (q̂, v); else bit 2: |v| > v_limit, bit 4: |q̂ − q| > residual."""
+    """1: a NaN or Inf in (q̂, v); else bit 2: |v| > v_limit, bit 4: |q̂ − q| > residual.
+
+    −1: a length differs from ``v_limit``'s.
+    """
+    n = v_limit.size
+    if q_hat.size != n or v.size != n or q.size != n or residual.size != n:
+        return -1
     for j in range(q_hat.size):
         if not (np.isfinite(q_hat[j]) and np.isfinite(v[j])):
             return 1
@@ -122,8 +134,15 @@ def command_flags(
     """1: a NaN or Inf in a part (nothing written); else 2 if a counter reached ``ticks``.
 
     Otherwise 0; in both cases ``out`` = u clipped to ±limit and the counters of ticks at
-    the limit advanced (reset where below it).
+    the limit advanced (reset where below it). −1: a length differs from ``limit``'s
+    (nothing written).
     """
+    n = limit.size
+    if at_limit.size != n or saturated.size != n or out.size != n:
+        return -1
+    for part in (u, unsaturated, feedback, robust, learning, compensation):
+        if part.size != n:
+            return -1
     for part in (u, unsaturated, feedback, robust, learning, compensation):
         for j in range(part.size):
             if not np.isfinite(part[j]):
@@ -410,8 +429,14 @@ class SafetySupervisor:
                 )
             elif expect_enabled and not status & _ENABLED:
                 self.trip(tick, t, Rule.DEVICE_FAULT, f"device not enabled (seq {reading.seq})")
-        q = self._joint_vector("measurement q", reading.q)
-        flags = reading_flags(q, self.lower, self.upper)
+        q = reading.q
+        try:
+            flags = reading_flags(q, self.lower, self.upper)
+        except TypeError:  # not a float vector: convert it below
+            flags = -1
+        if flags < 0:
+            q = self._joint_vector("measurement q", q)
+            flags = reading_flags(q, self.lower, self.upper)
         if flags == 1:
             self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {q.tolist()}")
             return
@@ -433,11 +458,17 @@ class SafetySupervisor:
         """Finiteness, velocity limits and divergence of the estimate."""
         if self.state is not State.RUN:
             return
-        q_hat = self._joint_vector("estimate q", estimate.q)
-        v = self._joint_vector("estimate v", estimate.v)
-        q = self._joint_vector("measurement q", reading.q)
+        q_hat, v, q = estimate.q, estimate.v, reading.q
         limit = self.limits.velocity
-        flags = estimate_flags(q_hat, v, limit, q, self.residual)
+        try:
+            flags = estimate_flags(q_hat, v, limit, q, self.residual)
+        except TypeError:  # not float vectors: convert them below
+            flags = -1
+        if flags < 0:
+            q_hat = self._joint_vector("estimate q", q_hat)
+            v = self._joint_vector("estimate v", v)
+            q = self._joint_vector("measurement q", q)
+            flags = estimate_flags(q_hat, v, limit, q, self.residual)
         if flags == 1:
             for name, value in (("q", q_hat), ("v", v)):
                 if not self.check_finite(tick, t, f"estimate {name}", value):
@@ -495,15 +526,22 @@ class SafetySupervisor:
 
     def filter_command(self, tick: int, t: float, out: ControlOutput) -> np.ndarray | None:
         """The law's command clipped to the effort limits, or None if it tripped a rule."""
-        parts = [
-            self._joint_vector(f"command {name}", value)
-            for name, value in zip(ControlOutput._fields, out, strict=True)
-        ]
-        limit = self.limits.effort
+        limit, parts = self.limits.effort, out
         u = np.empty(self.n)
-        flags = command_flags(
-            *parts, limit, self.at_limit, self.saturated, self.saturation_ticks, u
-        )
+        try:
+            flags = command_flags(
+                *parts, limit, self.at_limit, self.saturated, self.saturation_ticks, u
+            )
+        except TypeError:  # not float vectors: convert them below
+            flags = -1
+        if flags < 0:
+            parts = [
+                self._joint_vector(f"command {name}", value)
+                for name, value in zip(ControlOutput._fields, out, strict=True)
+            ]
+            flags = command_flags(
+                *parts, limit, self.at_limit, self.saturated, self.saturation_ticks, u
+            )
         if flags == 1:  # name the part only now
             for name, value in zip(ControlOutput._fields, parts, strict=True):
                 if not self.check_finite(tick, t, f"command {name}", value):
