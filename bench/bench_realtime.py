@@ -21,6 +21,13 @@ or it sent late, no sample came, the compute overran, the write left late); the 
 prints their counts beside the floor of the same run, the deadline path (sample in hand →
 estimate → command → written) p50 / p99, and the simulated device's step time p50 / p99
 (its own stamps: the end of its step over a tick minus the send of the tick's sample).
+The loop's own CPU: its process's CPU time over the timed ticks per tick (the estimator, the
+law and all the rest the loop does), and — first, on the virtual clock (``--split-ticks N``,
+default 2000; ``--split-only`` prints just that) — the per-tick cost of the loop's own parts
+besides the estimator and the law: the supervisor's checks, the glue around the estimate and
+the command, the law's update and the estimator's prepare after the write (their own work
+left out), the cause bookkeeping, the record's and the flight log's rows, the ring append,
+the tap, the scheduler, and the link's socket read (receive, decode) and write (encode, send).
 ``--device-integrator`` (the real-time command's) chooses the simulated device's
 integrator. ``--against TREE`` runs the benchmark (without the offline run) with this
 tree's code and another's in turn, A B A B, and prints their deadline paths side by side.
@@ -115,8 +122,267 @@ def log_timing(frame: pd.DataFrame) -> dict:
         "estimate_us": stage("sample_ns", "estimate_ns"),
         "law_us": stage("estimate_ns", "command_ns"),
         "write_us": stage("command_ns", "sent_ns"),
+        "after_write_us": stage("sent_ns", "end_ns"),
         "device_step_us": _pcts(step[consecutive & run.to_numpy()[1:]] * 1e-3),
     }
+
+
+# ------------------------------------------------------------ the loop's own parts
+#: What the loop does per tick besides the estimator and the law, by part: the methods
+#: whose own time (their callees' measured apart) makes each part.
+SPLIT_PARTS = {
+    "supervisor checks": (
+        ("safety", "SafetySupervisor", "check_reading"),
+        ("safety", "SafetySupervisor", "check_estimate"),
+        ("safety", "SafetySupervisor", "filter_command"),
+        ("loop", "TickScheduler", "rules"),
+    ),
+    "estimate/command glue": (
+        ("stages", "LoopTick", "estimate"),
+        ("stages", "LoopTick", "command"),
+    ),
+    "after-write glue": (
+        ("stages", "LoopTick", "update"),
+        ("stages", "LoopTick", "prepare"),
+    ),
+    "cause bookkeeping": (
+        ("loop", "TickScheduler", "flags"),
+        ("causes", "SilentTicks", "resolve"),
+    ),
+    "record row": (("loop", "TickRecord", "add"),),
+    "log row": (("stages", "TickOutputs", "log_row"),),
+    "ring append": (("flight_log", "FlightLog", "append"),),
+    "tap": (("tap", "StateTap", "publish"),),
+    "read/write glue": (
+        ("loop", "TickScheduler", "read"),
+        ("loop", "TickScheduler", "write"),
+    ),
+    "scheduler": (
+        ("loop", "TickScheduler", "step"),
+        ("loop", "TickScheduler", "wake"),
+        ("stages", "TickOutputs", "tick"),
+    ),
+}
+
+#: Timed apart and left out of the loop's own parts (``~``: not the loop's).
+SPLIT_EXCLUDED = {
+    "~estimator step": ("rbc.tick", "ControlTick", "estimate"),
+    "~law command": ("rbc.tick", "ControlTick", "command"),
+    "~law update": ("rbc.tick", "ControlTick", "update"),
+    "~virtual device read": ("realtime.inprocess", "VirtualDevice", "read"),
+    "~virtual device write": ("realtime.inprocess", "VirtualDevice", "write"),
+}
+
+
+class _SelfTimer:
+    """Own time of each wrapped method per call [ns]: its wrapped callees' time, and the
+    timer's own cost around each of them (:meth:`calibrate`), taken out."""
+
+    def __init__(self) -> None:
+        self.calls: dict[str, list[int]] = {}
+        self.callees: dict[str, list[int]] = {}
+        self.stack: list[list[int]] = []
+        self.undo: list[tuple] = []
+        self.overhead = 0.0
+
+    def wrap(self, owner, name: str, label: str) -> None:
+        inner = getattr(owner, name)
+        calls, stack, now = self.calls.setdefault(label, []), self.stack, time.perf_counter_ns
+        callees = self.callees.setdefault(label, [])
+
+        def timed(*args, **kwargs):
+            frame = [0, 0]  # the wrapped callees' time and their number
+            stack.append(frame)
+            start = now()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                spent = now() - start
+                stack.pop()
+                if stack:
+                    stack[-1][0] += spent
+                    stack[-1][1] += 1
+                calls.append(spent - frame[0])
+                callees.append(frame[1])
+
+        self.undo.append((owner, name, inner))
+        setattr(owner, name, timed)
+
+    def calibrate(self, reps: int = 20000) -> float:
+        """The timer's own cost per wrapped callee, in its caller's own time [ns] (median)."""
+
+        class Probe:
+            def child(self) -> None:
+                return None
+
+            def parent(self) -> None:
+                self.child()
+
+            def bare(self) -> None:
+                return None
+
+        probe = Probe()
+        self.wrap(Probe, "child", "~probe child")
+        self.wrap(Probe, "parent", "~probe parent")
+        self.wrap(Probe, "bare", "~probe bare")
+        for _ in range(reps):
+            probe.parent()
+            probe.bare()
+        parent, bare = self.calls.pop("~probe parent"), self.calls.pop("~probe bare")
+        for label in ("~probe child", "~probe parent", "~probe bare"):
+            self.calls.pop(label, None)
+            self.callees.pop(label, None)
+        self.overhead = max(float(np.median(parent)) - float(np.median(bare)), 0.0)
+        return self.overhead
+
+    def own(self, label: str) -> np.ndarray:
+        """The own time of each call of ``label``, the timer's cost around callees out [ns]."""
+        calls = np.asarray(self.calls[label], dtype=float)
+        return calls - self.overhead * np.asarray(self.callees[label], dtype=float)
+
+    def restore(self) -> None:
+        for owner, name, inner in reversed(self.undo):
+            setattr(owner, name, inner)
+
+
+def link_costs(n: int, reps: int = 2000) -> dict[str, float]:
+    """The link's read of one SAMPLE and write of one COMMAND over a local socket [µs].
+
+    Medians per call: :meth:`realtime.link.DeviceLink.read` (receive, decode, the reading,
+    the stamps) of a datagram already queued, and :meth:`~realtime.link.DeviceLink.write`
+    (encode, send) — what the virtual device of :func:`loop_split` leaves out.
+    """
+    from realtime.link import DeviceLink
+    from realtime.protocol import Codec, Hello, Status, local_socket
+
+    device, loop = local_socket(), local_socket()
+    device.connect(loop.getsockname())
+    loop.connect(device.getsockname())
+    link = DeviceLink(loop, Hello(n, 1_000_000, np.full(n, 1e-6), 0), 1e-3)
+    codec = Codec(n)
+    status = Status.ENABLED
+    valid, zeros = np.ones(n, dtype=bool), np.zeros(n)
+    read, write = [], []
+    try:
+        for j in range(reps):
+            data = codec.sample(j, j * 1_000_000, status, valid, j - 1, np.arange(n), zeros,
+                                np.zeros(2 * n), 1, 2)  # fmt: skip
+            device.send(data)
+            start = time.perf_counter_ns()
+            link.read()
+            read.append(time.perf_counter_ns() - start)
+            start = time.perf_counter_ns()
+            link.write(j, zeros)
+            write.append(time.perf_counter_ns() - start)
+            device.recv(8192)
+    finally:
+        device.close()
+        loop.close()
+    return {"read": float(np.median(read)) * 1e-3, "write": float(np.median(write)) * 1e-3}
+
+
+def loop_split(rt_args, ticks: int) -> dict:
+    """Per-tick cost of the loop's own parts, on the virtual clock [µs].
+
+    The real-time command's parts (:func:`app.realtime.parts`) run through
+    :func:`realtime.loop.run_loop` for ``ticks`` ticks on a :class:`realtime.inprocess.
+    VirtualClock` against an in-process :class:`~realtime.inprocess.VirtualDevice`, with the
+    flight log and the viewer's tap; each part of :data:`SPLIT_PARTS` is the median own
+    time per call of its methods × their calls per tick (the first tenth of the ticks left
+    out), and the link's socket read and write (:func:`link_costs`) are added. Medians keep
+    the other work of a loaded machine mostly out; the timer's own cost around each timed
+    callee (:meth:`_SelfTimer.calibrate`) is taken out of its caller's time.
+
+    Returns:
+        ``parts`` (µs per tick by part), ``excluded`` (the estimator, the law and the
+        virtual device, by :data:`SPLIT_EXCLUDED`), ``total`` (the parts' sum), ``ticks``,
+        ``timer_ns`` (the timer's own cost taken out per timed callee).
+    """
+    import importlib
+
+    from realtime.flight_log import FlightLog
+    from realtime.inprocess import VirtualClock, VirtualDevice
+    from realtime.loop import LoopConfig, run_loop
+    from realtime.safety import SafetySupervisor
+    from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
+    from realtime.tap import StateTap
+
+    run = parts(leg_realtime.spec_from_args(rt_args))
+    clock_ = VirtualClock()
+    spec = SimulatedDeviceSpec(
+        run.plant, run.plant_robot, run.model, run.x0, method=rt_args.device_integrator
+    )
+    device = VirtualDevice(SimulatedBackend(spec), run.model.period, clock_)
+    timer = _SelfTimer()
+    where = {}
+    for part, methods in SPLIT_PARTS.items():
+        for module, owner, name in methods:
+            label = f"{owner}.{name}"
+            where[label] = part
+            timer.wrap(getattr(importlib.import_module(f"realtime.{module}"), owner), name, label)
+    for label, (module, owner, name) in SPLIT_EXCLUDED.items():
+        timer.wrap(getattr(importlib.import_module(module), owner), name, label)
+    if getattr(run.estimator, "prepare", None) is not None:
+        timer.wrap(type(run.estimator), "prepare", "~estimator prepare")
+    period = run.model.period
+    try:
+        with tempfile.TemporaryDirectory() as folder:
+            log = FlightLog(os.path.join(folder, "split.parquet"), run.robot.joint_names)
+            tap = StateTap(run.robot.n)
+            try:
+                result = run_loop(
+                    device, run.law, run.reference, SafetySupervisor(run.robot, run.model),
+                    LoopConfig(period=period, duration=ticks * period, cpu_latency=False),
+                    estimator=run.estimator, initial_state=run.x0, log=log, tap=tap,
+                    clock=clock_,
+                )  # fmt: skip
+            finally:
+                log.close()
+                tap.close()
+    finally:
+        timer.restore()
+    count = result.record.count
+    skip = count // 10
+
+    def per_tick(label: str) -> float:
+        calls = timer.own(label)
+        kept = calls[calls.size * skip // max(count, 1) :]  # after the warm-up's ticks
+        return float(np.median(kept)) * 1e-3 * calls.size / count if kept.size else 0.0
+
+    timer.calibrate()
+    split = dict.fromkeys(SPLIT_PARTS, 0.0)
+    excluded = {}
+    for label in timer.calls:
+        if label.startswith("~"):
+            excluded[label[1:]] = per_tick(label)
+        else:
+            split[where[label]] += per_tick(label)
+    link = link_costs(run.robot.n)
+    split["link read (socket, decode)"] = link["read"]
+    split["link write (encode, socket)"] = link["write"]
+    return {
+        "parts": split,
+        "excluded": excluded,
+        "total": sum(split.values()),
+        "ticks": count,
+        "timer_ns": timer.overhead,
+    }
+
+
+def print_split(split: dict) -> None:
+    """The loop's own parts per tick (:func:`loop_split`), largest first."""
+    print(
+        f"loop's own parts per tick on the virtual clock ({split['ticks']} ticks; median "
+        f"own time per call x calls per tick; timer's own {split['timer_ns']:.0f} ns per "
+        f"timed call taken out): {split['total']:.1f} us"
+    )
+    for name, us in sorted(split["parts"].items(), key=lambda item: -item[1]):
+        print(f"  {name:28s} {us:7.1f} us")
+    print(
+        "  left out: "
+        + ", ".join(f"{name} {us:.1f}" for name, us in split["excluded"].items())
+        + " us"
+    )
 
 
 def realtime_run(rt_args, log_path):
@@ -173,6 +439,19 @@ def main() -> None:
     parser.add_argument(
         "--pairs", type=int, default=2, help="runs per tree with --against (default: 2)"
     )
+    parser.add_argument(
+        "--split-ticks",
+        type=int,
+        default=2000,
+        metavar="N",
+        help="ticks of the virtual-clock run that splits the loop's own per-tick cost by "
+        "part, first (default: 2000; 0: none)",
+    )
+    parser.add_argument(
+        "--split-only",
+        action="store_true",
+        help="print only that split (no real-time or offline run)",
+    )
     args, loop_options = parser.parse_known_args()
     if args.against:
         compare_trees(args, loop_options)
@@ -187,6 +466,15 @@ def main() -> None:
     args.defer_gain = rt_args.gain_timing == "deferred"  # the offline run times it as the loop
     args.gain_hold = rt_args.gain_hold
     args.plant = plant_spec(rt_args)  # the simulated device's engine (--plant), offline too
+    split = None
+    if args.split_ticks > 0 or args.split_only:
+        split = loop_split(rt_args, max(args.split_ticks, 100))
+        if args.split_only:
+            if args.json:
+                print(json.dumps(split, indent=2))
+            else:
+                print_split(split)
+            return
     reference = blended_reference(strides=max(int(np.ceil(args.duration / STRIDE)), 1))
     load_before = os.getloadavg()
     floor = platform_floor(args) if args.probe > 0 else None
@@ -228,7 +516,10 @@ def main() -> None:
         "log_mb_per_minute": size / 1e6 / minutes if minutes else float("nan"),
         "wall_s": wall,
         "loop_process_cpu_s": cpu,
+        "loop_cpu_per_tick_us": s.cpu_per_tick_us,
     }
+    if split is not None:
+        out["loop_split_us"] = split
     if floor is not None:
         out["platform_floor"] = dataclasses.asdict(floor)
         out["platform_floor"]["over_period_percent"] = 100.0 * floor.over_period_fraction
@@ -274,7 +565,7 @@ def compare_trees(args, loop_options: list[str]) -> None:
     print(
         f"{'run':4s} {'load':>5s} {'floor %':>8s} {'late+missed %':>14s} "
         f"{'path p50/p99':>14s} {'estimate':>13s} {'law':>13s} {'write':>13s} "
-        f"{'device p99':>10s}  [us]  end"
+        f"{'device p99':>10s} {'cpu/tick':>8s}  [us]  end"
     )
     paths: dict[str, list] = {"A": [], "B": []}
     for pair in range(args.pairs):
@@ -289,7 +580,8 @@ def compare_trees(args, loop_options: list[str]) -> None:
             print(
                 f"{name}{pair + 1:<3d} {out['load_average_before'][0]:5.2f} {floor:8.3f} "
                 f"{out['late_missed_percent']:14.3f} {cells} "
-                f"{out['device_step_us']['p99']:10.1f}  {_end(out)}",
+                f"{out['device_step_us']['p99']:10.1f} "
+                f"{out.get('loop_cpu_per_tick_us', float('nan')):8.1f}  {_end(out)}",
                 flush=True,
             )
     for name in "AB":
@@ -353,6 +645,14 @@ def report(out, s, floor, args, load_before, load_after, cpu, wall, frame) -> No
         )
         print("ratio              " + "  ".join(f"{x:.3f}" for x in out["rmse_ratio"]))
     print(f"loop process CPU {cpu:.1f} s over {wall:.1f} s of wall time (start-up included)")
+    print(
+        f"loop CPU per tick {s.cpu_per_tick_us:.1f} us (the loop's process over its timed "
+        f"ticks: {100 * s.cpu_per_tick_us * 1e-6 / args.period:.1f} % of a period), of "
+        f"which the deadline path p50 {out['path_us']['p50']:.1f} us and after the write "
+        f"p50 {out['after_write_us']['p50']:.1f} us (written -> row stamped)"
+    )
+    if "loop_split_us" in out:
+        print_split(out["loop_split_us"])
     print(
         f"flight log: {len(frame)} rows x {frame.shape[1]} columns read back with pandas, "
         f"{out['log_mb_per_minute']:.2f} MB per minute"

@@ -143,6 +143,8 @@ class FlightLog:
         self.data[HEADER:] = 0.0  # touch every page now, not on a tick (one fault per page)
         self.data[:HEADER] = (0, self.capacity, self.width)
         self.rows = self.data[HEADER:].reshape(self.capacity, self.width)
+        # each row's scalar and vector parts, made once: no slicing on a tick
+        self.slots = [(row[: self.scalars], row[self.scalars :]) for row in self.rows]
         self.count = 0
         self.result: dict | None = None
         self.process = subprocess.Popen(
@@ -177,9 +179,9 @@ class FlightLog:
         as one array (e.g. the true state (2n,) for ``q_true`` and ``v_true``).
         """
         count = self.count
-        row = self.rows[count % self.capacity]
-        row[: self.scalars] = scalars
-        np.concatenate(vectors, out=row[self.scalars :])
+        head, tail = self.slots[count % self.capacity]
+        head[:] = scalars
+        np.concatenate(vectors, out=tail)
         self.count = count = count + 1
         self.data[0] = count
 
@@ -242,7 +244,7 @@ class FlightLog:
                 f"the flight log writer did not finish {self.path} in {timeout:g} s"
             ) from None
         finally:
-            del self.rows, self.data, self.mapping  # unmapped when the last view goes
+            del self.rows, self.slots, self.data, self.mapping  # unmapped with the last view
             if os.path.exists(self.ring_path):
                 os.unlink(self.ring_path)
         if self.process.returncode != 0:

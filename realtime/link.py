@@ -93,6 +93,9 @@ class DeviceLink:
         self.closed = False
         self.stamps = SampleStamps()
         self.pending: tuple[Sample, int] | None = None  # drained, not yet read
+        # after a datagram, whether another is queued: a poll, not a receive that raises
+        self.poller = select.poll()
+        self.poller.register(sock, select.POLLIN)
 
     # ------------------------------------------------------------------ start
     @classmethod
@@ -190,23 +193,25 @@ class DeviceLink:
         """The newest SAMPLE that came (newer than the last read) and when, or None."""
         newest, self.pending = self.pending, None
         last_seq = -(2**62) if self.last is None else self.last.seq
-        stamps = self.stamps
+        stamps, recv, decode, poll = self.stamps, self.sock.recv, self.codec.decode, self.poller.poll
         while True:
             try:
-                data = self.sock.recv(MAX_DATAGRAM)
+                data = recv(MAX_DATAGRAM)
             except BlockingIOError:
                 return newest
             except ConnectionRefusedError:
                 raise self._lost("its socket is closed") from None
             try:
-                message = self.codec.decode(data)
+                message = decode(data)
             except ProtocolError:
-                continue
+                message = None
             if isinstance(message, Sample):
                 received = now_ns()
                 stamps.add(message.seq, message.stepped_ns, message.sent_ns, received)
                 if message.seq > last_seq and (newest is None or message.seq > newest[0].seq):
                     newest = (message, received)
+            if not poll(0):  # nothing more queued (an error would show: receive it)
+                return newest
 
     def stamps_of(self, seq: int) -> tuple[int, int, int] | None:
         """The device's (stepped, sent, received) [ns] of sample ``seq``, or None if not come.

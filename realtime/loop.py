@@ -215,7 +215,8 @@ class TickRecord:
             tick (after t₀) [ns].
         tick: The loop tick of each row.
         late, missed: The late-tick rule's flags.
-        cause: Why a tick was late or missed (:class:`realtime.causes.Cause`).
+        cause: Why a tick was late or missed (:class:`realtime.causes.Cause` codes; int8 in
+            :meth:`trimmed`'s copy).
         running: The supervisor passed the law's command.
         device_late: The device held the previous command at the sample's tick.
         meas_seq: Device tick of the reading.
@@ -247,7 +248,8 @@ class TickRecord:
         c = self.capacity
         # one row per tick of each dtype, written by one assignment (the fields are its
         # columns); filled now so that no tick takes the first touch of a page
-        self.ints = np.zeros((c, len(TICK_INT_FIELDS)), dtype=np.int64)
+        # (the cause last: its int8 copy is made by trimmed(); the true state whole, (q, q̇))
+        self.ints = np.zeros((c, len(TICK_INT_FIELDS) + 1), dtype=np.int64)
         self.bools = np.zeros((c, len(TICK_BOOL_FIELDS)), dtype=bool)
         self.ints.fill(0)
         self.bools.fill(False)
@@ -255,9 +257,9 @@ class TickRecord:
             setattr(self, name, self.ints[:, i])
         for i, name in enumerate(TICK_BOOL_FIELDS):
             setattr(self, name, self.bools[:, i])
-        self.truth_q = np.full((c, self.n), np.nan)
-        self.cause = np.zeros(c, dtype=np.int8)
-        self.cause.fill(0)
+        self.cause = self.ints[:, -1]
+        self.truth = np.full((c, 2 * self.n), np.nan)
+        self.truth_q = self.truth[:, : self.n]
 
     def add(self, k, times, start, flags, late, running, device_late, reading) -> None:
         """Tick ``k``'s row.
@@ -273,17 +275,17 @@ class TickRecord:
         _, wake, sample, estimate, command, sent = times
         self.ints[c] = (
             wake - start, sample - start, estimate - start, command - start, sent - start, k,
-            reading.seq,
+            reading.seq, flags.cause,
         )  # fmt: skip
         self.bools[c] = (late, flags.missed, running, device_late, reading.fresh)
-        self.cause[c] = flags.cause
-        self.truth_q[c] = reading.truth[: self.n]
+        self.truth[c] = reading.truth  # (q, q̇) of the reading, (2n,)
 
     def trimmed(self) -> TickRecord:
         """A copy holding the executed ticks only."""
         out = TickRecord(0, self.n, self.count, self.skipped)
-        for name in (*TICK_INT_FIELDS, *TICK_BOOL_FIELDS, "truth_q", "cause"):
+        for name in (*TICK_INT_FIELDS, *TICK_BOOL_FIELDS, "truth_q"):
             setattr(out, name, getattr(self, name)[: self.count].copy())
+        out.cause = self.cause[: self.count].astype(np.int8)
         return out
 
 
@@ -391,7 +393,7 @@ def run_loop(
     previous_scheduler = current_scheduler()
     fifo = set_fifo_priority(config.priority)
     set_timer_slack()
-    run = _Scheduler(device, parts, outputs, supervisor, config, clock, fifo)
+    run = TickScheduler(device, parts, outputs, supervisor, config, clock, fifo)
     try:
         with (
             _Signals() as signals,
@@ -420,7 +422,7 @@ def run_loop(
     )  # fmt: skip
 
 
-class _Scheduler:
+class TickScheduler:
     """One run's schedule: releases, deadlines, the late / missed / skip rules, read, write.
 
     What a tick computes is :class:`realtime.stages.LoopTick`'s; where its numbers go,
