@@ -175,8 +175,11 @@ SPLIT_EXCLUDED = {
 
 
 class _SelfTimer:
-    """Own time of each wrapped method per call [ns]: its wrapped callees' time, and the
-    timer's own cost around each of them (:meth:`calibrate`), taken out."""
+    """Own time of each wrapped method per call [ns].
+
+    Its wrapped callees' time, and the timer's own cost around each of them
+    (:meth:`calibrate`), taken out.
+    """
 
     def __init__(self) -> None:
         self.calls: dict[str, list[int]] = {}

@@ -193,7 +193,8 @@ class DeviceLink:
         """The newest SAMPLE that came (newer than the last read) and when, or None."""
         newest, self.pending = self.pending, None
         last_seq = -(2**62) if self.last is None else self.last.seq
-        stamps, recv, decode, poll = self.stamps, self.sock.recv, self.codec.decode, self.poller.poll
+        stamps, recv, decode = self.stamps, self.sock.recv, self.codec.decode
+        poll = self.poller.poll
         while True:
             try:
                 data = recv(MAX_DATAGRAM)

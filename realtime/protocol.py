@@ -266,7 +266,6 @@ class Codec:
             return Enable(*fields)
         return Close()
 
-
     def _decode_sample(self, data: bytes, seq: int) -> Sample:
         """A SAMPLE datagram (its header and size checked): two arrays made from its values."""
         n = self.n

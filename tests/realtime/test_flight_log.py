@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 
 import numpy as np
 import pandas as pd
@@ -94,3 +95,66 @@ def test_unwritable_folder_is_refused(tmp_path):
     """A log in a folder that does not exist is refused before the run, naming the file."""
     with pytest.raises(OutputError, match=r"nowhere\.parquet"):
         FlightLog(tmp_path / "missing" / "nowhere.parquet", JOINTS)
+
+
+def _writer_threads(pid: int) -> list[int]:
+    return [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs CPU affinity and two CPUs",
+)
+def test_the_writer_is_kept_off_the_loops_cpu(tmp_path):
+    """Every thread of the writer leaves the loop's CPU; the other CPUs stay its own."""
+    allowed = os.sched_getaffinity(0)
+    cpu = max(allowed)
+    log = FlightLog(tmp_path / "f.parquet", JOINTS)
+    try:
+        assert log.avoid_cpu(None) is None
+        assert cpu in os.sched_getaffinity(log.process.pid)  # inherited from this process
+        assert log.avoid_cpu(cpu) == allowed - {cpu}
+        for tid in _writer_threads(log.process.pid):
+            assert os.sched_getaffinity(tid) == allowed - {cpu}
+        for scalars, vectors in _rows(5):
+            log.append(scalars, vectors)
+    finally:
+        report = log.close()
+    assert report["rows"] == 5  # it still writes, on its CPUs
+
+
+def test_the_writer_leaves_a_real_time_scheduler_it_inherits(tmp_path):
+    """Started by a SCHED_FIFO process, the writer runs on the normal scheduler."""
+    from realtime.clock import current_scheduler, restore_scheduler, set_fifo_priority
+
+    previous = current_scheduler()
+    if not set_fifo_priority(1):
+        pytest.skip("SCHED_FIFO is not permitted here")
+    try:
+        log = FlightLog(tmp_path / "f.parquet", JOINTS)
+    finally:
+        restore_scheduler(previous)
+    try:
+        assert os.sched_getscheduler(log.process.pid) == os.SCHED_FIFO  # inherited at first
+        deadline = time.monotonic() + 60.0
+        while os.sched_getscheduler(log.process.pid) != os.SCHED_OTHER:
+            assert time.monotonic() < deadline, "the writer stayed on SCHED_FIFO"
+            time.sleep(0.05)
+    finally:
+        log.close()
+
+
+def test_appended_rows_take_merged_neighbouring_signals(tmp_path):
+    """A row's vectors may come merged (q_true and v_true as one (2n,) array): same file."""
+    path_a, path_b = tmp_path / "a.parquet", tmp_path / "b.parquet"
+    a, b = FlightLog(path_a, JOINTS), FlightLog(path_b, JOINTS)
+    try:
+        for scalars, vectors in _rows(4):
+            a.append(scalars, vectors)
+            i = VECTORS.index("q_true")
+            merged = [*vectors[:i], np.concatenate(vectors[i : i + 2]), *vectors[i + 2 :]]
+            b.append(scalars, merged)
+    finally:
+        a.close()
+        b.close()
+    pd.testing.assert_frame_equal(pd.read_parquet(path_a), pd.read_parquet(path_b))

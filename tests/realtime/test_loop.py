@@ -497,3 +497,46 @@ def test_a_python_caller_gets_its_scheduler_back(pendulum):
     if before == os.SCHED_FIFO:
         pytest.skip("the test process already runs at SCHED_FIFO")
     assert os.sched_getscheduler(0) == before
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs CPU affinity and two CPUs",
+)
+def test_a_pinned_loop_keeps_its_log_writer_off_its_cpu(pendulum, tmp_path):
+    """``LoopConfig.cpu``: the log's writer (started before the pin) runs on the other CPUs.
+
+    On the virtual clock; also: the loop's CPU time over its ticks is counted.
+    """
+    from realtime.flight_log import FlightLog
+    from realtime.inprocess import VirtualClock, VirtualDevice
+    from realtime.loop import run_loop
+    from realtime.safety import SafetySupervisor
+    from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
+
+    _, robot = pendulum
+    allowed = os.sched_getaffinity(0)
+    cpu = max(allowed)
+    r, rd, _ = fx.reference(robot)(0.0)
+    x0 = np.concatenate([r, rd])
+    clock = VirtualClock()
+    spec = SimulatedDeviceSpec(RigidBodyPlant(robot), robot, fx.DEVICE, x0)
+    log = FlightLog(tmp_path / "f.parquet", robot.joint_names)
+    try:
+        result = run_loop(
+            VirtualDevice(SimulatedBackend(spec), fx.PERIOD, clock),
+            fx.pd_law(robot),
+            fx.reference(robot),
+            SafetySupervisor(robot, fx.DEVICE),
+            LoopConfig(period=fx.PERIOD, duration=0.05, cpu=cpu, cpu_latency=False),
+            log=log,
+            clock=clock,
+        )
+        assert os.sched_getaffinity(0) == allowed  # the loop's own pin undone
+        threads = os.listdir(f"/proc/{log.process.pid}/task")
+        assert threads and all(cpu not in os.sched_getaffinity(int(tid)) for tid in threads), (
+            "a thread of the log writer may run on the loop's CPU"
+        )
+    finally:
+        log.close()
+    assert result.record.count > 10 and 0 < result.cpu_ns  # 10 ticks, then the damping

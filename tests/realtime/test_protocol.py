@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -99,3 +101,49 @@ def test_counts_carry_the_device_models_resolution():
     np.testing.assert_array_equal(encode_counts(q, lsb) * lsb, q)
     ideal = count_resolution(robot, OSL.with_(encoder_bits=None, linear_step=0.0))
     assert np.all(ideal == PROTOCOL_LSB)
+
+
+def test_decoded_arrays_are_each_samples_own():
+    """Two decodes of one datagram share no array: changing one leaves the other."""
+    codec = Codec(3)
+    valid = np.array([True, False, True])
+    data = codec.sample(3, 3, Status.ENABLED, valid, 2, np.arange(1, 4), np.ones(3), np.ones(6))
+    first, second = codec.decode(data), codec.decode(data)
+    for name in ("valid", "counts", "tau", "truth"):
+        getattr(first, name)[0] = 0
+        assert getattr(second, name)[0] == getattr(codec.decode(data), name)[0] != 0, name
+    np.testing.assert_array_equal(second.valid, valid)
+    assert second.status is Status.ENABLED and type(second.status) is Status
+
+
+def test_the_link_drains_every_queued_sample_and_keeps_the_newest():
+    """Three samples queued: the read returns the newest and keeps the stamps of all three.
+
+    The next read without a new sample is not fresh.
+    """
+    from realtime.link import DeviceLink
+    from realtime.protocol import Hello, local_socket
+
+    n = 2
+    device, loop = local_socket(), local_socket()
+    device.connect(loop.getsockname())
+    loop.connect(device.getsockname())
+    link = DeviceLink(loop, Hello(n, 1_000_000, np.full(n, 0.5), 0), 1e-3)
+    codec = Codec(n)
+    try:
+        for seq in (4, 6, 5):  # the late one last: it never replaces a newer one
+            counts, valid, zeros = np.full(n, seq), np.ones(n, bool), np.zeros(n)
+            data = codec.sample(seq, seq * 10**6, Status.ENABLED, valid, seq - 1, counts, zeros,
+                                np.zeros(2 * n), 7 * seq, 9 * seq)  # fmt: skip
+            device.send(data)
+        time.sleep(0.05)
+        reading = link.read()
+        assert reading.fresh and reading.seq == 6 and reading.t == 6e-3
+        np.testing.assert_array_equal(reading.q, [3.0, 3.0])
+        for seq in (4, 5, 6):
+            assert link.stamps_of(seq)[:2] == (7 * seq, 9 * seq)
+        assert not link.read().fresh
+        assert link.stamps_of(7) is None
+    finally:
+        device.close()
+        loop.close()

@@ -286,3 +286,34 @@ def test_difference_estimator_runs_to_the_end_with_the_gains_its_delay_allows():
     unstable = _virtual_leg_run("difference", 1.0, estimator_delay=False)
     first = unstable.trips[0]
     assert first.rule in (Rule.ESTIMATOR_DIVERGENCE, Rule.VELOCITY_LIMIT) and first.t < 0.5
+
+
+def test_kernels_refuse_other_lengths_without_reading_or_writing():
+    """Each compiled rule test returns −1 for a vector whose length is not the limits'."""
+    n = 3
+    good, short = np.zeros(n), np.zeros(n - 1)
+    assert safety.reading_flags(short, good, good) == -1
+    assert safety.reading_flags(good, good, short) == -1
+    assert safety.estimate_flags(good, good, good, np.zeros(n + 1), good) == -1
+    counts, out = np.array([1, 2, 3]), np.full(n, -7.0)
+    for i in range(6):
+        parts = [good] * 6
+        parts[i] = short
+        assert safety.command_flags(*parts, good, good, counts, 4, out) == -1
+    assert safety.command_flags(*[good] * 6, good, good, counts, 4, np.zeros(n + 1)) == -1
+    np.testing.assert_array_equal(counts, [1, 2, 3])  # nothing advanced
+    np.testing.assert_array_equal(out, -7.0)  # nothing written
+
+
+def test_vectors_of_other_types_are_checked_as_floats():
+    """Integer or list vectors are converted as before: the same verdicts, no error."""
+    s, f = supervisor(), supervisor()
+    as_ints = reading(0)._replace(q=np.array([0, 1, 0]))
+    s.check_reading(0, 0.0, as_ints, 0)
+    f.check_reading(0, 0.0, reading(0, [0.0, 1.0, 0.0]), 0)
+    s.check_estimate(0, 0.0, Estimate([0, 1, 0], [0, 0, 0]), as_ints)
+    u = s.filter_command(0, 0.0, ControlOutput(*([1, 2, 3] for _ in ControlOutput._fields)))
+    np.testing.assert_array_equal(u, f.filter_command(0, 0.0, output([1.0, 2.0, 3.0])))
+    assert s.state is State.RUN and s.trips == []
+    s.check_reading(1, 1e-3, reading(1)._replace(q=[0.0, 9.0, 0.0]), 1_000_000)  # a list
+    assert s.first_trip.rule == "position_limit"
