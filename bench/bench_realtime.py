@@ -416,7 +416,8 @@ def offline_run(args, reference):
     return run.final.result
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's own options (the rest are the real-time command's)."""
     parser = argparse.ArgumentParser(
         description=__doc__.splitlines()[0],
         epilog="Every other option (--estimator, default ekf; --period; --priority, --cpu, "
@@ -455,7 +456,11 @@ def main() -> None:
         action="store_true",
         help="print only that split (no real-time or offline run)",
     )
-    args, loop_options = parser.parse_known_args()
+    return parser
+
+
+def main() -> None:
+    args, loop_options = build_parser().parse_known_args()
     if args.against:
         compare_trees(args, loop_options)
         return
