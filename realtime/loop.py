@@ -115,6 +115,11 @@ __all__ = [
 ]
 
 
+# Enum members as globals for the per-tick code (a member's lookup through its class
+# runs Python code; a global's does not)
+_DISABLED, _NONE, _SILENT = State.DISABLED, Cause.NONE, Cause.DEVICE_SILENT
+
+
 class LoopClock(Protocol):
     """The clock a loop's schedule runs on (the shared monotonic clock, or a virtual one)."""
 
@@ -500,7 +505,7 @@ class TickScheduler:
         self.sent[k] = self.u_prev
         self.sent.pop(k - 64, None)
         self.k = k + 1
-        return supervisor.state is not State.DISABLED
+        return supervisor.state is not _DISABLED
 
     def flags(self, k, reading: DeviceReading, times: TickTimes, late, missed, skipped):
         """The tick's :class:`realtime.stages.TickFlags`, its cause decided after the write."""
@@ -509,14 +514,14 @@ class TickScheduler:
             expected = (reading.stepped_ns, reading.sent_ns)
         elif self.stamps_of is not None and (late or missed):
             expected = self.stamps_of(k - 1)
-        cause = Cause.NONE
+        cause = _NONE
         if late or missed:
             scheduled = self.start + (k - 1) * self.T_ns
             cause = tick_cause(
                 late, missed, times.wake, times.release + self.late_ns, scheduled, expected,
                 times.command, self.start + k * self.T_ns,
             )  # fmt: skip
-        if cause is Cause.DEVICE_SILENT and self.stamps_of is not None:  # resolved later
+        if cause is _SILENT and self.stamps_of is not None:  # resolved later
             scheduled = self.start + (k - 1) * self.T_ns
             self.silent.add(self.outputs.record.count, k, times.release + self.late_ns, scheduled)
         if expected is not None and expected[1] == 0:

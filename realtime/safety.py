@@ -187,6 +187,10 @@ class State(enum.IntEnum):
     DISABLED = 2
 
 
+# The states as plain globals for the per-tick tests: an Enum member's lookup through its
+# class runs Python code (about a microsecond here), a global's does not.
+_RUN, _DAMP, _DISABLED = State.RUN, State.DAMP, State.DISABLED
+
 #: Rules that stop a run on purpose; every other rule is a fault.
 STOPS = ("signal", "end")
 
@@ -335,7 +339,7 @@ class SafetySupervisor:
     @property
     def running(self) -> bool:
         """True while commands pass (state ``run``)."""
-        return self.state is State.RUN
+        return self.state is _RUN
 
     def trip(
         self, tick: int, t: float, rule: Rule, detail: str, estimate: Estimate | None = None
@@ -405,7 +409,7 @@ class SafetySupervisor:
             self.previous, self.reading = self.reading, reading
         if self.last_fresh_ns is None:
             self.last_fresh_ns = now
-        if self.state is State.DISABLED:
+        if self.state is _DISABLED:
             return
         silent = now - self.last_fresh_ns
         if silent > self.watchdog_ns:
@@ -416,7 +420,7 @@ class SafetySupervisor:
                 f"no fresh sample for {silent * 1e-6:.1f} ms (limit "
                 f"{self.watchdog_ns * 1e-6:.1f} ms); last seq {reading.seq}",
             )
-        if self.state is State.RUN:
+        if self.state is _RUN:
             status = int(reading.status)  # plain bits: IntFlag arithmetic costs ~1 µs a test
             if status & _FAULT:
                 self.trip(tick, t, Rule.DEVICE_FAULT, f"device reports FAULT (seq {reading.seq})")
@@ -440,7 +444,7 @@ class SafetySupervisor:
         if flags == 1:
             self.trip(tick, t, Rule.NON_FINITE, f"measurement q = {q.tolist()}")
             return
-        if self.state is State.RUN and flags:
+        if self.state is _RUN and flags:
             outside = outside_limits(q, self.lower, self.upper)
             self._trip_joint(
                 tick,
@@ -456,7 +460,7 @@ class SafetySupervisor:
         self, tick: int, t: float, estimate: Estimate, reading: DeviceReading
     ) -> None:
         """Finiteness, velocity limits and divergence of the estimate."""
-        if self.state is not State.RUN:
+        if self.state is not _RUN:
             return
         q_hat, v, q = estimate.q, estimate.v, reading.q
         limit = self.limits.velocity
