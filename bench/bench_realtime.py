@@ -253,10 +253,11 @@ def link_costs(n: int, reps: int = 2000) -> dict[str, float]:
 
     Medians per call: :meth:`realtime.link.DeviceLink.read` (receive, decode, the reading,
     the stamps) of a datagram already queued, and :meth:`~realtime.link.DeviceLink.write`
-    (encode, send) — what the virtual device of :func:`loop_split` leaves out.
+    (encode, send) — what the virtual device of :func:`loop_split` leaves out — and of
+    the decode and the encode alone (:class:`realtime.protocol.Codec`).
     """
     from realtime.link import DeviceLink
-    from realtime.protocol import Codec, Hello, Status, local_socket
+    from realtime.protocol import Codec, Hello, Mode, Status, local_socket
 
     device, loop = local_socket(), local_socket()
     device.connect(loop.getsockname())
@@ -265,23 +266,30 @@ def link_costs(n: int, reps: int = 2000) -> dict[str, float]:
     codec = Codec(n)
     status = Status.ENABLED
     valid, zeros = np.ones(n, dtype=bool), np.zeros(n)
-    read, write = [], []
+    times: dict[str, list[int]] = {"read": [], "write": [], "decode": [], "encode": []}
+    now = time.perf_counter_ns
     try:
         for j in range(reps):
             data = codec.sample(j, j * 1_000_000, status, valid, j - 1, np.arange(n), zeros,
                                 np.zeros(2 * n), 1, 2)  # fmt: skip
+            start = now()
+            codec.decode(data)
+            times["decode"].append(now() - start)
+            start = now()
+            codec.command(j, Mode.TORQUE, zeros)
+            times["encode"].append(now() - start)
             device.send(data)
-            start = time.perf_counter_ns()
+            start = now()
             link.read()
-            read.append(time.perf_counter_ns() - start)
-            start = time.perf_counter_ns()
+            times["read"].append(now() - start)
+            start = now()
             link.write(j, zeros)
-            write.append(time.perf_counter_ns() - start)
+            times["write"].append(now() - start)
             device.recv(8192)
     finally:
         device.close()
         loop.close()
-    return {"read": float(np.median(read)) * 1e-3, "write": float(np.median(write)) * 1e-3}
+    return {name: float(np.median(values)) * 1e-3 for name, values in times.items()}
 
 
 def loop_split(rt_args, ticks: int) -> dict:
@@ -361,8 +369,10 @@ def loop_split(rt_args, ticks: int) -> dict:
         else:
             split[where[label]] += per_tick(label)
     link = link_costs(run.robot.n)
-    split["link read (socket, decode)"] = link["read"]
-    split["link write (encode, socket)"] = link["write"]
+    split["decode"] = link["decode"]
+    split["link read but decode (socket, reading)"] = max(link["read"] - link["decode"], 0.0)
+    split["encode"] = link["encode"]
+    split["link write but encode (socket)"] = max(link["write"] - link["encode"], 0.0)
     return {
         "parts": split,
         "excluded": excluded,

@@ -11,7 +11,7 @@ the command sent and its parts before the supervisor (``unsaturated`` and
 Vector signals have one column per joint, named ``signal.joint``.
 
 :meth:`FlightLog.append` copies the row into a ring buffer in shared memory (a memory-mapped
-file in ``/dev/shm``; about 10 µs) and bumps the committed count; the writer process
+file in ``/dev/shm``; a few µs) and bumps the committed count; the writer process
 (:mod:`realtime.log_writer`) turns full seconds into Parquet row groups. :meth:`close`
 hands over the run's metadata (trips, timing summary) for the file's footer and waits for
 the writer. Read a log with ``pandas.read_parquet(path)``; :func:`read_metadata` returns
