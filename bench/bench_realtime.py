@@ -390,7 +390,7 @@ def print_split(split: dict) -> None:
         f"timed call taken out): {split['total']:.1f} us"
     )
     for name, us in sorted(split["parts"].items(), key=lambda item: -item[1]):
-        print(f"  {name:28s} {us:7.1f} us")
+        print(f"  {name:40s} {us:7.1f} us")
     print(
         "  left out: "
         + ", ".join(f"{name} {us:.1f}" for name, us in split["excluded"].items())

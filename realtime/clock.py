@@ -16,7 +16,8 @@
   middle ones see only what was allocated since the freeze — not the 60 000 objects of the
   imported modules, whose full collection takes 20–50 ms on a 2-core VM.
 * :func:`pin_to_cpu`, :func:`set_fifo_priority` and :func:`set_timer_slack` are the optional
-  process settings (CPU affinity, ``SCHED_FIFO``, the kernel's timer slack).
+  process settings (CPU affinity, ``SCHED_FIFO``, the kernel's timer slack);
+  :func:`keep_off_cpu` keeps a helper process off the loop's CPU.
 * :func:`wake_latency` measures the floor under any loop: how late a periodic sleeper that
   does no work wakes on this machine (``bench/bench_realtime.py`` runs it beside the loop).
 * :class:`CpuLatency` holds the kernel's PM QoS request ``/dev/cpu_dma_latency`` at 0 µs
@@ -140,6 +141,37 @@ def pin_to_cpu(cpu: int | None) -> set[int] | None:
         raise ValueError(f"CPU {cpu} is not available; this process may use {sorted(allowed)}")
     os.sched_setaffinity(0, {cpu})
     return allowed
+
+
+def keep_off_cpu(pid: int, cpu: int | None) -> set[int] | None:
+    """Keep process ``pid`` — every thread of it — off CPU ``cpu`` (the loop's).
+
+    A helper process started before the loop pinned itself (the flight log's writer, a
+    device that was not given a CPU) may run on any CPU, the loop's too, and delay its
+    wake-up. Its CPUs become its own minus ``cpu``; nothing changes when ``cpu`` is None,
+    or it is the helper's only CPU (it was pinned there on purpose), or the process is gone.
+
+    Returns:
+        The process's CPUs now, or None if unchanged.
+    """
+    if cpu is None or not hasattr(os, "sched_setaffinity"):
+        return None
+    try:
+        cpus = os.sched_getaffinity(pid) - {cpu}
+        if not cpus or cpus == os.sched_getaffinity(pid):
+            return None
+        try:  # every thread: each keeps its own mask, and new ones inherit their creator's
+            threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
+        except OSError:
+            threads = [pid]
+        for tid in threads:
+            try:
+                os.sched_setaffinity(tid, cpus)
+            except ProcessLookupError:  # a thread that ended meanwhile
+                pass
+    except (ProcessLookupError, PermissionError):
+        return None
+    return cpus
 
 
 def restore_cpus(cpus: set[int] | None) -> None:

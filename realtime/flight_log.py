@@ -32,6 +32,7 @@ import pyarrow.parquet as pq
 from rbc.control import PARTS
 from rbc.exceptions import LogWriterError, OutputError
 from realtime.causes import CAUSE_NAMES
+from realtime.clock import keep_off_cpu
 from realtime.link import CHILD_ENV, python_module
 from realtime.log_writer import HEADER
 from realtime.safety import RULE_NAMES, STATE_NAMES
@@ -186,34 +187,16 @@ class FlightLog:
         self.data[0] = count
 
     def avoid_cpu(self, cpu: int | None) -> set[int] | None:
-        """Keep the writer process (every thread of it) off CPU ``cpu`` — the loop's.
+        """Keep the writer process off CPU ``cpu``, the loop's.
 
-        The writer starts with the affinity of the process that made the log, before the
-        loop pins itself; left there, it may run on the loop's CPU and delay its wake-up.
-        Nothing changes when ``cpu`` is None, or it is the only CPU the writer may use.
+        (:func:`realtime.clock.keep_off_cpu`.) The writer starts with the affinity of the
+        process that made the log, before the loop pins itself; left there, it may run on
+        the loop's CPU and delay its wake-up.
 
         Returns:
             The writer's CPUs now, or None if unchanged.
         """
-        if cpu is None or not hasattr(os, "sched_setaffinity"):
-            return None
-        pid = self.process.pid
-        try:
-            cpus = os.sched_getaffinity(pid) - {cpu}
-            if not cpus:
-                return None
-            try:  # every thread: a thread keeps its own mask, new ones inherit theirs
-                threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
-            except OSError:
-                threads = [pid]
-            for tid in threads:
-                try:
-                    os.sched_setaffinity(tid, cpus)
-                except ProcessLookupError:  # a thread that ended meanwhile
-                    pass
-        except (ProcessLookupError, PermissionError):  # the writer is gone: close() says so
-            return None
-        return cpus
+        return keep_off_cpu(self.process.pid, cpu)
 
     def close(self, metadata: dict | None = None, timeout: float = 60.0) -> dict:
         """Send the footer's metadata, let the writer finish and wait for it.

@@ -31,7 +31,7 @@ import numpy as np
 
 from rbc.exceptions import DeviceLostError, DeviceStartError
 from realtime.causes import SampleStamps
-from realtime.clock import now_ns
+from realtime.clock import keep_off_cpu, now_ns
 from realtime.interface import DeviceReading
 from realtime.protocol import (
     HOST,
@@ -298,6 +298,14 @@ class DeviceLink:
                     return False
         except DeviceLostError:
             return False
+
+    def avoid_cpu(self, cpu: int | None) -> set[int] | None:
+        """Keep the device's process off CPU ``cpu`` — the loop's — unless pinned there.
+
+        :func:`realtime.clock.keep_off_cpu`: a device given its own CPU keeps it; one
+        given none leaves the loop's. Returns its CPUs now, or None if unchanged.
+        """
+        return None if self.process is None else keep_off_cpu(self.process.pid, cpu)
 
     @property
     def alive(self) -> bool:

@@ -57,7 +57,9 @@ sample the tick waited for), in the record and the flight log.
 
 Around the loop: the garbage collector is frozen and disabled (:class:`realtime.clock.PausedGc`),
 the CPUs' wake-up latency held at 0 µs (:class:`realtime.clock.CpuLatency`);
-optional CPU affinity and ``SCHED_FIFO``; SIGINT and SIGTERM set a flag that the next tick
+optional CPU affinity (the flight log's writer and a device process not pinned elsewhere,
+started before, are then kept off the loop's CPU: :func:`realtime.clock.keep_off_cpu`) and
+``SCHED_FIFO``; SIGINT and SIGTERM set a flag that the next tick
 turns into a safe stop (rule ``signal``; a second signal disables at once). When the run's
 duration is over the supervisor stops it the same way (rule ``end``); the loop goes on
 ticking through the damping until the device is disabled.
@@ -393,8 +395,10 @@ def run_loop(
     record = TickRecord(steps + round(2.0 / T) + 16, n)
     outputs = TickOutputs(record, log, tap, grid, supervisor, clock.now_ns)
     previous_cpus = pin_to_cpu(config.cpu)
-    if log is not None:  # its writer process started before the pin: off the loop's CPU
-        log.avoid_cpu(config.cpu)
+    for helper in (log, device):  # processes started before the pin: off the loop's CPU
+        avoid = getattr(helper, "avoid_cpu", None)
+        if avoid is not None:
+            avoid(config.cpu)
     previous_scheduler = current_scheduler()
     fifo = set_fifo_priority(config.priority)
     set_timer_slack()

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -147,3 +150,30 @@ def test_the_link_drains_every_queued_sample_and_keeps_the_newest():
     finally:
         device.close()
         loop.close()
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs CPU affinity and two CPUs",
+)
+def test_a_device_process_leaves_the_loops_cpu_unless_pinned_there():
+    """An unpinned device process leaves the loop's CPU; one pinned to it stays."""
+    from realtime.link import DeviceLink
+    from realtime.protocol import Hello, local_socket
+
+    allowed = os.sched_getaffinity(0)
+    cpu = max(allowed)
+    for pinned in (None, {cpu}):
+        process = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+        sock = local_socket()
+        try:
+            if pinned is not None:
+                os.sched_setaffinity(process.pid, pinned)
+            link = DeviceLink(sock, Hello(1, 1_000_000, np.ones(1), process.pid), 1e-3, process)
+            link.avoid_cpu(cpu)
+            want = allowed - {cpu} if pinned is None else pinned
+            assert os.sched_getaffinity(process.pid) == want
+        finally:
+            process.kill()
+            process.wait()
+            sock.close()
