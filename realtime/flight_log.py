@@ -11,7 +11,7 @@ the command sent and its parts before the supervisor (``unsaturated`` and
 Vector signals have one column per joint, named ``signal.joint``.
 
 :meth:`FlightLog.append` copies the row into a ring buffer in shared memory (a memory-mapped
-file in ``/dev/shm``; about 10 µs) and bumps the committed count; the writer process
+file in ``/dev/shm``; a few µs) and bumps the committed count; the writer process
 (:mod:`realtime.log_writer`) turns full seconds into Parquet row groups. :meth:`close`
 hands over the run's metadata (trips, timing summary) for the file's footer and waits for
 the writer. Read a log with ``pandas.read_parquet(path)``; :func:`read_metadata` returns
@@ -32,6 +32,7 @@ import pyarrow.parquet as pq
 from rbc.control import PARTS
 from rbc.exceptions import LogWriterError, OutputError
 from realtime.causes import CAUSE_NAMES
+from realtime.clock import keep_off_cpu
 from realtime.link import CHILD_ENV, python_module
 from realtime.log_writer import HEADER
 from realtime.safety import RULE_NAMES, STATE_NAMES
@@ -131,14 +132,20 @@ class FlightLog:
             prefix="rbc-flight-", suffix=".ring", dir=_ring_dir()
         )
         os.close(handle)
-        self.data = np.memmap(
+        self.mapping = np.memmap(
             self.ring_path,
             dtype=np.float64,
             mode="w+",
             shape=(HEADER + self.capacity * self.width,),
         )
+        # a plain ndarray view of the mapping: a memmap's own slices run Python code
+        # (__array_finalize__) on every row, about half of the append's time
+        self.data = self.mapping.view(np.ndarray)
+        self.data[HEADER:] = 0.0  # touch every page now, not on a tick (one fault per page)
         self.data[:HEADER] = (0, self.capacity, self.width)
         self.rows = self.data[HEADER:].reshape(self.capacity, self.width)
+        # each row's scalar and vector parts, made once: no slicing on a tick
+        self.slots = [(row[: self.scalars], row[self.scalars :]) for row in self.rows]
         self.count = 0
         self.result: dict | None = None
         self.process = subprocess.Popen(
@@ -167,12 +174,29 @@ class FlightLog:
             pass  # the writer is gone: close() reports it
 
     def append(self, scalars: Sequence[float], vectors: Sequence[np.ndarray]) -> None:
-        """Commit one row: the :data:`SCALARS` in order, then the :data:`VECTORS` (n,) each."""
-        row = self.rows[self.count % self.capacity]
-        row[: self.scalars] = scalars
-        np.concatenate(vectors, out=row[self.scalars :])
-        self.count += 1
-        self.data[0] = self.count
+        """Commit one row: the :data:`SCALARS` in order, then the :data:`VECTORS`' values.
+
+        ``vectors``: the signals' (n,) arrays in :data:`VECTORS` order; neighbours may come
+        as one array (e.g. the true state (2n,) for ``q_true`` and ``v_true``).
+        """
+        count = self.count
+        head, tail = self.slots[count % self.capacity]
+        head[:] = scalars
+        np.concatenate(vectors, out=tail)
+        self.count = count = count + 1
+        self.data[0] = count
+
+    def avoid_cpu(self, cpu: int | None) -> set[int] | None:
+        """Keep the writer process off CPU ``cpu``, the loop's.
+
+        (:func:`realtime.clock.keep_off_cpu`.) The writer starts with the affinity of the
+        process that made the log, before the loop pins itself; left there, it may run on
+        the loop's CPU and delay its wake-up.
+
+        Returns:
+            The writer's CPUs now, or None if unchanged.
+        """
+        return keep_off_cpu(self.process.pid, cpu)
 
     def close(self, metadata: dict | None = None, timeout: float = 60.0) -> dict:
         """Send the footer's metadata, let the writer finish and wait for it.
@@ -203,7 +227,7 @@ class FlightLog:
                 f"the flight log writer did not finish {self.path} in {timeout:g} s"
             ) from None
         finally:
-            del self.rows, self.data  # unmapped when the last view goes
+            del self.rows, self.slots, self.data, self.mapping  # unmapped with the last view
             if os.path.exists(self.ring_path):
                 os.unlink(self.ring_path)
         if self.process.returncode != 0:

@@ -31,7 +31,7 @@ import numpy as np
 
 from rbc.exceptions import DeviceLostError, DeviceStartError
 from realtime.causes import SampleStamps
-from realtime.clock import now_ns
+from realtime.clock import keep_off_cpu, now_ns
 from realtime.interface import DeviceReading
 from realtime.protocol import (
     HOST,
@@ -93,6 +93,9 @@ class DeviceLink:
         self.closed = False
         self.stamps = SampleStamps()
         self.pending: tuple[Sample, int] | None = None  # drained, not yet read
+        # after a datagram, whether another is queued: a poll, not a receive that raises
+        self.poller = select.poll()
+        self.poller.register(sock, select.POLLIN)
 
     # ------------------------------------------------------------------ start
     @classmethod
@@ -190,23 +193,26 @@ class DeviceLink:
         """The newest SAMPLE that came (newer than the last read) and when, or None."""
         newest, self.pending = self.pending, None
         last_seq = -(2**62) if self.last is None else self.last.seq
-        stamps = self.stamps
+        stamps, recv, decode = self.stamps, self.sock.recv, self.codec.decode
+        poll = self.poller.poll
         while True:
             try:
-                data = self.sock.recv(MAX_DATAGRAM)
+                data = recv(MAX_DATAGRAM)
             except BlockingIOError:
                 return newest
             except ConnectionRefusedError:
                 raise self._lost("its socket is closed") from None
             try:
-                message = self.codec.decode(data)
+                message = decode(data)
             except ProtocolError:
-                continue
+                message = None
             if isinstance(message, Sample):
                 received = now_ns()
                 stamps.add(message.seq, message.stepped_ns, message.sent_ns, received)
                 if message.seq > last_seq and (newest is None or message.seq > newest[0].seq):
                     newest = (message, received)
+            if not poll(0):  # nothing more queued (an error would show: receive it)
+                return newest
 
     def stamps_of(self, seq: int) -> tuple[int, int, int] | None:
         """The device's (stepped, sent, received) [ns] of sample ``seq``, or None if not come.
@@ -244,20 +250,11 @@ class DeviceLink:
                 raise self._lost("no sample yet")
             return self.last._replace(fresh=False)
         sample, received = sample
+        seq, t_ns, status, valid, command_seq, counts, tau, truth, stepped, sent = sample
         reading = DeviceReading(
-            seq=sample.seq,
-            t=sample.t_ns * 1e-9,
-            q=sample.counts * self.lsb,
-            valid=sample.valid,
-            status=sample.status,
-            fresh=True,
-            received_ns=received,
-            tau=sample.tau,
-            truth=sample.truth,
-            command_seq=sample.command_seq,
-            stepped_ns=sample.stepped_ns,
-            sent_ns=sample.sent_ns,
-        )
+            seq, t_ns * 1e-9, counts * self.lsb, valid, status, True, received, tau, truth,
+            command_seq, stepped, sent,
+        )  # fmt: skip
         self.last = reading
         return reading
 
@@ -301,6 +298,14 @@ class DeviceLink:
                     return False
         except DeviceLostError:
             return False
+
+    def avoid_cpu(self, cpu: int | None) -> set[int] | None:
+        """Keep the device's process off CPU ``cpu`` — the loop's — unless pinned there.
+
+        :func:`realtime.clock.keep_off_cpu`: a device given its own CPU keeps it; one
+        given none leaves the loop's. Returns its CPUs now, or None if unchanged.
+        """
+        return None if self.process is None else keep_off_cpu(self.process.pid, cpu)
 
     @property
     def alive(self) -> bool:

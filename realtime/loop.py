@@ -57,7 +57,9 @@ sample the tick waited for), in the record and the flight log.
 
 Around the loop: the garbage collector is frozen and disabled (:class:`realtime.clock.PausedGc`),
 the CPUs' wake-up latency held at 0 µs (:class:`realtime.clock.CpuLatency`);
-optional CPU affinity and ``SCHED_FIFO``; SIGINT and SIGTERM set a flag that the next tick
+optional CPU affinity (the flight log's writer and a device process not pinned elsewhere,
+started before, are then kept off the loop's CPU: :func:`realtime.clock.keep_off_cpu`) and
+``SCHED_FIFO``; SIGINT and SIGTERM set a flag that the next tick
 turns into a safe stop (rule ``signal``; a second signal disables at once). When the run's
 duration is over the supervisor stops it the same way (rule ``end``); the loop goes on
 ticking through the damping until the device is disabled.
@@ -66,6 +68,7 @@ ticking through the damping until the device is disabled.
 from __future__ import annotations
 
 import signal
+import time
 from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -112,6 +115,11 @@ __all__ = [
     "TickRecord",
     "run_loop",
 ]
+
+
+# Enum members as globals for the per-tick code (a member's lookup through its class
+# runs Python code; a global's does not)
+_DISABLED, _NONE, _SILENT = State.DISABLED, Cause.NONE, Cause.DEVICE_SILENT
 
 
 class LoopClock(Protocol):
@@ -214,7 +222,8 @@ class TickRecord:
             tick (after t₀) [ns].
         tick: The loop tick of each row.
         late, missed: The late-tick rule's flags.
-        cause: Why a tick was late or missed (:class:`realtime.causes.Cause`).
+        cause: Why a tick was late or missed (:class:`realtime.causes.Cause` codes; int8 in
+            :meth:`trimmed`'s copy).
         running: The supervisor passed the law's command.
         device_late: The device held the previous command at the sample's tick.
         meas_seq: Device tick of the reading.
@@ -244,12 +253,20 @@ class TickRecord:
 
     def __post_init__(self) -> None:
         c = self.capacity
-        for name in TICK_INT_FIELDS:
-            setattr(self, name, np.zeros(c, dtype=np.int64))
-        for name in TICK_BOOL_FIELDS:
-            setattr(self, name, np.zeros(c, dtype=bool))
-        self.truth_q = np.full((c, self.n), np.nan)
-        self.cause = np.zeros(c, dtype=np.int8)
+        # one row per tick of each dtype, written by one assignment (the fields are its
+        # columns); filled now so that no tick takes the first touch of a page
+        # (the cause last: its int8 copy is made by trimmed(); the true state whole, (q, q̇))
+        self.ints = np.zeros((c, len(TICK_INT_FIELDS) + 1), dtype=np.int64)
+        self.bools = np.zeros((c, len(TICK_BOOL_FIELDS)), dtype=bool)
+        self.ints.fill(0)
+        self.bools.fill(False)
+        for i, name in enumerate(TICK_INT_FIELDS):
+            setattr(self, name, self.ints[:, i])
+        for i, name in enumerate(TICK_BOOL_FIELDS):
+            setattr(self, name, self.bools[:, i])
+        self.cause = self.ints[:, -1]
+        self.truth = np.full((c, 2 * self.n), np.nan)
+        self.truth_q = self.truth[:, : self.n]
 
     def add(self, k, times, start, flags, late, running, device_late, reading) -> None:
         """Tick ``k``'s row.
@@ -261,27 +278,21 @@ class TickRecord:
         c = self.count
         if c >= self.capacity:
             return
-        self.count += 1
-        self.wake_ns[c] = times.wake - start
-        self.sample_ns[c] = times.sample - start
-        self.estimate_ns[c] = times.estimate - start
-        self.command_ns[c] = times.command - start
-        self.sent_ns[c] = times.sent - start
-        self.tick[c] = k
-        self.late[c] = late
-        self.missed[c] = flags.missed
-        self.cause[c] = flags.cause
-        self.running[c] = running
-        self.device_late[c] = device_late
-        self.meas_seq[c] = reading.seq
-        self.fresh[c] = reading.fresh
-        self.truth_q[c] = reading.truth[: self.n]
+        self.count = c + 1
+        _, wake, sample, estimate, command, sent = times
+        self.ints[c] = (
+            wake - start, sample - start, estimate - start, command - start, sent - start, k,
+            reading.seq, flags.cause,
+        )  # fmt: skip
+        self.bools[c] = (late, flags.missed, running, device_late, reading.fresh)
+        self.truth[c] = reading.truth  # (q, q̇) of the reading, (2n,)
 
     def trimmed(self) -> TickRecord:
         """A copy holding the executed ticks only."""
         out = TickRecord(0, self.n, self.count, self.skipped)
-        for name in (*TICK_INT_FIELDS, *TICK_BOOL_FIELDS, "truth_q", "cause"):
+        for name in (*TICK_INT_FIELDS, *TICK_BOOL_FIELDS, "truth_q"):
             setattr(out, name, getattr(self, name)[: self.count].copy())
+        out.cause = self.cause[: self.count].astype(np.int8)
         return out
 
 
@@ -297,6 +308,8 @@ class LoopResult:
         reference: The reference on the tick grid, (N, n) — for the tracking error.
         start_ns: t₀ on the shared clock [ns].
         error: The exception that ended the run early (the device lost), or None.
+        cpu_ns: The loop's process CPU time over the timed ticks (enable to the last
+            tick's end, every thread of the process) [ns].
     """
 
     record: TickRecord
@@ -306,6 +319,7 @@ class LoopResult:
     reference: np.ndarray
     start_ns: int
     error: str | None = None
+    cpu_ns: int = 0
 
 
 class _Signals:
@@ -381,19 +395,25 @@ def run_loop(
     record = TickRecord(steps + round(2.0 / T) + 16, n)
     outputs = TickOutputs(record, log, tap, grid, supervisor, clock.now_ns)
     previous_cpus = pin_to_cpu(config.cpu)
+    for helper in (log, device):  # processes started before the pin: off the loop's CPU
+        avoid = getattr(helper, "avoid_cpu", None)
+        if avoid is not None:
+            avoid(config.cpu)
     previous_scheduler = current_scheduler()
     fifo = set_fifo_priority(config.priority)
     set_timer_slack()
-    run = _Scheduler(device, parts, outputs, supervisor, config, clock, fifo)
+    run = TickScheduler(device, parts, outputs, supervisor, config, clock, fifo)
     try:
         with (
             _Signals() as signals,
             PausedGc() if config.freeze_gc else nullcontext(),
             CpuLatency() if config.cpu_latency else nullcontext(),
         ):
+            cpu_ns = time.process_time_ns()
             run.begin(u0, row0)
             while run.step(signals):
                 pass
+            cpu_ns = time.process_time_ns() - cpu_ns
         if not run.disabled and run.error is None:
             run.disabled = device.disable(run.k, timeout=0.2)
         if run.silent.pending and run.error is None:  # the samples that came after all
@@ -407,11 +427,11 @@ def run_loop(
         law.end_trial(0)  # trial-wise learning only after a whole, undisturbed trial
     return LoopResult(
         record.trimmed(), list(supervisor.trips), supervisor.state, run.disabled, grid.r,
-        run.start, run.error,
+        run.start, run.error, cpu_ns,
     )  # fmt: skip
 
 
-class _Scheduler:
+class TickScheduler:
     """One run's schedule: releases, deadlines, the late / missed / skip rules, read, write.
 
     What a tick computes is :class:`realtime.stages.LoopTick`'s; where its numbers go,
@@ -489,7 +509,7 @@ class _Scheduler:
         self.sent[k] = self.u_prev
         self.sent.pop(k - 64, None)
         self.k = k + 1
-        return supervisor.state is not State.DISABLED
+        return supervisor.state is not _DISABLED
 
     def flags(self, k, reading: DeviceReading, times: TickTimes, late, missed, skipped):
         """The tick's :class:`realtime.stages.TickFlags`, its cause decided after the write."""
@@ -498,14 +518,14 @@ class _Scheduler:
             expected = (reading.stepped_ns, reading.sent_ns)
         elif self.stamps_of is not None and (late or missed):
             expected = self.stamps_of(k - 1)
-        cause = Cause.NONE
+        cause = _NONE
         if late or missed:
             scheduled = self.start + (k - 1) * self.T_ns
             cause = tick_cause(
                 late, missed, times.wake, times.release + self.late_ns, scheduled, expected,
                 times.command, self.start + k * self.T_ns,
             )  # fmt: skip
-        if cause is Cause.DEVICE_SILENT and self.stamps_of is not None:  # resolved later
+        if cause is _SILENT and self.stamps_of is not None:  # resolved later
             scheduled = self.start + (k - 1) * self.T_ns
             self.silent.add(self.outputs.record.count, k, times.release + self.late_ns, scheduled)
         if expected is not None and expected[1] == 0:
