@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import inspect
 import json
 import os
 import subprocess
@@ -109,6 +110,8 @@ class Replay:
         """One replay: per stage p50 / p99 [µs] and a digest of the commands and estimates."""
         law, est, t, refs = self.law, self.estimator, self.t, self.refs
         prepare = getattr(est, "prepare", None)
+        # the command just written, for a prepare that takes it (the next step's u_applied)
+        takes_u = prepare is not None and "u_next" in inspect.signature(prepare).parameters
         law.reset()
         est.reset(0.0, self.q[0], self.v[0])
         count = t.size
@@ -123,7 +126,9 @@ class Replay:
             out = law.command(t[k], e.q, e.v, refs[k])
             commanded = clock()
             law.update(t[k], e.q, e.v, refs[k], out)
-            if prepare is not None:
+            if takes_u:
+                prepare(self.u[k])
+            elif prepare is not None:
                 prepare()
             done = clock()
             times[:, k] = (estimated - start, commanded - estimated, commanded - start,

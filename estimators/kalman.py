@@ -31,6 +31,7 @@ checks it tick by tick, with stale and dropped samples). Filters opt in with
 from __future__ import annotations
 
 import abc
+from typing import NamedTuple
 
 import numpy as np
 
@@ -56,6 +57,26 @@ def _own_copy(m: Measurement) -> Measurement:
     return Measurement(m.t, np.array(m.q, dtype=float), v, np.array(m.valid, dtype=bool))
 
 
+class CarryBase(NamedTuple):
+    """What :meth:`ModelFilter.prepare_carry` prepares for the next correction.
+
+    Attributes:
+        u: The filter's own copy of the command pending after the correction, (n,).
+        step: The tick after the prior under ``u``, without F
+            (:meth:`estimators.model.PredictionModel.lookahead`).
+        f: Its (q, v), (2n,).
+        K: The correction's gain at the prior, (3n, n).
+        G: The tick's end per unit innovation, (2n, n)
+            (:meth:`estimators.model.PredictionModel.carry_secant`).
+    """
+
+    u: np.ndarray
+    step: Lookahead
+    f: np.ndarray
+    K: np.ndarray
+    G: np.ndarray
+
+
 class ModelFilter(abc.ABC):
     """A filter on z = (q, q̇, d) with the model of :class:`estimators.model.PredictionModel`.
 
@@ -79,6 +100,10 @@ class ModelFilter(abc.ABC):
 
     #: Whether :meth:`prepare` predicts the next tick ahead (see the module docstring).
     predicts_ahead = False
+
+    #: Whether the common tick's estimate is the linearised carry (module docstring; it
+    #: needs :attr:`predicts_ahead`, :attr:`linearise` and :meth:`prepare_gain`).
+    carries_linearised = False
 
     def __init__(
         self,
@@ -108,6 +133,7 @@ class ModelFilter(abc.ABC):
         self.K = np.empty((3 * self.n, self.n))  # the compiled update's gain
         self.work = np.empty((3, 3 * self.n, 3 * self.n))  # the kernels' scratch
         self.work_nn = self.work[0, : self.n, : self.n]
+        self.linear_carry = self.carries_linearised and integrator == "euler"
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
     # ----------------------------------------------------------------- protocol
@@ -132,6 +158,9 @@ class ModelFilter(abc.ABC):
         self.accepted_at = np.zeros(n, dtype=int)  # the tick of each joint's last accepted q
         self.last_reading = np.full(n, np.nan)
         self.ahead: tuple[np.ndarray, Lookahead] | None = None  # see lookahead()
+        self.base: CarryBase | None = None  # see prepare_carry()
+        self.matched: np.ndarray | None = None  # the caller's u it last found equal to base.u
+        self.carry_out: tuple[np.ndarray, np.ndarray] | None = None  # (u, the linear carry)
         self.reset_gain()
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
@@ -148,7 +177,14 @@ class ModelFilter(abc.ABC):
                 first tick).
         """
         if self.tick > 0:
-            self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
+            self.matched = None
+            if self.linear_carry:
+                self.prepare(u_applied)  # what the loop's prepare ran, or lazily now
+            if self.matched is u_applied:  # equal to base.u, just compared by prepare_carry
+                self.pending.append(self.base.u)
+            else:
+                self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
+        self.carry_out = None
         present = self.filter_tick + len(self.pending)
         flagged = 0
         waiting = self.waiting
@@ -162,7 +198,12 @@ class ModelFilter(abc.ABC):
                 flagged += self.fold_in(m_tick, measurement)
             elif not waiting or m_tick > waiting[-1][0]:
                 waiting.append((m_tick, _own_copy(measurement)))
-        q, v = self.carried()
+        out = self.carry_out
+        if out is not None and len(self.pending) == 1 and self.pending[0] is out[0]:
+            n = self.n
+            q, v = out[1][:n], out[1][n:]  # (a fresh array each tick)
+        else:
+            q, v = self.carried()
         self.tick += 1
         self.flagged_total += flagged
         return Estimate(q, v, flagged)
@@ -184,16 +225,54 @@ class ModelFilter(abc.ABC):
         self.corrected = m_tick
         return self.correct(measurement)
 
-    def prepare(self) -> None:
+    def prepare(self, u_next: np.ndarray | None = None) -> None:
         """Run the next step's first prediction now (module docstring); idempotent.
 
         Nothing is done for a filter that does not :attr:`predict ahead <predicts_ahead>`,
-        with no command pending, or when it was done since the last correction.
+        with no command pending, or when it was done since the last correction. With the
+        command just written, ``u_next`` (n,), a filter that :attr:`carries_linearised`
+        also prepares the next estimate's carry (:meth:`prepare_carry`).
         """
-        if self.predicts_ahead and not self.ahead_ticks and self.pending:
+        if not self.predicts_ahead:
+            return
+        if not self.ahead_ticks and self.pending:
             self.predict(self.pending.pop(0))
             self.filter_tick += 1
             self.ahead_ticks = 1
+        if u_next is not None and self.linear_carry and self.ahead_ticks and not self.pending:
+            self.prepare_carry(u_next)
+
+    def prepare_carry(self, u_next: np.ndarray) -> None:
+        """What the next estimate's linearised carry needs, from the prior alone; idempotent.
+
+        z is the prior z⁻ of the next sample's tick and ``u_next`` (n,) the one command that
+        will be pending after it. Prepared: the tick after the prior under it, f(z⁻, u)
+        (without F: the numbers :meth:`carried` computes for a tick without a sample), the
+        correction's gain K (:meth:`prepare_gain`) and G (2n, n), the tick's end moved per
+        unit innovation (:meth:`estimators.model.PredictionModel.carry_secant`: f along each
+        column of K, over one innovation standard deviation). The next correction, when it
+        is the common one, hands the law f(z⁻, u) + G ν (:meth:`prepared_update`).
+        """
+        base = self.base
+        if base is not None and (base.u == u_next).all():
+            self.matched = u_next
+            return
+        self.base = None
+        K = self.prepare_gain()
+        if K is None:
+            return
+        u = np.array(u_next, dtype=float)  # the filter's own copy, pending next
+        act = self.actuator
+        u_lim = saturate(u, act.limit)
+        tau0 = u_lim if act.fresh else act.tau
+        q, v, d = self.z_parts
+        step = self.dynamics.lookahead(q, v, d, u_lim, tau0, False)
+        f = np.concatenate([step.q, step.v])
+        P = self.prior()
+        scales = np.sqrt(np.diagonal(P)[: self.n] + self.R_q)  # the innovations' σ
+        G = self.dynamics.carry_secant(self.z, u_lim, tau0, f, K, scales)
+        self.base = CarryBase(u, step, f, K, G)
+        self.matched = u_next
 
     # ---------------------------------------------------------------- machinery
     def carried(self) -> tuple[np.ndarray, np.ndarray]:
@@ -206,7 +285,10 @@ class ModelFilter(abc.ABC):
         pending = self.pending
         if not pending:
             return self.z_parts[0].copy(), self.z_parts[1].copy()
-        if self.ahead_ticks:
+        base = self.base
+        if self.ahead_ticks and base is not None and pending[0] is base.u:
+            q, v, tau, later = base.step.q, base.step.v, base.step.tau, pending[1:]
+        elif self.ahead_ticks:
             q, v, tau, later = self.z_parts[0], self.z_parts[1], self.actuator.tau, pending
         else:
             first = self.lookahead(pending[0])
@@ -243,7 +325,7 @@ class ModelFilter(abc.ABC):
         The actuator ends as after ``hold(u)`` and ``advance(hold, T)``.
         """
         step = self.lookahead(u, defer_contact=False)
-        self.ahead = None
+        self.ahead = self.base = self.carry_out = None
         if self.linearise and step.F is None:  # kept without F (not the Euler integrator)
             step = self.lookahead(u, defer_contact=False)
             self.ahead = None
@@ -288,13 +370,16 @@ class ModelFilter(abc.ABC):
         from them instead of the joint being rejected again. A frozen reading (a stuck
         encoder) never counts towards it.
         """
-        self.ahead = None  # z changes
+        self.ahead = self.carry_out = None  # z changes
+        base, self.base = self.base, None
         index, y, r, dropped = self.rows(measurement)
         if index.size == 0:
             self.posterior(None, index, complete=False)
             return dropped
         n = self.n
         P = self.prior()  # (3n, 3n)
+        if index is self.joints and self.prepared_update(base, P, y, r):
+            return 0
         if index is self.joints and kernels.position_update(
             P, self.z, index, y, r, self.gate2, self.K, self.work_nn
         ):  # every position, nothing else, all within the gate: no bookkeeping
@@ -333,7 +418,38 @@ class ModelFilter(abc.ABC):
         self.posterior(K, index, complete=dropped + rejected == 0)
         return dropped + rejected
 
+    def prepared_update(self, base: CarryBase | None, P: np.ndarray, y, r) -> bool:
+        """The common correction with the gain of :meth:`prepare_carry`; whether it was made.
+
+        Every position, nothing else, all within the gate, on the prior ``base`` was
+        prepared at, with its command the one pending: z and P become exactly those of
+        :func:`estimators.kernels.position_update`'s path, and :attr:`carry_out` the
+        linearised carry (the estimate of this tick).
+        """
+        if base is None or len(self.pending) != 1 or self.pending[0] is not base.u:
+            return False
+        out = np.empty(2 * self.n)
+        if not kernels.prepared_position_update(
+            P, self.z, y, r, self.gate2, base.K, base.G, base.f, out
+        ):
+            return False
+        self.rejections[:] = 0
+        self.accepted_at[:] = self.corrected
+        self.last_reading[:] = y
+        self.posterior(base.K, self.joints, complete=True)
+        self.carry_out = (base.u, out)
+        return True
+
     # ------------------------------------------------------------------- hooks
+    def prepare_gain(self) -> np.ndarray | None:
+        """The gain (3n, n) of a correction of every position from the prior; None: none.
+
+        For :meth:`prepare_carry`; a filter that :attr:`carries_linearised` gives it (and
+        then takes the posterior for it in :meth:`posterior`).
+        """
+        return None
+
+
     def reset_gain(self) -> None:  # noqa: B027 (optional hook)
         """Forget any gain cache (called by :meth:`reset`)."""
 

@@ -263,3 +263,103 @@ def add_contact_stiffness_into(
             for k in range(n):
                 s += F[n + i, 2 * n + k] * col[k]
             F[n + i, c] += s
+
+
+@jit(numba.boolean(IN_MATRIX, IN_VECTOR, MATRIX, MATRIX))
+def position_gain(P: np.ndarray, r: np.ndarray, K: np.ndarray, work: np.ndarray) -> bool:
+    """The gain of :func:`position_update` from the prior alone, before the sample comes.
+
+    K = P Hᵀ S⁻¹ with H = [I 0 0] and S = P[:n, :n] + diag(r), solved exactly as
+    :func:`kalman_update` solves it (the same operations on the same operands: the same
+    numbers), so that :func:`prepared_position_update` then gives its state, bit for bit.
+
+    Args:
+        P: Prior covariance (3n, 3n) (read only).
+        r: The positions' variances (n,).
+        K: Output gain, (3n, n).
+        work: Scratch, (n, n).
+
+    Returns:
+        False (nothing written) when P[:n, :] is not finite (the general path decides).
+
+    Raises:
+        numpy.linalg.LinAlgError: S is singular.
+    """
+    n = r.shape[0]
+    m = P.shape[0]
+    rows = np.empty((n, m))
+    for a in range(n):
+        for j in range(m):
+            rows[a, j] = P[a, j]
+            if not np.isfinite(rows[a, j]):
+                return False
+    S = work[:n, :n]
+    for a in range(n):
+        for b in range(n):
+            S[a, b] = rows[a, b]
+        S[a, a] += r[a]
+    Kt = np.linalg.solve(S, rows)  # (n, 3n)
+    for i in range(m):
+        for a in range(n):
+            K[i, a] = Kt[a, i]
+    return True
+
+
+@jit(
+    numba.boolean(
+        IN_MATRIX, VECTOR, IN_VECTOR, IN_VECTOR, F8, IN_MATRIX, IN_MATRIX, IN_VECTOR, VECTOR
+    )
+)
+def prepared_position_update(
+    P: np.ndarray,
+    z: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    gate2: float,
+    K: np.ndarray,
+    G: np.ndarray,
+    base: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """:func:`position_update` with the gain of :func:`position_gain`, and the carried state.
+
+    The same gate on the prior P and the same state update z ← z + K ν as
+    :func:`position_update` (bit for bit, K being the one it would solve); and the tick
+    after, linearised about the prior: ``out`` = base + G ν, with ``base`` the tick after the
+    prior (q₁, v₁) (2n,) and G how it moves per unit innovation
+    (:meth:`estimators.model.PredictionModel.carry_secant`).
+
+    Args:
+        P: Prior covariance (3n, 3n) (read only; its diagonal gates).
+        z: State (3n,), updated.
+        y: Measured positions (n,).
+        r: Their variances (n,).
+        gate2: The gate in standard deviations, squared.
+        K: The gain (3n, n) of :func:`position_gain` at P.
+        G: The tick's end per unit innovation, (2n, n).
+        base: The tick after the prior, (q₁, v₁), (2n,).
+        out: Output, the tick after the posterior to first order, (2n,).
+
+    Returns:
+        Whether the sample was accepted (nothing is written when it was not).
+    """
+    n = y.shape[0]
+    m = z.shape[0]
+    for j in range(n):
+        nu = y[j] - z[j]
+        if not nu * nu <= gate2 * (P[j, j] + r[j]):
+            return False
+    nu = np.empty(n)
+    for a in range(n):
+        nu[a] = y[a] - z[a]
+    for i in range(m):
+        s = 0.0
+        for a in range(n):
+            s += K[i, a] * nu[a]
+        z[i] += s
+    for i in range(2 * n):
+        s = 0.0
+        for a in range(n):
+            s += G[i, a] * nu[a]
+        out[i] = base[i] + s
+    return True

@@ -275,6 +275,44 @@ class PredictionModel:
         q1 = q + T * v1
         return _new(Lookahead, (q1, v1, end, q1, v1, F, J if defer_contact else None))
 
+    def carry_secant(
+        self,
+        z: np.ndarray,
+        u: np.ndarray,
+        tau0: np.ndarray,
+        end: np.ndarray,
+        K: np.ndarray,
+        scales: np.ndarray,
+    ) -> np.ndarray:
+        """How one tick's end moves with a correction z + K ν, per unit ν: G (2n, n).
+
+        Column a is the secant (f(z + s_a K[:, a]) − f(z)) / s_a of the Euler step f of
+        :meth:`lookahead` (without F, the same operations: ``end`` is its (q₁, v₁) at z),
+        over ``scales`` s_a (n,) — the innovations' σ, so that G ν is f(z + K ν) − f(z) to
+        second order in the correction at its own size. A secant and not F: F leaves out
+        ∂J/∂q · f (:meth:`linearised_step`), which in contact moves the tick's end to first
+        order (``tests/estimators/test_linear_carry.py``). Euler integrator only.
+
+        Args:
+            z: The state the tick starts from, (3n,).
+            u: The command, within the limits, (n,).
+            tau0: The actuator's effort at the start, (n,).
+            end: f(z) = (q₁, v₁), (2n,).
+            K: The correction's gain, (3n, n).
+            scales: s_a, (n,), > 0.
+        """
+        n, T = self.n, self.T
+        mean = u if self.lag is None else lag_mean(u, tau0, self.lag.w, self.lag.rise)
+        G = np.empty((2 * n, n))
+        for a in range(n):
+            za = z + scales[a] * K[:, a]
+            q, v = za[:n], za[n : 2 * n]
+            ext = self.external(q)[0]
+            v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, mean + za[2 * n :], ext)
+            G[:n, a] = (q + T * v1 - end[:n]) / scales[a]
+            G[n:, a] = (v1 - end[n:]) / scales[a]
+        return G
+
     def add_contact_stiffness(self, F: np.ndarray, J: np.ndarray) -> None:
         """Add the contact's M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z to F in place.
 

@@ -126,7 +126,7 @@ class SdreFilter(ModelFilter):
             self.solves += 1
         return self.P_ss
 
-    def prepare(self) -> None:
+    def prepare(self, u_next: np.ndarray | None = None) -> None:
         """Solve the next correction's Riccati equation now, off the deadline's path.
 
         The real-time loop calls this after each tick's write
@@ -137,7 +137,8 @@ class SdreFilter(ModelFilter):
         array for array. P is solved there now and used by :meth:`prior` if the correction
         does come at that state (the next sample one tick on, none missing), so the numbers
         are those of a filter that solves in the tick, bit for bit; otherwise :meth:`prior`
-        solves as before (counted in :attr:`on_path`).
+        solves as before (counted in :attr:`on_path`). ``u_next``, the command just written,
+        is not needed (the SDRE filter carries exactly: :meth:`carried`).
         """
         due = self.P_ss is None or self.since + 1 >= self.gain_hold
         ahead, pending = self.ahead, self.pending

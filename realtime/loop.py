@@ -479,7 +479,7 @@ class _Scheduler:
         sent_ns = self.now_ns()
         missed = sent_ns > self.start + k * self.T_ns
         parts.update(k, accepted, estimate)  # after the write: off the deadline's path
-        parts.prepare(k, t, estimate)  # the estimator's next prediction, likewise
+        parts.prepare(k, t, estimate, u)  # the estimator's next prediction, likewise
         times = TickTimes(release, wake, sample_ns, estimate_ns, command_ns, sent_ns)
         flags = self.flags(k, reading, times, late, missed, skipped)
         self.outputs.tick(k, t, times, flags, reading, estimate, u, out)

@@ -307,17 +307,20 @@ class LoopTick:
             return None, out, None
         return u, out, (t, estimate.q, estimate.v, ref, out)
 
-    def prepare(self, k: int, t: float, estimate: Estimate | None) -> None:
+    def prepare(
+        self, k: int, t: float, estimate: Estimate | None, u: np.ndarray | None = None
+    ) -> None:
         """After the write: the estimator's work for the next tick that can wait (``prepare``).
 
-        The EKF's next prediction (:meth:`estimators.kalman.ModelFilter.prepare`), the SDRE
-        filter's next Riccati solve (:meth:`estimators.SdreFilter.prepare`). Only after a
-        tick whose estimate was made; a failure trips ``exception``.
+        The EKF's next prediction and the next estimate's carry under ``u``, the command
+        just written (:meth:`estimators.kalman.ModelFilter.prepare`), the SDRE filter's next
+        Riccati solve (:meth:`estimators.SdreFilter.prepare`). Only after a tick whose
+        estimate was made; a failure trips ``exception``.
         """
         if self.ahead is None or estimate is None:
             return
         try:
-            self.ahead()
+            self.ahead(u)
         except Exception as exc:  # as a failed estimate: stop safely, say why
             self.supervisor.trip(k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}")
 

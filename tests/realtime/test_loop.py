@@ -426,7 +426,7 @@ class _PreparingEstimator:
         self.events.append(("step", None, None))
         return self.inner.step(measurement, u_applied)
 
-    def prepare(self) -> None:
+    def prepare(self, u_next=None) -> None:
         self.prepared += 1
         self.events.append(("prepare", None, None))
         if self.prepared == self.fail_at:
