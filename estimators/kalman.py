@@ -254,7 +254,7 @@ class ModelFilter(abc.ABC):
         is the common one, hands the law f(z⁻, u) + G ν (:meth:`prepared_update`).
         """
         base = self.base
-        if base is not None and (base.u == u_next).all():
+        if base is not None and base.u.tobytes() == np.asarray(u_next, dtype=float).tobytes():
             self.matched = u_next
             return
         self.base = None

@@ -265,10 +265,9 @@ class PredictionModel:
                 return Lookahead(q1, v1, end, *self.linearised_step(q, v, d, hold), None)
             return Lookahead(q1, v1, end, None, None, None, None)  # F left to the prediction
         tau = mean + d
-        ext, force = self.external(q)
         if not linearise:
-            v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, tau, ext)
-            return _new(Lookahead, (q + T * v1, v1, end, None, None, None, None))
+            return _new(Lookahead, (*self.euler_end(q, v, tau), end, None, None, None, None))
+        ext, force = self.external(q)
         J = self.contact_jacobian(q, force)
         F, ddq = self.transition(q, v, tau, ext, None if defer_contact else J)
         v1 = v + T * ddq  # the derivative call's q̈: the step's and F's
@@ -301,17 +300,29 @@ class PredictionModel:
             K: The correction's gain, (3n, n).
             scales: s_a, (n,), > 0.
         """
-        n, T = self.n, self.T
+        n = self.n
         mean = u if self.lag is None else lag_mean(u, tau0, self.lag.w, self.lag.rise)
+        starts = z + (K * scales).T  # (n, 3n): row a is z + s_a K[:, a]
         G = np.empty((2 * n, n))
         for a in range(n):
-            za = z + scales[a] * K[:, a]
-            q, v = za[:n], za[n : 2 * n]
-            ext = self.external(q)[0]
-            v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, mean + za[2 * n :], ext)
-            G[:n, a] = (q + T * v1 - end[:n]) / scales[a]
-            G[n:, a] = (v1 - end[n:]) / scales[a]
+            za = starts[a]
+            G[:n, a], G[n:, a] = self.euler_end(za[:n], za[n : 2 * n], mean + za[2 * n :])
+        G -= end[:, None]
+        G /= scales
         return G
+
+    def euler_end(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
+        """One semi-implicit Euler step from (q, v) under ``tau`` (actuators + d) held, (n,).
+
+        v₁ = v + T q̈(q, v, tau) with the contact at q, q₁ = q + T v₁: :meth:`lookahead`'s
+        step without F.
+
+        Returns:
+            (q₁, v₁), each (n,).
+        """
+        T = self.T
+        v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, tau, self.external(q)[0])
+        return q + T * v1, v1
 
     def add_contact_stiffness(self, F: np.ndarray, J: np.ndarray) -> None:
         """Add the contact's M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z to F in place.
