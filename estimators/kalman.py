@@ -51,6 +51,12 @@ from rbc.device import DeviceModel
 from rbc.model import RobotModel
 
 
+#: The linearised carry is prepared while every position's innovation σ is at most this many
+#: times the encoder's own (a steady filter: 1.2–1.5×; more just after the start, a gap or a
+#: re-acquisition, where a correction can be large: the carry is then the exact one).
+CARRY_SPREAD = 4.0
+
+
 def _own_copy(m: Measurement) -> Measurement:
     """``m`` with its own arrays (kept past the tick, whatever the caller does with its own)."""
     v = None if m.v is None else np.array(m.v, dtype=float)
@@ -134,6 +140,7 @@ class ModelFilter(abc.ABC):
         self.work = np.empty((3, 3 * self.n, 3 * self.n))  # the kernels' scratch
         self.work_nn = self.work[0, : self.n, : self.n]
         self.linear_carry = self.carries_linearised and integrator == "euler"
+        self.carry_spread = CARRY_SPREAD * np.sqrt(self.R_q)  # (n,)
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
     # ----------------------------------------------------------------- protocol
@@ -258,6 +265,9 @@ class ModelFilter(abc.ABC):
             self.matched = u_next
             return
         self.base = None
+        scales = np.sqrt(np.diagonal(self.prior())[: self.n] + self.R_q)  # the innovations' σ
+        if not (scales <= self.carry_spread).all():
+            return  # a large correction may come: the exact carry
         K = self.prepare_gain()
         if K is None:
             return
@@ -268,8 +278,6 @@ class ModelFilter(abc.ABC):
         q, v, d = self.z_parts
         step = self.dynamics.lookahead(q, v, d, u_lim, tau0, False)
         f = np.concatenate([step.q, step.v])
-        P = self.prior()
-        scales = np.sqrt(np.diagonal(P)[: self.n] + self.R_q)  # the innovations' σ
         G = self.dynamics.carry_secant(self.z, u_lim, tau0, f, K, scales)
         self.base = CarryBase(u, step, f, K, G)
         self.matched = u_next
