@@ -57,6 +57,21 @@ from rbc.model import RobotModel
 CARRY_SPREAD = 4.0
 
 
+#: How far from the contact's kink (zero penetration) the linearised carry stays [m]: the
+#: penetration's first-order change is good to ≈ ½ |∂²p/∂q²| |δq|² ≲ 1e-6 m.
+CONTACT_MARGIN = 1e-6
+
+
+def _one_side(depth: float, ends: np.ndarray) -> bool:
+    """Whether the penetration ``depth`` [m] and each of ``ends`` (n,) are on one side of 0.
+
+    By more than :data:`CONTACT_MARGIN` (both in contact or both out of it).
+    """
+    if depth > CONTACT_MARGIN:
+        return bool((ends > CONTACT_MARGIN).all())
+    return depth < -CONTACT_MARGIN and bool((ends < -CONTACT_MARGIN).all())
+
+
 def _own_copy(m: Measurement) -> Measurement:
     """``m`` with its own arrays (kept past the tick, whatever the caller does with its own)."""
     v = None if m.v is None else np.array(m.v, dtype=float)
@@ -74,6 +89,8 @@ class CarryBase(NamedTuple):
         K: The correction's gain at the prior, (3n, n).
         G: The tick's end per unit innovation, (2n, n)
             (:meth:`estimators.model.PredictionModel.carry_secant`).
+        depth: The contact's penetration at the prior [m], and ``rate`` its change per unit
+            innovation, (n,) (:meth:`estimators.model.PredictionModel.contact_depth`).
     """
 
     u: np.ndarray
@@ -81,6 +98,8 @@ class CarryBase(NamedTuple):
     f: np.ndarray
     K: np.ndarray
     G: np.ndarray
+    depth: float
+    rate: np.ndarray
 
 
 class ModelFilter(abc.ABC):
@@ -278,8 +297,11 @@ class ModelFilter(abc.ABC):
         q, v, d = self.z_parts
         step = self.dynamics.lookahead(q, v, d, u_lim, tau0, False)
         f = np.concatenate([step.q, step.v])
+        depth, rate = self.dynamics.contact_depth(q, K)
+        if not _one_side(depth, depth + rate * scales):
+            return  # the secants would cross the contact's kink: the exact carry
         G = self.dynamics.carry_secant(self.z, u_lim, tau0, f, K, scales)
-        self.base = CarryBase(u, step, f, K, G)
+        self.base = CarryBase(u, step, f, K, G, depth, rate)
         self.matched = u_next
 
     # ---------------------------------------------------------------- machinery
@@ -437,15 +459,18 @@ class ModelFilter(abc.ABC):
         if base is None or len(self.pending) != 1 or self.pending[0] is not base.u:
             return False
         out = np.empty(2 * self.n)
-        if not kernels.prepared_position_update(
-            P, self.z, y, r, self.gate2, base.K, base.G, base.f, out
-        ):
+        done = kernels.prepared_position_update(
+            P, self.z, y, r, self.gate2, base.K, base.G, base.f, out, base.depth, base.rate,
+            CONTACT_MARGIN,
+        )  # fmt: skip
+        if not done:
             return False
         self.rejections[:] = 0
         self.accepted_at[:] = self.corrected
         self.last_reading[:] = y
         self.posterior(base.K, self.joints, complete=True)
-        self.carry_out = (base.u, out)
+        if done == 1:  # (2: across the contact's kink, the exact carry)
+            self.carry_out = (base.u, out)
         return True
 
     # ------------------------------------------------------------------- hooks

@@ -306,8 +306,19 @@ def position_gain(P: np.ndarray, r: np.ndarray, K: np.ndarray, work: np.ndarray)
 
 
 @jit(
-    numba.boolean(
-        IN_MATRIX, VECTOR, IN_VECTOR, IN_VECTOR, F8, IN_MATRIX, IN_MATRIX, IN_VECTOR, VECTOR
+    numba.intp(
+        IN_MATRIX,
+        VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        F8,
+        IN_MATRIX,
+        IN_MATRIX,
+        IN_VECTOR,
+        VECTOR,
+        F8,
+        IN_VECTOR,
+        F8,
     )
 )
 def prepared_position_update(
@@ -320,14 +331,19 @@ def prepared_position_update(
     G: np.ndarray,
     base: np.ndarray,
     out: np.ndarray,
-) -> bool:
+    depth: float,
+    rate: np.ndarray,
+    margin: float,
+) -> int:
     """:func:`position_update` with the gain of :func:`position_gain`, and the carried state.
 
     The same gate on the prior P and the same state update z ← z + K ν as
     :func:`position_update` (bit for bit, K being the one it would solve); and the tick
     after, linearised about the prior: ``out`` = base + G ν, with ``base`` the tick after the
     prior (q₁, v₁) (2n,) and G how it moves per unit innovation
-    (:meth:`estimators.model.PredictionModel.carry_secant`).
+    (:meth:`estimators.model.PredictionModel.carry_secant`) — unless the correction takes the
+    contact across its kink: the penetration depth + rate · ν (to first order) must stay on
+    the side of ``depth`` by more than ``margin``.
 
     Args:
         P: Prior covariance (3n, 3n) (read only; its diagonal gates).
@@ -339,27 +355,35 @@ def prepared_position_update(
         G: The tick's end per unit innovation, (2n, n).
         base: The tick after the prior, (q₁, v₁), (2n,).
         out: Output, the tick after the posterior to first order, (2n,).
+        depth: The contact's penetration at the prior [m] (−inf without a contact).
+        rate: Its change per unit innovation, (n,).
+        margin: The distance from the kink the linearisation keeps [m].
 
     Returns:
-        Whether the sample was accepted (nothing is written when it was not).
+        0: the sample is not accepted (nothing written); 1: accepted, ``out`` written;
+        2: accepted, the correction crosses the contact's kink (``out`` not written).
     """
     n = y.shape[0]
     m = z.shape[0]
     for j in range(n):
         nu = y[j] - z[j]
         if not nu * nu <= gate2 * (P[j, j] + r[j]):
-            return False
+            return 0
     nu = np.empty(n)
+    after = depth
     for a in range(n):
         nu[a] = y[a] - z[a]
+        after += rate[a] * nu[a]
     for i in range(m):
         s = 0.0
         for a in range(n):
             s += K[i, a] * nu[a]
         z[i] += s
+    if not ((depth > margin and after > margin) or (depth < -margin and after < -margin)):
+        return 2
     for i in range(2 * n):
         s = 0.0
         for a in range(n):
             s += G[i, a] * nu[a]
         out[i] = base[i] + s
-    return True
+    return 1

@@ -311,6 +311,18 @@ class PredictionModel:
         G /= scales
         return G
 
+    def contact_depth(self, q: np.ndarray, K: np.ndarray) -> tuple[float, np.ndarray]:
+        """The contact's penetration at q [m] (< 0: above it) and its rate per unit ν, (n,).
+
+        The rate is −J_z K[:n] (J_z the contact frame's vertical Jacobian row at q, K the
+        correction's gain (3n, n)): the penetration after a correction K ν is depth + rate · ν
+        to first order. Without a contact: (−inf, 0).
+        """
+        if self.contact is None:
+            return -np.inf, np.zeros(self.n)
+        depth = self.contact.height - float(self.contact.force(q).position[2])
+        return depth, -(self.frame_jacobian(q)[2] @ K[: self.n])
+
     def euler_end(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
         """One semi-implicit Euler step from (q, v) under ``tau`` (actuators + d) held, (n,).
 

@@ -159,8 +159,8 @@ def test_linear_carry_changes_no_number_of_the_filter(leg_model, belt_contact, d
             f.prepare(U[k])
         np.testing.assert_array_equal(linear.z, exact.z)
         np.testing.assert_array_equal(linear.P, exact.P)
-    if device.delay_ticks == 1:
-        assert used >= 0.6 * len(ticks)
+    if device.delay_ticks == 1:  # exercised (drops, rejections and stale ticks carry exactly)
+        assert used >= 0.1 * len(ticks)
     else:
         assert used == 0  # several commands pending: the exact carry
 
@@ -216,6 +216,6 @@ def test_no_model_evaluation_on_the_common_step(leg_model, belt_contact):
             linear += 1
             free += len(calls) == before
         ekf.prepare(U[k])
-    assert linear >= 0.6 * len(ticks)
+    assert linear >= 0.3 * len(ticks)
     assert free == linear
     assert len(calls) >= 5 * linear  # prepare: the prediction, f(z⁻, u), three secants
