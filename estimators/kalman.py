@@ -26,6 +26,21 @@ corrects and carries on. The numbers are those of the step without it, bit for b
 same operations on the same operands, earlier (``tests/estimators/test_predict_ahead.py``
 checks it tick by tick, with stale and dropped samples). Filters opt in with
 :attr:`ModelFilter.predicts_ahead`.
+
+**The linearised carry.** Given the command just written, ``prepare(u_next)`` also
+prepares the next estimate (:meth:`ModelFilter.prepare_carry`): with z⁻ the prior of the
+next sample's tick, the tick after it under u, f(z⁻, u), the correction's gain K from the
+prior covariance and G = ∂f/∂ν, f's secant along each column of K over one innovation σ.
+On the common tick — the sample of the prior's tick, every position valid and within the
+gate, one command pending, the innovations' σ within :data:`CARRY_SPREAD` × the encoder's,
+the contact not crossing its kink — the step then hands the law f(z⁻, u) + G ν, not
+f(z⁺, u) (:meth:`ModelFilter.prepared_update`): no model evaluation between the sample and
+the command. The difference is second order in the correction (≈ 1e-5 rad/s at most on the
+leg's gaits, touch-down included: ``tests/estimators/test_linear_carry.py``). The filter's
+z, P and predictions are those of the exact carry, bit for bit (the posterior's tick after
+is still computed, by the next prediction, after the write). Other ticks carry exactly.
+A step without ``prepare`` (an offline run) computes what it would have prepared first,
+so offline and real-time runs give the same numbers.
 """
 
 from __future__ import annotations
@@ -49,7 +64,6 @@ from rbc.contact import PlaneContact
 from rbc.control import Estimate, Measurement, saturate
 from rbc.device import DeviceModel
 from rbc.model import RobotModel
-
 
 #: The linearised carry is prepared while every position's innovation σ is at most this many
 #: times the encoder's own (a steady filter: 1.2–1.5×; more just after the start, a gap or a
@@ -276,8 +290,11 @@ class ModelFilter(abc.ABC):
         (without F: the numbers :meth:`carried` computes for a tick without a sample), the
         correction's gain K (:meth:`prepare_gain`) and G (2n, n), the tick's end moved per
         unit innovation (:meth:`estimators.model.PredictionModel.carry_secant`: f along each
-        column of K, over one innovation standard deviation). The next correction, when it
-        is the common one, hands the law f(z⁻, u) + G ν (:meth:`prepared_update`).
+        column of K, over one innovation standard deviation), and the contact's penetration
+        with its rate per unit innovation. The next correction, when it is the common one,
+        hands the law f(z⁻, u) + G ν (:meth:`prepared_update`). Nothing is prepared (the
+        exact carry) when an innovation's σ exceeds :data:`CARRY_SPREAD` × the encoder's
+        or a secant would cross the contact's kink.
         """
         base = self.base
         if base is not None and base.u.tobytes() == np.asarray(u_next, dtype=float).tobytes():
@@ -481,7 +498,6 @@ class ModelFilter(abc.ABC):
         then takes the posterior for it in :meth:`posterior`).
         """
         return None
-
 
     def reset_gain(self) -> None:  # noqa: B027 (optional hook)
         """Forget any gain cache (called by :meth:`reset`)."""

@@ -133,7 +133,7 @@ def _ticks(robot, device, seed: int, count: int = 300):
     ids=["osl", "delay-3", "faults"],
 )
 def test_linear_carry_changes_no_number_of_the_filter(leg_model, belt_contact, device):
-    """z and P as with the exact carry, bit for bit; the estimates within the bound.
+    """The state z and P as with the exact carry, bit for bit; the estimates within the bound.
 
     Against an EKF whose carry is always the exact one: with drops, spikes, a stuck
     encoder, ticks without a new sample and a longer delay (those ticks carry exactly:
