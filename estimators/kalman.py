@@ -30,7 +30,8 @@ checks it tick by tick, with stale and dropped samples). Filters opt in with
 **The linearised carry.** Given the command just written, ``prepare(u_next)`` also
 prepares the next estimate (:meth:`ModelFilter.prepare_carry`): with z⁻ the prior of the
 next sample's tick, the tick after it under u, f(z⁻, u), the correction's gain K from the
-prior covariance and G = ∂f/∂ν, f's secant along each column of K over one innovation σ.
+prior covariance and G = ∂f/∂ν (the Euler step's Jacobian from F at z⁻ times K, with the
+turn of the contact Jacobian under the load that F leaves out).
 On the common tick — the sample of the prior's tick, every position valid and within the
 gate, one command pending, the innovations' σ within :data:`CARRY_SPREAD` × the encoder's,
 the contact not crossing its kink — the step then hands the law f(z⁻, u) + G ν, not
@@ -97,14 +98,14 @@ class CarryBase(NamedTuple):
 
     Attributes:
         u: The filter's own copy of the command pending after the correction, (n,).
-        step: The tick after the prior under ``u``, without F
+        step: The tick after the prior under ``u``, with its F
             (:meth:`estimators.model.PredictionModel.lookahead`).
         f: Its (q, v), (2n,).
         K: The correction's gain at the prior, (3n, n).
         G: The tick's end per unit innovation, (2n, n)
-            (:meth:`estimators.model.PredictionModel.carry_secant`).
+            (:meth:`estimators.model.PredictionModel.carry_gain`).
         depth: The contact's penetration at the prior [m], and ``rate`` its change per unit
-            innovation, (n,) (:meth:`estimators.model.PredictionModel.contact_depth`).
+            innovation, (n,) (the same).
     """
 
     u: np.ndarray
@@ -286,15 +287,15 @@ class ModelFilter(abc.ABC):
         """What the next estimate's linearised carry needs, from the prior alone; idempotent.
 
         z is the prior z⁻ of the next sample's tick and ``u_next`` (n,) the one command that
-        will be pending after it. Prepared: the tick after the prior under it, f(z⁻, u)
-        (without F: the numbers :meth:`carried` computes for a tick without a sample), the
-        correction's gain K (:meth:`prepare_gain`) and G (2n, n), the tick's end moved per
-        unit innovation (:meth:`estimators.model.PredictionModel.carry_secant`: f along each
-        column of K, over one innovation standard deviation), and the contact's penetration
-        with its rate per unit innovation. The next correction, when it is the common one,
-        hands the law f(z⁻, u) + G ν (:meth:`prepared_update`). Nothing is prepared (the
-        exact carry) when an innovation's σ exceeds :data:`CARRY_SPREAD` × the encoder's
-        or a secant would cross the contact's kink.
+        will be pending after it. Prepared: the tick after the prior under it, f(z⁻, u), with
+        its F; the correction's gain K (:meth:`prepare_gain`); G (2n, n), the tick's end
+        moved per unit innovation (:meth:`estimators.model.PredictionModel.carry_gain`: the
+        Euler step's Jacobian from F times K, with the contact Jacobian's turn F leaves
+        out); and the contact's penetration with its rate per unit innovation. The next
+        correction, when it is the common one, hands the law f(z⁻, u) + G ν
+        (:meth:`prepared_update`). Nothing is prepared (the exact carry) when an
+        innovation's σ exceeds :data:`CARRY_SPREAD` × the encoder's or a correction of one σ
+        would cross the contact's kink.
         """
         base = self.base
         if base is not None and base.u.tobytes() == np.asarray(u_next, dtype=float).tobytes():
@@ -312,12 +313,11 @@ class ModelFilter(abc.ABC):
         u_lim = saturate(u, act.limit)
         tau0 = u_lim if act.fresh else act.tau
         q, v, d = self.z_parts
-        step = self.dynamics.lookahead(q, v, d, u_lim, tau0, False)
-        f = np.concatenate([step.q, step.v])
-        depth, rate = self.dynamics.contact_depth(q, K)
+        step = self.dynamics.lookahead(q, v, d, u_lim, tau0, True)
+        G, depth, rate = self.dynamics.carry_gain(q, step.F, K, scales)
         if not _one_side(depth, depth + rate * scales):
-            return  # the secants would cross the contact's kink: the exact carry
-        G = self.dynamics.carry_secant(self.z, u_lim, tau0, f, K, scales)
+            return  # a correction of one σ would cross the contact's kink: the exact carry
+        f = np.concatenate([step.q, step.v])
         self.base = CarryBase(u, step, f, K, G, depth, rate)
         self.matched = u_next
 
@@ -332,10 +332,7 @@ class ModelFilter(abc.ABC):
         pending = self.pending
         if not pending:
             return self.z_parts[0].copy(), self.z_parts[1].copy()
-        base = self.base
-        if self.ahead_ticks and base is not None and pending[0] is base.u:
-            q, v, tau, later = base.step.q, base.step.v, base.step.tau, pending[1:]
-        elif self.ahead_ticks:
+        if self.ahead_ticks:
             q, v, tau, later = self.z_parts[0], self.z_parts[1], self.actuator.tau, pending
         else:
             first = self.lookahead(pending[0])

@@ -305,6 +305,39 @@ def position_gain(P: np.ndarray, r: np.ndarray, K: np.ndarray, work: np.ndarray)
     return True
 
 
+@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, F8))
+def carry_gain_into(
+    G: np.ndarray, F: np.ndarray, K: np.ndarray, turn: np.ndarray, T: float
+) -> None:
+    """G = J K (2n, n): how one tick's Euler step moves with the correction K ν, per unit ν.
+
+    The semi-implicit Euler step v₁ = v + T q̈(z), q₁ = q + T v₁ has the Jacobian
+    J = [[I + T² A_q, T I + T² A_v, T² M⁻¹], [T A_q, I + T A_v, T M⁻¹]] (2n, 3n), with
+    [A_q, A_v, M⁻¹] = F[n:2n, :] the rows of ∂q̈/∂z of F = ∂ż/∂z; ``turn`` (n, n) adds to
+    ∂q̈/∂q · K[:n] what F leaves out, as generalized forces per unit ν (the contact
+    Jacobian's turn under the contact force, ∂Jᵀ/∂q · f; zero out of contact).
+
+    Args:
+        G: Output, (2n, n).
+        F: ∂ż/∂z (3n, 3n).
+        K: The correction's gain, (3n, n).
+        turn: The generalized force per unit ν F leaves out, (n, n).
+        T: Tick [s].
+    """
+    n = K.shape[1]
+    m = K.shape[0]
+    T2 = T * T
+    for i in range(n):
+        for a in range(n):
+            s = 0.0
+            for k in range(m):
+                s += F[n + i, k] * K[k, a]
+            for k in range(n):
+                s += F[n + i, 2 * n + k] * turn[k, a]
+            G[i, a] = K[i, a] + T * K[n + i, a] + T2 * s
+            G[n + i, a] = K[n + i, a] + T * s
+
+
 @jit(
     numba.intp(
         IN_MATRIX,
@@ -341,7 +374,7 @@ def prepared_position_update(
     :func:`position_update` (bit for bit, K being the one it would solve); and the tick
     after, linearised about the prior: ``out`` = base + G ν, with ``base`` the tick after the
     prior (q₁, v₁) (2n,) and G how it moves per unit innovation
-    (:meth:`estimators.model.PredictionModel.carry_secant`) — unless the correction takes the
+    (:meth:`estimators.model.PredictionModel.carry_gain`) — unless the correction takes the
     contact across its kink: the penetration depth + rate · ν (to first order) must stay on
     the side of ``depth`` by more than ``margin``.
 

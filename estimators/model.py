@@ -274,54 +274,44 @@ class PredictionModel:
         q1 = q + T * v1
         return _new(Lookahead, (q1, v1, end, q1, v1, F, J if defer_contact else None))
 
-    def carry_secant(
-        self,
-        z: np.ndarray,
-        u: np.ndarray,
-        tau0: np.ndarray,
-        end: np.ndarray,
-        K: np.ndarray,
-        scales: np.ndarray,
-    ) -> np.ndarray:
-        """How one tick's end moves with a correction z + K ν, per unit ν: G (2n, n).
+    def carry_gain(
+        self, q: np.ndarray, F: np.ndarray, K: np.ndarray, scales: np.ndarray
+    ) -> tuple[np.ndarray, float, np.ndarray]:
+        """How one tick's end moves with a correction z + K ν, per unit ν, and the contact.
 
-        Column a is the secant (f(z + s_a K[:, a]) − f(z)) / s_a of the Euler step f of
-        :meth:`lookahead` (without F, the same operations: ``end`` is its (q₁, v₁) at z),
-        over ``scales`` s_a (n,) — the innovations' σ, so that G ν is f(z + K ν) − f(z) to
-        second order in the correction at its own size. A secant and not F: F leaves out
-        ∂J/∂q · f (:meth:`linearised_step`), which in contact moves the tick's end to first
-        order (``tests/estimators/test_linear_carry.py``). Euler integrator only.
+        G (2n, n) = J K with J the Euler step's Jacobian from F at the state
+        (:func:`estimators.kernels.carry_gain_into`), plus what F leaves out
+        (:meth:`linearised_step`): in contact the contact frame Jacobian's turn under the
+        force, ∂Jᵀ/∂q · f, by its secant along each column of K over ``scales`` s_a — it
+        moves the tick's end to first order in the correction
+        (``tests/estimators/test_linear_carry.py``). Euler integrator only.
 
         Args:
-            z: The state the tick starts from, (3n,).
-            u: The command, within the limits, (n,).
-            tau0: The actuator's effort at the start, (n,).
-            end: f(z) = (q₁, v₁), (2n,).
+            q: The positions the tick starts from, (n,).
+            F: ∂ż/∂z there with the contact's stiffness, (3n, 3n) (:meth:`lookahead`'s).
             K: The correction's gain, (3n, n).
-            scales: s_a, (n,), > 0.
+            scales: s_a, (n,), > 0 (the innovations' σ).
+
+        Returns:
+            G; the contact's penetration at q [m] (< 0: above it; −inf without a contact)
+            and its rate per unit ν, (n,): the penetration after the correction is
+            depth + rate · ν to first order.
         """
         n = self.n
-        mean = u if self.lag is None else lag_mean(u, tau0, self.lag.w, self.lag.rise)
-        starts = z + (K * scales).T  # (n, 3n): row a is z + s_a K[:, a]
         G = np.empty((2 * n, n))
-        for a in range(n):
-            za = starts[a]
-            G[:n, a], G[n:, a] = self.euler_end(za[:n], za[n : 2 * n], mean + za[2 * n :])
-        G -= end[:, None]
-        G /= scales
-        return G
-
-    def contact_depth(self, q: np.ndarray, K: np.ndarray) -> tuple[float, np.ndarray]:
-        """The contact's penetration at q [m] (< 0: above it) and its rate per unit ν, (n,).
-
-        The rate is −J_z K[:n] (J_z the contact frame's vertical Jacobian row at q, K the
-        correction's gain (3n, n)): the penetration after a correction K ν is depth + rate · ν
-        to first order. Without a contact: (−inf, 0).
-        """
+        turn = np.zeros((n, n))
         if self.contact is None:
-            return -np.inf, np.zeros(self.n)
-        depth = self.contact.height - float(self.contact.force(q).position[2])
-        return depth, -(self.frame_jacobian(q)[2] @ K[: self.n])
+            kernels.carry_gain_into(G, F, K, turn, self.T)
+            return G, -np.inf, np.zeros(n)
+        force = self.contact.force(q)
+        J = self.frame_jacobian(q) if force.jacobian is None else force.jacobian
+        if force.normal > 0.0:
+            for a in range(n):
+                turned = self.frame_jacobian(q + scales[a] * K[:n, a])
+                turn[:, a] = (turned - J).T @ force.force_world / scales[a]
+        kernels.carry_gain_into(G, F, K, turn, self.T)
+        depth = self.contact.height - float(force.position[2])
+        return G, depth, -(J[2] @ K[:n])
 
     def euler_end(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
         """One semi-implicit Euler step from (q, v) under ``tau`` (actuators + d) held, (n,).

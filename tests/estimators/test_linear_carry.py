@@ -2,16 +2,16 @@
 
 On the common tick (the sample of the prior's tick, every position valid and within the
 gate, one command pending) the EKF hands the law f(z⁻, u) + G ν: the tick after the prior
-under the pending command and its secant along the gain, both prepared before the sample
+under the pending command and its Jacobian times the gain, both prepared before the sample
 (:meth:`estimators.kalman.ModelFilter.prepare_carry`), instead of f(z⁺, u), the tick after
 the posterior. The filter itself (z, P, its predictions) is unchanged, bit for bit.
 
-The bound on |x̃ − f(z⁺, u)|: the secant is exact at ν = 0 and at one innovation σ along
-each gain column, so the error is second order in the correction at its own size,
-≈ ½ |∂²f/∂z²| |K| σ |ν|. On the leg's trials it is at most 2.4e-6 rad/s on the velocities
-(2.4e-9 on the positions: q₁ = q + T v₁), touch-down included; the bound below leaves
-×4. A linearisation on the filter's F would be ≈ 4e-4 rad/s off (first order: F leaves out
-∂J/∂q · f, the contact Jacobian's turn under the stance load).
+The bound on |x̃ − f(z⁺, u)|: G is the Euler step's Jacobian at the prior times the gain,
+so the error is second order in the correction, ≈ ½ |∂²f/∂z²| |K ν|². On the leg's
+trials it is at most ≈ 2e-6 rad/s on the velocities (2e-9 on the positions: q₁ = q + T v₁),
+touch-down included; the bound below leaves ×4. A linearisation on the filter's F alone
+would be ≈ 4e-4 rad/s off (first order: F leaves out ∂J/∂q · f, the contact Jacobian's
+turn under the stance load, which G adds).
 """
 
 from __future__ import annotations
@@ -218,4 +218,4 @@ def test_no_model_evaluation_on_the_common_step(leg_model, belt_contact):
         ekf.prepare(U[k])
     assert linear >= 0.3 * len(ticks)
     assert free == linear
-    assert len(calls) >= 5 * linear  # prepare: the prediction, f(z⁻, u), three secants
+    assert len(calls) >= 2 * linear  # prepare: the prediction and f(z⁻, u)
