@@ -26,11 +26,28 @@ corrects and carries on. The numbers are those of the step without it, bit for b
 same operations on the same operands, earlier (``tests/estimators/test_predict_ahead.py``
 checks it tick by tick, with stale and dropped samples). Filters opt in with
 :attr:`ModelFilter.predicts_ahead`.
+
+**The linearised carry.** Given the command just written, ``prepare(u_next)`` also
+prepares the next estimate (:meth:`ModelFilter.prepare_carry`): with z⁻ the prior of the
+next sample's tick, the tick after it under u, f(z⁻, u), the correction's gain K from the
+prior covariance and G = ∂f/∂ν (the Euler step's Jacobian from F at z⁻ times K, with the
+turn of the contact Jacobian under the load that F leaves out).
+On the common tick — the sample of the prior's tick, every position valid and within the
+gate, one command pending, the innovations' σ within :data:`CARRY_SPREAD` × the encoder's,
+the contact not crossing its kink — the step then hands the law f(z⁻, u) + G ν, not
+f(z⁺, u) (:meth:`ModelFilter.prepared_update`): no model evaluation between the sample and
+the command. The difference is second order in the correction (≈ 1e-5 rad/s at most on the
+leg's gaits, touch-down included: ``tests/estimators/test_linear_carry.py``). The filter's
+z, P and predictions are those of the exact carry, bit for bit (the posterior's tick after
+is still computed, by the next prediction, after the write). Other ticks carry exactly.
+A step without ``prepare`` (an offline run) computes what it would have prepared first,
+so offline and real-time runs give the same numbers.
 """
 
 from __future__ import annotations
 
 import abc
+from typing import NamedTuple
 
 import numpy as np
 
@@ -49,11 +66,55 @@ from rbc.control import Estimate, Measurement, saturate
 from rbc.device import DeviceModel
 from rbc.model import RobotModel
 
+#: The linearised carry is prepared while every position's innovation σ is at most this many
+#: times the encoder's own (a steady filter: 1.2–1.5×; more just after the start, a gap or a
+#: re-acquisition, where a correction can be large: the carry is then the exact one).
+CARRY_SPREAD = 4.0
+
+
+#: How far from the contact's kink (zero penetration) the linearised carry stays [m]: the
+#: penetration's first-order change is good to ≈ ½ |∂²p/∂q²| |δq|² ≲ 1e-6 m.
+CONTACT_MARGIN = 1e-6
+
+
+def _one_side(depth: float, ends: np.ndarray) -> bool:
+    """Whether the penetration ``depth`` [m] and each of ``ends`` (n,) are on one side of 0.
+
+    By more than :data:`CONTACT_MARGIN` (both in contact or both out of it).
+    """
+    if depth > CONTACT_MARGIN:
+        return bool((ends > CONTACT_MARGIN).all())
+    return depth < -CONTACT_MARGIN and bool((ends < -CONTACT_MARGIN).all())
+
 
 def _own_copy(m: Measurement) -> Measurement:
     """``m`` with its own arrays (kept past the tick, whatever the caller does with its own)."""
     v = None if m.v is None else np.array(m.v, dtype=float)
     return Measurement(m.t, np.array(m.q, dtype=float), v, np.array(m.valid, dtype=bool))
+
+
+class CarryBase(NamedTuple):
+    """What :meth:`ModelFilter.prepare_carry` prepares for the next correction.
+
+    Attributes:
+        u: The filter's own copy of the command pending after the correction, (n,).
+        step: The tick after the prior under ``u``, with its F
+            (:meth:`estimators.model.PredictionModel.lookahead`).
+        f: Its (q, v), (2n,).
+        K: The correction's gain at the prior, (3n, n).
+        G: The tick's end per unit innovation, (2n, n)
+            (:meth:`estimators.model.PredictionModel.carry_gain`).
+        depth: The contact's penetration at the prior [m], and ``rate`` its change per unit
+            innovation, (n,) (the same).
+    """
+
+    u: np.ndarray
+    step: Lookahead
+    f: np.ndarray
+    K: np.ndarray
+    G: np.ndarray
+    depth: float
+    rate: np.ndarray
 
 
 class ModelFilter(abc.ABC):
@@ -79,6 +140,10 @@ class ModelFilter(abc.ABC):
 
     #: Whether :meth:`prepare` predicts the next tick ahead (see the module docstring).
     predicts_ahead = False
+
+    #: Whether the common tick's estimate is the linearised carry (module docstring; it
+    #: needs :attr:`predicts_ahead`, :attr:`linearise` and :meth:`prepare_gain`).
+    carries_linearised = False
 
     def __init__(
         self,
@@ -108,6 +173,8 @@ class ModelFilter(abc.ABC):
         self.K = np.empty((3 * self.n, self.n))  # the compiled update's gain
         self.work = np.empty((3, 3 * self.n, 3 * self.n))  # the kernels' scratch
         self.work_nn = self.work[0, : self.n, : self.n]
+        self.linear_carry = self.carries_linearised and integrator == "euler"
+        self.carry_spread = CARRY_SPREAD * np.sqrt(self.R_q)  # (n,)
         self.reset(0.0, np.zeros(self.n), np.zeros(self.n))
 
     # ----------------------------------------------------------------- protocol
@@ -132,6 +199,9 @@ class ModelFilter(abc.ABC):
         self.accepted_at = np.zeros(n, dtype=int)  # the tick of each joint's last accepted q
         self.last_reading = np.full(n, np.nan)
         self.ahead: tuple[np.ndarray, Lookahead] | None = None  # see lookahead()
+        self.base: CarryBase | None = None  # see prepare_carry()
+        self.matched: np.ndarray | None = None  # the caller's u it last found equal to base.u
+        self.carry_out: tuple[np.ndarray, np.ndarray] | None = None  # (u, the linear carry)
         self.reset_gain()
 
     def step(self, measurement: Measurement, u_applied: np.ndarray) -> Estimate:
@@ -148,7 +218,14 @@ class ModelFilter(abc.ABC):
                 first tick).
         """
         if self.tick > 0:
-            self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
+            self.matched = None
+            if self.linear_carry:
+                self.prepare(u_applied)  # what the loop's prepare ran, or lazily now
+            if self.matched is u_applied:  # equal to base.u, just compared by prepare_carry
+                self.pending.append(self.base.u)
+            else:
+                self.pending.append(np.array(u_applied, dtype=float))  # the filter's own copy
+        self.carry_out = None
         present = self.filter_tick + len(self.pending)
         flagged = 0
         waiting = self.waiting
@@ -162,7 +239,12 @@ class ModelFilter(abc.ABC):
                 flagged += self.fold_in(m_tick, measurement)
             elif not waiting or m_tick > waiting[-1][0]:
                 waiting.append((m_tick, _own_copy(measurement)))
-        q, v = self.carried()
+        out = self.carry_out
+        if out is not None and len(self.pending) == 1 and self.pending[0] is out[0]:
+            n = self.n
+            q, v = out[1][:n], out[1][n:]  # (a fresh array each tick)
+        else:
+            q, v = self.carried()
         self.tick += 1
         self.flagged_total += flagged
         return Estimate(q, v, flagged)
@@ -184,16 +266,60 @@ class ModelFilter(abc.ABC):
         self.corrected = m_tick
         return self.correct(measurement)
 
-    def prepare(self) -> None:
+    def prepare(self, u_next: np.ndarray | None = None) -> None:
         """Run the next step's first prediction now (module docstring); idempotent.
 
         Nothing is done for a filter that does not :attr:`predict ahead <predicts_ahead>`,
-        with no command pending, or when it was done since the last correction.
+        with no command pending, or when it was done since the last correction. With the
+        command just written, ``u_next`` (n,), a filter that :attr:`carries_linearised`
+        also prepares the next estimate's carry (:meth:`prepare_carry`).
         """
-        if self.predicts_ahead and not self.ahead_ticks and self.pending:
+        if not self.predicts_ahead:
+            return
+        if not self.ahead_ticks and self.pending:
             self.predict(self.pending.pop(0))
             self.filter_tick += 1
             self.ahead_ticks = 1
+        if u_next is not None and self.linear_carry and self.ahead_ticks and not self.pending:
+            self.prepare_carry(u_next)
+
+    def prepare_carry(self, u_next: np.ndarray) -> None:
+        """What the next estimate's linearised carry needs, from the prior alone; idempotent.
+
+        z is the prior z⁻ of the next sample's tick and ``u_next`` (n,) the one command that
+        will be pending after it. Prepared: the tick after the prior under it, f(z⁻, u), with
+        its F; the correction's gain K (:meth:`prepare_gain`); G (2n, n), the tick's end
+        moved per unit innovation (:meth:`estimators.model.PredictionModel.carry_gain`: the
+        Euler step's Jacobian from F times K, with the contact Jacobian's turn F leaves
+        out); and the contact's penetration with its rate per unit innovation. The next
+        correction, when it is the common one, hands the law f(z⁻, u) + G ν
+        (:meth:`prepared_update`). Nothing is prepared (the exact carry) when an
+        innovation's σ exceeds :data:`CARRY_SPREAD` × the encoder's or a correction of one σ
+        would cross the contact's kink.
+        """
+        base = self.base
+        if base is not None and base.u.tobytes() == np.asarray(u_next, dtype=float).tobytes():
+            self.matched = u_next
+            return
+        self.base = None
+        scales = np.sqrt(np.diagonal(self.prior())[: self.n] + self.R_q)  # the innovations' σ
+        if not (scales <= self.carry_spread).all():
+            return  # a large correction may come: the exact carry
+        K = self.prepare_gain()
+        if K is None:
+            return
+        u = np.array(u_next, dtype=float)  # the filter's own copy, pending next
+        act = self.actuator
+        u_lim = saturate(u, act.limit)
+        tau0 = u_lim if act.fresh else act.tau
+        q, v, d = self.z_parts
+        step = self.dynamics.lookahead(q, v, d, u_lim, tau0, True)
+        G, depth, rate = self.dynamics.carry_gain(q, step.F, K, scales)
+        if not _one_side(depth, depth + rate * scales):
+            return  # a correction of one σ would cross the contact's kink: the exact carry
+        f = np.concatenate([step.q, step.v])
+        self.base = CarryBase(u, step, f, K, G, depth, rate)
+        self.matched = u_next
 
     # ---------------------------------------------------------------- machinery
     def carried(self) -> tuple[np.ndarray, np.ndarray]:
@@ -243,7 +369,7 @@ class ModelFilter(abc.ABC):
         The actuator ends as after ``hold(u)`` and ``advance(hold, T)``.
         """
         step = self.lookahead(u, defer_contact=False)
-        self.ahead = None
+        self.ahead = self.base = self.carry_out = None
         if self.linearise and step.F is None:  # kept without F (not the Euler integrator)
             step = self.lookahead(u, defer_contact=False)
             self.ahead = None
@@ -288,13 +414,16 @@ class ModelFilter(abc.ABC):
         from them instead of the joint being rejected again. A frozen reading (a stuck
         encoder) never counts towards it.
         """
-        self.ahead = None  # z changes
+        self.ahead = self.carry_out = None  # z changes
+        base, self.base = self.base, None
         index, y, r, dropped = self.rows(measurement)
         if index.size == 0:
             self.posterior(None, index, complete=False)
             return dropped
         n = self.n
         P = self.prior()  # (3n, 3n)
+        if index is self.joints and self.prepared_update(base, P, y, r):
+            return 0
         if index is self.joints and kernels.position_update(
             P, self.z, index, y, r, self.gate2, self.K, self.work_nn
         ):  # every position, nothing else, all within the gate: no bookkeeping
@@ -333,7 +462,40 @@ class ModelFilter(abc.ABC):
         self.posterior(K, index, complete=dropped + rejected == 0)
         return dropped + rejected
 
+    def prepared_update(self, base: CarryBase | None, P: np.ndarray, y, r) -> bool:
+        """The common correction with the gain of :meth:`prepare_carry`; whether it was made.
+
+        Every position, nothing else, all within the gate, on the prior ``base`` was
+        prepared at, with its command the one pending: z and P become exactly those of
+        :func:`estimators.kernels.position_update`'s path, and :attr:`carry_out` the
+        linearised carry (the estimate of this tick).
+        """
+        if base is None or len(self.pending) != 1 or self.pending[0] is not base.u:
+            return False
+        out = np.empty(2 * self.n)
+        done = kernels.prepared_position_update(
+            P, self.z, y, r, self.gate2, base.K, base.G, base.f, out, base.depth, base.rate,
+            CONTACT_MARGIN,
+        )  # fmt: skip
+        if not done:
+            return False
+        self.rejections[:] = 0
+        self.accepted_at[:] = self.corrected
+        self.last_reading[:] = y
+        self.posterior(base.K, self.joints, complete=True)
+        if done == 1:  # (2: across the contact's kink, the exact carry)
+            self.carry_out = (base.u, out)
+        return True
+
     # ------------------------------------------------------------------- hooks
+    def prepare_gain(self) -> np.ndarray | None:
+        """The gain (3n, n) of a correction of every position from the prior; None: none.
+
+        For :meth:`prepare_carry`; a filter that :attr:`carries_linearised` gives it (and
+        then takes the posterior for it in :meth:`posterior`).
+        """
+        return None
+
     def reset_gain(self) -> None:  # noqa: B027 (optional hook)
         """Forget any gain cache (called by :meth:`reset`)."""
 

@@ -263,3 +263,160 @@ def add_contact_stiffness_into(
             for k in range(n):
                 s += F[n + i, 2 * n + k] * col[k]
             F[n + i, c] += s
+
+
+@jit(numba.boolean(IN_MATRIX, IN_VECTOR, MATRIX, MATRIX))
+def position_gain(P: np.ndarray, r: np.ndarray, K: np.ndarray, work: np.ndarray) -> bool:
+    """The gain of :func:`position_update` from the prior alone, before the sample comes.
+
+    K = P Hᵀ S⁻¹ with H = [I 0 0] and S = P[:n, :n] + diag(r), solved exactly as
+    :func:`kalman_update` solves it (the same operations on the same operands: the same
+    numbers), so that :func:`prepared_position_update` then gives its state, bit for bit.
+
+    Args:
+        P: Prior covariance (3n, 3n) (read only).
+        r: The positions' variances (n,).
+        K: Output gain, (3n, n).
+        work: Scratch, (n, n).
+
+    Returns:
+        False (nothing written) when P[:n, :] is not finite (the general path decides).
+
+    Raises:
+        numpy.linalg.LinAlgError: S is singular.
+    """
+    n = r.shape[0]
+    m = P.shape[0]
+    rows = np.empty((n, m))
+    for a in range(n):
+        for j in range(m):
+            rows[a, j] = P[a, j]
+            if not np.isfinite(rows[a, j]):
+                return False
+    S = work[:n, :n]
+    for a in range(n):
+        for b in range(n):
+            S[a, b] = rows[a, b]
+        S[a, a] += r[a]
+    Kt = np.linalg.solve(S, rows)  # (n, 3n)
+    for i in range(m):
+        for a in range(n):
+            K[i, a] = Kt[a, i]
+    return True
+
+
+@jit(numba.void(MATRIX, IN_MATRIX, IN_MATRIX, IN_MATRIX, F8))
+def carry_gain_into(
+    G: np.ndarray, F: np.ndarray, K: np.ndarray, turn: np.ndarray, T: float
+) -> None:
+    """G = J K (2n, n): how one tick's Euler step moves with the correction K ν, per unit ν.
+
+    The semi-implicit Euler step v₁ = v + T q̈(z), q₁ = q + T v₁ has the Jacobian
+    J = [[I + T² A_q, T I + T² A_v, T² M⁻¹], [T A_q, I + T A_v, T M⁻¹]] (2n, 3n), with
+    [A_q, A_v, M⁻¹] = F[n:2n, :] the rows of ∂q̈/∂z of F = ∂ż/∂z; ``turn`` (n, n) adds to
+    ∂q̈/∂q · K[:n] what F leaves out, as generalized forces per unit ν (the contact
+    Jacobian's turn under the contact force, ∂Jᵀ/∂q · f; zero out of contact).
+
+    Args:
+        G: Output, (2n, n).
+        F: ∂ż/∂z (3n, 3n).
+        K: The correction's gain, (3n, n).
+        turn: The generalized force per unit ν F leaves out, (n, n).
+        T: Tick [s].
+    """
+    n = K.shape[1]
+    m = K.shape[0]
+    T2 = T * T
+    for i in range(n):
+        for a in range(n):
+            s = 0.0
+            for k in range(m):
+                s += F[n + i, k] * K[k, a]
+            for k in range(n):
+                s += F[n + i, 2 * n + k] * turn[k, a]
+            G[i, a] = K[i, a] + T * K[n + i, a] + T2 * s
+            G[n + i, a] = K[n + i, a] + T * s
+
+
+@jit(
+    numba.intp(
+        IN_MATRIX,
+        VECTOR,
+        IN_VECTOR,
+        IN_VECTOR,
+        F8,
+        IN_MATRIX,
+        IN_MATRIX,
+        IN_VECTOR,
+        VECTOR,
+        F8,
+        IN_VECTOR,
+        F8,
+    )
+)
+def prepared_position_update(
+    P: np.ndarray,
+    z: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    gate2: float,
+    K: np.ndarray,
+    G: np.ndarray,
+    base: np.ndarray,
+    out: np.ndarray,
+    depth: float,
+    rate: np.ndarray,
+    margin: float,
+) -> int:
+    """:func:`position_update` with the gain of :func:`position_gain`, and the carried state.
+
+    The same gate on the prior P and the same state update z ← z + K ν as
+    :func:`position_update` (bit for bit, K being the one it would solve); and the tick
+    after, linearised about the prior: ``out`` = base + G ν, with ``base`` the tick after the
+    prior (q₁, v₁) (2n,) and G how it moves per unit innovation
+    (:meth:`estimators.model.PredictionModel.carry_gain`) — unless the correction takes the
+    contact across its kink: the penetration depth + rate · ν (to first order) must stay on
+    the side of ``depth`` by more than ``margin``.
+
+    Args:
+        P: Prior covariance (3n, 3n) (read only; its diagonal gates).
+        z: State (3n,), updated.
+        y: Measured positions (n,).
+        r: Their variances (n,).
+        gate2: The gate in standard deviations, squared.
+        K: The gain (3n, n) of :func:`position_gain` at P.
+        G: The tick's end per unit innovation, (2n, n).
+        base: The tick after the prior, (q₁, v₁), (2n,).
+        out: Output, the tick after the posterior to first order, (2n,).
+        depth: The contact's penetration at the prior [m] (−inf without a contact).
+        rate: Its change per unit innovation, (n,).
+        margin: The distance from the kink the linearisation keeps [m].
+
+    Returns:
+        0: the sample is not accepted (nothing written); 1: accepted, ``out`` written;
+        2: accepted, the correction crosses the contact's kink (``out`` not written).
+    """
+    n = y.shape[0]
+    m = z.shape[0]
+    for j in range(n):
+        nu = y[j] - z[j]
+        if not nu * nu <= gate2 * (P[j, j] + r[j]):
+            return 0
+    nu = np.empty(n)
+    after = depth
+    for a in range(n):
+        nu[a] = y[a] - z[a]
+        after += rate[a] * nu[a]
+    for i in range(m):
+        s = 0.0
+        for a in range(n):
+            s += K[i, a] * nu[a]
+        z[i] += s
+    if not ((depth > margin and after > margin) or (depth < -margin and after < -margin)):
+        return 2
+    for i in range(2 * n):
+        s = 0.0
+        for a in range(n):
+            s += G[i, a] * nu[a]
+        out[i] = base[i] + s
+    return 1

@@ -265,15 +265,66 @@ class PredictionModel:
                 return Lookahead(q1, v1, end, *self.linearised_step(q, v, d, hold), None)
             return Lookahead(q1, v1, end, None, None, None, None)  # F left to the prediction
         tau = mean + d
-        ext, force = self.external(q)
         if not linearise:
-            v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, tau, ext)
-            return _new(Lookahead, (q + T * v1, v1, end, None, None, None, None))
+            return _new(Lookahead, (*self.euler_end(q, v, tau), end, None, None, None, None))
+        ext, force = self.external(q)
         J = self.contact_jacobian(q, force)
         F, ddq = self.transition(q, v, tau, ext, None if defer_contact else J)
         v1 = v + T * ddq  # the derivative call's q̈: the step's and F's
         q1 = q + T * v1
         return _new(Lookahead, (q1, v1, end, q1, v1, F, J if defer_contact else None))
+
+    def carry_gain(
+        self, q: np.ndarray, F: np.ndarray, K: np.ndarray, scales: np.ndarray
+    ) -> tuple[np.ndarray, float, np.ndarray]:
+        """How one tick's end moves with a correction z + K ν, per unit ν, and the contact.
+
+        G (2n, n) = J K with J the Euler step's Jacobian from F at the state
+        (:func:`estimators.kernels.carry_gain_into`), plus what F leaves out
+        (:meth:`linearised_step`): in contact the contact frame Jacobian's turn under the
+        force, ∂Jᵀ/∂q · f, by its secant along each column of K over ``scales`` s_a — it
+        moves the tick's end to first order in the correction
+        (``tests/estimators/test_linear_carry.py``). Euler integrator only.
+
+        Args:
+            q: The positions the tick starts from, (n,).
+            F: ∂ż/∂z there with the contact's stiffness, (3n, 3n) (:meth:`lookahead`'s).
+            K: The correction's gain, (3n, n).
+            scales: s_a, (n,), > 0 (the innovations' σ).
+
+        Returns:
+            G; the contact's penetration at q [m] (< 0: above it; −inf without a contact)
+            and its rate per unit ν, (n,): the penetration after the correction is
+            depth + rate · ν to first order.
+        """
+        n = self.n
+        G = np.empty((2 * n, n))
+        turn = np.zeros((n, n))
+        if self.contact is None:
+            kernels.carry_gain_into(G, F, K, turn, self.T)
+            return G, -np.inf, np.zeros(n)
+        force = self.contact.force(q)
+        J = self.frame_jacobian(q) if force.jacobian is None else force.jacobian
+        if force.normal > 0.0:
+            for a in range(n):
+                turned = self.frame_jacobian(q + scales[a] * K[:n, a])
+                turn[:, a] = (turned - J).T @ force.force_world / scales[a]
+        kernels.carry_gain_into(G, F, K, turn, self.T)
+        depth = self.contact.height - float(force.position[2])
+        return G, depth, -(J[2] @ K[:n])
+
+    def euler_end(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
+        """One semi-implicit Euler step from (q, v) under ``tau`` (actuators + d) held, (n,).
+
+        v₁ = v + T q̈(q, v, tau) with the contact at q, q₁ = q + T v₁: :meth:`lookahead`'s
+        step without F.
+
+        Returns:
+            (q₁, v₁), each (n,).
+        """
+        T = self.T
+        v1 = v + T * self.robot.forward_dynamics_unchecked(q, v, tau, self.external(q)[0])
+        return q + T * v1, v1
 
     def add_contact_stiffness(self, F: np.ndarray, J: np.ndarray) -> None:
         """Add the contact's M⁻¹ ∂(Jᵀf)/∂q = −k M⁻¹ Jᵀ e J_z to F in place.
