@@ -266,6 +266,10 @@ class Device:
                     f"{spike.joint} has no encoder resolution"
                 )
         self.actuator = model.actuator(robot)
+        self._noisy = bool(np.any(self.noise_q) or np.any(self.noise_v))
+        self._quantised = self.step > 0.0  # (n,): the joints with an encoder step
+        self._every_step = bool(self._quantised.all())
+        self._safe_step = np.where(self._quantised, self.step, 1.0)
         self.reset()
 
     def reset(self) -> None:
@@ -282,8 +286,12 @@ class Device:
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """Positions rounded to the encoder steps (unchanged where the step is 0), (n,)."""
-        step = self.step
-        return np.where(step > 0, np.round(q / np.where(step > 0, step, 1.0)) * step, q)
+        if self._every_step:  # (the same numbers as the general case, fewer operations)
+            rounded = q / self.step
+            np.round(rounded, out=rounded)
+            rounded *= self.step
+            return rounded
+        return np.where(self._quantised, np.round(q / self._safe_step) * self.step, q)
 
     def read_force(self, force: np.ndarray | None) -> np.ndarray | None:
         """The load cell's reading of the true force (3,) [N]: noise, then its resolution.
@@ -312,8 +320,11 @@ class Device:
                 None: no reading (``Measurement.force`` None).
         """
         n, model = self.n, self.model
-        q = x[:n] + self.noise_q * self.rng.standard_normal(n)
-        v = x[n:] + self.noise_v * self.rng.standard_normal(n)
+        if self._noisy:
+            q = x[:n] + self.noise_q * self.rng.standard_normal(n)
+            v = x[n:] + self.noise_v * self.rng.standard_normal(n)
+        else:  # without noise the draws change nothing: the generator only makes noise
+            q, v = x[:n], x[n:].copy()
         q = self.quantise(q)
         valid = np.ones(n, dtype=bool)
         for i, spike in enumerate(model.spikes):
@@ -334,7 +345,7 @@ class Device:
                 valid = ~drop
                 self.faults += int(drop.sum())
         self.held = q
-        reading = self.read_force(force)
+        reading = None if force is None else self.read_force(force)
         self.line.append(Measurement(t, q, v if model.velocity_sensor else None, valid, reading))
         return self.line[0]
 
@@ -358,6 +369,21 @@ class ActuatorHold:
         if self.omega is None or s == 0.0:
             return self.u if self.omega is None else self.tau0
         return lag_end(self.u, self.tau0, lag_decay(self.omega, s))
+
+    def profile(self, s: np.ndarray) -> np.ndarray:
+        """τ(t_k + s) at each of the times ``s`` (m,) [s], shape (m, n), in one evaluation.
+
+        Row i is :meth:`torque` (s_i), the same numbers: :func:`lag_end` of
+        :func:`lag_decay`, τ_k where s_i = 0, u for ideal actuators.
+        """
+        u = self.u
+        if self.omega is None:
+            rows = np.empty((s.shape[0], u.shape[0]))
+            rows[:] = u
+            return rows
+        rows = lag_end(u, self.tau0, lag_decay(self.omega, s[:, None]))
+        rows[s == 0.0] = self.tau0
+        return rows
 
     def mean(self, s: float) -> np.ndarray:
         """Average effort over [t_k, t_k + s], shape (n,) (exact integral of the lag)."""
@@ -453,9 +479,16 @@ class Actuator:
             self.tau = u.copy()
         return ActuatorHold(u, self.tau.copy(), self.omega)
 
-    def advance(self, hold: ActuatorHold, s: float) -> np.ndarray:
-        """End the interval after ``s`` seconds: the effort becomes τ(t_k + s); returns it."""
-        self.tau = hold.torque(s).copy()
+    def advance(self, hold: ActuatorHold, s: float, end: np.ndarray | None = None) -> np.ndarray:
+        """End the interval after ``s`` seconds: the effort becomes τ(t_k + s); returns it.
+
+        Args:
+            hold: The interval's effort profile.
+            s: Length of the interval [s].
+            end: ``hold.torque(s)`` when the caller has it already (e.g. a row of
+                :meth:`ActuatorHold.profile`), shape (n,); copied.
+        """
+        self.tau = (hold.torque(s) if end is None else end).copy()
         return self.tau
 
 

@@ -28,11 +28,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple, Protocol, runtime_checkable
 
+import numba
 import numpy as np
 from scipy.integrate import BDF, RK45, Radau, solve_ivp
 
 from rbc.device import Actuator, ActuatorHold
 from rbc.exceptions import ChoiceError, NonFiniteError
+from rbc.jit import F8, IN_VECTOR, VECTOR, jit
 from rbc.plant import Plant
 from rbc.tick import check_finite
 
@@ -240,8 +242,15 @@ class HoldIntegrator:
         self.disturbance = disturbance
         own = getattr(plant, "hold_interval", None)
         self.own = own if callable(own) else None
-        m = 2 * plant.n  # RK4's buffers: the state, four slopes and the stage's state
-        self.buffers = np.zeros((6, m)) if method == FIXED_STEP else None
+        m, n = 2 * plant.n, plant.n  # RK4's buffers: the state, three slopes, the stage
+        self.buffers = np.zeros((5, m)) if method == FIXED_STEP else None
+        if self.buffers is not None:
+            y, stage = self.buffers[0], self.buffers[4]
+            self._views = ((y[:n], y[n:]), (stage[:n], stage[n:]))
+            self._profile_times: dict[int, np.ndarray] = {}
+            self._acceleration = getattr(plant, "acceleration_unchecked", None) or (
+                lambda q, v, tau: np.asarray(plant.acceleration(q, v, tau), dtype=float)
+            )
 
     def advance(
         self,
@@ -250,6 +259,7 @@ class HoldIntegrator:
         x: np.ndarray,
         u: np.ndarray,
         actuator: Actuator | None = None,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
         """The state at ``t1`` from ``x`` at ``t0`` [s] under the command ``u`` (n,) held.
 
@@ -260,11 +270,18 @@ class HoldIntegrator:
             u: The held command [N or N m].
             actuator: The device's actuators (advanced to t1 here), or None: the plant
                 feels ``u`` as is.
+            out: Under RK4, an array of shape (2n,) the state at t1 is written to (it may
+                be ``x``) and returned; None: a new array.
 
         Raises:
             NonFiniteError: The state became NaN or Inf, or the integration failed.
         """
         hold = ActuatorHold(u, u) if actuator is None else actuator.hold(u)
+        if self.buffers is not None and self.own is None:
+            x1, end = self._rk4(t0, t1, x, hold, out)
+            if actuator is not None:
+                actuator.advance(hold, t1 - t0, end)
+            return x1
         effort = HeldEffort(hold, t0)
         if self.own is not None:
             disturbance = self.disturbance
@@ -274,10 +291,10 @@ class HoldIntegrator:
                 else lambda t, x: effort(t, x) + disturbance(t, x[: self.plant.n])
             )
             x1 = np.asarray(self.own(t0, t1, x, felt), dtype=float)
-        elif self.buffers is not None:
-            x1 = self._rk4(t0, t1, x, effort)
         else:
             x1 = self._solve(t0, t1, x, effort)
+        if not np.isfinite(x1).all():
+            raise NonFiniteError("state", f"t = {t1:.6f} s")
         if actuator is not None:
             actuator.advance(hold, t1 - t0)
         return x1
@@ -301,46 +318,112 @@ class HoldIntegrator:
             raise NonFiniteError("integration", f"t = {sol.t[-1]:.6f} s ({sol.message})")
         return sol.y[:, -1]
 
-    def _slope(self, t: float, y: np.ndarray, tau: np.ndarray, out: np.ndarray) -> None:
-        """ẋ(t, y) into ``out`` (2n,): (q̇, q̈) under the effort ``tau`` (+ the disturbance)."""
-        n = self.plant.n
-        if self.disturbance is not None:
-            tau = tau + self.disturbance(t, y[:n])
-        out[:n] = y[n:]
-        out[n:] = self.plant.acceleration(y[:n], y[n:], tau)
-
-    def _rk4(self, t0: float, t1: float, x: np.ndarray, effort: Effort) -> np.ndarray:
+    def _rk4(
+        self, t0: float, t1: float, x: np.ndarray, hold: ActuatorHold, out: np.ndarray | None
+    ) -> tuple[np.ndarray, float]:
         """Classical RK4 over [t0, t1] in ⌈(t1 − t0) / max_step⌉ equal steps, on the buffers.
 
-        The held effort depends on time only (:meth:`advance`), so it is evaluated once per
-        step's start, middle and end.
+        The held effort depends on time only, so it is evaluated once per step's start,
+        middle and end, all of them (and the interval's end, for the actuators) in one call
+        (:meth:`rbc.device.ActuatorHold.profile`). Each stage is one call of the plant's
+        acceleration between two compiled updates of the buffers (:func:`rk4_slope`,
+        :func:`rk4_finish`).
+
+        Returns:
+            The state at ``t1`` (in ``out`` when given, else a new array) and the effort's
+            row of the interval's end in the profile (for :meth:`Actuator.advance`).
         """
-        y, k1, k2, k3, k4, stage = self.buffers
+        y, k1, k2, k3, stage = self.buffers
+        (yq, yv), (sq, sv) = self._views
         steps = max(int(np.ceil((t1 - t0) / self.max_step - 1e-9)), 1)
         h = (t1 - t0) / steps
-        y[:] = x
-        slope = self._slope
-        tau = effort(t0, y)
-        for i in range(steps):
+        half, sixth = 0.5 * h, h / 6.0
+        times = self._times(steps)
+        for i in range(steps):  # the same float arithmetic as τ(t) at each stage's time
             t = t0 + i * h
-            tau_mid, tau_end = effort(t + 0.5 * h, y), effort(t + h, y)
-            slope(t, y, tau, k1)
-            np.multiply(k1, 0.5 * h, out=stage)
-            stage += y
-            slope(t + 0.5 * h, stage, tau_mid, k2)
-            np.multiply(k2, 0.5 * h, out=stage)
-            stage += y
-            slope(t + 0.5 * h, stage, tau_mid, k3)
-            np.multiply(k3, h, out=stage)
-            stage += y
-            slope(t + h, stage, tau_end, k4)
-            k2 += k3  # y += h/6 (k1 + 2 (k2 + k3) + k4)
-            k2 *= 2.0
-            k2 += k1
-            k2 += k4
-            k2 *= h / 6.0
-            y += k2
-            tau = tau_end
-            if not np.isfinite(y).all():
+            times[2 * i + 1] = t + half - t0
+            times[2 * i + 2] = t + h - t0
+        times[-1] = t1 - t0
+        efforts = hold.profile(times)
+        accel, disturbance = self._acceleration, self.disturbance
+        y[:] = x
+        for i in range(steps):
+            tau, tau_mid, tau_end = efforts[2 * i], efforts[2 * i + 1], efforts[2 * i + 2]
+            t = t0 + i * h
+            if disturbance is not None:
+                tau = tau + disturbance(t, yq)
+            rk4_slope(k1, y, accel(yq, yv, tau), y, half, stage)
+            if disturbance is not None:
+                tau_mid = efforts[2 * i + 1] + disturbance(t + half, sq)
+            rk4_slope(k2, stage, accel(sq, sv, tau_mid), y, half, stage)
+            if disturbance is not None:
+                tau_mid = efforts[2 * i + 1] + disturbance(t + half, sq)
+            rk4_slope(k3, stage, accel(sq, sv, tau_mid), y, h, stage)
+            if disturbance is not None:
+                tau_end = tau_end + disturbance(t + h, sq)
+            if not rk4_finish(y, k1, k2, k3, stage, accel(sq, sv, tau_end), sixth):
                 raise NonFiniteError("state", f"t = {t + h:.6f} s")
-        return y.copy()
+        if out is None:
+            return y.copy(), efforts[-1]
+        out[:] = y
+        return out, efforts[-1]
+
+    def _times(self, steps: int) -> np.ndarray:
+        """The profile's times buffer for ``steps`` steps (made once per step count)."""
+        times = self._profile_times.get(steps)
+        if times is None:
+            times = self._profile_times[steps] = np.zeros(2 * steps + 2)
+        return times
+
+
+@jit(numba.void(VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, F8, VECTOR))
+def rk4_slope(
+    k: np.ndarray, state: np.ndarray, a: np.ndarray, y: np.ndarray, c: float, out: np.ndarray
+) -> None:
+    """One RK4 slope and the next stage's state (compiled): k = (q̇, q̈), out = y + c k.
+
+    Args:
+        k: The slope, written: (``state``'s velocities, ``a``), shape (2n,).
+        state: The stage's state (q, q̇), shape (2n,) (may be ``out``: read first).
+        a: The stage's accelerations q̈, shape (n,).
+        y: The step's initial state, shape (2n,).
+        c: The next stage's fraction of the step [s] (h / 2 or h).
+        out: The next stage's state, written, shape (2n,): (k c) + y, as numpy rounds it.
+    """
+    n = a.shape[0]
+    for j in range(n):
+        k[j] = state[n + j]
+        k[n + j] = a[j]
+    for j in range(2 * n):
+        out[j] = k[j] * c + y[j]
+
+
+@jit(numba.boolean(VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, F8))
+def rk4_finish(
+    y: np.ndarray,
+    k1: np.ndarray,
+    k2: np.ndarray,
+    k3: np.ndarray,
+    state: np.ndarray,
+    a: np.ndarray,
+    sixth: float,
+) -> bool:
+    """The RK4 step's end (compiled): y += (((k₂ + k₃) · 2 + k₁) + k₄) · h/6; all finite?
+
+    Args:
+        y: The state, updated in place, shape (2n,).
+        k1, k2, k3: The first three slopes, shape (2n,).
+        state: The last stage's state (its velocities are k₄'s first half), shape (2n,).
+        a: The last stage's accelerations (k₄'s second half), shape (n,).
+        sixth: h / 6 [s].
+
+    Returns:
+        Whether every entry of the new state is finite.
+    """
+    n = a.shape[0]
+    finite = True
+    for j in range(2 * n):
+        k4 = state[j + n] if j < n else a[j - n]
+        y[j] += (((k2[j] + k3[j]) * 2.0 + k1[j]) + k4) * sixth
+        finite &= np.isfinite(y[j])
+    return finite

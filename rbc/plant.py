@@ -60,9 +60,13 @@ class RigidBodyPlant:
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹(τ + Jᵀf − C q̇ − G − R), shape (n,)."""
-        contact = self.contact_force(q)
-        ext = None if contact is None else contact.generalized
-        return self.robot.forward_dynamics(q, v, tau, ext)
+        return self.acceleration_unchecked(*self.robot.check_state(q, v, tau)[:3])
+
+    def acceleration_unchecked(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """:meth:`acceleration` of float arrays of shape (n,), not checked (per RK4 stage)."""
+        contact = self.contact
+        ext = None if contact is None else contact.force(q).generalized
+        return self.robot.forward_dynamics_unchecked(q, v, tau, ext)
 
     def damping_rate(self, q: np.ndarray, v: np.ndarray) -> float:
         """ρ = max |λ(M⁻¹ ∂R/∂q̇)|, the fastest velocity relaxation [1/s] (see the module)."""

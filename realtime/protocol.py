@@ -198,7 +198,7 @@ class Codec:
         ``stepped_ns``, ``sent_ns``: the device's time stamps [ns] (the module docstring).
         """
         bits = 0
-        for j, ok in enumerate(valid):
+        for j, ok in enumerate(np.asarray(valid).tolist()):  # (Python scalars: one call)
             if ok:
                 bits |= 1 << j
         return self._sample.pack(
@@ -207,9 +207,9 @@ class Codec:
             int(status),
             bits,
             int(command_seq),
-            *(int(c) for c in counts),
-            *map(float, tau),
-            *map(float, truth),
+            *np.asarray(counts).astype(np.int64, copy=False).tolist(),
+            *np.asarray(tau, dtype=float).tolist(),
+            *np.asarray(truth, dtype=float).tolist(),
             int(stepped_ns),
             int(sent_ns),
         )

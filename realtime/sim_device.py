@@ -169,6 +169,7 @@ class SimulatedBackend:
             rtol=spec.rtol,
             atol=spec.atol,
         )
+        self.zero = np.zeros(self.n)  # the command while disabled (never written)
         self.reset()
         for k in range(5):  # warm up the integrator's first calls on a copy of x₀
             self.actuate(k * 1e-3, (k + 1) * 1e-3, np.zeros(self.n), False)
@@ -192,22 +193,19 @@ class SimulatedBackend:
         else:
             m = self.device.sample(t, self.x)
             q, valid, stamp = m.q, m.valid, m.t
-        tau = self.actuator.tau if not self.actuator.fresh else np.zeros(n)
+        tau = self.actuator.tau if not self.actuator.fresh else self.zero
         return stamp, encode_counts(q, self.lsb), valid, tau, self.x.copy(), False
 
     def actuate(self, t0: float, t1: float, u: np.ndarray | None, frozen: bool) -> None:
         """Integrate the plant over [t0, t1] [s] under ``u`` (None: zero) through the lag."""
         if frozen or t1 <= t0:
             return
-        u = np.zeros(self.n) if u is None else u
-        try:
-            x = self.hold.advance(t0, t1, self.x, u, self.actuator)
+        u = self.zero if u is None else u
+        try:  # (under RK4 in place: the state is only written once the step succeeded)
+            self.x = self.hold.advance(t0, t1, self.x, u, self.actuator, out=self.x)
         except NonFiniteError as exc:
             detail = f"t = {t1:.6f} s ({exc.signal} at {exc.where})"
             raise NonFiniteError("simulated plant", detail) from None
-        if not np.all(np.isfinite(x)):
-            raise NonFiniteError("simulated plant", f"t = {t1:.6f} s")
-        self.x = x
 
     def close(self) -> None:
         """Nothing to release."""
