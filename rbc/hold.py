@@ -25,6 +25,7 @@ it the interval and the effort profile τ(t, x) instead of calling scipy.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -335,7 +336,7 @@ class HoldIntegrator:
         """
         y, k1, k2, k3, stage = self.buffers
         (yq, yv), (sq, sv) = self._views
-        steps = max(int(np.ceil((t1 - t0) / self.max_step - 1e-9)), 1)
+        steps = max(math.ceil((t1 - t0) / self.max_step - 1e-9), 1)
         h = (t1 - t0) / steps
         half, sixth = 0.5 * h, h / 6.0
         times = self._times(steps)
@@ -412,7 +413,9 @@ def rk4_finish(
 
     Args:
         y: The state, updated in place, shape (2n,).
-        k1, k2, k3: The first three slopes, shape (2n,).
+        k1: The first slope, shape (2n,).
+        k2: The second, shape (2n,).
+        k3: The third, shape (2n,).
         state: The last stage's state (its velocities are k₄'s first half), shape (2n,).
         a: The last stage's accelerations (k₄'s second half), shape (n,).
         sixth: h / 6 [s].

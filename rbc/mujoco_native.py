@@ -18,7 +18,7 @@ Its parameters live in one block per process (:class:`PassiveBlock`: pointers in
 stepping ``MjData`` and the coefficients), whose address is compiled into the callback; the
 plant that steps writes its own into it first (MuJoCo's callbacks are global: one plant
 steps at a time in a process). The callback is compiled once per process, at first use
-(about a second).
+(about a second). :class:`Stepping` installs the callbacks around a plant's steps.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-__all__ = ["SITE", "PassiveBlock", "passive_callback"]
+__all__ = ["SITE", "PassiveBlock", "Stepping", "passive_callback"]
 
 #: Slots of the integer block: nv, then pointers to qvel, qfrc_passive, the friction
 #: coefficients (nv,), site_xpos, the Jacobian buffer (3, nv); then the spring's site
@@ -82,10 +82,60 @@ class PassiveBlock:
             height, k, beta, direction = spring
             self.floats[:6] = [height, k, beta, *direction]
 
+    #: The block loaded last (its numbers are the callback's until another one loads).
+    loaded: PassiveBlock | None = None
+
     def load(self) -> None:
         """Make this block the one the callback reads."""
         PassiveBlock.CURRENT_INTS[:] = self.ints
         PassiveBlock.CURRENT_FLOATS[:] = self.floats
+        PassiveBlock.loaded = self
+
+
+class Stepping:
+    """MuJoCo's global callbacks around one plant's steps: a reusable context manager.
+
+    On entry the plant's :class:`PassiveBlock` is loaded (unless it is already) and the
+    compiled :func:`passive_callback` installed, the control callback given to
+    :meth:`__call__` (None: none) too, and MuJoCo's profiling timer ``mjcb_time`` is off:
+    the Python bindings point it at a clock, which MuJoCo reads about 30 times per RK4 step
+    (timers only, no number of the simulation depends on them; a fifth of a step of the
+    leg's MuJoCo plant). On exit the callbacks are cleared and the timer put back.
+
+    Args:
+        block: The plant's passive block, or None (no passive callback).
+    """
+
+    def __init__(self, block: PassiveBlock | None) -> None:
+        self.block = block
+        self.passive = passive_callback() if block is not None else None
+        self.control = None
+        self.timer = _timer()
+        self.saved = None
+
+    def __call__(self, control) -> Stepping:
+        """Itself, with ``control`` (a MuJoCo control callback or None) for the next entry."""
+        self.control = control
+        return self
+
+    def __enter__(self) -> Stepping:
+        if self.block is not None and PassiveBlock.loaded is not self.block:
+            self.block.load()
+        mujoco.set_mjcb_control(self.control)
+        mujoco.set_mjcb_passive(self.passive)
+        self.saved, self.timer.value = self.timer.value, None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        mujoco.set_mjcb_control(None)
+        mujoco.set_mjcb_passive(None)
+        self.timer.value, self.control = self.saved, None
+
+
+@functools.cache
+def _timer() -> ctypes.c_void_p:
+    """MuJoCo's global profiling-timer callback ``mjcb_time`` (a pointer, None: no timer)."""
+    return ctypes.c_void_p.in_dll(_library(), "mjcb_time")
 
 
 def _library() -> ctypes.CDLL:

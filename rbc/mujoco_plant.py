@@ -62,6 +62,7 @@ callback at each stage.
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -74,7 +75,7 @@ from rbc.device import ActuatorHold
 from rbc.exceptions import ChoiceError, JointNotFoundError, NonFiniteError, ParameterError
 from rbc.hold import HeldEffort
 from rbc.model import RobotModel
-from rbc.mujoco_native import SITE, PassiveBlock, passive_callback
+from rbc.mujoco_native import SITE, PassiveBlock, Stepping
 from rbc.tick import check_finite
 
 __all__ = [
@@ -451,6 +452,13 @@ class MujocoPlant:
         self._passive = None
         if spring is not None or self.friction.any():
             self._passive = PassiveBlock(self.data, self.friction, self._jacobian, spring)
+        self._stepping = Stepping(self._passive)
+        d, n = self.data, self.n  # views of MuJoCo's arrays, taken once (each access makes one)
+        self._qpos, self._qvel, self._act, self._ctrl = d.qpos, d.qvel, d.act, d.ctrl
+        self._opt, self._lag_omega = self.model.opt, None
+        m = self.map
+        self._identity = bool(np.array_equal(m.qpos, np.arange(n)) and not m.offset.any()
+            and np.array_equal(m.coupling, np.eye(self.model.nv, n)))  # fmt: skip
         self._belt = None
         self._site = self._foot_geom = self._belt_geom = -1
         self._ends: dict[bytes, tuple] = {}
@@ -478,16 +486,16 @@ class MujocoPlant:
     # ------------------------------------------------------------------ state
     def set_state(self, x: np.ndarray) -> None:
         """Put the framework's state x = (q, v), shape (2n,), into MuJoCo's data (τ = 0)."""
-        n, data = self.n, self.data
-        qpos, qvel = self.map.to_mujoco(x[:n], x[n:])
+        n = self.n
+        qpos, qvel = (x[:n], x[n:]) if self._identity else self.map.to_mujoco(x[:n], x[n:])
         rq, rv = self._robot_sizes()
-        data.qpos[:rq] = qpos[:rq]
-        data.qvel[:rv] = qvel[:rv]
-        data.act[:] = 0.0
-        data.ctrl[:] = 0.0
+        self._qpos[:rq] = qpos[:rq]
+        self._qvel[:rv] = qvel[:rv]
+        self._act[:] = 0.0
+        self._ctrl[:] = 0.0
         if self._belt is not None:
-            data.qpos[self._belt_qpos] = 0.0
-            data.qvel[self._belt] = self.belt_speed
+            self._qpos[self._belt_qpos] = 0.0
+            self._qvel[self._belt] = self.belt_speed
 
     def _robot_sizes(self) -> tuple[int, int]:
         """The qpos and qvel entries of the robot (the belt's joint comes after them)."""
@@ -497,7 +505,9 @@ class MujocoPlant:
 
     def state(self) -> np.ndarray:
         """The framework's state x = (q, v), shape (2n,), from MuJoCo's data."""
-        return self.map.from_mujoco(self.data.qpos, self.data.qvel)
+        if self._identity:
+            return np.concatenate((self._qpos[: self.n], self._qvel[: self.n]))
+        return self.map.from_mujoco(self._qpos, self._qvel)
 
     # ------------------------------------------------------------- the plant
     @contextlib.contextmanager
@@ -509,12 +519,10 @@ class MujocoPlant:
         (:func:`rbc.mujoco_native.passive_callback`). τ(t, x) goes into the direct motors'
         ``ctrl`` by a Python control callback; ``effort=None``: no control callback, the
         caller has set the lag motors' ``ctrl`` and ``act`` (:meth:`_hold_natively`).
-        MuJoCo calls both at every evaluation of the dynamics (each RK4 stage) with the
-        stage's time and state, so these forces are integrated at the integrator's order.
-        The callbacks are MuJoCo's global ones: one plant steps at a time in a process.
-        MuJoCo drops a callback's exception, so it is kept and raised when the block ends
-        (:meth:`_check`); so is a non-finite τ, which MuJoCo would answer by resetting its
-        state.
+        MuJoCo calls both at every evaluation of the dynamics (each RK4 stage), so these
+        forces are integrated at the integrator's order (global callbacks:
+        :class:`rbc.mujoco_native.Stepping`). MuJoCo drops a callback's exception, so it is
+        kept and raised when the block ends (:meth:`_check`); so is a non-finite τ.
         """
         n, state = self.n, self.map.from_mujoco
         self._failure = None
@@ -529,16 +537,9 @@ class MujocoPlant:
                 self._failure = self._failure or exc
                 d.ctrl[:n] = 0.0
 
-        if self._passive is not None:
-            self._passive.load()
         warnings = self._warnings()
-        mujoco.set_mjcb_control(control if effort is not None else None)
-        mujoco.set_mjcb_passive(passive_callback() if self._passive is not None else None)
-        try:
+        with self._stepping(control if effort is not None else None):
             yield
-        finally:
-            mujoco.set_mjcb_control(None)
-            mujoco.set_mjcb_passive(None)
         self._check(warnings)
 
     def _warnings(self) -> np.ndarray:
@@ -570,16 +571,18 @@ class MujocoPlant:
         (:meth:`rbc.device.ActuatorHold.torque`), integrated by MuJoCo's integrator with the
         state; without a lag τ₀ = u and τ stays u.
         """
-        n, data = self.n, self.data
-        data.ctrl[:n] = 0.0
-        data.ctrl[n:] = hold.u
+        n, ctrl, act = self.n, self._ctrl, self._act
+        ctrl[:n] = 0.0
+        ctrl[n:] = hold.u
         if hold.omega is None:
-            data.act[:] = hold.u
+            act[:] = hold.u
         else:
-            data.act[:] = hold.tau0
-            self.model.actuator_dynprm[n:, 0] = 1.0 / np.asarray(hold.omega, dtype=float)
-        if not np.isfinite(data.ctrl).all():
-            check_finite("command", data.time, np.asarray(hold.u, dtype=float))
+            act[:] = hold.tau0
+            if hold.omega is not self._lag_omega:  # (the same bandwidths tick after tick)
+                self.model.actuator_dynprm[n:, 0] = 1.0 / np.asarray(hold.omega, dtype=float)
+                self._lag_omega = hold.omega
+        if not np.isfinite(ctrl).all():
+            check_finite("command", self.data.time, np.asarray(hold.u, dtype=float))
 
     def hold_interval(self, t0: float, t1: float, x: np.ndarray, effort: Effort) -> np.ndarray:
         """The state at ``t1`` from ``x`` at ``t0`` [s]: MuJoCo steps under τ(t, x).
@@ -601,14 +604,18 @@ class MujocoPlant:
             self._set_belt_solref()
         if native:
             self._hold_natively(effort.hold)
-        h = self.options.timestep
-        steps = max(int(np.ceil((t1 - t0) / h - 1e-9)), 1)
-        with self._forces(None if native else effort):
+        h, opt = self.options.timestep, self._opt
+        steps = max(math.ceil((t1 - t0) / h - 1e-9), 1)
+        warnings, self._failure = self._warnings(), None
+        with self._stepping(None) if native else self._forces(effort):
             if steps > 1:
                 mujoco.mj_step(model, data, nstep=steps - 1)
-            model.opt.timestep = t1 - (t0 + (steps - 1) * h)
-            mujoco.mj_step(model, data)
-        model.opt.timestep = h
+            opt.timestep = t1 - (t0 + (steps - 1) * h)
+            try:
+                mujoco.mj_step(model, data)
+            finally:
+                opt.timestep = h
+        self._check(warnings)
         x1 = self.state()
         check_finite("state", t1, x1)
         if self._belt is not None:
