@@ -136,3 +136,77 @@ def test_the_simulated_device_steps_by_rk4_unless_asked(leg):
     assert spec.method == "fixed" and SimulatedBackend(spec).hold.method == FIXED_STEP
     with pytest.raises(ChoiceError, match="fixed"):
         SimulatedDeviceSpec(plant, robot, OSL, X_INITIAL, method="Euler")
+
+
+def _plain_rk4(plant, hold, t0, t1, x):
+    """Classical RK4 in one step, written plainly: ẋ = (q̇, plant.acceleration), τ = hold.torque."""
+    n, h = plant.n, t1 - t0
+
+    def f(t, y):
+        return np.concatenate([y[n:], plant.acceleration(y[:n], y[n:], hold.torque(t - t0))])
+
+    k1 = f(t0, x)
+    k2 = f(t0 + 0.5 * h, x + k1 * (0.5 * h))
+    k3 = f(t0 + 0.5 * h, x + k2 * (0.5 * h))
+    k4 = f(t0 + h, x + k3 * h)
+    return x + ((((k2 + k3) * 2.0 + k1) + k4) * (h / 6.0))
+
+
+def test_the_device_step_is_plain_rk4_bit_for_bit(leg):
+    """300 ticks walking into the belt: the compiled stages give the textbook RK4's numbers."""
+    robot, plant = leg
+    n = plant.n
+    integrator = HoldIntegrator(plant, FIXED_STEP, max_step=T, rtol=0, atol=0)
+    actuator, mirror = OSL.device(robot).actuator, OSL.device(robot).actuator
+    reference = blended_reference(strides=1)
+    x = np.array(X_INITIAL, dtype=float)
+    contact = 0
+    for k in range(300):
+        t0 = k * T
+        r, rd, _ = (a[0] for a in reference.evaluate(np.array([t0])))
+        u = 200.0 * (r - x[:n]) + 10.0 * (rd - x[n:])
+        hold = mirror.hold(u)
+        want = _plain_rk4(plant, hold, t0, t0 + T, x)
+        mirror.advance(hold, (t0 + T) - t0)
+        x = integrator.advance(t0, t0 + T, x, u, actuator)
+        np.testing.assert_array_equal(x, want)
+        np.testing.assert_array_equal(actuator.tau, mirror.tau)
+        contact += plant.contact_force(x[:n]).normal > 0.0
+    assert contact > 100  # the stance, where the belt's Jacobian enters every stage
+
+
+def test_the_held_effort_profile_is_torque_row_by_row(leg):
+    robot, _ = leg
+    actuator = OSL.device(robot).actuator
+    actuator.hold(np.array([10.0, -3.0, 2.0]))
+    actuator.advance(actuator.hold(np.array([10.0, -3.0, 2.0])), T)
+    hold = actuator.hold(np.array([5000.0, -50.0, 20.0]))
+    s = np.array([0.0, 0.5 * T, T, 3e-4])
+    rows = hold.profile(s)
+    for row, si in zip(rows, s, strict=True):
+        np.testing.assert_array_equal(row, hold.torque(si))
+    ideal = OSL.with_(actuator_bandwidth=None).device(robot).actuator.hold(np.ones(3))
+    np.testing.assert_array_equal(ideal.profile(s), np.ones((4, 3)))
+
+
+def test_the_simulated_device_allocates_nothing_per_tick(leg):
+    """SimulatedBackend.sample + actuate over 300 ticks (the belt, the lag): no memory grows."""
+    robot, plant = leg
+    backend = SimulatedBackend(SimulatedDeviceSpec(plant, robot, OSL, X_INITIAL))
+    n = plant.n
+
+    def ticks(first: int, count: int) -> None:
+        for k in range(first, first + count):
+            backend.sample(k, k * T, False)
+            x = backend.x
+            backend.actuate(k * T, (k + 1) * T, 50.0 * (0.2 - x[:n]) - 5.0 * x[n:], False)
+
+    ticks(0, 50)  # warm: caches of numpy, Pinocchio and the delay line
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    ticks(50, 300)
+    after = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    grown = sum(s.size_diff for s in after.compare_to(before, "filename") if s.size_diff > 0)
+    assert np.all(np.isfinite(backend.x))
+    assert grown < 4096  # tracemalloc's own bookkeeping; a per-tick leak would be ≥ 300 rows
