@@ -91,7 +91,7 @@ class DeviceRun:
             u = kp * (self.r[k] - x[:n]) + kd * (self.rd[k] - x[n:])
             t = k * T
             start = clock()
-            stamp, counts, valid, tau, truth, fault = b.sample(k, t, False)
+            stamp, counts, valid, tau, truth, _ = b.sample(k, t, False)
             message = codec.sample(k, round(stamp * 1e9), 1, valid, k, counts, tau, truth)
             sampled = clock()
             b.actuate(t, t + T, u, False)

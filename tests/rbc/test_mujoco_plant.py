@@ -20,6 +20,7 @@ from rbc.device import OSL, ActuatorHold
 from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
 from rbc.hold import HeldEffort, HoldIntegrator, choose_integrator
 from rbc.model import RobotModel
+from rbc.mujoco_native import Stepping
 from rbc.mujoco_plant import (
     CONTACT_MODES,
     FOOT_RADIUS,
@@ -429,3 +430,19 @@ def test_inertias_mujoco_refuses_are_one_line_errors_or_repaired(name):
     assert plant.map.names == tuple(robot.joint_names)
     x = plant.hold_interval(0.0, 1e-3, np.zeros(2 * robot.n), lambda t, x: np.zeros(robot.n))
     assert np.all(np.isfinite(x))
+
+
+def test_stepping_leaves_mujocos_callbacks_and_timer_as_they_were():
+    """The steps run with MuJoCo's profiling timer off; after them nothing is left changed."""
+    robot = leg()
+    plant = MujocoPlant(robot, belt(robot))
+    timer = Stepping(None).timer
+    before = timer.value
+    effort = HeldEffort(ActuatorHold(np.ones(3), np.ones(3)), 0.0)
+    x1 = plant.hold_interval(0.0, 1e-3, np.array(X_INITIAL, dtype=float), effort)
+    assert np.all(np.isfinite(x1))
+    assert timer.value == before
+    assert mujoco.get_mjcb_passive() is None and mujoco.get_mjcb_control() is None
+    with Stepping(None):
+        assert timer.value is None
+    assert timer.value == before
