@@ -382,7 +382,9 @@ class ActuatorHold:
             rows[:] = u
             return rows
         rows = lag_end(u, self.tau0, lag_decay(self.omega, s[:, None]))
-        rows[s == 0.0] = self.tau0
+        for i, si in enumerate(s.tolist()):  # (Python floats: cheaper than a mask for a few)
+            if si == 0.0:
+                rows[i] = self.tau0
         return rows
 
     def mean(self, s: float) -> np.ndarray:
