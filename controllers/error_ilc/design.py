@@ -165,8 +165,24 @@ def linearise_loop(
 
 
 def loop_gain(loop: SampledLoop, operator: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """L G(e^{jωΔ}) at ``omega`` [rad/s], shape (F, n, n): the loop seen by the learning."""
-    return np.einsum("ij,fjk->fik", operator, loop.response(omega))
+    """L G(e^{jωΔ}) at ``omega`` [rad/s], shape (F, n, n): the loop seen by the learning.
+
+    Args:
+        loop: The sampled closed loop.
+        operator: L, shape (n, 2n), or its response per frequency, shape (F, n, 2n)
+            (:meth:`~controllers.error_ilc.rules.ErrorRule.response`).
+        omega: Frequencies [rad/s], shape (F,).
+    """
+    operator = np.asarray(operator)
+    if operator.ndim == 2:
+        return np.einsum("ij,fjk->fik", operator, loop.response(omega))
+    return np.einsum("fij,fjk->fik", operator, loop.response(omega))
+
+
+def rule_operator(rule, omega: np.ndarray) -> np.ndarray:
+    """What the rule's operator does to the loop's stored (e, ė): (F, n, 2n) or (n, 2n)."""
+    response = getattr(rule, "response", None)
+    return rule.operator if response is None else response(omega)
 
 
 def linearise_law(plant, law, reference, t: float, dt: float, **options) -> SampledLoop:
@@ -212,7 +228,7 @@ def contraction(
     """
     omega = np.asarray(omega, dtype=float)
     if LG is None:
-        LG = loop_gain(loop, rule.operator, omega)
+        LG = loop_gain(loop, rule_operator(rule, omega), omega)
     lead = np.exp(1j * omega * rule.lead * rule.sample_period)  # z^δ
     weight = rule.gain * lead * rule.error_filter.gain(omega)  # (F,)
     E = rule.forgetting * np.eye(rule.n) - weight[:, None, None] * LG
@@ -261,7 +277,7 @@ def convergence_factor(
         omega = frequencies(loop.dt, points)
         LG = None if cache is None else cache.get(k)
         if LG is None:
-            LG = loop_gain(loop, rule.operator, omega)
+            LG = loop_gain(loop, rule_operator(rule, omega), omega)
             if cache is not None:
                 cache[k] = LG
         sigma = contraction(loop, rule, omega, LG)

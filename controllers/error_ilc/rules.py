@@ -8,10 +8,12 @@ into the feedforward of the next stride.
 
       H_{k+1}(φ_i) = Q[ λ H_k(φ_i) − γ L (F ε_k)(φ_{i+δ}) ],
 
-  ε_k = (e, ė) the stored tracking errors of stride k (e = q − r), F a zero-phase
-  low-pass on them, L = [K_p K_d] (n × 2n) the learning operator, γ the learning gain,
-  δ a phase lead in grid bins, λ ∈ (0, 1] a forgetting factor and Q the zero-phase
-  robustness filter. Its convergence condition is in :mod:`controllers.error_ilc.design`.
+  ε_k = (e, ė) the stored tracking errors of stride k (e = q − r; by default ė is the
+  derivative of the stored e over the stride, not the measured velocity's error: see
+  :data:`VELOCITY_SOURCES`), F a zero-phase low-pass on them, L = [K_p K_d] (n × 2n) the
+  learning operator, γ the learning gain, δ a phase lead in grid bins, λ ∈ (0, 1] a
+  forgetting factor and Q the zero-phase robustness filter. Its convergence condition is
+  in :mod:`controllers.error_ilc.design`.
 * :class:`PaperRule` — the paper's rule (27) applied per stride, H ← H − α (H − D_d),
   with D_d = M(r) r̈ + C(r, ṙ) ṙ of the stride's reference, by phase. It ignores the
   errors, as printed; :class:`controllers.ilc.IterativeLearning` is the trial-wise original.
@@ -25,9 +27,19 @@ from typing import NamedTuple
 import numpy as np
 
 from controllers.error_ilc.memory import ZeroPhaseFilter
-from rbc.exceptions import ParameterError, StateShapeError
+from rbc.exceptions import ChoiceError, ParameterError, StateShapeError
 from rbc.model import RobotModel
 from rbc.trajectory import ReferenceSample
+
+#: Where :class:`ErrorRule` takes the error's rate ė from. ``"positions"`` (the default):
+#: the derivative of the stored position error over the stride (second-order differences
+#: on the phase grid at the stride's own spacing T_k / N: zero-phase, no lag), so the
+#: learning acts on what the sensors measure; ``"measured"``: the stored velocity error
+#: q̇ − ṙ as the law saw it. An estimated velocity can carry a lag that repeats every stride
+#: (on the OSL-class device the EKF's is ≈ half a tick, q̇̂ ≈ q̇ − (Δ/2) r̈); the memory
+#: cannot tell it from error, and its fixed point K_p e + K_d ė = 0 then holds a real
+#: position error e = −(K_p + jωK_d)⁻¹ K_d b for that velocity bias b.
+VELOCITY_SOURCES = ("positions", "measured")
 
 
 class StrideSignals(NamedTuple):
@@ -62,6 +74,7 @@ class ErrorRule:
         weights: Norm weights w, shape (n,), > 0: the learning signal's norm is
             ‖diag(w) s‖ (joints in N and N m made commensurable); None: all 1. They change
             no update, only the norm the convergence condition and the monitor measure.
+        velocity: Where ė comes from, one of :data:`VELOCITY_SOURCES`.
     """
 
     name = "error"
@@ -78,7 +91,10 @@ class ErrorRule:
         order: int = 4,
         forgetting: float = 1.0,
         weights: np.ndarray | None = None,
+        velocity: str = "positions",
     ) -> None:
+        if velocity not in VELOCITY_SOURCES:
+            raise ChoiceError("ILC velocity source", velocity, VELOCITY_SOURCES)
         operator = np.asarray(operator, dtype=float)
         if operator.ndim != 2 or operator.shape[1] != 2 * operator.shape[0]:
             raise StateShapeError("ILC learning operator L", (-1, -1), operator.shape)
@@ -102,23 +118,61 @@ class ErrorRule:
         if w.shape != (self.n,) or not np.all(np.isfinite(w) & (w > 0.0)):
             raise ParameterError(f"ILC norm weights must be {self.n} finite numbers > 0, got {w}")
         self.weights = w
+        self.velocity = velocity
 
     def extra(self, t: float, q: np.ndarray, v: np.ndarray, ref: ReferenceSample) -> None:
         """No signal beyond the errors."""
         del t, q, v, ref
 
-    def learning_signal(self, errors: np.ndarray) -> np.ndarray:
-        """The learning signal s = L F ε (the error as a force), shape (N, n) [N or N m]."""
-        return self.error_filter.apply(errors) @ self.operator.T
+    def stored_error(self, errors: np.ndarray, duration: float | None = None) -> np.ndarray:
+        """ε = (e, ė) the rule learns from, shape (N, 2n) [m or rad, m/s or rad/s].
+
+        Args:
+            errors: The stored (e, ė) on the phase grid, shape (N, 2n).
+            duration: The stride's length [s] (the grid's spacing is duration / N);
+                None: the nominal N Δ.
+        """
+        errors = np.asarray(errors, dtype=float)
+        if self.velocity == "measured":
+            return errors
+        N = errors.shape[0]
+        spacing = self.sample_period if duration is None else float(duration) / N
+        rate = np.gradient(errors[:, : self.n], spacing, axis=0, edge_order=2)
+        return np.hstack([errors[:, : self.n], rate])
+
+    def response(self, omega: np.ndarray) -> np.ndarray:
+        """The learning operator on the loop's stored (e, ė) at ``omega`` [rad/s], (F, n, 2n).
+
+        L itself for measured velocities; for ``"positions"`` the central difference's
+        j sin(ωΔ)/Δ on e in place of ė: [K_p + j sin(ωΔ)/Δ K_d, 0].
+        """
+        omega = np.asarray(omega, dtype=float)
+        L = np.broadcast_to(self.operator, (omega.size, *self.operator.shape)).astype(complex)
+        if self.velocity == "measured":
+            return L
+        n, dt = self.n, self.sample_period
+        rate = 1j * np.sin(omega * dt) / dt  # (F,)
+        out = np.zeros_like(L)
+        out[:, :, :n] = L[:, :, :n] + rate[:, None, None] * L[:, :, n:]
+        return out
+
+    def learning_signal(self, errors: np.ndarray, duration: float | None = None) -> np.ndarray:
+        """The learning signal s = L F ε (the error as a force), shape (N, n) [N or N m].
+
+        Args:
+            errors: The stored (e, ė) on the phase grid, shape (N, 2n).
+            duration: The stride's length [s] (:meth:`stored_error`).
+        """
+        return self.error_filter.apply(self.stored_error(errors, duration)) @ self.operator.T
 
     def error_norm(self, stride: StrideSignals) -> float:
         """‖s‖ = sqrt(mean_i |diag(w) s_i|²) [N or N m]: the convergence condition's norm."""
-        s = self.learning_signal(stride.errors) * self.weights
+        s = self.learning_signal(stride.errors, stride.duration) * self.weights
         return float(np.sqrt(np.mean(np.sum(s**2, axis=1))))
 
     def update(self, H: np.ndarray, stride: StrideSignals) -> np.ndarray:
         """H_{k+1} = Q[λ H_k − γ s(φ + δ)], shape (N, n)."""
-        s = self.learning_signal(stride.errors)
+        s = self.learning_signal(stride.errors, stride.duration)
         if self.lead:
             s = np.roll(s, -self.lead, axis=0)  # s(φ_{i+δ}), periodic
         return self.q_filter.apply(self.forgetting * H - self.gain * s)
