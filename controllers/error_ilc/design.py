@@ -10,7 +10,10 @@ state of walking, at every harmonic ω of the stride,
 
     s_{k+1} − s* = E(ω) (s_k − s*),   E(ω) = Q(ω) [λ I − γ e^{jωδΔ} F(ω) L G(e^{jωΔ})],
 
-(Q, F are zero-phase, so real scalars; they commute with everything). Hence the
+(Q, F are zero-phase, so real scalars; they commute with everything; L is the operator
+as it acts on the loop's (e, ė): with the rate taken from the stored positions, the rule's
+default, [K_p + j sin(ωΔ)/Δ K_d, 0], :meth:`~controllers.error_ilc.rules.ErrorRule.response`).
+Hence the
 **convergence condition**
 
     ρ = max over the linearisations and 0 < ω ≤ π/Δ of σ̄(E(ω)) < 1

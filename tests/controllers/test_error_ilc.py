@@ -22,7 +22,7 @@ from controllers.error_ilc import (
     stride_events,
     to_phase_grid,
 )
-from rbc.exceptions import ParameterError
+from rbc.exceptions import ChoiceError, ParameterError
 from rbc.simulation import RigidBodyPlant
 from rbc.trajectory import ReferenceSample, StrideTimedTrajectory
 from robots.prosthesis.experiment import leg_controller
@@ -65,16 +65,21 @@ def gait_disturbance(seed: int = 0) -> np.ndarray:
     return d
 
 
-def walk_linear(loop, law, strides: int, disturbance: np.ndarray, noise=None) -> np.ndarray:
+def walk_linear(
+    loop, law, strides: int, disturbance: np.ndarray, noise=None, bias=None
+) -> np.ndarray:
     """Walk the linearised loop with ``law`` in it; the errors (e, ė) per tick (K, 6).
 
-    ``noise(6) -> (6,)`` is added to what the controller and the learning measure.
+    ``noise(6) -> (6,)`` is added to what the controller and the learning measure, and
+    ``bias`` (BINS, 6), the same at every stride, too.
     """
     x = np.zeros(2 * N)
     states = []
     for k in range(strides * BINS):
         t = k * DT
         y = x if noise is None else x + noise(2 * N)
+        if bias is not None:
+            y = y + bias[k % BINS]
         u = law.feedforward(t, y[:N], y[N:], ZERO)
         law.observe(t, y[:N], y[N:], ZERO, None)
         states.append(x)
@@ -227,6 +232,56 @@ def test_stored_error_norm_falls_monotonically_on_the_linearised_leg(leg_design)
     assert np.all(ratios <= rho), (ratios, rho)
 
 
+def test_a_repeating_velocity_error_is_not_learned_as_tracking_error(leg_design):
+    """A velocity off by the same b every stride (an estimator's lag) is not learned.
+
+    Learning from the measured ė holds e = −(K_p + jωK_d)⁻¹ K_d b of real error at the
+    fixed point; learning ė from the stored positions holds none.
+    """
+    loops, operator = leg_design
+    phase = np.arange(BINS) / BINS
+    amplitude = np.array([1e-3, 1e-2, 2e-2])  # [m/s, rad/s, rad/s]
+    bias = np.zeros((BINS, 2 * N))
+    bias[:, N:] = amplitude * np.cos(4 * np.pi * phase)[:, None]  # the second harmonic
+
+    def last_stride(velocity, with_bias):
+        rule = error_rule(operator, 0.6, velocity=velocity)
+        law = StrideLearning(N, rule, period=STRIDE_PERIOD, bins=BINS)
+        states = walk_linear(
+            loops[0], law, 25, gait_disturbance(), bias=bias if with_bias else None
+        )
+        return states[-BINS:, :N]
+
+    omega = 2.0 * 2 * np.pi / STRIDE_PERIOD
+    Kp, Kd = operator[:, :N], operator[:, N:]
+    held = -np.linalg.solve(Kp + 1j * omega * Kd, Kd @ amplitude)  # phasor of e at 2 f
+    predicted = np.real(held[None, :] * np.exp(1j * 4 * np.pi * phase)[:, None])
+    moved = last_stride("measured", True) - last_stride("measured", False)
+    np.testing.assert_allclose(moved, predicted, atol=0.05 * np.abs(predicted).max())
+    moved = last_stride("positions", True) - last_stride("positions", False)
+    assert np.abs(moved).max() < 1e-3 * np.abs(predicted).max()
+
+
+def test_the_rate_from_the_positions_is_over_the_stride_s_own_length():
+    """ė of ``"positions"``: d e / dt at the stride's duration, second order, zero phase."""
+    rule = error_rule(np.hstack([np.eye(N), np.eye(N)]), 0.5)
+    phase = np.arange(BINS) / BINS
+    e = np.sin(2 * np.pi * phase)[:, None] * np.ones(N)
+    errors = np.hstack([e, np.full((BINS, N), 7.0)])  # the stored ė is ignored
+    for duration in (STRIDE_PERIOD, 1.03 * STRIDE_PERIOD):
+        rate = rule.stored_error(errors, duration)[:, N:]
+        exact = 2 * np.pi / duration * np.cos(2 * np.pi * phase)
+        np.testing.assert_allclose(rate[:, 0], exact, atol=1e-4 * np.abs(exact).max())
+    measured = error_rule(np.hstack([np.eye(N), np.eye(N)]), 0.5, velocity="measured")
+    np.testing.assert_array_equal(measured.stored_error(errors, STRIDE_PERIOD), errors)
+    # the design sees the central difference's j sin(ωΔ)/Δ on e and nothing on ė
+    omega = np.array([1.0, 100.0])
+    response = rule.response(omega)
+    dt = STRIDE_PERIOD / BINS
+    np.testing.assert_allclose(response[:, 0, 0], 1 + 1j * np.sin(omega * dt) / dt)
+    assert np.all(response[:, :, N:] == 0)
+
+
 def test_measurement_noise_is_not_accumulated(leg_design):
     """With sensor noise the memory's drift stays at one stride's step, not √k steps."""
     loops, operator = leg_design
@@ -349,6 +404,8 @@ def test_bad_settings_are_refused():
         error_rule(operator, 0.5, forgetting=1.5)
     with pytest.raises(ParameterError, match="Nyquist"):
         error_rule(operator, 0.5, q_cutoff=600.0)
+    with pytest.raises(ChoiceError, match="velocity source 'estimated'"):
+        error_rule(operator, 0.5, velocity="estimated")
     with pytest.raises(ParameterError, match="growth"):
         ConvergenceMonitor(growth=1.0)
     with pytest.raises(ParameterError, match="grid"):
