@@ -270,9 +270,29 @@ def build_learning(
             robot, reference, contact if by_contact else None, period, bins, dt
         )
     law = error_ilc.StrideLearning(
-        robot.n, rule, monitor=error_ilc.ConvergenceMonitor(), prior=prior, **common
-    )
+        robot.n, rule, monitor=error_ilc.ConvergenceMonitor(), prior=prior,
+        prior_model=None if prior is None or pace is None else ReferencePrior(robot), **common,
+    )  # fmt: skip
     return law, result
+
+
+class ReferencePrior:
+    """The model's D_d = M(r) r̈ + C(r, ṙ) ṙ at the reference sample itself (RNEA, no gravity).
+
+    The prior of ``--ilc-start model`` on a reference whose strides differ: the stride's
+    own pace and the blends between strides included, where the phase table of
+    :func:`model_feedforward` holds the base cycle only.
+
+    Args:
+        robot: The controller's model.
+    """
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+
+    def __call__(self, ref) -> np.ndarray:
+        """D_d at ``ref`` (a :class:`rbc.trajectory.ReferenceSample`), shape (n,)."""
+        return self.robot.rnea(ref.r, ref.rd, ref.rdd, gravity=False)
 
 
 def reference_pace_scale(reference, period: float) -> float | None:

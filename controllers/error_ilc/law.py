@@ -35,7 +35,10 @@ Strides of different pace (``pace_scale``): the memory is
 phase bin; a stride of expected length T̂ plays A + d B + (1 + d) × prior with
 d = (T / T̂)² − 1, and the rule's update of that played feedforward is shared between A
 and B by the projected step of :mod:`controllers.error_ilc.pace` (the played stride sees
-the rule itself; ρ is the rule's). Without it d = 0 at every stride.
+the rule itself; ρ is the rule's). Without it d = 0 at every stride. A prior given as a
+function of the reference sample (``prior_model``, e.g. the model's D_d(r, ṙ, r̈)) is
+played as that function at every tick instead of (1 + d) × prior: exact at any pace and
+through the blends between strides, which (1 + d) × D_d(φ) of the base cycle is not.
 """
 
 from __future__ import annotations
@@ -119,6 +122,9 @@ class StrideLearning:
             length T̂ is played as A + d B with d = (T / T̂)² − 1, and the prior as
             (1 + d) × prior, the model's D_d scaling with the pace squared); None: the
             memory is indexed by phase alone (d = 0 for every stride).
+        prior_model: ``ReferenceSample -> (n,)``, the prior at the reference sample
+            itself [N or N m], played instead of ``prior`` (which then only bounds the
+            memory); None: ``prior`` by phase.
 
     Attributes:
         memory: The learned feedforward on the phase grid (the base A of a paced memory).
@@ -142,6 +148,7 @@ class StrideLearning:
         duration_range: tuple[float, float] = (0.7, 1.3),
         anchor: int = 10,
         pace_scale: float | None = None,
+        prior_model=None,
     ) -> None:
         if not (math.isfinite(period) and period > 0.0):
             raise ParameterError(f"stride period must be a finite number > 0 s, got {period}")
@@ -180,6 +187,7 @@ class StrideLearning:
         initial = np.asarray(initial, dtype=float)
         if initial.shape != (self.bins, self.n):
             raise StateShapeError("initial memory", (self.bins, self.n), initial.shape)
+        self.prior_model = prior_model
         self.initial = self._bounded(initial)
         self.duration_range = (float(low), float(high))
         self.anchor = int(anchor)
@@ -204,11 +212,12 @@ class StrideLearning:
         self, t: float, q: np.ndarray, v: np.ndarray, ref: ReferenceSample
     ) -> np.ndarray:
         """The learned feedforward now, shape (n,) [N or N m]; pure."""
-        del q, v, ref
+        del q, v
         phase, d = self.phase(t), self._pace
-        if d == 0.0:
-            return self.memory.at(phase) + self.prior.at(phase)
-        return self.paced.at(phase, d) + (1.0 + d) * self.prior.at(phase)
+        learned = self.memory.at(phase) if d == 0.0 else self.paced.at(phase, d)
+        if self.prior_model is not None:
+            return learned + self.prior_model(ref)
+        return learned + (1.0 + d) * self.prior.at(phase)
 
     def observe(
         self, t: float, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, out=None

@@ -195,3 +195,39 @@ def test_rule_27_with_a_paced_memory_learns_the_pace_squared_model_exactly():
         memory.learn(d, rule.update(memory.played(d), stride))
     np.testing.assert_allclose(memory.base.values, D_bar, atol=1e-6 * np.abs(D_bar).max())
     np.testing.assert_allclose(memory.pace.values, D_bar, atol=1e-5 * np.abs(D_bar).max())
+
+
+def test_a_prior_model_is_played_at_the_reference_sample_not_by_phase():
+    """``prior_model`` plays the prior of the reference sample itself at any pace.
+
+    The phase table only bounds the memory; a stride 4 % fast plays A + d B plus the
+    model at that tick's (r, ṙ, r̈), not (1 + d) × the table.
+    """
+    table = smooth(11)
+    rule = ErrorRule(np.hstack([np.eye(N), np.zeros((N, N))]), PERIOD / BINS, gain=0.5,
+                     q_cutoff=None, error_cutoff=None)  # fmt: skip
+    durations = np.array([PERIOD, 0.96 * PERIOD])
+    starts = np.concatenate([[0.0], np.cumsum(durations)])
+
+    def model(ref: ReferenceSample) -> np.ndarray:
+        return 3.0 * ref.rdd + ref.rd
+
+    law = StrideLearning(
+        N, rule, period=PERIOD, bins=BINS, prior=table, prior_model=model,
+        detector=PhaseStrikes(PERIOD, events=starts), initial=smooth(12),
+        pace_scale=pace_scale(PERIOD, durations), limit=np.full(N, 5.0),
+    )  # fmt: skip
+    # the table bounds the learned part: memory + table within the limits
+    assert np.all(np.abs(law.memory.values + table) <= 5.0 + 1e-12)
+    assert np.any(np.abs(law.memory.values + table) == 5.0)
+    zero = ReferenceSample(np.zeros(N), np.zeros(N), np.zeros(N))
+    t = starts[1] + 0.3
+    for tick in np.arange(0.0, t, DT):  # stride 1, then into stride 2, no error
+        law.observe(tick, np.zeros(N), np.zeros(N), zero, None)
+    ref = ReferenceSample(np.zeros(N), np.array([0.2, -0.1]), np.array([1.5, 4.0]))
+    d = pace_deviation(PERIOD, durations[1])
+    expected = law.paced.at(law.phase(t), d) + model(ref)
+    assert law.phase(t) == pytest.approx(0.3 / durations[1], abs=1e-9)
+    np.testing.assert_allclose(law.feedforward(t, np.zeros(N), np.zeros(N), ref), expected)
+    plain = law.paced.at(law.phase(t), d) + (1 + d) * law.prior.at(law.phase(t))
+    assert not np.allclose(expected, plain)
