@@ -32,8 +32,8 @@ from rbc.model import RobotModel
 from rbc.trajectory import ReferenceSample
 
 #: Where :class:`ErrorRule` takes the error's rate ė from. ``"positions"`` (the default):
-#: the derivative of the stored position error over the stride (second-order differences
-#: on the phase grid at the stride's own spacing T_k / N: zero-phase, no lag), so the
+#: the derivative of the stored position error over the stride (central differences on
+#: the periodic phase grid at the stride's own spacing T_k / N: zero-phase, no lag), so the
 #: learning acts on what the sensors measure; ``"measured"``: the stored velocity error
 #: q̇ − ṙ as the law saw it. An estimated velocity can carry a lag that repeats every stride
 #: (on the OSL-class device the EKF's is ≈ half a tick, q̇̂ ≈ q̇ − (Δ/2) r̈); the memory
@@ -137,8 +137,9 @@ class ErrorRule:
             return errors
         N = errors.shape[0]
         spacing = self.sample_period if duration is None else float(duration) / N
-        rate = np.gradient(errors[:, : self.n], spacing, axis=0, edge_order=2)
-        return np.hstack([errors[:, : self.n], rate])
+        e = errors[:, : self.n]
+        rate = (np.roll(e, -1, axis=0) - np.roll(e, 1, axis=0)) / (2.0 * spacing)  # periodic
+        return np.hstack([e, rate])
 
     def response(self, omega: np.ndarray) -> np.ndarray:
         """The learning operator on the loop's stored (e, ė) at ``omega`` [rad/s], (F, n, 2n).

@@ -263,7 +263,7 @@ def test_a_repeating_velocity_error_is_not_learned_as_tracking_error(leg_design)
 
 
 def test_the_rate_from_the_positions_is_over_the_stride_s_own_length():
-    """ė of ``"positions"``: d e / dt at the stride's duration, second order, zero phase."""
+    """ė of ``"positions"``: d e / dt at the stride's duration, central differences."""
     rule = error_rule(np.hstack([np.eye(N), np.eye(N)]), 0.5)
     phase = np.arange(BINS) / BINS
     e = np.sin(2 * np.pi * phase)[:, None] * np.ones(N)
