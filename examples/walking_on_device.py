@@ -9,7 +9,7 @@ P +30 %, 20 strides each, and 30 strides of error-driven learning with stride ti
 varying ±3 % (the fixed sequence of :func:`robots.prosthesis.reference.stride_times`) on
 ideal sensing (beside 30 constant strides; with the contact clock and with the phase
 clock) and on the device (beside the 20 constant strides of ``dev_err_nom``, which have
-levelled off by stride 15). On the device both laws use the reference's own phase as the
+levelled off by stride 14). On the device both laws use the reference's own phase as the
 stride clock (``--strikes phase``); the error-driven memory starts at the model's D_d
 (``--ilc-start model``).
 
