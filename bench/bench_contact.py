@@ -19,12 +19,12 @@ import argparse
 import hashlib
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from two_trees import take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -94,25 +94,6 @@ def worker(tree: str, number: int, repeats: int) -> None:
         print(json.dumps(measure(table, number, repeats)), flush=True)
 
 
-def _start(tree: str, number: int, repeats: int) -> subprocess.Popen:
-    env = {**os.environ, "PYTHONPATH": tree, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    argv = [sys.executable, str(Path(__file__).resolve()), "--worker", tree]
-    argv += ["--number", str(number), "--repeats", str(repeats)]
-    return subprocess.Popen(
-        argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tree
-    )
-
-
-def _ask(process: subprocess.Popen, line: str | None) -> dict:
-    if line is not None:
-        process.stdin.write(line + "\n")
-        process.stdin.flush()
-    answer = process.stdout.readline()
-    if not answer:
-        raise RuntimeError(f"the worker for {process.args[3]} ended (exit {process.wait()})")
-    return json.loads(answer)
-
-
 def side_by_side(against: str, turns: int, number: int, repeats: int) -> dict:
     """Time this tree (A) and ``against`` (B) in turns; the least per case of each tree.
 
@@ -122,18 +103,8 @@ def side_by_side(against: str, turns: int, number: int, repeats: int) -> dict:
     """
     load = [os.getloadavg()]
     trees = {"A": str(HERE), "B": str(Path(against).resolve())}
-    workers = {name: _start(tree, number, repeats) for name, tree in trees.items()}
-    try:
-        for process in workers.values():
-            _ask(process, None)  # ready
-        runs = {name: [] for name in trees}
-        for _ in range(turns):
-            for name, process in workers.items():
-                runs[name].append(_ask(process, "run"))
-    finally:
-        for process in workers.values():
-            process.stdin.close()
-            process.wait(timeout=30)
+    options = ["--number", str(number), "--repeats", str(repeats)]
+    runs = take_turns(__file__, trees, options, turns, timeout=30)
     load.append(os.getloadavg())
     table = {}
     for case in runs["A"][0]:

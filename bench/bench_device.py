@@ -25,12 +25,12 @@ import argparse
 import hashlib
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from two_trees import take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -123,31 +123,6 @@ def worker(tree: str, plant: str, ticks: int) -> None:
         print(json.dumps(device.run()), flush=True)
 
 
-def _start(tree: str, plant: str, ticks: int) -> subprocess.Popen:
-    env = {
-        **os.environ,
-        "PYTHONPATH": tree,
-        "OPENBLAS_NUM_THREADS": "1",
-        "OMP_NUM_THREADS": "1",
-        "MKL_NUM_THREADS": "1",
-    }
-    argv = [sys.executable, str(Path(__file__).resolve()), "--worker", tree, "--plant", plant]
-    argv += ["--ticks", str(ticks)]
-    return subprocess.Popen(
-        argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tree
-    )
-
-
-def _ask(process: subprocess.Popen, line: str | None) -> dict:
-    if line is not None:
-        process.stdin.write(line + "\n")
-        process.stdin.flush()
-    answer = process.stdout.readline()
-    if not answer:
-        raise RuntimeError(f"the worker for {process.args[3]} ended (exit {process.wait()})")
-    return json.loads(answer)
-
-
 def side_by_side(against: str, plant: str, ticks: int = 2000, pairs: int = 5) -> dict:
     """Run the device of ``plant`` in this tree (A) and in ``against`` (B), A B A B ….
 
@@ -158,18 +133,7 @@ def side_by_side(against: str, plant: str, ticks: int = 2000, pairs: int = 5) ->
     """
     load = [os.getloadavg()]
     trees = {"A": str(HERE), "B": str(Path(against).resolve())}
-    workers = {name: _start(tree, plant, ticks) for name, tree in trees.items()}
-    try:
-        for process in workers.values():
-            _ask(process, None)  # ready
-        runs = {name: [] for name in trees}
-        for _ in range(pairs):
-            for name, process in workers.items():
-                runs[name].append(_ask(process, "run"))
-    finally:
-        for process in workers.values():
-            process.stdin.close()
-            process.wait(timeout=60)
+    runs = take_turns(__file__, trees, ["--plant", plant, "--ticks", str(ticks)], pairs)
     load.append(os.getloadavg())
     out = {"trees": list(trees.values()), "plant": plant, "ticks": ticks, "pairs": pairs}
     out["load_average"] = load

@@ -22,13 +22,13 @@ import hashlib
 import inspect
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from two_trees import take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -159,30 +159,6 @@ def worker(tree: str, states: str) -> None:
         print(json.dumps(replay.run()), flush=True)
 
 
-def _start(tree: str, states: str) -> subprocess.Popen:
-    env = {
-        **os.environ,
-        "PYTHONPATH": tree,
-        "OPENBLAS_NUM_THREADS": "1",
-        "OMP_NUM_THREADS": "1",
-        "MKL_NUM_THREADS": "1",
-    }
-    argv = [sys.executable, str(Path(__file__).resolve()), "--worker", tree, "--states", states]
-    return subprocess.Popen(
-        argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tree
-    )
-
-
-def _ask(process: subprocess.Popen, line: str | None) -> dict:
-    if line is not None:
-        process.stdin.write(line + "\n")
-        process.stdin.flush()
-    answer = process.stdout.readline()
-    if not answer:
-        raise RuntimeError(f"the worker for {process.args[3]} ended (exit {process.wait()})")
-    return json.loads(answer)
-
-
 def side_by_side(against: str, pairs: int = 3) -> dict:
     """Replay in this tree (A) and in ``against`` (B), A B A B …, ``pairs`` replays each.
 
@@ -196,18 +172,7 @@ def side_by_side(against: str, pairs: int = 3) -> dict:
         sys.path.insert(0, str(HERE))
         record_trial(states)
         trees = {"A": str(HERE), "B": str(Path(against).resolve())}
-        workers = {name: _start(tree, states) for name, tree in trees.items()}
-        try:
-            for process in workers.values():
-                _ask(process, None)  # ready
-            runs = {name: [] for name in trees}
-            for _ in range(pairs):
-                for name, process in workers.items():
-                    runs[name].append(_ask(process, "run"))
-        finally:
-            for process in workers.values():
-                process.stdin.close()
-                process.wait(timeout=30)
+        runs = take_turns(__file__, trees, ["--states", states], pairs, timeout=30)
     load.append(os.getloadavg())
     out = {"trees": list(trees.values()), "pairs": pairs, "load_average": load}
     for name, results in runs.items():

@@ -1,0 +1,71 @@
+"""Two trees side by side: one worker process per tree, taking turns (A B A B …).
+
+A benchmark that compares this tree with another (``--against TREE``) runs its own script
+as a worker in each tree: ``python SCRIPT --worker TREE OPTIONS``, with that tree first on
+``PYTHONPATH``, one BLAS thread and the tree as its working folder. The worker prints one
+JSON line ``{"ready": true}`` when it is set up, then answers every ``run`` line on its
+stdin with one JSON line, until its stdin closes. :func:`take_turns` asks each worker in
+turn, so that both trees see the same load.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+#: One BLAS / OpenMP thread in every worker.
+ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def start_worker(script: str | Path, tree: str, options: list[str]) -> subprocess.Popen:
+    """Start ``script`` as the worker of ``tree`` with its own ``options`` (module docstring)."""
+    env = {**os.environ, "PYTHONPATH": tree, **ONE_THREAD}
+    argv = [sys.executable, str(Path(script).resolve()), "--worker", tree, *options]
+    return subprocess.Popen(
+        argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=tree
+    )
+
+
+def ask(process: subprocess.Popen, line: str | None) -> dict:
+    """Send ``line`` (None: nothing, read the greeting) and return the worker's JSON answer.
+
+    Raises:
+        RuntimeError: The worker ended without answering.
+    """
+    if line is not None:
+        process.stdin.write(line + "\n")
+        process.stdin.flush()
+    answer = process.stdout.readline()
+    if not answer:
+        raise RuntimeError(f"the worker for {process.args[3]} ended (exit {process.wait()})")
+    return json.loads(answer)
+
+
+def take_turns(
+    script: str | Path, trees: dict[str, str], options: list[str], turns: int, timeout: float = 60.0
+) -> dict[str, list[dict]]:
+    """One worker per tree, ``turns`` runs each, A B A B …; {tree name: [answers]}.
+
+    Args:
+        script: The benchmark script the workers run.
+        trees: {name: root folder}, e.g. {"A": this tree, "B": the other}.
+        options: The worker's options after ``--worker TREE``.
+        turns: Runs per tree.
+        timeout: How long each worker may take to end once its stdin closes [s].
+    """
+    workers = {name: start_worker(script, tree, options) for name, tree in trees.items()}
+    try:
+        for process in workers.values():
+            ask(process, None)  # ready
+        runs: dict[str, list[dict]] = {name: [] for name in trees}
+        for _ in range(turns):
+            for name, process in workers.items():
+                runs[name].append(ask(process, "run"))
+    finally:
+        for process in workers.values():
+            process.stdin.close()
+            process.wait(timeout=timeout)
+    return runs
