@@ -23,7 +23,7 @@ import numpy as np
 
 from controllers.sliding_mode import SlidingMode, sliding_term_into
 from rbc.dynamics import friction_force_into
-from rbc.jit import F8, IN_MATRIX, IN_VECTOR, MATRIX, jit
+from rbc.jit import F8, IN_MATRIX, IN_VECTOR, MATRIX, VECTOR, jit
 from rbc.model import RobotModel
 
 #: Rows of a plan after the gains (2n rows): Γ, Φ, −K_d, f, b, the effort limits.
@@ -63,6 +63,14 @@ def command_plan(
     return plan
 
 
+@jit(numba.void(VECTOR, VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR))
+def tracking_errors_into(e, e_dot, q, v, r, rd):  # pragma: no cover - compiled
+    """The tracking errors e = q − r and ė = q̇ − ṙ, each (n,), into ``e`` and ``e_dot``."""
+    for i in range(q.shape[0]):
+        e[i] = q[i] - r[i]
+        e_dot[i] = v[i] - rd[i]
+
+
 @jit(
     numba.void(
         MATRIX, IN_VECTOR, IN_VECTOR, IN_VECTOR, IN_VECTOR, _IN_C_MATRIX, numba.intp,
@@ -96,9 +104,7 @@ def command_into(out, q, v, r, rd, plan, flags, H, k, w, g, tanh_v, jtf):  # pra
     n = q.shape[0]
     e = np.empty(n)
     e_dot = np.empty(n)
-    for i in range(n):
-        e[i] = q[i] - r[i]
-        e_dot[i] = v[i] - rd[i]
+    tracking_errors_into(e, e_dot, q, v, r, rd)
     a = np.dot(plan[:n], e)
     b = np.dot(plan[n : 2 * n], e_dot)
     if flags & WITH_SLIDING_MODE:

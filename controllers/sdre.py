@@ -21,7 +21,12 @@ from controllers.base import (
     same_point,
     saturate,
 )
-from controllers.command_kernel import WITH_SLIDING_MODE, command_into, command_plan
+from controllers.command_kernel import (
+    WITH_SLIDING_MODE,
+    command_into,
+    command_plan,
+    tracking_errors_into,
+)
 from controllers.compensation import ModelCompensation
 from controllers.ilc import IterativeLearning
 from controllers.riccati import CareSolution, CareSolver
@@ -111,9 +116,7 @@ def feedback_parts_into(out, q, v, r, rd, A, B, gamma, phi, neg_k_d):  # pragma:
     n = q.shape[0]
     e = np.empty(n)
     e_dot = np.empty(n)
-    for i in range(n):
-        e[i] = q[i] - r[i]
-        e_dot[i] = v[i] - rd[i]
+    tracking_errors_into(e, e_dot, q, v, r, rd)
     linear_feedback_into(out[0], e, e_dot, A, B)
     if gamma.shape[0]:
         sliding_term_into(out[1], e, e_dot, gamma, phi, neg_k_d)
