@@ -12,8 +12,10 @@ costs more on estimated states: its warm start predicts them less well). The EKF
 filter variants run with the law's gain solved in the command, and with it deferred to
 ``update`` for the next tick (``defer_gain``, the real-time command's default); the SDRE
 filter also with scipy's ``solve_discrete_are`` for its own Riccati equation (``solver=
-"scipy"``) instead of the compiled doubling, and with its solve prepared after the update
-(:meth:`estimators.SdreFilter.prepare`, as the real-time loop runs it). The deadline's
+"scipy"``) instead of the compiled doubling; the EKF and the SDRE filter also with their
+work for the next tick prepared after the update, given the command written, as the
+real-time loop runs it (:meth:`estimators.kalman.ModelFilter.prepare`: the next prediction
+and the linearised carry; :meth:`estimators.SdreFilter.prepare`: the next solve). The deadline's
 path is shown as its median, its 99th percentile and its maximum: the SDRE filter solves
 its equation every tenth tick, so its cost is in the tail, not the median. Every number is
 per tick the least over the repeats (the replays do the same work), so a host that preempts
@@ -36,17 +38,13 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from app.device_tuning import device_tuning  # noqa: E402
 from app.registry import build_controller  # noqa: E402
-from app.trials import run_trials  # noqa: E402
 from estimators import SdreFilter, make_estimator  # noqa: E402
 from rbc.control import Measurement  # noqa: E402
 from rbc.device import OSL  # noqa: E402
-from rbc.simulation import RigidBodyPlant  # noqa: E402
 from rbc.trajectory import ReferenceSample  # noqa: E402
-from robots.prosthesis.device_table import reference_of  # noqa: E402
-from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name  # noqa: E402
-from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL  # noqa: E402
+from robots.prosthesis.device_table import osl_trial  # noqa: E402
+from robots.prosthesis.experiment import belt, leg_model, pd_sdre_name  # noqa: E402
 
 
 def main() -> None:
@@ -60,26 +58,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     robot = leg_model()
-    reference = reference_of("designed", 1)
-    duration = reference.base.duration
-    tuning = device_tuning(robot, reference(0.0)[0], OSL)
-    setup = leg_setup(robot, reference, duration, tuning=tuning)
+    run, reference, setup = osl_trial("designed")
     law = build_controller(pd_sdre_name(True), setup)
     deferred = build_controller(pd_sdre_name(True), dataclasses.replace(setup, defer_gain=True))
-    plant_robot = leg_model()
-    run = run_trials(
-        RigidBodyPlant(plant_robot, belt(plant_robot)),
-        law,
-        reference,
-        X_INITIAL,
-        duration,
-        1,
-        normalisation=HIP_NORMALISATION,
-        progress=False,
-        control_period=OSL.period,
-        device=OSL.device(plant_robot),
-        estimator=make_estimator("ekf", robot, OSL, belt(robot)),
-    ).final.result
     count = run.t.size
     r, rd, rdd = reference.evaluate(run.t)
     refs = [ReferenceSample(r[k], rd[k], rdd[k]) for k in range(count)]
@@ -92,6 +73,7 @@ def main() -> None:
     variants["ekf + law, gain deferred"] = ("ekf", deferred, False)
     variants["sdre + law, gain deferred"] = ("sdre", deferred, False)
     variants["sdre(scipy) + law, deferred"] = ("sdre-scipy", deferred, False)
+    variants["ekf prepared + law deferred"] = ("ekf", deferred, True)
     variants["sdre prepared + law deferred"] = ("sdre", deferred, True)
     best: dict[str, np.ndarray] = {}  # (3, ticks): whole, estimator, deadline's path
     newton: dict[str, float] = {}
@@ -114,8 +96,8 @@ def main() -> None:
                 out = ctrl.command(run.t[k], q, v, refs[k])
                 times[2, k] = time.perf_counter() - start
                 ctrl.update(run.t[k], q, v, refs[k], out)
-                if prepare:  # as the real-time loop: after the write, with the update
-                    est.prepare()
+                if prepare:  # as the real-time loop: after the write, given the command
+                    est.prepare(run.u[k])
                 times[0, k] = time.perf_counter() - start
             times *= 1e6
             newton[label] = ctrl.gain.newton_steps / count

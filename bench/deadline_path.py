@@ -39,36 +39,9 @@ STAGES = ("estimator", "law", "path", "after")
 
 def record_trial(path: str) -> None:
     """Run the nominal trial with this tree's code; save its (t, q, v, u) to ``path`` (npz)."""
-    from app.device_tuning import device_tuning
-    from app.registry import build_controller
-    from app.trials import run_trials
-    from estimators import make_estimator
-    from rbc.device import OSL
-    from rbc.simulation import RigidBodyPlant
-    from robots.prosthesis.device_table import reference_of
-    from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
-    from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
+    from robots.prosthesis.device_table import osl_trial
 
-    robot = leg_model()
-    reference = reference_of("designed", 1)
-    duration = reference.base.duration
-    setup = leg_setup(
-        robot, reference, duration, tuning=device_tuning(robot, reference(0.0)[0], OSL)
-    )
-    plant_robot = leg_model()
-    run = run_trials(
-        RigidBodyPlant(plant_robot, belt(plant_robot)),
-        build_controller(pd_sdre_name(True), setup),
-        reference,
-        X_INITIAL,
-        duration,
-        1,
-        normalisation=HIP_NORMALISATION,
-        progress=False,
-        control_period=OSL.period,
-        device=OSL.device(plant_robot),
-        estimator=make_estimator("ekf", robot, OSL, belt(robot)),
-    ).final.result
+    run = osl_trial("designed")[0]
     np.savez(path, t=run.t, q=run.q, v=run.v, u=run.u)
 
 

@@ -138,6 +138,48 @@ def reference_of(gait: str, strides: int) -> BlendedTrajectory:
     return BlendedTrajectory(base, X_INITIAL[:3], X_INITIAL[3:], BLEND_TIME)
 
 
+def osl_trial(gait: str = "designed"):
+    """One stride of the leg on the OSL-class device: device-aware gains, the EKF in the loop.
+
+    The recorded trial of the estimator's benchmarks and tests: the PD-SDRE + SMC law on the
+    Pinocchio plant with the belt, sampled at the device's period through
+    :data:`rbc.device.OSL`, from x_initial, one trial.
+
+    Args:
+        gait: ``"designed"`` or ``"human"`` (:func:`reference_of`, one stride).
+
+    Returns:
+        (the run's :class:`rbc.simulation.SimulationResult`, the reference, the law's setup).
+    """
+    from app.device_tuning import device_tuning
+    from app.registry import build_controller
+    from app.trials import run_trials
+    from rbc.simulation import RigidBodyPlant
+    from robots.prosthesis.experiment import leg_setup
+    from robots.prosthesis.parameters import HIP_NORMALISATION
+
+    robot = leg_model()
+    reference = reference_of(gait, 1)
+    duration = reference.base.duration
+    tuning = device_tuning(robot, reference(0.0)[0], OSL)
+    setup = leg_setup(robot, reference, duration, tuning=tuning)
+    plant = leg_model()
+    run = run_trials(
+        RigidBodyPlant(plant, belt(plant)),
+        build_controller(pd_sdre_name(True), setup),
+        reference,
+        X_INITIAL,
+        duration,
+        1,
+        normalisation=HIP_NORMALISATION,
+        progress=False,
+        control_period=OSL.period,
+        device=OSL.device(plant),
+        estimator=make_estimator("ekf", robot, OSL, belt(robot)),
+    ).final.result
+    return run, reference, setup
+
+
 def case_spec(case: Case) -> ExperimentSpec:
     """The :class:`app.spec.ExperimentSpec` of one row (the OSL device with its fault)."""
     fault = FAULTS[case.fault]

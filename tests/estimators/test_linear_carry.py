@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators import RigidBodyEkf, make_estimator
+from estimators import RigidBodyEkf
 from rbc.device import OSL, Spike, StuckEncoder
 
 #: Largest |x̃ − f(z⁺, u)| on the velocities [m/s or rad/s] (module docstring).
@@ -31,33 +31,9 @@ Q_BOUND = OSL.period * V_BOUND
 
 def _trial(gait: str):
     """One closed-loop stride of the leg with the EKF in the loop: (t, q, v, u) per tick."""
-    from app.device_tuning import device_tuning
-    from app.registry import build_controller
-    from app.trials import run_trials
-    from rbc.simulation import RigidBodyPlant
-    from robots.prosthesis.device_table import reference_of
-    from robots.prosthesis.experiment import belt, leg_model, leg_setup, pd_sdre_name
-    from robots.prosthesis.parameters import HIP_NORMALISATION, X_INITIAL
+    from robots.prosthesis.device_table import osl_trial
 
-    robot = leg_model()
-    reference = reference_of(gait, 1)
-    duration = reference.base.duration
-    tuning = device_tuning(robot, reference(0.0)[0], OSL)
-    setup = leg_setup(robot, reference, duration, tuning=tuning)
-    plant = leg_model()
-    run = run_trials(
-        RigidBodyPlant(plant, belt(plant)),
-        build_controller(pd_sdre_name(True), setup),
-        reference,
-        X_INITIAL,
-        duration,
-        1,
-        normalisation=HIP_NORMALISATION,
-        progress=False,
-        control_period=OSL.period,
-        device=OSL.device(plant),
-        estimator=make_estimator("ekf", robot, OSL, belt(robot)),
-    ).final.result
+    run = osl_trial(gait)[0]
     return run.t, run.q, run.v, run.u
 
 
