@@ -11,6 +11,7 @@ import numpy as np
 import urdf
 from rbc.contact import PlaneContact
 from rbc.control import ControlOutput
+from rbc.device import OSL, Spike, StuckEncoder
 from rbc.model import RobotModel
 from robots.prosthesis.parameters import NOMINAL
 
@@ -150,3 +151,46 @@ def track_main(argv: list[str], capsys) -> tuple[int, str, str]:
         code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
+
+
+#: Sensor models the estimators' bit-for-bit tests run on: the OSL-class device, with three
+#: ticks of delay, and with dropped samples, a spike and a stuck encoder.
+SENSOR_CASES = {
+    "osl": OSL,
+    "delay-3": OSL.with_(delay_ticks=3),
+    "faults": OSL.with_(
+        drop_rate=0.1,
+        spikes=(Spike(2, 0.100, 100.0),),
+        stuck=(StuckEncoder(1, 0.200, 0.050),),
+        seed=3,
+    ),
+}
+
+
+def gait_ticks(robot: RobotModel, device, seed: int, count: int, stale: float = 0.08):
+    """(measurement, command in force) per tick along the designed gait, through ``device``.
+
+    The leg is 1 mrad off the reference (a slow sine); the commands are the reference's
+    inverse dynamics plus noise (5 N or N m); a fraction ``stale`` of the ticks get no new
+    sample (the last one again, so the next new one comes after a gap: a loop steps on its
+    grid).
+
+    Returns:
+        (the ticks' (measurement, u_applied) pairs, the commands U (count, n)).
+    """
+    from robots.prosthesis.reference import blended_reference
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(count) * device.period
+    r, rd, rdd = blended_reference(strides=1).evaluate(t)
+    sensor = device.device(robot)
+    U = np.array([robot.rnea(a, b, c) for a, b, c in zip(r, rd, rdd, strict=True)])
+    U += rng.normal(scale=5.0, size=U.shape)
+    out, previous = [], None
+    for k in range(count):
+        m = sensor.sample(t[k], np.concatenate([r[k] + 1e-3 * np.sin(0.01 * k), rd[k]]))
+        if previous is not None and rng.random() < stale:
+            m = previous
+        out.append((m, U[k - 1] if k else np.zeros(robot.n)))
+        previous = m
+    return out, U

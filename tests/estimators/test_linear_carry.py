@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 from estimators import RigidBodyEkf
-from rbc.device import OSL, Spike, StuckEncoder
+from rbc.device import OSL
+from tests.utils import SENSOR_CASES, gait_ticks
 
 #: Largest |x̃ − f(z⁺, u)| on the velocities [m/s or rad/s] (module docstring).
 V_BOUND = 1e-5
@@ -74,40 +75,7 @@ def test_linear_carry_is_the_exact_carry_to_second_order(trial, leg_model, belt_
     assert moves[:, 3:].max() > 1e3 * worst_v  # the correction itself is carried, not lost
 
 
-def _ticks(robot, device, seed: int, count: int = 300):
-    """(measurement, command in force) per tick along the gait, a few without a new sample."""
-    from robots.prosthesis.reference import blended_reference
-
-    rng = np.random.default_rng(seed)
-    t = np.arange(count) * device.period
-    r, rd, rdd = blended_reference(strides=1).evaluate(t)
-    sensor = device.device(robot)
-    U = np.array([robot.rnea(a, b, c) for a, b, c in zip(r, rd, rdd, strict=True)])
-    U += rng.normal(scale=5.0, size=U.shape)
-    out, previous = [], None
-    for k in range(count):
-        m = sensor.sample(t[k], np.concatenate([r[k] + 1e-3 * np.sin(0.01 * k), rd[k]]))
-        if previous is not None and rng.random() < 0.08:
-            m = previous  # no new sample: the same again
-        out.append((m, U[k - 1] if k else np.zeros(3)))
-        previous = m
-    return out, U
-
-
-@pytest.mark.parametrize(
-    "device",
-    [
-        OSL,
-        OSL.with_(delay_ticks=3),
-        OSL.with_(
-            drop_rate=0.1,
-            spikes=(Spike(2, 0.100, 100.0),),
-            stuck=(StuckEncoder(1, 0.200, 0.050),),
-            seed=3,
-        ),
-    ],
-    ids=["osl", "delay-3", "faults"],
-)
+@pytest.mark.parametrize("device", list(SENSOR_CASES.values()), ids=list(SENSOR_CASES))
 def test_linear_carry_changes_no_number_of_the_filter(leg_model, belt_contact, device):
     """The state z and P as with the exact carry, bit for bit; the estimates within the bound.
 
@@ -115,7 +83,7 @@ def test_linear_carry_changes_no_number_of_the_filter(leg_model, belt_contact, d
     encoder, ticks without a new sample and a longer delay (those ticks carry exactly:
     the estimates are then the same numbers too).
     """
-    ticks, U = _ticks(leg_model, device, seed=11)
+    ticks, U = gait_ticks(leg_model, device, 11, 300)
     linear = RigidBodyEkf(leg_model, device, belt_contact)
     exact = RigidBodyEkf(leg_model, device, belt_contact)
     exact.linear_carry = False
@@ -150,7 +118,7 @@ def test_offline_step_gives_what_prepare_would(leg_model, belt_contact, how):
     step computes lazily whatever was not prepared for it, so the numbers agree bit for bit.
     """
     device = OSL.with_(drop_rate=0.05, seed=5)
-    ticks, U = _ticks(leg_model, device, seed=3)
+    ticks, U = gait_ticks(leg_model, device, 3, 300)
     offline = RigidBodyEkf(leg_model, device, belt_contact)
     loop = RigidBodyEkf(leg_model, device, belt_contact)
     for f in (offline, loop):
@@ -178,7 +146,7 @@ def test_no_model_evaluation_on_the_common_step(leg_model, belt_contact):
     (:meth:`estimators.model.PredictionModel.external`); on the common ticks the step makes
     none (the posterior's lookahead for the next prediction waits for ``prepare``).
     """
-    ticks, U = _ticks(leg_model, OSL, seed=2)
+    ticks, U = gait_ticks(leg_model, OSL, 2, 300)
     ekf = RigidBodyEkf(leg_model, OSL, belt_contact)
     ekf.reset(0.0, ticks[0][0].q, np.zeros(3))
     calls = []

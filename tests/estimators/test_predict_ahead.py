@@ -15,10 +15,9 @@ import pytest
 from estimators import RigidBodyEkf, SdreFilter
 from rbc.contact import PlaneContact
 from rbc.control import Measurement
-from rbc.device import OSL, Spike, StuckEncoder
+from rbc.device import OSL
 from rbc.model import RobotModel
-from robots.prosthesis.reference import blended_reference
-from tests.utils import LEG_URDF
+from tests.utils import LEG_URDF, SENSOR_CASES, gait_ticks
 
 T = 1e-3
 TICKS = 400
@@ -30,47 +29,11 @@ def leg():
     return robot, PlaneContact(robot, "foot", -0.905, 37000.0, 0.2)
 
 
-def _ticks(robot, device, seed, stale=0.08):
-    """(measurement, command in force) per tick, from the reference through the device.
-
-    A fraction ``stale`` of the ticks get no new sample (the last one again, so the next
-    new one comes after a gap); the commands are its inverse dynamics plus noise.
-    """
-    rng = np.random.default_rng(seed)
-    t = np.arange(TICKS) * T
-    r, rd, rdd = blended_reference(strides=1).evaluate(t)
-    sensor = device.device(robot)
-    U = np.array([robot.rnea(a, b, c) for a, b, c in zip(r, rd, rdd, strict=True)])
-    U += rng.normal(scale=5.0, size=U.shape)
-    out, previous = [], None
-    for k in range(TICKS):
-        x = np.concatenate([r[k] + 1e-3 * np.sin(0.01 * k), rd[k]])
-        m = sensor.sample(k * T, x)
-        if previous is not None and rng.random() < stale:
-            m = previous  # no new sample: the same again (the loop steps on its grid)
-        out.append((m, U[k - 1] if k else np.zeros(3)))
-        previous = m
-    return out
-
-
-@pytest.mark.parametrize(
-    "device",
-    [
-        OSL,
-        OSL.with_(delay_ticks=3),
-        OSL.with_(
-            drop_rate=0.1,
-            spikes=(Spike(2, 0.100, 100.0),),
-            stuck=(StuckEncoder(1, 0.200, 0.050),),
-            seed=3,
-        ),
-    ],
-    ids=["osl", "delay-3", "faults"],
-)
+@pytest.mark.parametrize("device", list(SENSOR_CASES.values()), ids=list(SENSOR_CASES))
 @pytest.mark.parametrize("kind", [RigidBodyEkf, SdreFilter])
 def test_prepare_changes_no_number(leg, device, kind):
     robot, belt = leg
-    ticks = _ticks(robot, device, seed=7)
+    ticks = gait_ticks(robot, device, 7, TICKS)[0]
     plain, ahead = kind(robot, device, belt), kind(robot, device, belt)
     q0, v0 = ticks[0][0].q, np.zeros(3)
     plain.reset(0.0, q0, v0)
