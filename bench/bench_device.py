@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import take_turns
+from two_trees import percentile_sections, take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -158,16 +158,7 @@ def report(out: dict) -> str:
         f"{'B/A p50':>8s}",
     ]
     names = {"sample": "sample + encode", "step": "step (actuate)", "tick": "whole tick"}
-    for key, title in (
-        ("", "median over the runs of each one's p50 / p99"),
-        ("_least", "per tick the least of the runs (preemption mostly filtered out)"),
-    ):
-        lines.append(f"  {title}:")
-        for p in PARTS:
-            (a50, a99), (b50, b99) = out["A" + key][p], out["B" + key][p]
-            lines.append(
-                f"{names[p]:30s} {a50:8.1f} {a99:8.1f} {b50:8.1f} {b99:8.1f} {b50 / a50:8.2f}"
-            )
+    lines += percentile_sections(out, {p: names[p] for p in PARTS}, 30, "runs", ratio=True)
     lines.append(
         "states and samples: "
         + ("the same numbers, bit for bit" if out["same_numbers"] else "DIFFERENT")

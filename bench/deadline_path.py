@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import take_turns
+from two_trees import percentile_sections, take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -175,14 +175,7 @@ def report(out: dict) -> str:
         "path": "deadline path (step + command)",
         "after": "after the write (update, prepare)",
     }
-    for key, title in (
-        ("", "median over the replays of each one's p50 / p99"),
-        ("_least", "per tick the least of the replays (preemption mostly filtered out)"),
-    ):
-        lines.append(f"  {title}:")
-        for s in STAGES:
-            (a50, a99), (b50, b99) = out["A" + key][s], out["B" + key][s]
-            lines.append(f"{names[s]:34s} {a50:8.1f} {a99:8.1f} {b50:8.1f} {b99:8.1f}")
+    lines += percentile_sections(out, {s: names[s] for s in STAGES}, 34, "replays")
     lines.append(
         "commands and estimates: "
         + ("the same numbers, bit for bit" if out["same_numbers"] else "DIFFERENT")

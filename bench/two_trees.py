@@ -69,3 +69,29 @@ def take_turns(
             process.stdin.close()
             process.wait(timeout=timeout)
     return runs
+
+
+def percentile_sections(
+    out: dict, names: dict[str, str], width: int, runs: str, ratio: bool = False
+) -> list[str]:
+    """The two sections of a side-by-side p50 / p99 table, one line per part.
+
+    Args:
+        out: ``{"A"/"B": {part: [p50, p99]}, "A_least"/"B_least": the same of the per-tick
+            least}`` [µs].
+        names: {part: its label}, in the table's order.
+        width: Width of the label column.
+        runs: What one turn is called ("runs", "replays").
+        ratio: Also print B / A of the p50.
+    """
+    lines = []
+    for key, title in (
+        ("", f"median over the {runs} of each one's p50 / p99"),
+        ("_least", f"per tick the least of the {runs} (preemption mostly filtered out)"),
+    ):
+        lines.append(f"  {title}:")
+        for part, label in names.items():
+            (a50, a99), (b50, b99) = out["A" + key][part], out["B" + key][part]
+            line = f"{label:{width}s} {a50:8.1f} {a99:8.1f} {b50:8.1f} {b99:8.1f}"
+            lines.append(line + (f" {b50 / a50:8.2f}" if ratio else ""))
+    return lines
