@@ -16,7 +16,8 @@ a periodic sleeper that does no work, on the loop's CPU and priority
 machine.
 
 Every late or missed tick has its cause in the flight log (``cause``, :mod:`realtime.causes`:
-the loop woke late, the sample was sent in time but taken late, the device's step overran
+the loop was still busy with its previous tick at the release, it woke late, the sample
+was sent in time but taken late, the device's step overran
 or it sent late, no sample came, the compute overran, the write left late); the benchmark
 prints their counts beside the floor of the same run, the deadline path (sample in hand →
 estimate → command → written) p50 / p99, and the simulated device's step time p50 / p99

@@ -11,10 +11,17 @@ its step over the previous tick and when it sent the sample
 cause              meaning
 =================  ==========================================================================
 ``none``           on time
-``loop_wake``      the loop woke after L (by wake − R, in the log); a loop a whole period
-                   late skips ticks (counted as ``skipped``, their cause this one)
-``loop_read``      the device sent the sample by L, but the loop had it in hand only after L
-                   (the loop's process was descheduled, or the socket was slow)
+``loop_busy``      the loop was still running its previous tick at this one's release R
+                   (that tick ended after R — its row's ``end_ns``, stamped µs before its
+                   end, tells by how much: its work after the write ran long, or it began
+                   late itself), and the loop woke after L or had the sample, sent by L, in
+                   hand only after L
+``loop_wake``      the loop was idle at R, but woke after L (by wake − R, in the log); a loop
+                   a whole period late skips ticks (counted as ``skipped``, their cause this
+                   one)
+``loop_read``      the loop was idle at R and the device sent the sample by L, but the loop
+                   had it in hand only after L (its process was descheduled, or the socket
+                   was slow)
 ``device_step``    the device's step over tick k − 2 … k − 1 ended after t_{k−1}: it could not
                    send on time (its integrator overran)
 ``device_send``    the device's step ended in time but it sent the sample after L (its
@@ -59,6 +66,7 @@ class Cause(enum.IntEnum):
     DEVICE_SILENT = 5
     COMPUTE = 6
     WRITE = 7
+    LOOP_BUSY = 8
 
 
 #: The causes' names, by value (the flight log's ``cause`` column).
@@ -114,6 +122,7 @@ def tick_cause(
     expected: tuple[int, int, int] | None,
     command_ns: int,
     deadline_ns: int,
+    busy: bool = False,
 ) -> Cause:
     """The cause of one tick (module docstring), on the shared clock [ns].
 
@@ -127,15 +136,16 @@ def tick_cause(
             far as the link knows when the row is written (:meth:`SampleStamps.of`), or None.
         command_ns: When the command was ready to write.
         deadline_ns: The deadline D.
+        busy: The loop's previous tick was still running at this tick's release R.
     """
     if late:
         if wake_ns > late_ns:
-            return Cause.LOOP_WAKE
+            return Cause.LOOP_BUSY if busy else Cause.LOOP_WAKE
         if expected is None or expected[1] == 0:  # not come, or a device without stamps
             return Cause.DEVICE_SILENT
         stepped, sent = expected[0], expected[1]
         if sent <= late_ns:
-            return Cause.LOOP_READ
+            return Cause.LOOP_BUSY if busy else Cause.LOOP_READ
         return Cause.DEVICE_STEP if stepped > scheduled_ns else Cause.DEVICE_SEND
     if missed:
         return Cause.COMPUTE if command_ns > deadline_ns else Cause.WRITE
@@ -167,11 +177,14 @@ class SilentTicks:
     """
 
     def __init__(self) -> None:
-        self.pending: list[tuple[int, int, int, int]] = []  # (row, tick, late time, t_{k−1})
+        self.pending: list[tuple[int, int, int, int, bool]] = []  # (row, tick, L, t_{k−1}, busy)
 
-    def add(self, row: int, tick: int, late_ns: int, scheduled_ns: int) -> None:
-        """A silent tick: its record row, its late time L and the device's tick k − 1 [ns]."""
-        self.pending.append((row, tick, late_ns, scheduled_ns))
+    def add(self, row: int, tick: int, late_ns: int, scheduled_ns: int, busy: bool = False):
+        """A silent tick: its record row, its late time L and the device's tick k − 1 [ns].
+
+        ``busy``: the loop's previous tick was still running at this tick's release.
+        """
+        self.pending.append((row, tick, late_ns, scheduled_ns, busy))
 
     def resolve(self, now_tick: int, stamps_of, causes: np.ndarray, patience: int = 64) -> None:
         """Resolve the pending ticks whose samples came (or waited ``patience`` ticks).
@@ -184,10 +197,12 @@ class SilentTicks:
         """
         pending = self.pending
         while pending and now_tick - pending[0][1] >= 1:
-            row, tick, late_ns, scheduled_ns = pending[0]
+            row, tick, late_ns, scheduled_ns, busy = pending[0]
             expected = stamps_of(tick - 1)
             if expected is None and now_tick - tick < patience:
                 return
             pending.pop(0)
             if expected is not None and expected[1] and row < causes.shape[0]:
-                causes[row] = tick_cause(True, False, 0, late_ns, scheduled_ns, expected, 0, 0)
+                causes[row] = tick_cause(
+                    True, False, 0, late_ns, scheduled_ns, expected, 0, 0, busy
+                )

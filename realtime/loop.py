@@ -458,6 +458,7 @@ class TickScheduler:
         self.disabled = False
         self.k = 0
         self.start = 0
+        self.busy_ns = 0  # when the last tick ended (its row and all) [ns]
         self.reading: DeviceReading | None = None
         self.stamps_of = getattr(device, "stamps_of", None)  # the device's own stamps
         self.silent = SilentTicks()
@@ -477,6 +478,7 @@ class TickScheduler:
             0, 0.0, times, TickFlags(False, False, 0), reading, estimate, u0, out, False
         )
         self.k = 1
+        self.busy_ns = self.now_ns()
 
     def step(self, signals: _Signals) -> bool:
         """One tick of the module docstring; False once the supervisor is disabled."""
@@ -509,6 +511,7 @@ class TickScheduler:
         self.sent[k] = self.u_prev
         self.sent.pop(k - 64, None)
         self.k = k + 1
+        self.busy_ns = self.now_ns()
         return supervisor.state is not _DISABLED
 
     def flags(self, k, reading: DeviceReading, times: TickTimes, late, missed, skipped):
@@ -521,13 +524,15 @@ class TickScheduler:
         cause = _NONE
         if late or missed:
             scheduled = self.start + (k - 1) * self.T_ns
+            busy = self.busy_ns > times.release  # the last tick ran into this one's release
             cause = tick_cause(
                 late, missed, times.wake, times.release + self.late_ns, scheduled, expected,
-                times.command, self.start + k * self.T_ns,
+                times.command, self.start + k * self.T_ns, busy,
             )  # fmt: skip
-        if cause is _SILENT and self.stamps_of is not None:  # resolved later
-            scheduled = self.start + (k - 1) * self.T_ns
-            self.silent.add(self.outputs.record.count, k, times.release + self.late_ns, scheduled)
+            if cause is _SILENT and self.stamps_of is not None:  # resolved later
+                self.silent.add(
+                    self.outputs.record.count, k, times.release + self.late_ns, scheduled, busy
+                )
         if expected is not None and expected[1] == 0:
             expected = None  # a device without stamps
         return TickFlags(late, missed, skipped, int(cause), expected)

@@ -160,6 +160,7 @@ def leg_virtual_run(
     device=OSL,
     plant=None,
     safety: SafetyConfig | None = None,
+    adjust_law=None,
 ):
     """The leg at 1 kHz through the loop on a virtual clock, logged to ``log_path``.
 
@@ -167,7 +168,8 @@ def leg_virtual_run(
     the OSL-class device; the simulated device's plant is ``plant`` (a plant class taking the
     leg's model and belt; None: :class:`rbc.simulation.RigidBodyPlant`) behind the device
     model ``device``, wrapped by ``make_device(backend)`` (e.g. a
-    :class:`realtime.inprocess.VirtualDevice` on ``clock``).
+    :class:`realtime.inprocess.VirtualDevice` on ``clock``). ``adjust_law(law)``, if given,
+    is called on the law before the run (e.g. to make one tick's update take virtual time).
 
     Returns:
         (loop result, flight log frame, the log writer's report, the device).
@@ -184,11 +186,14 @@ def leg_virtual_run(
     dev = make_device(
         SimulatedBackend(SimulatedDeviceSpec(simulated, plant_robot, device, X_INITIAL))
     )
+    law = build_controller(pd_sdre_name(True), setup)
+    if adjust_law is not None:
+        adjust_law(law)
     log = FlightLog(log_path, robot.joint_names)
     try:
         result = run_loop(
             dev,
-            build_controller(pd_sdre_name(True), setup),
+            law,
             reference,
             SafetySupervisor(robot, OSL, safety or SafetyConfig()),
             LoopConfig(period=period, duration=duration, freeze_gc=False, cpu_latency=False),

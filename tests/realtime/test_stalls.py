@@ -24,18 +24,39 @@ PERIOD = 1e-3
 DURATION = 0.3
 
 
-def _leg_run(tmp_path, *, device_stalls=(), loop_stalls=(), watchdog=0.02):
-    """The leg through the loop on the virtual clock; (loop result, flight log frame)."""
+def _leg_run(tmp_path, *, device_stalls=(), loop_stalls=(), watchdog=0.02, long_updates=()):
+    """The leg through the loop on the virtual clock; (loop result, flight log frame).
+
+    ``long_updates``: (t [s], length [s]) pairs: the law's update at control time t takes
+    that long (its work after the write runs long).
+    """
     clock = VirtualClock(loop_stalls=loop_stalls)
+
+    def slow_updates(law):
+        update, lengths = law.update, {round(t / PERIOD): round(d * 1e9) for t, d in long_updates}
+
+        def timed_update(t, *args):
+            update(t, *args)
+            clock.t += lengths.get(round(t / PERIOD), 0)
+
+        law.update = timed_update
+
     result, frame, report, device = fx.leg_virtual_run(
         tmp_path / "log.parquet",
         lambda backend: VirtualDevice(backend, PERIOD, clock, stalls=device_stalls),
         clock,
         duration=DURATION,
         safety=SafetyConfig(watchdog=watchdog),
+        adjust_law=slow_updates if long_updates else None,
     )
     assert report["rows"] == result.record.count == len(frame)  # every tick in the log
     return result, frame, device
+
+
+def _folder(tmp_path, name):
+    folder = tmp_path / name
+    folder.mkdir()
+    return folder
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +130,27 @@ def test_a_calm_run_has_no_cause_and_its_stamps(calm):
     )
 
 
+def test_a_tick_that_runs_into_the_next_release_makes_it_late_with_cause_loop_busy(tmp_path):
+    """The law's update at 0.1 s takes 1.6 ms: the next tick is late for the loop's own work.
+
+    That tick's release comes while the loop is still busy with the long one, so it wakes
+    past its late time: cause ``loop_busy`` (the log's previous ``end_ns`` after its
+    release), not ``loop_wake``; a host stall of the same length between ticks (the loop
+    idle at the release) is ``loop_wake``. Each is one late tick, no trip.
+    """
+    result, frame, _ = _leg_run(_folder(tmp_path, "busy"), long_updates=[(0.1, 0.0016)])
+    assert [t.rule for t in result.trips] == ["end"]
+    late = frame[frame["late"]]
+    assert late["tick"].tolist() == [101] and late["cause"].astype(str).tolist() == ["loop_busy"]
+    before = frame.set_index("tick").loc[100]
+    assert before["end_ns"] > late["release_ns"].iloc[0] + 0.5 * PERIOD * 1e9  # past L
+    assert summarize(result, leg_model().joint_names, PERIOD).causes["loop_busy"] == 1
+    stall_at = 1_000_000_000 + 150_000_000  # a wake-up due after 0.15 s on the clock
+    result, frame, _ = _leg_run(_folder(tmp_path, "stall"), loop_stalls=[(stall_at, 600_000)])
+    late = frame[frame["late"]]
+    assert late.shape[0] == 1 and late["cause"].astype(str).tolist() == ["loop_wake"]
+
+
 def test_tick_cause_decides_each_case():
     """Each branch of the rule of :mod:`realtime.causes`, on made-up stamps [ns]."""
     R, L, S, D = 50, 550, 150, 1000  # release, late time, device's tick k − 1, deadline
@@ -119,6 +161,11 @@ def test_tick_cause_decides_each_case():
     assert tick_cause(True, False, R, L, S, (100, 600), 700, D) is Cause.DEVICE_SEND
     assert tick_cause(True, False, R, L, S, (580, 600), 700, D) is Cause.DEVICE_STEP
     assert tick_cause(True, False, R, L, S, None, 700, D) is Cause.DEVICE_SILENT
+    busy = dict(busy=True)  # the previous tick still running at the release
+    assert tick_cause(True, False, 700, L, S, on_time, 700, D, **busy) is Cause.LOOP_BUSY
+    assert tick_cause(True, False, R, L, S, on_time, 700, D, **busy) is Cause.LOOP_BUSY
+    assert tick_cause(True, False, R, L, S, (100, 600), 700, D, **busy) is Cause.DEVICE_SEND
+    assert tick_cause(True, False, R, L, S, None, 700, D, **busy) is Cause.DEVICE_SILENT
     assert tick_cause(False, True, R, L, S, on_time, 1001, D) is Cause.COMPUTE
     assert tick_cause(False, True, R, L, S, on_time, 990, D) is Cause.WRITE
     counts = cause_counts(np.array([0, 1, 5, 5, 6]), np.array([0, 3, 0, 0, 0]))
