@@ -69,6 +69,9 @@ class RealtimeSpec:
             device's sample instead of sleeping in the socket, so its CPU stays awake
             from one tick to the next (costs that CPU); None: the loop's default wait
             (:class:`realtime.loop.LoopConfig`).
+        shed_after: A tick that woke more than this after its release, × the period,
+            sheds the law's deferred gain solve (holds the gain one more tick), in [0, 1);
+            None: never (:class:`realtime.loop.LoopConfig`).
     """
 
     backend: str = "sim"
@@ -83,6 +86,7 @@ class RealtimeSpec:
     osl_offline: bool = False
     device_integrator: str = "fixed"
     spin: float | None = None
+    shed_after: float | None = LoopConfig.shed_after
 
     def problems(self, estimator: str | None = None) -> list[str]:
         """Every problem of the spec (and of the estimator named, if given), one line each."""
@@ -95,6 +99,8 @@ class RealtimeSpec:
             found.append(f"priority must be in 1..99, got {self.priority}")
         if self.spin is not None and not (math.isfinite(self.spin) and self.spin >= 0):
             found.append(f"spin must be >= 0 s, got {self.spin}")
+        if self.shed_after is not None and not 0.0 <= self.shed_after < 1.0:
+            found.append(f"shed_after must be in [0, 1) (x the period), got {self.shed_after}")
         if self.stall is not None and self.backend != "sim":
             found.append("stall needs backend 'sim'")
         if self.device_integrator not in DEVICE_METHODS:
@@ -223,6 +229,7 @@ def session(
         priority=rt.priority,
         spin=rt.spin,
         poll=rt.spin is not None and rt.spin > 0.0,
+        shed_after=rt.shed_after,
     )
     device = start_device(rt, run)
     try:

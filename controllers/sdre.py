@@ -399,6 +399,7 @@ class RiccatiController(Controller):
     def _reset_hold(self) -> None:
         self._held: tuple[np.ndarray, np.ndarray] | None = None  # (M⁻¹, K)
         self._age = 0  # ticks since the held K was solved
+        self._keep = False  # the next update holds K one more tick (keep_gain)
         self._memo: tuple | None = None  # (q, v, M⁻¹, GainSolve) of the last command
         self._terms: tuple | None = None  # (q, v, terms) of the last deferred command
 
@@ -475,13 +476,27 @@ class RiccatiController(Controller):
         self._memo = (q, v, M_inv, result)
         return M_inv, result.X
 
+    def keep_gain(self) -> None:
+        """With ``defer_gain``: the next :meth:`update` holds K one more tick, unsolved.
+
+        A real-time loop that is behind sheds the deferred solve this way
+        (:class:`realtime.loop.LoopConfig`'s ``shed_after``): the next command uses the
+        gain of the tick before, one tick older, as with ``gain_hold``; the update after
+        solves again at its own state (its warm start extrapolated over the held tick).
+        Without ``defer_gain`` (the solve is the command's, already done) nothing changes.
+        """
+        self._keep = self.defer_gain and self._held is not None
+
     def update(self, t, q, v, ref: ReferenceSample, out) -> None:
         """Accept this tick's Riccati solution (warm-start history, held gain, counters).
 
         With ``defer_gain`` the solve happens here, at (q, v), and the feedback gains of
-        the next command are derived from it here too.
+        the next command are derived from it here too — unless :meth:`keep_gain` was
+        called since the last update.
         """
-        if self._held is None or self._age >= self.gain_hold:
+        if self._keep:
+            self._keep = False
+        elif self._held is None or self._age >= self.gain_hold:
             if not _memo_at(self._memo, q, v):
                 known = self._terms
                 self._solve(q, v, known[2] if _memo_at(known, q, v) else self.model_terms(q, v))

@@ -53,6 +53,7 @@ SCALARS: tuple[tuple[str, str], ...] = (
     ("late", "bool"),
     ("missed", "bool"),
     ("skipped", "i8"),
+    ("shed", "bool"),
     ("cause", "dict:" + ",".join(CAUSE_NAMES)),
     ("meas_seq", "i8"),
     ("meas_t", "f8"),

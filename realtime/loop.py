@@ -50,7 +50,12 @@ command leaves after its deadline is a *missed deadline* (``missed``; the device
 previous command — it says so in its status, ``COMMAND_LATE``). A loop that wakes more than
 a whole period behind *skips* the ticks in between: they are counted (``skipped``), the
 estimator is stepped once for each with the held command, and more than the supervisor's
-watchdog of them trips ``loop_overrun``. Nothing is dropped silently. Each late or missed
+watchdog of them trips ``loop_overrun``. A tick that wakes more than ``shed_after`` × T
+after its release is *behind*: it sheds the work that can be shed — a law with a deferred
+gain holds it one more tick instead of solving it after the write (``keep_gain``) — so
+that a slowed host's minute (the loop's own work stretched past a period, tick after tick)
+is caught up before the ticks turn late; such ticks are counted (``shed``). Nothing is
+dropped silently. Each late or missed
 tick gets its cause after the write (:mod:`realtime.causes`: the loop's own stamps — wake,
 sample in hand, estimate, command ready, written — against the device's stamps of the
 sample the tick waited for), in the record and the flight log.
@@ -155,6 +160,11 @@ class LoopConfig:
         spin: Busy wait before each release [s]; None: 100 µs on the normal scheduler, 0
             under ``SCHED_FIFO`` (its wake-ups are prompt, and its throttle — 95 % of each
             second by default — counts busy waiting).
+        shed_after: A tick that woke more than this after its release, × T, is *behind*
+            (its previous tick ran long, or the host woke it late): its law, if it has a
+            deferred gain (``keep_gain``), holds the gain one more tick instead of solving
+            it after the write — the work that can be shed, so that the loop catches up
+            instead of running late tick after tick; counted (``shed``). None: never.
         poll: Wait for the device's sample by polling its socket instead of sleeping in
             it (with a long ``spin``, the loop's CPU then never idles between release and
             write).
@@ -171,6 +181,7 @@ class LoopConfig:
     phase: float = 0.05
     late_after: float = 0.5
     spin: float | None = None
+    shed_after: float | None = 0.2
     poll: bool = False
     start_delay: float = 0.1
     cpu: int | None = None
@@ -192,6 +203,8 @@ class LoopConfig:
             )
         if not ((self.spin is None or self.spin >= 0.0) and self.start_delay > 0.0):
             raise ParameterError("spin must be >= 0 s and start_delay > 0 s")
+        if self.shed_after is not None and not 0.0 <= self.shed_after < 1.0:
+            raise ParameterError(f"shed_after must be in [0, 1) or None, got {self.shed_after}")
 
     @property
     def ticks(self) -> int:
@@ -209,7 +222,7 @@ TICK_INT_FIELDS = (
     "tick",
     "meas_seq",
 )
-TICK_BOOL_FIELDS = ("late", "missed", "running", "device_late", "fresh")
+TICK_BOOL_FIELDS = ("late", "missed", "running", "device_late", "fresh", "shed")
 
 
 @dataclass
@@ -228,6 +241,7 @@ class TickRecord:
         device_late: The device held the previous command at the sample's tick.
         meas_seq: Device tick of the reading.
         fresh: The reading was new.
+        shed: The tick shed the law's deferred gain solve (it was behind).
         truth_q: True positions of the reading (NaN from a real device), (N, n).
         skipped: Ticks skipped in all.
     """
@@ -249,6 +263,7 @@ class TickRecord:
     device_late: np.ndarray = field(init=False)
     meas_seq: np.ndarray = field(init=False)
     fresh: np.ndarray = field(init=False)
+    shed: np.ndarray = field(init=False)
     truth_q: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -284,7 +299,7 @@ class TickRecord:
             wake - start, sample - start, estimate - start, command - start, sent - start, k,
             reading.seq, flags.cause,
         )  # fmt: skip
-        self.bools[c] = (late, flags.missed, running, device_late, reading.fresh)
+        self.bools[c] = (late, flags.missed, running, device_late, reading.fresh, flags.shed)
         self.truth[c] = reading.truth  # (q, q̇) of the reading, (2n,)
 
     def trimmed(self) -> TickRecord:
@@ -450,6 +465,8 @@ class TickScheduler:
         self.late_ns = round(config.late_after * T_ns)
         spin = config.spin if config.spin is not None else (0.0 if fifo else SPIN_NS * 1e-9)
         self.spin_ns = round(spin * 1e9)
+        shed_after = config.shed_after
+        self.shed_ns = None if shed_after is None else round(shed_after * T_ns)
         self.watchdog_ticks = max(supervisor.watchdog_ns // T_ns, 1)
         self.zeros = np.zeros(device.n)
         self.u_prev = self.zeros
@@ -500,10 +517,11 @@ class TickScheduler:
             accepted = None  # the command never arrived: nothing to learn from
         sent_ns = self.now_ns()
         missed = sent_ns > self.start + k * self.T_ns
-        parts.update(k, accepted, estimate)  # after the write: off the deadline's path
+        behind = self.shed_ns is not None and wake - release > self.shed_ns
+        shed = parts.update(k, accepted, estimate, behind)  # after the write: off the path
         parts.prepare(k, t, estimate, u)  # the estimator's next prediction, likewise
         times = TickTimes(release, wake, sample_ns, estimate_ns, command_ns, sent_ns)
-        flags = self.flags(k, reading, times, late, missed, skipped)
+        flags = self.flags(k, reading, times, late, missed, skipped, shed)
         self.outputs.tick(k, t, times, flags, reading, estimate, u, out)
         if self.silent.pending:
             self.silent.resolve(k, self.stamps_of, self.outputs.record.cause)
@@ -514,7 +532,7 @@ class TickScheduler:
         self.busy_ns = self.now_ns()
         return supervisor.state is not _DISABLED
 
-    def flags(self, k, reading: DeviceReading, times: TickTimes, late, missed, skipped):
+    def flags(self, k, reading: DeviceReading, times: TickTimes, late, missed, skipped, shed):
         """The tick's :class:`realtime.stages.TickFlags`, its cause decided after the write."""
         expected = None
         if reading.seq == k - 1 and reading.fresh:
@@ -535,7 +553,7 @@ class TickScheduler:
                 )
         if expected is not None and expected[1] == 0:
             expected = None  # a device without stamps
-        return TickFlags(late, missed, skipped, int(cause), expected)
+        return TickFlags(late, missed, skipped, int(cause), expected, shed)
 
     def release_of(self, k: int) -> int:
         """Release of tick ``k`` on the clock [ns]: just after the device's tick k − 1."""

@@ -61,6 +61,7 @@ class Summary:
         state: The supervisor's final state.
         disabled: The device confirmed it was disabled at the end.
         error: What ended the run early (the device lost), or None.
+        shed: Ticks that were behind and shed the law's deferred gain solve.
         cpu_per_tick_us: The loop's process CPU time per tick executed (enable to the end;
             the estimator, the law and all the loop does; sleeps left out, busy waits — the
             spin before a release, a polled read — counted) [µs].
@@ -83,6 +84,7 @@ class Summary:
     disabled: bool
     error: str | None
     cpu_per_tick_us: float = float("nan")
+    shed: int = 0
 
     def as_dict(self) -> dict:
         """The summary as a JSON-ready dict."""
@@ -127,6 +129,7 @@ def summarize(result: LoopResult, joint_names: list[str], period: float) -> Summ
         disabled=bool(result.disabled),
         error=result.error,
         cpu_per_tick_us=result.cpu_ns * 1e-3 / max(rec.count, 1),
+        shed=int(rec.shed.sum()),
     )
 
 

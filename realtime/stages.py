@@ -109,6 +109,8 @@ class TickFlags(NamedTuple):
         cause: Why it was late or missed (:class:`realtime.causes.Cause`).
         expected: The device's (stepped, sent) stamps of the sample the tick waited for
             (device tick k − 1) [ns], as far as known when the row was written, or None.
+        shed: The tick was behind and shed the law's deferred gain solve
+            (:class:`realtime.loop.LoopConfig`'s ``shed_after``).
     """
 
     late: bool
@@ -116,6 +118,7 @@ class TickFlags(NamedTuple):
     skipped: int
     cause: int = 0
     expected: tuple | None = None
+    shed: bool = False
 
 
 def check_first_reading(
@@ -203,6 +206,7 @@ class LoopTick:
         self.grid = grid
         self.last = grid.r.shape[0] - 1
         self.ahead = getattr(estimator, "prepare", None)  # its work that can wait
+        self.keep_gain = getattr(law, "keep_gain", None)  # its work that can be shed
 
     def start(self, first: DeviceReading, q0: np.ndarray, v0: np.ndarray, T: float):
         """Warm up, reset law, estimator and supervisor, and compute tick 0's command.
@@ -326,7 +330,9 @@ class LoopTick:
         except Exception as exc:  # as a failed estimate: stop safely, say why
             self.supervisor.trip(k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}")
 
-    def update(self, k: int, accepted: tuple | None, estimate: Estimate | None) -> None:
+    def update(
+        self, k: int, accepted: tuple | None, estimate: Estimate | None, shed: bool = False
+    ) -> bool:
         """After the write (off the deadline): the law's update on an accepted tick.
 
         The estimator's own work that can wait is :meth:`prepare`, called next. A failure
@@ -336,15 +342,24 @@ class LoopTick:
             k: The tick.
             accepted: (t, q̂, q̂̇, ref, output) of :meth:`command`, or None (no update).
             estimate: The tick's estimate (for the trip's record).
+            shed: The tick is behind: a law with a deferred gain holds it one more tick
+                instead of solving it (``keep_gain``).
+
+        Returns:
+            True when the update shed the law's gain solve.
         """
         if accepted is None:
-            return
+            return False
+        shed = shed and self.keep_gain is not None
+        if shed:
+            self.keep_gain()
         try:
             self.tick.update(*accepted)
         except Exception as exc:  # as a failed command: stop safely, say why
             self.supervisor.trip(
                 k, accepted[0], Rule.EXCEPTION, f"law: {type(exc).__name__}: {exc}", estimate
             )
+        return shed
 
 
 class TickOutputs:
@@ -403,7 +418,7 @@ class TickOutputs:
         (2n,), the estimate's (q̂, q̂̇), the reference's (r, ṙ), the law's five parts.
         """
         start, supervisor = self.start, self.supervisor
-        late, missed, skipped, cause, expected = flags
+        late, missed, skipped, cause, expected, shed = flags
         if expected is None:
             stepped = sent = np.nan
         else:
@@ -430,6 +445,7 @@ class TickOutputs:
                 late,
                 missed,
                 skipped,
+                shed,
                 cause,
                 reading.seq,
                 reading.t,

@@ -161,6 +161,7 @@ def leg_virtual_run(
     plant=None,
     safety: SafetyConfig | None = None,
     adjust_law=None,
+    loop_options: dict | None = None,
 ):
     """The leg at 1 kHz through the loop on a virtual clock, logged to ``log_path``.
 
@@ -169,7 +170,8 @@ def leg_virtual_run(
     leg's model and belt; None: :class:`rbc.simulation.RigidBodyPlant`) behind the device
     model ``device``, wrapped by ``make_device(backend)`` (e.g. a
     :class:`realtime.inprocess.VirtualDevice` on ``clock``). ``adjust_law(law)``, if given,
-    is called on the law before the run (e.g. to make one tick's update take virtual time).
+    is called on the law before the run (e.g. to make one tick's update take virtual time);
+    ``loop_options``: more :class:`realtime.loop.LoopConfig` fields.
 
     Returns:
         (loop result, flight log frame, the log writer's report, the device).
@@ -196,7 +198,13 @@ def leg_virtual_run(
             law,
             reference,
             SafetySupervisor(robot, OSL, safety or SafetyConfig()),
-            LoopConfig(period=period, duration=duration, freeze_gc=False, cpu_latency=False),
+            LoopConfig(
+                period=period,
+                duration=duration,
+                freeze_gc=False,
+                cpu_latency=False,
+                **(loop_options or {}),
+            ),
             estimator=make_estimator(estimator, robot, OSL, belt(robot)),
             initial_state=X_INITIAL,
             log=log,

@@ -50,6 +50,7 @@ from app.realtime import (
 from app.spec import ExperimentSpec, RobotSpec
 from rbc.device import preset
 from rbc.exceptions import ParameterError, RbcError
+from realtime.loop import LoopConfig
 from realtime.sim_device import DEVICE_METHODS, DeviceStall
 from realtime.tap import StateTap
 
@@ -62,6 +63,16 @@ def _stall(text: str) -> DeviceStall:
         raise argparse.ArgumentTypeError(
             f"expected T[,DUR] in seconds, got {text!r}: {exc}"
         ) from None
+
+
+def _shed_after(text: str) -> float | None:
+    """``--shed-after``: a fraction of the period, or ``off``."""
+    if text.strip().lower() == "off":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'off', got {text!r}") from None
 
 
 def add_scheduling_options(a) -> None:
@@ -91,6 +102,15 @@ def add_scheduling_options(a) -> None:
         help="busy-wait the last S seconds before each release and poll for the device's "
         "sample instead of sleeping, so the loop's CPU never idles (costs that CPU; "
         "default: sleep, 100 us spin on the normal scheduler)",
+    )
+    a.add_argument(
+        "--shed-after",
+        type=_shed_after,
+        default=LoopConfig.shed_after,
+        metavar="F",
+        help="a tick that woke more than F periods after its release holds the law's "
+        "deferred gain one more tick instead of solving it, so a behind loop catches up; "
+        "'off': never (default: %(default)s)",
     )
 
 
@@ -183,6 +203,7 @@ RT_FLAGS = {
     "priority": "--priority",
     "stall": "--stall",
     "spin": "--spin",
+    "shed_after": "--shed-after",
     "device_integrator": "--device-integrator",
     "osl_ports, osl_gears and osl_offline": "--osl-port, --osl-gear and --osl-offline",
     "estimator": "--estimator",
@@ -204,6 +225,7 @@ def realtime_spec(args: argparse.Namespace) -> RealtimeSpec:
         osl_offline=args.osl_offline,
         device_integrator=args.device_integrator,
         spin=args.spin,
+        shed_after=args.shed_after,
     )
 
 

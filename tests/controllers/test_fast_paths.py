@@ -148,6 +148,46 @@ def test_deferred_gain_is_the_per_tick_solve_one_tick_later(hold):
     assert exact.gain.solves == -(-t.size // hold)
 
 
+def test_keep_gain_holds_the_deferred_gain_one_more_tick_unsolved():
+    """keep_gain: the next update solves nothing and the next command uses the older gain.
+
+    A deferred law told to keep its gain at tick 10 makes no solve in that update; its tick
+    11 command is the one of the gain solved at tick 9 (the undisturbed law's tick 10
+    command, at tick 11's state); tick 11's update solves again. A law without a deferred
+    gain ignores it (its solve is the command's).
+    """
+    robot = leg()
+    Q, R = np.asarray(TABLE2.Q), np.asarray(TABLE2.R)
+    contact = PlaneContact(robot, "foot", -NOMINAL.S_z, NOMINAL.k_b, NOMINAL.beta)
+    kept = PdSdre(robot, Q, R, contact=contact, defer_gain=True)
+    plain = PdSdre(robot, Q, R, contact=contact, defer_gain=True)
+    t = 1e-3 * np.arange(14)  # [s]
+    q = np.column_stack([0.02 + 0.03 * np.sin(6 * t), 1.4 + 0.3 * np.sin(5 * t), 0.5 + 0.5 * t])
+    v = np.column_stack([0.18 * np.cos(6 * t), 1.5 * np.cos(5 * t), 0.5 + 0 * t])
+    ref = ReferenceSample(q[0] + 0.01, v[0] - 0.02, np.zeros(3))
+    seen = {}
+    for k in range(t.size):
+        out = kept.command(t[k], q[k], v[k], ref)
+        if k == 11:  # the gain of tick 9: what the undisturbed law commanded at tick 10
+            np.testing.assert_array_equal(out.feedback, seen["feedback 9"])
+        before = kept.gain.solves
+        if k == 10:
+            kept.keep_gain()
+        kept.update(t[k], q[k], v[k], ref, out)
+        assert kept.gain.solves == before + (k != 10)
+        plain_out = plain.command(t[k], q[k], v[k], ref)
+        if k == 10:  # (pure) the tick 9 gain's feedback at tick 11's state
+            seen["feedback 9"] = plain.command(t[k], q[k + 1], v[k + 1], ref).feedback
+        plain.update(t[k], q[k], v[k], ref, plain_out)
+    exact = PdSdre(robot, Q, R, contact=contact)
+    out = exact.command(t[0], q[0], v[0], ref)
+    exact.keep_gain()
+    exact.update(t[0], q[0], v[0], ref, out)
+    out = exact.command(t[1], q[1], v[1], ref)
+    exact.update(t[1], q[1], v[1], ref, out)
+    assert exact.gain.solves == 2
+
+
 def test_gain_hold_must_be_a_positive_integer():
     """gain_hold = 0, −1, 1.5 or True is refused with ParameterError."""
     robot = leg()

@@ -30,6 +30,7 @@ def _rows(count, seed=0):
             k % 2,
             0,
             0,
+            k % 4 == 1,
             k % len(CAUSE_NAMES),
             k - 1,
             k * 1e-3,
@@ -61,6 +62,7 @@ def test_rows_read_back_with_pandas(tmp_path):
     assert list(frame.columns) == [name for name, _ in columns(JOINTS)]
     assert len(frame) == 2345 and frame["tick"].tolist() == list(range(2345))
     assert frame["tick"].dtype == np.int64 and frame["late"].dtype == bool
+    assert frame["shed"].dtype == bool and frame["shed"].tolist()[:3] == [False, True, False]
     np.testing.assert_array_equal(frame["q_meas.b"], [v[0][1] for _, v in rows])
     np.testing.assert_array_equal(frame["valid.b"], [bool(k % 2) for k in range(2345)])
     assert list(frame["state"].cat.categories) == list(STATE_NAMES)

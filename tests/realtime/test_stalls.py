@@ -24,22 +24,44 @@ PERIOD = 1e-3
 DURATION = 0.3
 
 
-def _leg_run(tmp_path, *, device_stalls=(), loop_stalls=(), watchdog=0.02, long_updates=()):
+def _leg_run(
+    tmp_path,
+    *,
+    device_stalls=(),
+    loop_stalls=(),
+    watchdog=0.02,
+    long_updates=(),
+    slow_solves=None,
+    shed_after=0.2,
+):
     """The leg through the loop on the virtual clock; (loop result, flight log frame).
 
     ``long_updates``: (t [s], length [s]) pairs: the law's update at control time t takes
-    that long (its work after the write runs long).
+    that long (its work after the write runs long). ``slow_solves``: (from [s], to [s],
+    length [s]): each Riccati solve of the law's gain in that span of control time takes that
+    long (a slowed host's minute: the solve is the update's work that can be shed).
     """
     clock = VirtualClock(loop_stalls=loop_stalls)
+    now = [0.0]  # the control time of the update running
 
     def slow_updates(law):
         update, lengths = law.update, {round(t / PERIOD): round(d * 1e9) for t, d in long_updates}
 
         def timed_update(t, *args):
+            now[0] = t
             update(t, *args)
             clock.t += lengths.get(round(t / PERIOD), 0)
 
         law.update = timed_update
+        if slow_solves is not None:
+            compute, (t0, t1, length) = law.gain.compute, slow_solves
+
+            def slow_compute(*args):
+                if t0 <= now[0] < t1:
+                    clock.t += round(length * 1e9)
+                return compute(*args)
+
+            law.gain.compute = slow_compute
 
     result, frame, report, device = fx.leg_virtual_run(
         tmp_path / "log.parquet",
@@ -47,7 +69,8 @@ def _leg_run(tmp_path, *, device_stalls=(), loop_stalls=(), watchdog=0.02, long_
         clock,
         duration=DURATION,
         safety=SafetyConfig(watchdog=watchdog),
-        adjust_law=slow_updates if long_updates else None,
+        adjust_law=slow_updates if long_updates or slow_solves else None,
+        loop_options={"shed_after": shed_after},
     )
     assert report["rows"] == result.record.count == len(frame)  # every tick in the log
     return result, frame, device
@@ -149,6 +172,30 @@ def test_a_tick_that_runs_into_the_next_release_makes_it_late_with_cause_loop_bu
     result, frame, _ = _leg_run(_folder(tmp_path, "stall"), loop_stalls=[(stall_at, 600_000)])
     late = frame[frame["late"]]
     assert late.shape[0] == 1 and late["cause"].astype(str).tolist() == ["loop_wake"]
+
+
+def test_a_behind_loop_sheds_the_gain_solve_and_catches_up_instead_of_running_late(tmp_path):
+    """Every Riccati solve for 50 ms takes 1.1 ms: shedding keeps every tick on time.
+
+    Without shedding (``shed_after=None``) each tick ends 0.1 ms later than the one before
+    until one wakes past its late time: late ticks every few ticks, cause ``loop_busy``.
+    With the default (0.2 T) a tick that woke more than 0.2 ms late holds the gain one more
+    tick (no solve): no tick is late, about every third tick in the span is shed, none
+    outside it, and the tracking stays within 1 % of the run without shedding.
+    """
+    slow = (0.1, 0.15, 0.0011)
+    result, frame, _ = _leg_run(_folder(tmp_path, "off"), slow_solves=slow, shed_after=None)
+    late = frame[frame["late"]]
+    assert late.shape[0] >= 5 and set(late["cause"].astype(str)) == {"loop_busy"}
+    assert not frame["shed"].any()
+    off = summarize(result, leg_model().joint_names, PERIOD)
+    result, frame, _ = _leg_run(_folder(tmp_path, "on"), slow_solves=slow)
+    assert not frame["late"].any() and not frame["missed"].any()
+    shed = frame.loc[frame["shed"], "t"]
+    assert 10 <= shed.size <= 30 and shed.between(0.1, 0.16).all()
+    on = summarize(result, leg_model().joint_names, PERIOD)
+    assert on.shed == shed.size and on.late == 0
+    assert np.allclose(on.rmse, off.rmse, rtol=0.01)
 
 
 def test_tick_cause_decides_each_case():
