@@ -69,6 +69,9 @@ class RealtimeSpec:
             device's sample instead of sleeping in the socket, so its CPU stays awake
             from one tick to the next (costs that CPU); None: the loop's default wait
             (:class:`realtime.loop.LoopConfig`).
+        poll: The loop polls the socket for the device's sample after each release
+            instead of sleeping in it (always with ``spin``; see
+            :class:`realtime.loop.LoopConfig`).
         shed_after: A tick that woke more than this after its release, × the period,
             sheds the law's deferred gain solve (holds the gain one more tick), in [0, 1);
             None: never (:class:`realtime.loop.LoopConfig`).
@@ -86,6 +89,7 @@ class RealtimeSpec:
     osl_offline: bool = False
     device_integrator: str = "fixed"
     spin: float | None = None
+    poll: bool = LoopConfig.poll
     shed_after: float | None = LoopConfig.shed_after
 
     def problems(self, estimator: str | None = None) -> list[str]:
@@ -228,7 +232,7 @@ def session(
         cpu=rt.cpu,
         priority=rt.priority,
         spin=rt.spin,
-        poll=rt.spin is not None and rt.spin > 0.0,
+        poll=rt.poll or (rt.spin is not None and rt.spin > 0.0),
         shed_after=rt.shed_after,
     )
     device = start_device(rt, run)

@@ -104,6 +104,13 @@ def add_scheduling_options(a) -> None:
         "default: sleep, 100 us spin on the normal scheduler)",
     )
     a.add_argument(
+        "--poll",
+        action=argparse.BooleanOptionalAction,
+        default=LoopConfig.poll,
+        help="after each release, poll the socket for the device's sample instead of "
+        "sleeping in it (the sample in hand as it arrives; the loop's CPU busy until then)",
+    )
+    a.add_argument(
         "--shed-after",
         type=_shed_after,
         default=LoopConfig.shed_after,
@@ -225,6 +232,7 @@ def realtime_spec(args: argparse.Namespace) -> RealtimeSpec:
         osl_offline=args.osl_offline,
         device_integrator=args.device_integrator,
         spin=args.spin,
+        poll=args.poll,
         shed_after=args.shed_after,
     )
 
