@@ -525,6 +525,7 @@ def main() -> None:
         "missed": s.missed,
         "device_late": s.device_late,
         "skipped": s.skipped,
+        "shed": s.shed,
         "missed_percent": 100.0 * s.missed_fraction,
         **timing,
         "causes_resolved": s.causes,
@@ -635,7 +636,8 @@ def report(out, s, floor, args, load_before, load_after, cpu, wall, frame) -> No
     print(
         f"missed deadlines {s.missed} (device held {s.device_late}), late {s.late}, skipped "
         f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks missed or skipped, "
-        f"{out['late_missed_percent']:.3f} % late + missed + skipped"
+        f"{out['late_missed_percent']:.3f} % late + missed + skipped; {s.shed} behind "
+        "shed the law's gain solve"
     )
     print("causes (log): " + ", ".join(f"{k} {v}" for k, v in sorted(out["causes"].items())))
     resolved = {k: v for k, v in s.causes.items() if v}
