@@ -567,6 +567,8 @@ class TickScheduler:
         """
         k = self.k
         release = self.release_of(k)
+        if k == 1:  # the start delay: the device's samples taken as they come, off the clock
+            self.drain_until(release - 3 * self.T_ns)
         wake = self.clock.sleep_until(release, self.spin_ns)
         skipped = int((wake - release) // self.T_ns)
         if skipped:  # a whole period or more behind: skip to the present tick
@@ -576,6 +578,22 @@ class TickScheduler:
             self.outputs.record.skipped += skipped
             release = self.release_of(k)
         return k, release, wake, skipped
+
+    def drain_until(self, until_ns: int) -> None:
+        """Sleep until ``until_ns`` a period at a time, taking the device's samples as they come.
+
+        Before tick 1 the device sends a sample every period of the start delay, the plant
+        held; read at once by tick 1, the ≈ 100 queued samples would take a millisecond to
+        decode on the clock (tick 1 late). Taken here, the last ones (device ticks −2 on)
+        are left for tick 1. A device lost now is the first read's to report.
+        """
+        clock, device, T_ns = self.clock, self.device, self.T_ns
+        while self.now_ns() + T_ns < until_ns:
+            clock.sleep_until(self.now_ns() + T_ns, 0)
+            try:
+                device.read()
+            except DeviceLostError:
+                return
 
     def rules(self, k: int, t: float, skipped: int, signals: _Signals) -> None:
         """The scheduler's rules: overrun, signals, the end of the run."""

@@ -66,7 +66,8 @@ class TickZeroLostDevice:
     Loop tick k reads device tick k − 1 (the command of tick k − 1 is the newest written);
     for tick 1 that is device tick 0, lost, so tick 1 gets device tick −1's sample — as a
     real device does when its tick 0 comes late. Before the start it answers on a free
-    phase far below −1; the read right after ENABLE gets device tick −20.
+    phase far below −1; the read right after ENABLE gets device tick −20, and until the
+    start the held ticks' samples as their times come (device tick −j at t₀ − j T).
     """
 
     def __init__(self, robot: RobotModel, x0: np.ndarray, period: float) -> None:
@@ -84,7 +85,9 @@ class TickZeroLostDevice:
         if self.after_enable:
             self.after_enable = False
             return -20
-        return -1 if self.written == 0 else self.written
+        if self.written == 0:  # the plant held until tick 0: device tick −j at t₀ − j T
+            return max(min((now_ns() - self.start_ns) // round(self.period * 1e9), -1), -19)
+        return self.written
 
     def read(self, wait_until_ns=None) -> DeviceReading:
         """The sample due now (fresh if newer than the last one read)."""
@@ -106,8 +109,9 @@ class TickZeroLostDevice:
         self.written = tick
 
     def enable(self, start_ns: int, timeout: float = 1.0) -> None:
-        """Enabled at once."""
+        """Enabled at once, tick 0 at ``start_ns``."""
         self.enabled = self.after_enable = True
+        self.start_ns = start_ns
 
     def disable(self, tick: int, timeout: float = 0.1) -> bool:
         """Disabled at once, and confirmed."""
