@@ -11,7 +11,13 @@ t₀ + j T on the shared clock (:mod:`realtime.clock`); at device tick j it
    from now on, so the loop knows what acted over [t_j, t_j+1], and its own time stamps:
    when its step over [t_j−1, t_j] ended and when it sent the sample); then
 3. hands the command to :meth:`Backend.actuate` for the interval [t_j, t_j+1] (a simulator
-   integrates its plant over it; the SDK bridge writes the torques).
+   integrates its plant over it; the SDK bridge writes the torques); then
+4. offers the backend to take the sample of tick j + 1 now, in the idle time before its
+   deadline (:meth:`Backend.prepare_sample`): a simulator's depends only on the state at
+   t_j+1, known once the step ended, so at the deadline only the command, the encoding
+   and the send are left; the SDK bridge reads the hardware at the deadline. A prepared
+   sample is sent only for exactly its tick (an ENABLE or an overrun in between: the
+   backend discards it and samples at the deadline, its measurement numbers unchanged).
 
 So a command computed from the sample of tick j − 1 acts from tick j on: the loop's own
 read–compute–write cycle is one tick of real delay. Before ENABLE the ticks run on a
@@ -73,6 +79,18 @@ class Backend(Protocol):
         Returns:
             (stamp [s], counts (n,) int, valid (n,) bool, effort applied (n,), true state
             (2n,) or NaN, fault flag).
+        """
+
+    def prepare_sample(self, tick: int, t: float, frozen: bool) -> bool:
+        """Take the sample of ``tick`` at device time ``t`` [s] now, before its deadline.
+
+        :meth:`sample` then returns it for the same (tick, t, frozen) if neither
+        :meth:`actuate` nor :meth:`reset` came in between; otherwise the backend discards
+        it as if never taken (a simulator's noise and delay line unchanged) and samples
+        then. A backend that must read its sensors at the deadline does nothing.
+
+        Returns:
+            Whether the sample of ``tick`` is prepared.
         """
 
     def actuate(self, t0: float, t1: float, u: np.ndarray | None, frozen: bool) -> None:
@@ -238,7 +256,10 @@ class DeviceServer:
         try:
             while self.running:
                 start = self.start_ns
-                self.wait(start + tick * self.period_ns)
+                deadline = start + tick * self.period_ns
+                if now_ns() < deadline:  # the coming tick's sample, in the idle time
+                    self.backend.prepare_sample(tick, tick * P * 1e-9, tick < 0 or not self.started)
+                self.wait(deadline)
                 if self.start_ns != start or self.period_ns != P:  # ENABLE re-phased us
                     P = self.period_ns
                     tick = -((self.start_ns - now_ns()) // P)

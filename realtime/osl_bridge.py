@@ -130,6 +130,10 @@ class OslBackend:
         counts = encode_counts(np.where(valid, q, 0.0), self.lsb)
         return t, counts, valid, self.tau.copy(), np.full(2 * self.n, np.nan), fault
 
+    def prepare_sample(self, tick: int, t: float, frozen: bool) -> bool:
+        """Nothing: the actuators are read at the tick's deadline (:meth:`sample`)."""
+        return False
+
     def actuate(self, t0: float, t1: float, u: np.ndarray | None, frozen: bool) -> None:
         """set_output_torque per joint; zero when disabled."""
         self._set(np.zeros(self.n) if u is None else u)

@@ -34,10 +34,11 @@ import pickle
 import sys
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from rbc.device import DeviceModel
+from rbc.device import Device, DeviceModel, Measurement
 from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
 from rbc.hold import FIXED_STEP, INTEGRATORS, HoldIntegrator, IntegratorChoice, choose_integrator
 from rbc.model import RobotModel
@@ -143,6 +144,69 @@ def device_integrator(plant: Plant, x0: np.ndarray, step: float, method: str) ->
     return choice
 
 
+class MeasurementCheckpoint(NamedTuple):
+    """What :meth:`rbc.device.Device.sample` without a force changes, as it was at one time.
+
+    A sample taken ahead and then not sent is undone with it, so the measurement model is
+    called once per sent tick, in order, whichever ticks were prepared.
+
+    Attributes:
+        rng: State of the noise generator.
+        fault_rng: State of the dropped-sample generator.
+        line: The delay line's samples, oldest first.
+        held: The last delivered positions (n,), or None.
+        stuck_at: Held position per stuck-encoder fault.
+        spiked: The spikes already applied.
+        faults: Samples corrupted so far.
+    """
+
+    rng: dict
+    fault_rng: dict
+    line: tuple[Measurement, ...]
+    held: np.ndarray | None
+    stuck_at: dict[int, float]
+    spiked: frozenset[int]
+    faults: int
+
+    @classmethod
+    def of(cls, device: Device) -> MeasurementCheckpoint:
+        """The checkpoint of ``device`` now (its arrays are never written in place)."""
+        return cls(
+            device.rng.bit_generator.state,
+            device.fault_rng.bit_generator.state,
+            tuple(device.line),
+            device.held,
+            dict(device.stuck_at),
+            frozenset(device.spiked),
+            device.faults,
+        )
+
+    def restore(self, device: Device) -> None:
+        """Put ``device`` back to this checkpoint."""
+        device.rng.bit_generator.state = self.rng
+        device.fault_rng.bit_generator.state = self.fault_rng
+        device.line.clear()
+        device.line.extend(self.line)
+        device.held = self.held
+        device.stuck_at = dict(self.stuck_at)
+        device.spiked = set(self.spiked)
+        device.faults = self.faults
+
+
+class PreparedSample(NamedTuple):
+    """A sample taken ahead (:meth:`SimulatedBackend.prepare_sample`).
+
+    Attributes:
+        key: (tick, device time [s], frozen) it is the sample of.
+        sample: The tuple :meth:`SimulatedBackend.sample` returns.
+        checkpoint: The measurement model before it was taken (None: frozen, nothing drawn).
+    """
+
+    key: tuple[int, float, bool]
+    sample: tuple
+    checkpoint: MeasurementCheckpoint | None
+
+
 class SimulatedBackend:
     """The plant behind a :class:`~realtime.device_server.DeviceServer` (module docstring).
 
@@ -180,13 +244,15 @@ class SimulatedBackend:
         self.device.reset()
         self.x = self.spec.x0.copy()
         self.stalled = False
+        self.prepared: PreparedSample | None = None
 
-    def sample(self, tick: int, t: float, frozen: bool):
-        """The measurement of tick ``tick`` (see :class:`realtime.device_server.Backend`)."""
+    def _stall_due(self, t: float, frozen: bool) -> bool:
+        """Whether the process hangs at the sample of device time ``t`` [s] (once)."""
         stall = self.spec.stall
-        if stall is not None and not self.stalled and not frozen and t >= stall.time - 1e-12:
-            self.stalled = True
-            time.sleep(stall.duration)  # a hung device: no samples, no commands read
+        return stall is not None and not self.stalled and not frozen and t >= stall.time - 1e-12
+
+    def _measure(self, t: float, frozen: bool) -> tuple:
+        """The measurement model on the state now: the tuple of :meth:`sample`."""
         n = self.n
         if frozen:
             q, valid, stamp = self.device.quantise(self.x[:n]), np.ones(n, dtype=bool), t
@@ -196,10 +262,56 @@ class SimulatedBackend:
         tau = self.actuator.tau if not self.actuator.fresh else self.zero
         return stamp, encode_counts(q, self.lsb), valid, tau, self.x.copy(), False
 
+    def prepare_sample(self, tick: int, t: float, frozen: bool) -> bool:
+        """Take the sample of ``tick`` at device time ``t`` [s] now, ahead of its deadline.
+
+        The state at ``t`` is known as soon as the step to ``t`` ended, and the sample of a
+        simulated device depends on nothing else; :meth:`sample` returns this one for the
+        same (tick, t, frozen), the plant not stepped since. A tick at which the device
+        hangs (:class:`DeviceStall`) is not prepared: it hangs at its deadline.
+
+        Returns:
+            Whether a sample of ``tick`` is prepared.
+        """
+        key = (tick, t, frozen)
+        if self.prepared is not None:
+            if self.prepared.key == key:
+                return True
+            self._discard()
+        if self._stall_due(t, frozen):
+            return False
+        checkpoint = None if frozen else MeasurementCheckpoint.of(self.device)
+        self.prepared = PreparedSample(key, self._measure(t, frozen), checkpoint)
+        return True
+
+    def _discard(self) -> None:
+        """Drop the prepared sample: the measurement model back to before it was taken."""
+        prepared, self.prepared = self.prepared, None
+        if prepared is not None and prepared.checkpoint is not None:
+            prepared.checkpoint.restore(self.device)
+
+    def sample(self, tick: int, t: float, frozen: bool):
+        """The measurement of tick ``tick`` (see :class:`realtime.device_server.Backend`).
+
+        The one :meth:`prepare_sample` took for this (tick, t, frozen), or taken now (a
+        prepared one for another tick is discarded first, as if never taken).
+        """
+        prepared = self.prepared
+        if prepared is not None:
+            if prepared.key == (tick, t, frozen):
+                self.prepared = None
+                return prepared.sample
+            self._discard()
+        if self._stall_due(t, frozen):
+            self.stalled = True
+            time.sleep(self.spec.stall.duration)  # a hung device: no samples, no commands read
+        return self._measure(t, frozen)
+
     def actuate(self, t0: float, t1: float, u: np.ndarray | None, frozen: bool) -> None:
         """Integrate the plant over [t0, t1] [s] under ``u`` (None: zero) through the lag."""
         if frozen or t1 <= t0:
             return
+        self._discard()  # a sample prepared for t0 or later is no longer the plant's
         u = self.zero if u is None else u
         try:  # (under RK4 in place: the state is only written once the step succeeded)
             self.x = self.hold.advance(t0, t1, self.x, u, self.actuator, out=self.x)
