@@ -1,22 +1,28 @@
-"""The simulated device's step on the leg, this tree against another, A B A B.
+"""The simulated device's tick on the leg, this tree against another, A B A B.
 
 Run ``python bench/bench_device.py --against OTHER_TREE`` (one BLAS thread is set for the
 workers). One worker process per tree and plant (that tree's code first on its path) builds
 the simulated device of the leg on the OSL-class device (:class:`realtime.sim_device.
 SimulatedBackend`: the plant integrated by the device's RK4 or MuJoCo's own stepper behind the
-actuators' lag) and runs ``--ticks`` device ticks of the device's per-tick work: the sample
-(:meth:`~realtime.sim_device.SimulatedBackend.sample`), its encoding
-(:meth:`realtime.protocol.Codec.sample`) and the step over the tick
-(:meth:`~realtime.sim_device.SimulatedBackend.actuate`), under a PD command on its own state
-toward the designed gait. The workers take turns, one run each (A B A B …), so that both see
-the same load. Plants (``--plant``): ``pinocchio`` (the leg's Pinocchio plant and belt),
-``mujoco-force`` (MuJoCo with the belt as the framework's spring), ``mujoco`` (MuJoCo's own
-soft contact).
+actuators' lag) inside a :class:`realtime.device_server.DeviceServer` on a local socket, and
+runs ``--ticks`` device ticks of the server's per-tick work, under a PD command on the
+plant's own state toward the designed gait that a stand-in loop socket sends before each
+tick: at the deadline the drain of the socket (the command), :meth:`~realtime.device_server.
+DeviceServer.command_for`, the sample (:meth:`~realtime.sim_device.SimulatedBackend.sample`:
+taken at the deadline, or the one prepared after the step where the tree's backend has
+``prepare_sample``), its encoding (:meth:`realtime.protocol.Codec.sample`) and the send, as
+the server does them; then the step over the tick
+(:meth:`~realtime.sim_device.SimulatedBackend.actuate`) and, where the tree has it, the
+next tick's sample prepared in the idle time. The workers take turns, one run each (A B A B
+…), so that both see the same load. Plants (``--plant``): ``pinocchio`` (the leg's Pinocchio
+plant and belt), ``mujoco-force`` (MuJoCo with the belt as the framework's spring),
+``mujoco`` (MuJoCo's own soft contact).
 
 Printed per plant and tree: the median over the runs of each run's p50 / p99 [µs] of the
-sample with its encoding, of the step, and of the whole tick; the same of each tick's least
-time over the runs (the code's own cost, most preemption filtered out); and whether the two
-trees' states and samples are the same numbers (bit for bit).
+sample with its encoding, of all the work at the deadline, of the step, of the preparing
+(0 in a tree without it) and of the whole tick; the same of each tick's least time over
+the runs (the code's own cost, most preemption filtered out); and whether the two trees'
+states and samples are the same numbers (bit for bit; the sample's device stamps left out).
 """
 
 from __future__ import annotations
@@ -35,8 +41,10 @@ from two_trees import percentile_sections, take_turns
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
 
-#: The parts of a timed tick, in order.
-PARTS = ("sample", "step", "tick")
+#: The parts of a timed tick: the sample with its encoding (within the deadline's work), the
+#: deadline's work (drain, command, sample, encoding, send), the step, the preparing of the
+#: next sample, the whole tick.
+PARTS = ("sample", "deadline", "step", "prepare", "tick")
 
 #: The plants by ``--plant`` name: the MuJoCo contact mode, or None for Pinocchio.
 PLANTS = {"pinocchio": None, "mujoco-force": "force", "mujoco": "mujoco"}
@@ -56,7 +64,8 @@ class DeviceRun:
     def __init__(self, plant: str, ticks: int) -> None:
         from rbc.device import OSL
         from rbc.plant import RigidBodyPlant
-        from realtime.protocol import Codec
+        from realtime.device_server import DeviceServer
+        from realtime.protocol import Codec, local_socket
         from realtime.sim_device import SimulatedBackend, SimulatedDeviceSpec
         from robots.prosthesis.experiment import belt, leg_model
         from robots.prosthesis.parameters import X_INITIAL
@@ -73,31 +82,62 @@ class DeviceRun:
         self.backend = SimulatedBackend(SimulatedDeviceSpec(simulated, robot, OSL, X_INITIAL))
         self.codec = Codec(robot.n)
         self.period = OSL.period
+        self.loop = local_socket()  # the loop's end
+        self.server = DeviceServer(
+            self.backend, self.loop.getsockname()[1], round(self.period * 1e9), watch_stdin=False
+        )
+        self.address = self.server.sock.getsockname()
         t = np.arange(ticks) * self.period
         r, rd, _ = blended_reference(strides=1).evaluate(t)
         self.r, self.rd = r, rd
 
     def run(self) -> dict:
         """One run: per tick times [µs] of the parts and a digest of states and messages."""
-        b, codec, T = self.backend, self.codec, self.period
+        from realtime.clock import now_ns
+        from realtime.device_server import sample_status
+        from realtime.protocol import Mode
+
+        b, codec, server, loop, T = self.backend, self.codec, self.server, self.loop, self.period
+        prepare = getattr(b, "prepare_sample", None)
         n, (kp, kd) = b.n, GAINS
-        b.reset()
+        loop.sendto(codec.enable(now_ns(), round(T * 1e9)), self.address)
+        server.drain()  # ENABLE: the backend reset
         count = self.r.shape[0]
-        times = np.zeros((3, count))
+        times = np.zeros((len(PARTS), count))
         digest = hashlib.sha256()
         clock = time.perf_counter_ns
         for k in range(count):
             x = b.x
             u = kp * (self.r[k] - x[:n]) + kd * (self.rd[k] - x[n:])
+            loop.sendto(codec.command(k, Mode.TORQUE, u), self.address)
             t = k * T
             start = clock()
-            stamp, counts, valid, tau, truth, _ = b.sample(k, t, False)
-            message = codec.sample(k, round(stamp * 1e9), 1, valid, k, counts, tau, truth)
-            sampled = clock()
+            server.drain()
+            u, command_status = server.command_for(k)
+            sampling = clock()
+            stamp, counts, valid, tau, truth, fault = b.sample(k, t, False)
+            status = command_status | server.sticky | sample_status(server.enabled, False, fault)
+            data = codec.sample(
+                k, round(stamp * 1e9), status, valid, server.command_seq, counts, tau, truth,
+                server.stepped_ns, now_ns(),
+            )  # fmt: skip
+            encoded = clock()
+            server.sock.send(data)
+            sent = clock()
             b.actuate(t, t + T, u, False)
+            server.stepped_ns = now_ns()
+            stepped = clock()
+            if prepare is not None:
+                prepare(k + 1, (k + 1) * T, False)
             done = clock()
-            times[:, k] = (sampled - start, done - sampled, done - start)
-            digest.update(message)
+            times[:, k] = (
+                encoded - sampling,
+                sent - start,
+                stepped - sent,
+                done - stepped,
+                done - start,
+            )
+            digest.update(loop.recv(8192)[:-16])  # (not the device's stamps)
             digest.update(b.x.tobytes())
         times *= 1e-3
         return {"times": times.tolist(), "digest": digest.hexdigest()}
@@ -154,11 +194,17 @@ def report(out: dict) -> str:
         f"{out['load_average'][0][0]:.2f} -> {out['load_average'][1][0]:.2f}",
         f"A = {a}",
         f"B = {b}",
-        f"{'part [us]':30s} {'A p50':>8s} {'A p99':>8s} {'B p50':>8s} {'B p99':>8s} "
+        f"{'part [us]':32s} {'A p50':>8s} {'A p99':>8s} {'B p50':>8s} {'B p99':>8s} "
         f"{'B/A p50':>8s}",
     ]
-    names = {"sample": "sample + encode", "step": "step (actuate)", "tick": "whole tick"}
-    lines += percentile_sections(out, {p: names[p] for p in PARTS}, 30, "runs", ratio=True)
+    names = {
+        "sample": "sample + encode",
+        "deadline": "at the deadline (+ drain, send)",
+        "step": "step (actuate)",
+        "prepare": "next sample prepared",
+        "tick": "whole tick",
+    }
+    lines += percentile_sections(out, {p: names[p] for p in PARTS}, 32, "runs", ratio=True)
     lines.append(
         "states and samples: "
         + ("the same numbers, bit for bit" if out["same_numbers"] else "DIFFERENT")
