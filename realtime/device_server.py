@@ -100,16 +100,24 @@ class Backend(Protocol):
         """Release the hardware (or nothing)."""
 
 
+#: No status bit.
+NO_STATUS = Status(0)
+
+#: :func:`sample_status` of each (enabled, frozen, fault), made once (an or of two
+#: ``IntFlag`` members costs ≈ 0.7 µs, at the deadline).
+SAMPLE_STATUS = {
+    (enabled, frozen, fault): Status(
+        enabled * Status.ENABLED | frozen * Status.FROZEN | fault * Status.FAULT
+    )
+    for enabled in (False, True)
+    for frozen in (False, True)
+    for fault in (False, True)
+}
+
+
 def sample_status(enabled: bool, frozen: bool, fault: bool) -> Status:
     """A sample's state bits: ENABLED, FROZEN (the plant held), FAULT (the backend's flag)."""
-    status = Status(0)
-    if enabled:
-        status |= Status.ENABLED
-    if frozen:
-        status |= Status.FROZEN
-    if fault:
-        status |= Status.FAULT
-    return status
+    return SAMPLE_STATUS[bool(enabled), bool(frozen), bool(fault)]
 
 
 class DeviceServer:
@@ -213,7 +221,7 @@ class DeviceServer:
 
     def command_for(self, tick: int) -> tuple[np.ndarray | None, Status]:
         """The effort for ``tick`` (None: disabled) and the status bits it implies."""
-        status = Status(0)
+        status = NO_STATUS
         since = max(self.last_command_ns, self.start_ns)  # commands are due from tick 0
         if self.enabled and now_ns() - since > self.command_timeout_ns:
             self.enabled = False
@@ -227,7 +235,7 @@ class DeviceServer:
             self.u, self.command_seq = newest.u, newest.seq
             self.commands = [c for c in self.commands if c.seq > tick]
         if self.command_seq != tick:
-            status |= Status.COMMAND_LATE
+            status = Status.COMMAND_LATE
             self.late_commands += tick >= 0
         return self.u, status
 
@@ -265,7 +273,7 @@ class DeviceServer:
                     tick = -((self.start_ns - now_ns()) // P)
                     continue
                 self.drain()
-                status = Status(0)
+                overrun = 0
                 behind = (now_ns() - (self.start_ns + tick * P)) // P
                 if behind >= 1:  # stalled: carry the plant over the missed ticks at once
                     u, _ = self.command_for(tick)
@@ -274,13 +282,14 @@ class DeviceServer:
                     )
                     self.stepped_ns = now_ns()
                     tick += behind
-                    status |= Status.OVERRUN
+                    overrun = int(Status.OVERRUN)
                     self.overruns += 1
                 frozen = tick < 0 or not self.started
                 t = tick * P * 1e-9
                 u, command_status = self.command_for(tick)  # its seq goes with the sample
                 stamp, counts, valid, tau, truth, fault = self.backend.sample(tick, t, frozen)
-                status |= command_status | self.sticky | sample_status(self.enabled, frozen, fault)
+                state = sample_status(self.enabled, frozen, fault)
+                status = overrun | int(command_status) | int(self.sticky) | int(state)  # (ints)
                 last = (tick, round(stamp * 1e9), valid, counts, tau, truth)
                 self.send(tick, round(stamp * 1e9), status, valid, counts, tau, truth)
                 self.backend.actuate(t, (tick + 1) * P * 1e-9, u, frozen)
