@@ -7,7 +7,8 @@ SimulatedBackend`: the plant integrated by the device's RK4 or MuJoCo's own step
 actuators' lag) inside a :class:`realtime.device_server.DeviceServer` on a local socket, and
 runs ``--ticks`` device ticks of the server's per-tick work, under a PD command on the
 plant's own state toward the designed gait that a stand-in loop socket sends before each
-tick: at the deadline the drain of the socket (the command), :meth:`~realtime.device_server.
+tick (handled in the idle time, as the server's wait does): at the deadline the drain of the
+socket (empty: the command came before), :meth:`~realtime.device_server.
 DeviceServer.command_for`, the sample (:meth:`~realtime.sim_device.SimulatedBackend.sample`:
 taken at the deadline, or the one prepared after the step where the tree's backend has
 ``prepare_sample``), its encoding (:meth:`realtime.protocol.Codec.sample`) and the send, as
@@ -110,6 +111,7 @@ class DeviceRun:
             x = b.x
             u = kp * (self.r[k] - x[:n]) + kd * (self.rd[k] - x[n:])
             loop.sendto(codec.command(k, Mode.TORQUE, u), self.address)
+            server.drain()  # in the idle time, as the server's wait handles it
             t = k * T
             start = clock()
             server.drain()
