@@ -268,11 +268,11 @@ class DeviceServer:
                 if now_ns() < deadline:  # the coming tick's sample, in the idle time
                     self.backend.prepare_sample(tick, tick * P * 1e-9, tick < 0 or not self.started)
                 self.wait(deadline)
+                self.drain()
                 if self.start_ns != start or self.period_ns != P:  # ENABLE re-phased us
-                    P = self.period_ns
+                    P = self.period_ns  # (also one handled at the deadline: not an overrun)
                     tick = -((self.start_ns - now_ns()) // P)
                     continue
-                self.drain()
                 overrun = 0
                 behind = (now_ns() - (self.start_ns + tick * P)) // P
                 if behind >= 1:  # stalled: carry the plant over the missed ticks at once

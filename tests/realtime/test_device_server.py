@@ -272,6 +272,8 @@ def test_the_server_sends_what_sampling_at_each_deadline_sends(pendulum):
             assert _same(replay.sample(*call[1:4]), call[4]), f"sample of tick {call[1]}"
             taken.append(call)
     assert len(sent) == len(taken) + 1  # + the CLOSING repeat
+    # the ENABLE re-phased the ticks, wherever it came: never a carry over the free phase
+    assert all(c[2] - c[1] < 1.0 for c in backend.calls if c[0] == "actuate")
     assert sum(c[1] >= 0 for c in taken) >= 100  # (fewer than 351: a loaded host's overruns)
     for message, (_, tick, _, _, (stamp, counts, valid, tau, truth, _)) in zip(
         sent, taken, strict=False
