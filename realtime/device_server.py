@@ -11,7 +11,13 @@ t₀ + j T on the shared clock (:mod:`realtime.clock`); at device tick j it
    from now on, so the loop knows what acted over [t_j, t_j+1], and its own time stamps:
    when its step over [t_j−1, t_j] ended and when it sent the sample); then
 3. hands the command to :meth:`Backend.actuate` for the interval [t_j, t_j+1] (a simulator
-   integrates its plant over it; the SDK bridge writes the torques).
+   integrates its plant over it; the SDK bridge writes the torques); then
+4. offers the backend to take the sample of tick j + 1 now, in the idle time before its
+   deadline (:meth:`Backend.prepare_sample`): a simulator's depends only on the state at
+   t_j+1, known once the step ended, so at the deadline only the command, the encoding
+   and the send are left; the SDK bridge reads the hardware at the deadline. A prepared
+   sample is sent only for exactly its tick (an ENABLE or an overrun in between: the
+   backend discards it and samples at the deadline, its measurement numbers unchanged).
 
 So a command computed from the sample of tick j − 1 acts from tick j on: the loop's own
 read–compute–write cycle is one tick of real delay. Before ENABLE the ticks run on a
@@ -75,6 +81,18 @@ class Backend(Protocol):
             (2n,) or NaN, fault flag).
         """
 
+    def prepare_sample(self, tick: int, t: float, frozen: bool) -> bool:
+        """Take the sample of ``tick`` at device time ``t`` [s] now, before its deadline.
+
+        :meth:`sample` then returns it for the same (tick, t, frozen) if neither
+        :meth:`actuate` nor :meth:`reset` came in between; otherwise the backend discards
+        it as if never taken (a simulator's noise and delay line unchanged) and samples
+        then. A backend that must read its sensors at the deadline does nothing.
+
+        Returns:
+            Whether the sample of ``tick`` is prepared.
+        """
+
     def actuate(self, t0: float, t1: float, u: np.ndarray | None, frozen: bool) -> None:
         """Apply ``u`` (n,) over [t0, t1] [s]; None: actuators disabled; frozen: hold the plant."""
 
@@ -82,16 +100,24 @@ class Backend(Protocol):
         """Release the hardware (or nothing)."""
 
 
+#: No status bit.
+NO_STATUS = Status(0)
+
+#: :func:`sample_status` of each (enabled, frozen, fault), made once (an or of two
+#: ``IntFlag`` members costs ≈ 0.7 µs, at the deadline).
+SAMPLE_STATUS = {
+    (enabled, frozen, fault): Status(
+        enabled * Status.ENABLED | frozen * Status.FROZEN | fault * Status.FAULT
+    )
+    for enabled in (False, True)
+    for frozen in (False, True)
+    for fault in (False, True)
+}
+
+
 def sample_status(enabled: bool, frozen: bool, fault: bool) -> Status:
     """A sample's state bits: ENABLED, FROZEN (the plant held), FAULT (the backend's flag)."""
-    status = Status(0)
-    if enabled:
-        status |= Status.ENABLED
-    if frozen:
-        status |= Status.FROZEN
-    if fault:
-        status |= Status.FAULT
-    return status
+    return SAMPLE_STATUS[bool(enabled), bool(frozen), bool(fault)]
 
 
 class DeviceServer:
@@ -195,7 +221,7 @@ class DeviceServer:
 
     def command_for(self, tick: int) -> tuple[np.ndarray | None, Status]:
         """The effort for ``tick`` (None: disabled) and the status bits it implies."""
-        status = Status(0)
+        status = NO_STATUS
         since = max(self.last_command_ns, self.start_ns)  # commands are due from tick 0
         if self.enabled and now_ns() - since > self.command_timeout_ns:
             self.enabled = False
@@ -209,7 +235,7 @@ class DeviceServer:
             self.u, self.command_seq = newest.u, newest.seq
             self.commands = [c for c in self.commands if c.seq > tick]
         if self.command_seq != tick:
-            status |= Status.COMMAND_LATE
+            status = Status.COMMAND_LATE
             self.late_commands += tick >= 0
         return self.u, status
 
@@ -238,13 +264,16 @@ class DeviceServer:
         try:
             while self.running:
                 start = self.start_ns
-                self.wait(start + tick * self.period_ns)
+                deadline = start + tick * self.period_ns
+                if now_ns() < deadline:  # the coming tick's sample, in the idle time
+                    self.backend.prepare_sample(tick, tick * P * 1e-9, tick < 0 or not self.started)
+                self.wait(deadline)
+                self.drain()
                 if self.start_ns != start or self.period_ns != P:  # ENABLE re-phased us
-                    P = self.period_ns
+                    P = self.period_ns  # (also one handled at the deadline: not an overrun)
                     tick = -((self.start_ns - now_ns()) // P)
                     continue
-                self.drain()
-                status = Status(0)
+                overrun = 0
                 behind = (now_ns() - (self.start_ns + tick * P)) // P
                 if behind >= 1:  # stalled: carry the plant over the missed ticks at once
                     u, _ = self.command_for(tick)
@@ -253,13 +282,14 @@ class DeviceServer:
                     )
                     self.stepped_ns = now_ns()
                     tick += behind
-                    status |= Status.OVERRUN
+                    overrun = int(Status.OVERRUN)
                     self.overruns += 1
                 frozen = tick < 0 or not self.started
                 t = tick * P * 1e-9
                 u, command_status = self.command_for(tick)  # its seq goes with the sample
                 stamp, counts, valid, tau, truth, fault = self.backend.sample(tick, t, frozen)
-                status |= command_status | self.sticky | sample_status(self.enabled, frozen, fault)
+                state = sample_status(self.enabled, frozen, fault)
+                status = overrun | int(command_status) | int(self.sticky) | int(state)  # (ints)
                 last = (tick, round(stamp * 1e9), valid, counts, tau, truth)
                 self.send(tick, round(stamp * 1e9), status, valid, counts, tau, truth)
                 self.backend.actuate(t, (tick + 1) * P * 1e-9, u, frozen)
