@@ -37,6 +37,7 @@ from __future__ import annotations
 import os
 import select
 import sys
+import time
 from typing import Protocol
 
 import numpy as np
@@ -201,21 +202,27 @@ class DeviceServer:
             self.handle(data)
 
     def wait(self, deadline_ns: int) -> None:
-        """Serve messages until ``spin_ns`` before ``deadline_ns``, then spin to it."""
-        fds = [self.sock] + ([self.stdin] if self.stdin is not None else [])
+        """Sleep until ``spin_ns`` before ``deadline_ns``, take the messages, spin to it.
+
+        The sleep watches the parent's stdin only, not the socket: a datagram to a process
+        asleep in the socket has the sender wake it — the loop's write then costs twice as
+        much (≈ 15 against 7 µs p50 on loopback between two CPUs of a VM), on its deadline's
+        path. The messages that came are handled once awake, before the spin; the server
+        drains again at the deadline for a command sent in the spin.
+        """
+        stdin = [self.stdin] if self.stdin is not None else None
         while self.running:
             remaining = deadline_ns - now_ns() - self.spin_ns
             if remaining <= 0:
                 break
-            readable, _, _ = select.select(fds, [], [], remaining * 1e-9)
-            if self.sock in readable:
-                self.drain()
-            if (
-                self.stdin is not None
-                and self.stdin in readable
-                and not os.read(self.stdin.fileno(), 4096)
+            if stdin is None:
+                time.sleep(remaining * 1e-9)
+                break
+            if select.select(stdin, [], [], remaining * 1e-9)[0] and not os.read(
+                self.stdin.fileno(), 4096
             ):
                 self.running = False  # the parent closed our stdin: it is gone
+        self.drain()
         while now_ns() < deadline_ns:
             pass
 

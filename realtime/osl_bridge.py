@@ -172,14 +172,14 @@ def main(argv: list[str] | None = None) -> int:
     # the SDK's LOGGER writes logger_<date>.log into the working folder: not the caller's
     os.chdir(args.sdk_log_dir or tempfile.mkdtemp(prefix="osl-sdk-log-"))
     pin_to_cpu(args.cpu)
-    fifo = set_fifo_priority(args.priority)
+    set_fifo_priority(args.priority)
     backend = OslBackend(args.joint, args.period, args.offline)
     server = DeviceServer(
         backend,
         args.port,
         round(args.period * 1e9),
         command_timeout_ns=round(args.command_timeout * 1e9),
-        spin_ns=0 if fifo else SPIN_NS,
+        spin_ns=SPIN_NS,  # under SCHED_FIFO too: its wake-ups are tens of µs late on a VM
     )
     return server.serve()
 

@@ -348,14 +348,14 @@ def main(argv: list[str] | None = None) -> int:
     size = int.from_bytes(stdin.read(8), "little")
     spec: SimulatedDeviceSpec = pickle.loads(stdin.read(size))  # from our parent only
     pin_to_cpu(spec.cpu)
-    fifo = set_fifo_priority(spec.priority)
+    set_fifo_priority(spec.priority)
     backend = SimulatedBackend(spec)
     server = DeviceServer(
         backend,
         args.port,
         round(spec.device.period * 1e9),
         command_timeout_ns=round(spec.command_timeout * 1e9),
-        spin_ns=0 if fifo else SPIN_NS,
+        spin_ns=SPIN_NS,  # under SCHED_FIFO too: its wake-ups are tens of µs late on a VM
     )
     try:
         return server.serve()
