@@ -165,9 +165,10 @@ class LoopConfig:
             deferred gain (``keep_gain``), holds the gain one more tick instead of solving
             it after the write — the work that can be shed, so that the loop catches up
             instead of running late tick after tick; counted (``shed``). None: never.
-        poll: Wait for the device's sample by polling its socket instead of sleeping in
-            it (with a long ``spin``, the loop's CPU then never idles between release and
-            write).
+        poll: Wait for the device's sample from the release on by polling its socket
+            instead of sleeping in it: in hand as it comes, with no wake-up of a sleeping
+            CPU (tens of µs on a VM) before the deadline's path (with a long ``spin``, the
+            loop's CPU then never idles between release and write).
         start_delay: Time from enabling to the device's tick 0 [s].
         cpu: CPU to pin the loop's process to, or None.
         priority: ``SCHED_FIFO`` priority (1–99), or None for the normal scheduler.
@@ -182,7 +183,7 @@ class LoopConfig:
     late_after: float = 0.5
     spin: float | None = None
     shed_after: float | None = 0.2
-    poll: bool = False
+    poll: bool = True
     start_delay: float = 0.1
     cpu: int | None = None
     priority: int | None = None

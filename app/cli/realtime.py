@@ -108,7 +108,8 @@ def add_scheduling_options(a) -> None:
         action=argparse.BooleanOptionalAction,
         default=LoopConfig.poll,
         help="after each release, poll the socket for the device's sample instead of "
-        "sleeping in it (the sample in hand as it arrives; the loop's CPU busy until then)",
+        "sleeping in it (the sample in hand as it arrives; the loop's CPU busy until then; "
+        "default: %(default)s)",
     )
     a.add_argument(
         "--shed-after",

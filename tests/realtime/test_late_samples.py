@@ -39,14 +39,14 @@ class LateReads(VirtualDevice):
         super().__init__(*args, **kwargs)
         self.late_reads = sorted(late_reads)
 
-    def read(self, wait_until_ns=None):
+    def read(self, wait_until_ns=None, *, spin=False):
         """As :meth:`VirtualDevice.read`, first waiting when a late read is due."""
         if self.started and self.late_reads:
             at, length = self.late_reads[0]
             if self.clock.now_ns() >= self.start_ns + round(at * 1e9):
                 self.late_reads.pop(0)
                 self.clock.wait_until(self.clock.now_ns() + round(length * 1e9))
-        return super().read(wait_until_ns)
+        return super().read(wait_until_ns, spin=spin)
 
 
 def _run(tmp_path, estimator, late_reads=(), device=OSL, duration=DURATION, plant=None):

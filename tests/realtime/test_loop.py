@@ -89,7 +89,7 @@ class TickZeroLostDevice:
             return max(min((now_ns() - self.start_ns) // round(self.period * 1e9), -1), -19)
         return self.written
 
-    def read(self, wait_until_ns=None) -> DeviceReading:
+    def read(self, wait_until_ns=None, *, spin=False) -> DeviceReading:
         """The sample due now (fresh if newer than the last one read)."""
         seq = self._due()
         if self.last is not None and seq <= self.last.seq:
