@@ -144,12 +144,13 @@ def pin_to_cpu(cpu: int | None) -> set[int] | None:
 
 
 def keep_off_cpu(pid: int, cpu: int | None) -> set[int] | None:
-    """Keep process ``pid`` — every thread of it — off CPU ``cpu`` (the loop's).
+    """Keep process ``pid`` — every thread of it and of its children — off CPU ``cpu``.
 
     A helper process started before the loop pinned itself (the flight log's writer, a
-    device that was not given a CPU) may run on any CPU, the loop's too, and delay its
-    wake-up. Its CPUs become its own minus ``cpu``; nothing changes when ``cpu`` is None,
-    or it is the helper's only CPU (it was pinned there on purpose), or the process is gone.
+    device that was not given a CPU, the viewer and the Meshcat server it started) may run
+    on any CPU, the loop's too, and delay its wake-up. Its CPUs become its own minus
+    ``cpu``; nothing changes when ``cpu`` is None, or it is the helper's only CPU (it was
+    pinned there on purpose), or the process is gone.
 
     Returns:
         The process's CPUs now, or None if unchanged.
@@ -160,18 +161,33 @@ def keep_off_cpu(pid: int, cpu: int | None) -> set[int] | None:
         cpus = os.sched_getaffinity(pid) - {cpu}
         if not cpus or cpus == os.sched_getaffinity(pid):
             return None
-        try:  # every thread: each keeps its own mask, and new ones inherit their creator's
-            threads = [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
-        except OSError:
-            threads = [pid]
-        for tid in threads:
-            try:
-                os.sched_setaffinity(tid, cpus)
-            except ProcessLookupError:  # a thread that ended meanwhile
-                pass
     except (ProcessLookupError, PermissionError):
         return None
+    for tid in _threads(pid):
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except (ProcessLookupError, PermissionError):  # a thread that ended meanwhile
+            pass
+        for child in _children(pid, tid):
+            keep_off_cpu(child, cpu)
     return cpus
+
+
+def _threads(pid: int) -> list[int]:
+    """The threads of ``pid`` (each keeps its own mask; new ones inherit their creator's)."""
+    try:
+        return [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
+    except OSError:
+        return [pid]
+
+
+def _children(pid: int, tid: int) -> list[int]:
+    """The processes thread ``tid`` of ``pid`` started (none where /proc does not say)."""
+    try:
+        with open(f"/proc/{pid}/task/{tid}/children") as f:
+            return [int(c) for c in f.read().split()]
+    except (OSError, ValueError):
+        return []
 
 
 def restore_cpus(cpus: set[int] | None) -> None:

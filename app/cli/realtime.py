@@ -50,6 +50,7 @@ from app.realtime import (
 from app.spec import ExperimentSpec, RobotSpec
 from rbc.device import preset
 from rbc.exceptions import ParameterError, RbcError
+from realtime.clock import keep_off_cpu
 from realtime.loop import LoopConfig
 from realtime.sim_device import DEVICE_METHODS, DeviceStall
 from realtime.tap import StateTap
@@ -295,6 +296,7 @@ def run(
 
         def ready(device) -> None:
             if tap is not None:
+                keep_off_cpu(viewer_process.pid, rt.cpu)  # the viewer and its Meshcat server
                 print(url, file=sys.stderr if args.json else sys.stdout, flush=True)
             say(
                 f"{args.backend} device ready (pid {device.pid}); running {args.duration:g} s "

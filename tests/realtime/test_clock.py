@@ -1,10 +1,17 @@
-"""The real-time processes' garbage-collector settings (realtime.clock.PausedGc)."""
+"""The real-time processes' settings: the garbage collector, CPU latency, CPU affinity."""
 
 from __future__ import annotations
 
 import gc
+import os
+import signal
+import subprocess
+import sys
+import time
 
-from realtime.clock import CpuLatency, PausedGc, wake_latency
+import pytest
+
+from realtime.clock import CpuLatency, PausedGc, keep_off_cpu, wake_latency
 
 
 class _Cycle:
@@ -76,3 +83,44 @@ def test_wake_latency_counts_every_deadline_and_orders_its_percentiles():
     assert lat.window_us == 450.0 and lat.over_period <= lat.over_window <= lat.periods
     assert lat.over_period_fraction == lat.over_period / 50
     assert gc.isenabled()  # the collector is back
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs CPU affinity and two CPUs",
+)
+def test_keep_off_cpu_moves_a_helper_and_the_process_it_started():
+    """A helper that started a child before the pin: both, every thread, off the CPU.
+
+    The child (a Meshcat server under the viewer, say) inherited its parent's CPUs when it
+    started; keep_off_cpu takes the loop's CPU from both, leaves a helper pinned to that
+    CPU alone as it is, and does nothing for None.
+    """
+    cpu = max(os.sched_getaffinity(0))
+    code = (
+        "import subprocess, sys, time; "
+        "subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)']); time.sleep(30)"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        children: list[int] = []
+        for _ in range(200):  # until the child is up
+            with open(f"/proc/{parent.pid}/task/{parent.pid}/children") as f:
+                children = [int(c) for c in f.read().split()]
+            if children:
+                break
+            time.sleep(0.01)
+        assert children, "the helper's child did not start"
+        assert keep_off_cpu(parent.pid, None) is None
+        allowed = os.sched_getaffinity(parent.pid)
+        assert keep_off_cpu(parent.pid, cpu) == allowed - {cpu}
+        for pid in (parent.pid, *children):
+            assert cpu not in os.sched_getaffinity(pid)
+        os.sched_setaffinity(children[0], {cpu})  # pinned there on purpose: kept
+        assert keep_off_cpu(children[0], cpu) is None
+        assert os.sched_getaffinity(children[0]) == {cpu}
+    finally:
+        for pid in children:
+            os.kill(pid, signal.SIGKILL)
+        parent.kill()
+        parent.wait()
