@@ -637,7 +637,7 @@ def report(out, s, floor, args, load_before, load_after, cpu, wall, frame) -> No
         f"missed deadlines {s.missed} (device held {s.device_late}), late {s.late}, skipped "
         f"{s.skipped}: {100 * s.missed_fraction:.3f} % of ticks missed or skipped, "
         f"{out['late_missed_percent']:.3f} % late + missed + skipped; {s.shed} behind "
-        "shed the law's gain solve"
+        "shed work (the law's gain solve, the EKF's carry)"
     )
     print("causes (log): " + ", ".join(f"{k} {v}" for k, v in sorted(out["causes"].items())))
     resolved = {k: v for k, v in s.causes.items() if v}

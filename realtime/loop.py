@@ -52,10 +52,11 @@ a whole period behind *skips* the ticks in between: they are counted (``skipped`
 estimator is stepped once for each with the held command, and more than the supervisor's
 watchdog of them trips ``loop_overrun``. A tick that wakes more than ``shed_after`` × T
 after its release is *behind*: it sheds the work that can be shed — a law with a deferred
-gain holds it one more tick instead of solving it after the write (``keep_gain``) — so
-that a slowed host's minute (the loop's own work stretched past a period, tick after tick)
-is caught up before the ticks turn late; such ticks are counted (``shed``). Nothing is
-dropped silently. Each late or missed
+gain holds it one more tick instead of solving it after the write (``keep_gain``), an
+estimator with a linearised carry prepares its prediction only (the next estimate is the
+exact carry) — so that a slowed host's minute (the loop's own work stretched past a
+period, tick after tick) is caught up before the ticks turn late; such ticks are counted
+(``shed``). Nothing is dropped silently. Each late or missed
 tick gets its cause after the write (:mod:`realtime.causes`: the loop's own stamps — wake,
 sample in hand, estimate, command ready, written — against the device's stamps of the
 sample the tick waited for), in the record and the flight log.
@@ -163,7 +164,8 @@ class LoopConfig:
         shed_after: A tick that woke more than this after its release, × T, is *behind*
             (its previous tick ran long, or the host woke it late): its law, if it has a
             deferred gain (``keep_gain``), holds the gain one more tick instead of solving
-            it after the write — the work that can be shed, so that the loop catches up
+            it after the write, and an estimator with a linearised carry prepares its
+            prediction only — the work that can be shed, so that the loop catches up
             instead of running late tick after tick; counted (``shed``). None: never.
         poll: Wait for the device's sample from the release on by polling its socket
             instead of sleeping in it: in hand as it comes, with no wake-up of a sleeping
@@ -242,7 +244,8 @@ class TickRecord:
         device_late: The device held the previous command at the sample's tick.
         meas_seq: Device tick of the reading.
         fresh: The reading was new.
-        shed: The tick shed the law's deferred gain solve (it was behind).
+        shed: The tick was behind and shed the law's deferred gain solve or the estimator's
+            carry preparation.
         truth_q: True positions of the reading (NaN from a real device), (N, n).
         skipped: Ticks skipped in all.
     """
@@ -520,7 +523,7 @@ class TickScheduler:
         missed = sent_ns > self.start + k * self.T_ns
         behind = self.shed_ns is not None and wake - release > self.shed_ns
         shed = parts.update(k, accepted, estimate, behind)  # after the write: off the path
-        parts.prepare(k, t, estimate, u)  # the estimator's next prediction, likewise
+        shed |= parts.prepare(k, t, estimate, u, behind)  # the estimator's next prediction
         times = TickTimes(release, wake, sample_ns, estimate_ns, command_ns, sent_ns)
         flags = self.flags(k, reading, times, late, missed, skipped, shed)
         self.outputs.tick(k, t, times, flags, reading, estimate, u, out)

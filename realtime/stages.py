@@ -109,8 +109,9 @@ class TickFlags(NamedTuple):
         cause: Why it was late or missed (:class:`realtime.causes.Cause`).
         expected: The device's (stepped, sent) stamps of the sample the tick waited for
             (device tick k − 1) [ns], as far as known when the row was written, or None.
-        shed: The tick was behind and shed the law's deferred gain solve
-            (:class:`realtime.loop.LoopConfig`'s ``shed_after``).
+        shed: The tick was behind and shed the law's deferred gain solve or the
+            estimator's carry preparation (:class:`realtime.loop.LoopConfig`'s
+            ``shed_after``).
     """
 
     late: bool
@@ -207,6 +208,7 @@ class LoopTick:
         self.last = grid.r.shape[0] - 1
         self.ahead = getattr(estimator, "prepare", None)  # its work that can wait
         self.keep_gain = getattr(law, "keep_gain", None)  # its work that can be shed
+        self.carries_linearised = getattr(estimator, "linear_carry", False)  # and its
 
     def start(self, first: DeviceReading, q0: np.ndarray, v0: np.ndarray, T: float):
         """Warm up, reset law, estimator and supervisor, and compute tick 0's command.
@@ -314,21 +316,34 @@ class LoopTick:
         return u, out, (t, estimate.q, estimate.v, ref, out)
 
     def prepare(
-        self, k: int, t: float, estimate: Estimate | None, u: np.ndarray | None = None
-    ) -> None:
+        self,
+        k: int,
+        t: float,
+        estimate: Estimate | None,
+        u: np.ndarray | None = None,
+        shed: bool = False,
+    ) -> bool:
         """After the write: the estimator's work for the next tick that can wait (``prepare``).
 
         The EKF's next prediction and the next estimate's carry under ``u``, the command
         just written (:meth:`estimators.kalman.ModelFilter.prepare`), the SDRE filter's next
         Riccati solve (:meth:`estimators.SdreFilter.prepare`). Only after a tick whose
-        estimate was made; a failure trips ``exception``.
+        estimate was made; a failure trips ``exception``. ``shed`` (the tick is behind):
+        the prediction only — the next estimate is then the exact carry, computed on the
+        next deadline's path, where the prediction after it reuses it (one model
+        evaluation a tick less in all, the same filter).
+
+        Returns:
+            True when the carry's preparation was shed (a filter that carries linearised).
         """
         if self.ahead is None or estimate is None:
-            return
+            return False
+        shed = shed and self.carries_linearised
         try:
-            self.ahead(u)
+            self.ahead(None if shed else u)
         except Exception as exc:  # as a failed estimate: stop safely, say why
             self.supervisor.trip(k, t, Rule.EXCEPTION, f"estimator: {type(exc).__name__}: {exc}")
+        return shed
 
     def update(
         self, k: int, accepted: tuple | None, estimate: Estimate | None, shed: bool = False
