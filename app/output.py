@@ -124,55 +124,6 @@ def write_json(path: str | os.PathLike, data: dict) -> None:
         fh.write("\n")
 
 
-#: Set by a SIGINT under :func:`interrupts_noted` (see there).
-_INTERRUPTED = threading.Event()
-#: The folders :func:`write_results` completed under :func:`interrupts_noted`.
-_WRITTEN: list[Path] = []
-
-
-def _note_interrupt(signum, frame) -> None:
-    _INTERRUPTED.set()
-    raise KeyboardInterrupt
-
-
-@contextlib.contextmanager
-def interrupts_noted():
-    """SIGINT raises KeyboardInterrupt, as Python's own handler does, and is noted too.
-
-    A KeyboardInterrupt raised where Python cannot pass it on — in a finaliser
-    (``__del__``, a weak reference's callback) — is printed and dropped, and the run goes on
-    as if never interrupted. Noted (:func:`interrupted`), :func:`write_results` then refuses
-    to write and the command still ends as interrupted. In the main thread, over Python's
-    default handler only (elsewhere nothing changes).
-    """
-    if (
-        threading.current_thread() is not threading.main_thread()
-        or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
-    ):
-        yield
-        return
-    _INTERRUPTED.clear()
-    _WRITTEN.clear()
-    signal.signal(signal.SIGINT, _note_interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-
-
-def interrupted() -> bool:
-    """Whether a SIGINT came under :func:`interrupts_noted` (whatever became of it)."""
-    return _INTERRUPTED.is_set()
-
-
-def written_before_interrupt() -> Path | None:
-    """The last folder :func:`write_results` completed under :func:`interrupts_noted`.
-
-    After a noted interrupt it was written before it (a noted interrupt stops the writing).
-    """
-    return _WRITTEN[-1] if _WRITTEN else None
-
-
 class ResultsWritten(KeyboardInterrupt):
     """A Ctrl-C that arrived while the results were moved in: they are complete."""
 
@@ -228,8 +179,6 @@ def write_results(
         The final paths, in the order of ``writers``.
     """
     out = check_output_dir(out_dir)
-    if interrupted():  # a Ctrl-C that was dropped on its way: the run did not finish
-        raise KeyboardInterrupt
     try:
         out.mkdir(parents=True, exist_ok=True)
         stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
@@ -250,7 +199,6 @@ def write_results(
             if len(finals) == len(writers):
                 raise ResultsWritten(out) from None
             raise
-        _WRITTEN.append(out)
         if announce is not None:
             announce(f"results written to {out_dir}/")
         return finals

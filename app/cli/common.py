@@ -8,7 +8,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 import rbc
-from app.output import ResultsWritten, interrupted, interrupts_noted, written_before_interrupt
+from app.output import ResultsWritten
 from rbc.exceptions import ChoiceError, ParameterError, RbcError
 
 #: Title of the option group of the timing knobs (``app.cli.options.advanced_group``).
@@ -277,16 +277,10 @@ def guarded(run: Callable[[], int]) -> int:
     """Run ``run``; a framework error becomes one line on stderr and exit status 2.
 
     A Ctrl-C becomes exit status 130 with a line saying that no partial results
-    were written (results are staged and moved into place only when complete) — also one
-    that Python dropped on its way (:func:`app.output.interrupts_noted`).
+    were written (results are staged and moved into place only when complete).
     """
     try:
-        with interrupts_noted():
-            status = run()
-        if not interrupted():
-            return status
-        written = written_before_interrupt()  # noted, then dropped: still interrupted
-        raise KeyboardInterrupt if written is None else ResultsWritten(written)
+        return run()
     except RbcError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

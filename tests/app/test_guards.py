@@ -12,7 +12,6 @@ import time
 import numpy as np
 import pytest
 
-from app.cli.common import guarded
 from app.output import write_json, write_results
 from app.trials import CONTROL_PERIOD
 from controllers.pd_sdre import PdSdre
@@ -108,6 +107,9 @@ def test_ctrl_c_mid_run_keeps_the_previous_results(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        # a shell's background job (`pytest &`) ignores SIGINT, and a child inherits that:
+        # the run would ignore the Ctrl-C and finish with 0
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     # wait until the trials are under way (the first learning-curve line is printed)
     deadline = time.monotonic() + 120.0
@@ -122,46 +124,6 @@ def test_ctrl_c_mid_run_keeps_the_previous_results(tmp_path):
     assert "no new results were written" in err
     assert json.loads((tmp_path / "metrics.json").read_text()) == old
     assert not list(tmp_path.glob(".staging-*"))
-
-
-class _DropsAnInterrupt:
-    """Raises SIGINT in its finaliser: Python prints the KeyboardInterrupt and drops it."""
-
-    def __del__(self) -> None:
-        signal.raise_signal(signal.SIGINT)
-
-
-@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
-@pytest.mark.parametrize("written_first", [False, True])
-def test_an_interrupt_python_dropped_still_ends_the_command_interrupted(
-    tmp_path, capsys, written_first
-):
-    """A Ctrl-C raised in a finaliser is lost to the run, not to the command: exit 130.
-
-    Before the results: they are not written (the previous ones kept), and the line says
-    so. After them: the line says the complete new results are in their folder.
-    """
-    (tmp_path / "m.json").write_text(json.dumps({"old": True}))
-
-    def write(out):
-        write_results(out, {"m.json": lambda p: write_json(p, {"new": True})})
-
-    def run() -> int:
-        if written_first:
-            write(tmp_path)
-        _DropsAnInterrupt()  # made and freed at once: its finaliser runs here
-        if not written_first:
-            write(tmp_path)
-        return 0
-
-    assert guarded(run) == 130
-    err = capsys.readouterr().err
-    saved = json.loads((tmp_path / "m.json").read_text())
-    if written_first:
-        assert saved == {"new": True} and f"complete new results are in {tmp_path}" in err
-    else:
-        assert saved == {"old": True} and "no new results were written" in err
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 def test_json_output_is_strict():
