@@ -15,7 +15,6 @@ results are the same numbers, bit for bit.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
@@ -24,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import take_turns
+from two_trees import ab_parser, against_problems, take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -133,24 +132,21 @@ def report(out: dict) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--against", metavar="TREE", help="the other tree (B), e.g. a checkout of main"
-    )
-    parser.add_argument("--turns", type=int, default=5, help="turns per tree (default: 5)")
+    parser = ab_parser(__doc__, "turns", 5, "turns")
     parser.add_argument("--number", type=int, default=200, help="calls per batch (default: 200)")
     parser.add_argument("--repeats", type=int, default=25, help="batches per turn (default: 25)")
-    parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
-    parser.add_argument("--worker", metavar="TREE", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    for name in ("turns", "number", "repeats"):
-        if getattr(args, name) < 1:
-            parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
-    if args.worker:
+    problems = [
+        f"--{name} must be >= 1, got {getattr(args, name)}"
+        for name in ("turns", "number", "repeats")
+        if getattr(args, name) < 1
+    ]
+    if args.worker and not problems:
         worker(args.worker, args.number, args.repeats)
         return
-    if not args.against:
-        parser.error("--against TREE is required (the tree to compare this one with)")
+    problems = against_problems(args.against) + problems
+    if problems:
+        parser.error("; ".join(problems))
     out = side_by_side(args.against, args.turns, args.number, args.repeats)
     print(json.dumps(out, indent=2) if args.json else report(out))
 

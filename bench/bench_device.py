@@ -28,7 +28,6 @@ states and samples are the same numbers (bit for bit; the sample's device stamps
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
@@ -37,7 +36,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import percentile_sections, take_turns
+from two_trees import ab_parser, against_problems, percentile_sections, take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -215,10 +214,7 @@ def report(out: dict) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--against", metavar="TREE", help="the other tree (B), e.g. a checkout of main"
-    )
+    parser = ab_parser(__doc__, "pairs", 5, "runs")
     parser.add_argument(
         "--plant",
         choices=list(PLANTS),
@@ -226,18 +222,11 @@ def main() -> None:
         help="the plant (repeatable; default: all three)",
     )
     parser.add_argument("--ticks", type=int, default=2000, help="ticks per run (default: 2000)")
-    parser.add_argument("--pairs", type=int, default=5, help="runs per tree (default: 5)")
-    parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
-    parser.add_argument("--worker", metavar="TREE", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
         worker(args.worker, args.plant[0], args.ticks)
         return
-    problems = []
-    if not args.against:
-        problems.append("--against TREE is required (the tree to compare this one with)")
-    elif not Path(args.against, "realtime", "sim_device.py").is_file():
-        problems.append(f"--against {args.against}: not a tree of this project")
+    problems = against_problems(args.against)
     if args.ticks < 100:
         problems.append(f"--ticks must be >= 100, got {args.ticks}")
     if args.pairs < 1:

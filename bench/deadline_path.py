@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import percentile_sections, take_turns
+from two_trees import ab_parser, against_problems, percentile_sections, take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -184,20 +184,17 @@ def report(out: dict) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--against", metavar="TREE", help="the other tree (B), e.g. a checkout of main"
-    )
-    parser.add_argument("--pairs", type=int, default=3, help="replays per tree (default: 3)")
-    parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
-    parser.add_argument("--worker", metavar="TREE", help=argparse.SUPPRESS)
+    parser = ab_parser(__doc__, "pairs", 3, "replays")
     parser.add_argument("--states", metavar="FILE", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
         worker(args.worker, args.states)
         return
-    if not args.against:
-        parser.error("--against TREE is required (the tree to compare this one with)")
+    problems = against_problems(args.against)
+    if args.pairs < 1:
+        problems.append(f"--pairs must be >= 1, got {args.pairs}")
+    if problems:
+        parser.error("; ".join(problems))
     out = side_by_side(args.against, args.pairs)
     print(json.dumps(out, indent=2) if args.json else report(out))
 

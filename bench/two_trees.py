@@ -10,11 +10,45 @@ turn, so that both trees see the same load.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
+
+
+def ab_parser(doc: str, turns: str, default: int, what: str) -> argparse.ArgumentParser:
+    """The parser every such benchmark starts from: ``--against``, the turns, ``--json``.
+
+    Args:
+        doc: The benchmark's module docstring (its first line is the description).
+        turns: The option giving the turns per tree (``"pairs"``, ``"turns"``).
+        default: Its default.
+        what: What a turn is, for the help (``"runs"``, ``"replays"``).
+
+    ``--worker TREE`` (hidden) makes the script a worker of that tree.
+    """
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
+    parser.add_argument(
+        "--against", metavar="TREE", help="the other tree (B), e.g. a checkout of main"
+    )
+    parser.add_argument(
+        f"--{turns}", type=int, default=default, help=f"{what} per tree (default: {default})"
+    )
+    parser.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    parser.add_argument("--worker", metavar="TREE", help=argparse.SUPPRESS)
+    return parser
+
+
+def against_problems(tree: str | None) -> list[str]:
+    """What is wrong with ``--against TREE`` (nothing given, or not a tree of this project)."""
+    if not tree:
+        return ["--against TREE is required (the tree to compare this one with)"]
+    if not Path(tree, "realtime", "sim_device.py").is_file():
+        return [f"--against {tree}: not a tree of this project"]
+    return []
+
 
 #: One BLAS / OpenMP thread in every worker.
 ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
