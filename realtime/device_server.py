@@ -19,6 +19,10 @@ t₀ + j T on the shared clock (:mod:`realtime.clock`); at device tick j it
    sample is sent only for exactly its tick (an ENABLE or an overrun in between: the
    backend discards it and samples at the deadline, its measurement numbers unchanged).
 
+Between ticks the server sleeps on the timer, not in its socket (so that the loop's write
+wakes no one), handles the messages that came once awake, and spins the last ``spin_ns``
+to the deadline, where it drains the socket once more.
+
 So a command computed from the sample of tick j − 1 acts from tick j on: the loop's own
 read–compute–write cycle is one tick of real delay. Before ENABLE the ticks run on a
 free phase (negative device times, the plant held: ``FROZEN``); ENABLE re-phases them onto
