@@ -51,6 +51,7 @@ __all__ = [
     "Device",
     "DeviceModel",
     "LagInterval",
+    "SampleState",
     "Spike",
     "StuckEncoder",
     "joint_kinds",
@@ -239,6 +240,33 @@ class DeviceModel:
         }
 
 
+class SampleState(NamedTuple):
+    """What :meth:`Device.sample` and :meth:`Device.read_force` change, as it was at one time.
+
+    :meth:`Device.sample_state` takes it, :meth:`Device.restore_sample_state` puts it back
+    (a simulated device that took a sample ahead and did not send it undoes it so).
+
+    Attributes:
+        rng: State of the noise generator.
+        fault_rng: State of the dropped-sample generator.
+        force_rng: State of the load cell's noise generator.
+        line: The delay line's samples, oldest first.
+        held: The last delivered positions (n,), or None.
+        stuck_at: Held position per stuck-encoder fault.
+        spiked: The spikes already applied.
+        faults: Samples corrupted so far.
+    """
+
+    rng: dict
+    fault_rng: dict
+    force_rng: dict
+    line: tuple[Measurement, ...]
+    held: np.ndarray | None
+    stuck_at: dict[int, float]
+    spiked: frozenset[int]
+    faults: int
+
+
 class Device:
     """The stateful device of one run: noise generators, delay line, held samples.
 
@@ -283,6 +311,31 @@ class Device:
         self.spiked: set[int] = set()
         self.faults = 0  # samples corrupted, dropped or stuck so far
         self.actuator.reset()
+
+    def sample_state(self) -> SampleState:
+        """The measurement model's state now (its arrays are never written in place)."""
+        return SampleState(
+            self.rng.bit_generator.state,
+            self.fault_rng.bit_generator.state,
+            self.force_rng.bit_generator.state,
+            tuple(self.line),
+            self.held,
+            dict(self.stuck_at),
+            frozenset(self.spiked),
+            self.faults,
+        )
+
+    def restore_sample_state(self, state: SampleState) -> None:
+        """Put the measurement model back to ``state`` (:meth:`sample_state`'s)."""
+        self.rng.bit_generator.state = state.rng
+        self.fault_rng.bit_generator.state = state.fault_rng
+        self.force_rng.bit_generator.state = state.force_rng
+        self.line.clear()
+        self.line.extend(state.line)
+        self.held = state.held
+        self.stuck_at = dict(state.stuck_at)
+        self.spiked = set(state.spiked)
+        self.faults = state.faults
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """Positions rounded to the encoder steps (unchanged where the step is 0), (n,)."""

@@ -38,7 +38,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from rbc.device import Device, DeviceModel, Measurement
+from rbc.device import DeviceModel, SampleState
 from rbc.exceptions import ChoiceError, NonFiniteError, ParameterError
 from rbc.hold import FIXED_STEP, INTEGRATORS, HoldIntegrator, IntegratorChoice, choose_integrator
 from rbc.model import RobotModel
@@ -144,67 +144,19 @@ def device_integrator(plant: Plant, x0: np.ndarray, step: float, method: str) ->
     return choice
 
 
-class MeasurementCheckpoint(NamedTuple):
-    """What :meth:`rbc.device.Device.sample` without a force changes, as it was at one time.
-
-    A sample taken ahead and then not sent is undone with it, so the measurement model is
-    called once per sent tick, in order, whichever ticks were prepared.
-
-    Attributes:
-        rng: State of the noise generator.
-        fault_rng: State of the dropped-sample generator.
-        line: The delay line's samples, oldest first.
-        held: The last delivered positions (n,), or None.
-        stuck_at: Held position per stuck-encoder fault.
-        spiked: The spikes already applied.
-        faults: Samples corrupted so far.
-    """
-
-    rng: dict
-    fault_rng: dict
-    line: tuple[Measurement, ...]
-    held: np.ndarray | None
-    stuck_at: dict[int, float]
-    spiked: frozenset[int]
-    faults: int
-
-    @classmethod
-    def of(cls, device: Device) -> MeasurementCheckpoint:
-        """The checkpoint of ``device`` now (its arrays are never written in place)."""
-        return cls(
-            device.rng.bit_generator.state,
-            device.fault_rng.bit_generator.state,
-            tuple(device.line),
-            device.held,
-            dict(device.stuck_at),
-            frozenset(device.spiked),
-            device.faults,
-        )
-
-    def restore(self, device: Device) -> None:
-        """Put ``device`` back to this checkpoint."""
-        device.rng.bit_generator.state = self.rng
-        device.fault_rng.bit_generator.state = self.fault_rng
-        device.line.clear()
-        device.line.extend(self.line)
-        device.held = self.held
-        device.stuck_at = dict(self.stuck_at)
-        device.spiked = set(self.spiked)
-        device.faults = self.faults
-
-
 class PreparedSample(NamedTuple):
     """A sample taken ahead (:meth:`SimulatedBackend.prepare_sample`).
 
     Attributes:
         key: (tick, device time [s], frozen) it is the sample of.
         sample: The tuple :meth:`SimulatedBackend.sample` returns.
-        checkpoint: The measurement model before it was taken (None: frozen, nothing drawn).
+        checkpoint: The measurement model before it was taken
+            (:meth:`rbc.device.Device.sample_state`; None: frozen, nothing drawn).
     """
 
     key: tuple[int, float, bool]
     sample: tuple
-    checkpoint: MeasurementCheckpoint | None
+    checkpoint: SampleState | None
 
 
 class SimulatedBackend:
@@ -280,7 +232,7 @@ class SimulatedBackend:
             self._discard()
         if self._stall_due(t, frozen):
             return False
-        checkpoint = None if frozen else MeasurementCheckpoint.of(self.device)
+        checkpoint = None if frozen else self.device.sample_state()
         self.prepared = PreparedSample(key, self._measure(t, frozen), checkpoint)
         return True
 
@@ -288,7 +240,7 @@ class SimulatedBackend:
         """Drop the prepared sample: the measurement model back to before it was taken."""
         prepared, self.prepared = self.prepared, None
         if prepared is not None and prepared.checkpoint is not None:
-            prepared.checkpoint.restore(self.device)
+            self.device.restore_sample_state(prepared.checkpoint)
 
     def sample(self, tick: int, t: float, frozen: bool):
         """The measurement of tick ``tick`` (see :class:`realtime.device_server.Backend`).

@@ -161,6 +161,36 @@ def test_spike_and_stuck_encoder(leg):
     assert device.faults == 1 + 5
 
 
+def test_a_restored_sample_state_replays_the_same_samples(leg):
+    """sample_state / restore_sample_state: the samples after a restore are those after the take.
+
+    With noise (positions, velocities), drops, a spike, a stuck encoder, a 3-tick delay line
+    and a noisy load cell: ten samples taken from the saved state, the state restored, the
+    same ten come again, bit for bit, and the device's fault count with them.
+    """
+    model = OSL.with_(
+        delay_ticks=3, noise_q=1e-4, noise_v=1e-3, velocity_sensor=True, drop_rate=0.2, seed=4,
+        load_cell=True, force_noise=2.0, spikes=(Spike(2, 0.012, 50.0),),
+        stuck=(StuckEncoder(1, 0.011, 0.004),),
+    )  # fmt: skip
+    device = model.device(leg)
+    states = _states(np.random.default_rng(8), 30)
+    force = np.array([1.0, -2.0, 300.0])
+    for k in range(10):
+        device.sample(k * 1e-3, states[k], force)
+    saved = device.sample_state()
+
+    def ten():
+        out = [device.sample(k * 1e-3, states[k], force) for k in range(10, 20)]
+        return [np.concatenate([m.q, m.v, m.valid, m.force, [m.t]]) for m in out], device.faults
+
+    first, faults = ten()
+    device.restore_sample_state(saved)
+    again, faults_again = ten()
+    np.testing.assert_array_equal(np.array(first), np.array(again))
+    assert faults == faults_again > 0
+
+
 def test_bad_device_parameters_are_refused(leg):
     """Out-of-range numbers raise ParameterError naming the field."""
     with pytest.raises(ParameterError, match="encoder bits"):
