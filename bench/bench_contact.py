@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import ab_parser, against_problems, take_turns
+from two_trees import ab_parser, against_problems, report_head, take_turns
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -115,12 +115,10 @@ def side_by_side(against: str, turns: int, number: int, repeats: int) -> dict:
 
 def report(out: dict) -> str:
     """The table of :func:`side_by_side`'s result."""
-    a, b = out["trees"]
     lines = [
-        f"Belt contact per call, least over {out['turns']} alternating turns [us]; load "
-        f"average {out['load_average'][0][0]:.2f} -> {out['load_average'][1][0]:.2f}",
-        f"A = {a}",
-        f"B = {b}",
+        *report_head(
+            out, f"Belt contact per call, least over {out['turns']} alternating turns [us]"
+        ),
         f"{'case':54s} {'A':>7s} {'B':>7s} {'B / A':>6s}  numbers",
     ]
     for case, row in out["cases"].items():

@@ -36,7 +36,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import ab_parser, against_problems, percentile_sections, take_turns
+from two_trees import (
+    ab_parser,
+    against_problems,
+    percentile_sections,
+    report_head,
+    take_turns,
+)
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -188,13 +194,12 @@ def side_by_side(against: str, plant: str, ticks: int = 2000, pairs: int = 5) ->
 
 def report(out: dict) -> str:
     """The table of :func:`side_by_side`'s result."""
-    a, b = out["trees"]
-    lines = [
+    title = (
         f"Simulated device of the leg ({out['plant']}), OSL-class device, {out['ticks']} ticks, "
-        f"one BLAS thread, {out['pairs']} runs each alternating; load average "
-        f"{out['load_average'][0][0]:.2f} -> {out['load_average'][1][0]:.2f}",
-        f"A = {a}",
-        f"B = {b}",
+        f"one BLAS thread, {out['pairs']} runs each alternating"
+    )
+    lines = [
+        *report_head(out, title),
         f"{'part [us]':32s} {'A p50':>8s} {'A p99':>8s} {'B p50':>8s} {'B p99':>8s} "
         f"{'B/A p50':>8s}",
     ]

@@ -28,7 +28,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from two_trees import ab_parser, against_problems, percentile_sections, take_turns
+from two_trees import (
+    ab_parser,
+    against_problems,
+    percentile_sections,
+    report_head,
+    take_turns,
+)
 
 #: This repository's root folder.
 HERE = Path(__file__).resolve().parents[1]
@@ -160,13 +166,12 @@ def side_by_side(against: str, pairs: int = 3) -> dict:
 
 def report(out: dict) -> str:
     """The table of :func:`side_by_side`'s result."""
-    a, b = out["trees"]
-    lines = [
+    title = (
         f"Deadline path replayed off line, EKF + PD-SDRE with the gain deferred, one BLAS "
-        f"thread, {out['pairs']} replays each alternating; load average "
-        f"{out['load_average'][0][0]:.2f} -> {out['load_average'][1][0]:.2f}",
-        f"A = {a}",
-        f"B = {b}",
+        f"thread, {out['pairs']} replays each alternating"
+    )
+    lines = [
+        *report_head(out, title),
         f"{'stage [us]':34s} {'A p50':>8s} {'A p99':>8s} {'B p50':>8s} {'B p99':>8s}",
     ]
     names = {

@@ -105,6 +105,16 @@ def take_turns(
     return runs
 
 
+def report_head(out: dict, title: str) -> list[str]:
+    """A side-by-side report's first lines: the title with the load average, then A and B.
+
+    ``out`` has ``"trees"`` [A, B] and ``"load_average"`` [before, after] (``os.getloadavg``).
+    """
+    (before, *_), (after, *_) = out["load_average"]
+    a, b = out["trees"]
+    return [f"{title}; load average {before:.2f} -> {after:.2f}", f"A = {a}", f"B = {b}"]
+
+
 def percentile_sections(
     out: dict, names: dict[str, str], width: int, runs: str, ratio: bool = False
 ) -> list[str]:
